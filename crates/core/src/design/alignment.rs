@@ -1,0 +1,445 @@
+//! The designed alignment (SPEC §3): the floor centreline from the opening point, made of
+//! straight runs and circular horizontal curves, each with a constant gradient.
+//!
+//! Chainage `s` is the 3D length along the centreline from the opening point. The section
+//! frame at `s` has X along the centreline tangent, Y horizontal to the left, Z = X × Y
+//! (up, perpendicular to the floor). A roadway point maps to `(s, y, z)` by projecting it
+//! onto the centreline perpendicular to the tangent; the inverse places it back.
+
+use crate::error::{positive, within, CoreError, Result};
+use crate::frames::{Point, Roadway};
+
+/// One element of the alignment as designed.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct ElementSpec {
+    /// Length along the centreline, m.
+    pub length_m: f64,
+    /// Horizontal curve radius, m; `None` for a straight. Positive turns left.
+    pub radius_m: Option<f64>,
+    /// Gradient angle, rad, positive rising.
+    pub gradient: f64,
+    /// Expected azimuth at the start (rad, from the roadway X axis, positive left); if
+    /// given it must continue the running tangent.
+    pub azimuth: Option<f64>,
+}
+
+/// A station: a place given by chainage and position in the section plane there.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Station {
+    /// Chainage along the centreline from the opening point, m.
+    pub chainage: f64,
+    /// Offset to the left of the centreline in the section plane, m.
+    pub y: f64,
+    /// Height above the floor centreline in the section plane, m.
+    pub z: f64,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Element {
+    s0: f64,
+    length: f64,
+    /// Signed curvature 1/R (0 for a straight), 1/m.
+    kappa: f64,
+    grade_sin: f64,
+    grade_cos: f64,
+    start: [f64; 3],
+    azimuth0: f64,
+}
+
+impl Element {
+    /// Local chainage `t` (m from element start) → (centre, tangent, left, up).
+    fn frame(&self, t: f64) -> ([f64; 3], [f64; 3], [f64; 3], [f64; 3]) {
+        let h = t * self.grade_cos; // horizontal distance
+        let (psi, x, y) = if self.kappa == 0.0 {
+            let (s, c) = self.azimuth0.sin_cos();
+            (self.azimuth0, self.start[0] + h * c, self.start[1] + h * s)
+        } else {
+            let r = 1.0 / self.kappa;
+            let psi = self.azimuth0 + self.kappa * h;
+            let (s0, c0) = self.azimuth0.sin_cos();
+            let (s1, c1) = psi.sin_cos();
+            (
+                psi,
+                self.start[0] + r * (s1 - s0),
+                self.start[1] - r * (c1 - c0),
+            )
+        };
+        let z = self.start[2] + t * self.grade_sin;
+        let (sp, cp) = psi.sin_cos();
+        let (sg, cg) = (self.grade_sin, self.grade_cos);
+        (
+            [x, y, z],
+            [cg * cp, cg * sp, sg],
+            [-sp, cp, 0.0],
+            [-sg * cp, -sg * sp, cg],
+        )
+    }
+
+    /// Local chainage of the section plane through `p` (may fall outside `[0, length]`).
+    fn project(&self, p: [f64; 3]) -> f64 {
+        if self.kappa == 0.0 {
+            let (_, t, _, _) = self.frame(0.0);
+            return (0..3).map(|i| (p[i] - self.start[i]) * t[i]).sum();
+        }
+        // Start from the plan angle of p about the curve centre, then Newton on
+        // f(t) = (p − c(t))·T(t), f' = −1 + κ·cos²g·y (y: offset at t).
+        let r = 1.0 / self.kappa;
+        let (s0, c0) = self.azimuth0.sin_cos();
+        let centre = [self.start[0] - r * s0, self.start[1] + r * c0];
+        let (dx, dy) = (p[0] - centre[0], p[1] - centre[1]);
+        let psi = if r > 0.0 {
+            dx.atan2(-dy)
+        } else {
+            (-dx).atan2(dy)
+        };
+        let mid = self.azimuth0 + self.kappa * self.length * self.grade_cos / 2.0;
+        let dpsi = wrap_pi(psi - mid) + (mid - self.azimuth0);
+        let mut t = dpsi / (self.kappa * self.grade_cos);
+        for _ in 0..30 {
+            let (c, tan, left, _) = self.frame(t);
+            let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+            let f: f64 = (0..3).map(|i| d[i] * tan[i]).sum();
+            let y: f64 = (0..3).map(|i| d[i] * left[i]).sum();
+            let fp = -1.0 + self.kappa * self.grade_cos * self.grade_cos * y;
+            if fp.abs() < 1e-12 {
+                break;
+            }
+            let step = f / fp;
+            t -= step;
+            if step.abs() < 1e-13 * (1.0 + t.abs()) {
+                break;
+            }
+        }
+        t
+    }
+}
+
+fn wrap_pi(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+/// The designed alignment: elements laid end to end from the opening point (the roadway
+/// frame's origin, heading along its X axis), tangent-continuous in plan.
+#[derive(Clone, Debug)]
+pub struct Alignment {
+    elements: Vec<Element>,
+    specs: Vec<ElementSpec>,
+    length: f64,
+}
+
+impl Alignment {
+    /// A single straight along the roadway X axis, level.
+    pub fn straight(length_m: f64) -> Result<Alignment> {
+        Alignment::new(
+            "alignment",
+            &[ElementSpec {
+                length_m,
+                radius_m: None,
+                gradient: 0.0,
+                azimuth: None,
+            }],
+        )
+    }
+
+    /// Lays out the elements. `field` prefixes error field names (e.g. `alignment`).
+    pub fn new(field: &str, specs: &[ElementSpec]) -> Result<Alignment> {
+        if specs.is_empty() {
+            return Err(CoreError::Alignment {
+                field: field.into(),
+                message: "needs at least one element".into(),
+            });
+        }
+        let mut elements = Vec::with_capacity(specs.len());
+        let mut start = [0.0; 3];
+        let mut azimuth = 0.0;
+        let mut s0 = 0.0;
+        for (i, spec) in specs.iter().enumerate() {
+            let f = |n: &str| format!("{field}[{i}].{n}");
+            let length = positive(&f("length_m"), spec.length_m, "m")?;
+            within(&f("length_m"), length, 0.0, 1.0e5, "m")?;
+            let gradient = within(&f("gradient_deg"), spec.gradient, -0.61, 0.61, "rad (±35°)")?;
+            let kappa = match spec.radius_m {
+                None => 0.0,
+                Some(r) => {
+                    if !(r.is_finite() && r.abs() >= 5.0) {
+                        return Err(CoreError::InvalidValue {
+                            field: f("radius_m"),
+                            value: r,
+                            expected: "must be a finite radius of at least 5 m (positive left, negative right)".into(),
+                        });
+                    }
+                    1.0 / r
+                }
+            };
+            if let Some(a) = spec.azimuth {
+                if !a.is_finite() || wrap_pi(a - azimuth).abs() > 1e-6 {
+                    return Err(CoreError::Alignment {
+                        field: f("azimuth_deg"),
+                        message: format!(
+                            "{:.6}° does not continue the tangent ({:.6}°): join directions with a curve",
+                            a.to_degrees(),
+                            azimuth.to_degrees()
+                        ),
+                    });
+                }
+            }
+            let e = Element {
+                s0,
+                length,
+                kappa,
+                grade_sin: gradient.sin(),
+                grade_cos: gradient.cos(),
+                start,
+                azimuth0: azimuth,
+            };
+            let (end, tan, _, _) = e.frame(length);
+            start = end;
+            azimuth = tan[1].atan2(tan[0]);
+            s0 += length;
+            elements.push(e);
+        }
+        Ok(Alignment {
+            elements,
+            specs: specs.to_vec(),
+            length: s0,
+        })
+    }
+
+    /// Total design length, m.
+    pub fn length(&self) -> f64 {
+        self.length
+    }
+    /// The elements as specified.
+    pub fn specs(&self) -> &[ElementSpec] {
+        &self.specs
+    }
+
+    fn element_at(&self, s: f64) -> &Element {
+        let i = self
+            .elements
+            .partition_point(|e| e.s0 <= s)
+            .saturating_sub(1);
+        &self.elements[i]
+    }
+
+    /// The section frame at chainage `s`: (centreline point, tangent X, left Y, up Z), in
+    /// the roadway frame. Beyond either end the end element is extended along its tangent.
+    pub fn frame_at(&self, s: f64) -> ([f64; 3], [f64; 3], [f64; 3], [f64; 3]) {
+        let e = self.element_at(s);
+        let t = s - e.s0;
+        if t > e.length {
+            let (c, x, y, z) = e.frame(e.length);
+            let d = t - e.length;
+            return ([c[0] + d * x[0], c[1] + d * x[1], c[2] + d * x[2]], x, y, z);
+        }
+        if t < 0.0 {
+            let (c, x, y, z) = e.frame(0.0);
+            return ([c[0] + t * x[0], c[1] + t * x[1], c[2] + t * x[2]], x, y, z);
+        }
+        e.frame(t)
+    }
+
+    /// Places a station back in the roadway frame.
+    pub fn place(&self, st: Station) -> Point<Roadway> {
+        let (c, _, y, z) = self.frame_at(st.chainage);
+        Point::new(
+            c[0] + st.y * y[0] + st.z * z[0],
+            c[1] + st.y * y[1] + st.z * z[1],
+            c[2] + st.y * y[2] + st.z * z[2],
+        )
+    }
+
+    /// Maps a roadway-frame point to its station. Where section planes of two elements
+    /// could both hold the point (inside of a bend), the nearer centreline wins.
+    pub fn locate(&self, p: Point<Roadway>) -> Station {
+        let p = p.to_array();
+        if self.elements.len() == 1 {
+            return self.station_on(&self.elements[0], p, true, true);
+        }
+        let last = self.elements.len() - 1;
+        let mut best: Option<(f64, Station)> = None;
+        for (i, e) in self.elements.iter().enumerate() {
+            let st = self.station_on(e, p, i == 0, i == last);
+            let t = st.chainage - e.s0;
+            let inside = (i == 0 || t >= -1e-9) && (i == last || t <= e.length + 1e-9);
+            let d2 = st.y * st.y + st.z * st.z;
+            if inside && best.is_none_or(|(b, _)| d2 < b) {
+                best = Some((d2, st));
+            }
+        }
+        match best {
+            Some((_, st)) => st,
+            // On the outside of a vertical kink no plane holds p: take the joint nearest.
+            None => {
+                let mut near = (f64::INFINITY, 0.0);
+                for e in &self.elements {
+                    for t in [e.s0, e.s0 + e.length] {
+                        let (c, _, _, _) = self.frame_at(t);
+                        let d = (0..3).map(|k| (p[k] - c[k]).powi(2)).sum::<f64>();
+                        if d < near.0 {
+                            near = (d, t);
+                        }
+                    }
+                }
+                let (c, _, y, z) = self.frame_at(near.1);
+                let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+                Station {
+                    chainage: near.1,
+                    y: (0..3).map(|k| d[k] * y[k]).sum(),
+                    z: (0..3).map(|k| d[k] * z[k]).sum(),
+                }
+            }
+        }
+    }
+
+    fn station_on(&self, e: &Element, p: [f64; 3], first: bool, last: bool) -> Station {
+        let mut t = e.project(p);
+        // The extensions beyond the ends are straight: project onto the tangent line.
+        if (first && t < 0.0) || (last && t > e.length) {
+            let t_end = if t < 0.0 { 0.0 } else { e.length };
+            let (c, x, _, _) = e.frame(t_end);
+            t = t_end + (0..3).map(|k| (p[k] - c[k]) * x[k]).sum::<f64>();
+        }
+        let s = e.s0 + t;
+        let (c, _, y, z) = self.frame_at(s);
+        let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+        Station {
+            chainage: s,
+            y: (0..3).map(|k| d[k] * y[k]).sum(),
+            z: (0..3).map(|k| d[k] * z[k]).sum(),
+        }
+    }
+
+    /// Rate of change of the plan azimuth at chainage `s` (signed curvature κ, 1/m,
+    /// positive left; 0 on straights and beyond the ends).
+    pub fn curvature_at(&self, s: f64) -> f64 {
+        if s < 0.0 || s > self.length {
+            return 0.0;
+        }
+        let e = self.element_at(s);
+        e.kappa * e.grade_cos
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn curvy() -> Alignment {
+        Alignment::new(
+            "alignment",
+            &[
+                ElementSpec {
+                    length_m: 20.0,
+                    radius_m: None,
+                    gradient: 0.03,
+                    azimuth: None,
+                },
+                ElementSpec {
+                    length_m: 30.0,
+                    radius_m: Some(40.0),
+                    gradient: 0.03,
+                    azimuth: None,
+                },
+                ElementSpec {
+                    length_m: 15.0,
+                    radius_m: None,
+                    gradient: 0.03,
+                    azimuth: None,
+                },
+                ElementSpec {
+                    length_m: 25.0,
+                    radius_m: Some(-60.0),
+                    gradient: 0.03,
+                    azimuth: None,
+                },
+            ],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn straight_level_is_the_roadway_frame() {
+        let a = Alignment::straight(50.0).unwrap();
+        let st = a.locate(Point::new(12.5, -1.0, 2.0));
+        assert!(
+            (st.chainage - 12.5).abs() < 1e-12
+                && (st.y + 1.0).abs() < 1e-12
+                && (st.z - 2.0).abs() < 1e-12
+        );
+    }
+
+    #[test]
+    fn curve_geometry_by_hand() {
+        // A quarter circle of radius 40 to the left, level: ends at (40, 40), heading +Y.
+        let a = Alignment::new(
+            "a",
+            &[ElementSpec {
+                length_m: 40.0 * std::f64::consts::FRAC_PI_2,
+                radius_m: Some(40.0),
+                gradient: 0.0,
+                azimuth: None,
+            }],
+        )
+        .unwrap();
+        let (c, x, _, _) = a.frame_at(a.length());
+        assert!((c[0] - 40.0).abs() < 1e-9 && (c[1] - 40.0).abs() < 1e-9);
+        assert!((x[1] - 1.0).abs() < 1e-12);
+        // The curve centre (0, 40) is 40 m to the left of every station.
+        let st = a.locate(Point::new(0.0, 39.0, 0.0));
+        assert!((st.y - 39.0).abs() < 1e-9, "{st:?}");
+    }
+
+    #[test]
+    fn kink_is_rejected() {
+        let e = Alignment::new(
+            "alignment",
+            &[
+                ElementSpec {
+                    length_m: 10.0,
+                    radius_m: None,
+                    gradient: 0.0,
+                    azimuth: None,
+                },
+                ElementSpec {
+                    length_m: 10.0,
+                    radius_m: None,
+                    gradient: 0.0,
+                    azimuth: Some(0.2),
+                },
+            ],
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("alignment[1].azimuth_deg"), "{e}");
+    }
+
+    proptest! {
+        #[test]
+        fn station_round_trips_on_curves(s in 0.0f64..90.0, y in -3.0f64..3.0, z in -0.5f64..5.0) {
+            let a = curvy();
+            let p = a.place(Station { chainage: s, y, z });
+            let st = a.locate(p);
+            prop_assert!((st.chainage - s).abs() < 1e-9, "s {} -> {}", s, st.chainage);
+            prop_assert!((st.y - y).abs() < 1e-9);
+            prop_assert!((st.z - z).abs() < 1e-9);
+            let q = a.place(st);
+            prop_assert!(q.distance(&p) < 1e-9);
+        }
+
+        /// Where the gradient changes, section planes overlap in a wedge (about
+        /// height × grade change wide) and a point has two valid stations; the nearer
+        /// centreline is taken, and placing it back must still give the same point.
+        #[test]
+        fn locate_then_place_is_identity_across_grade_kinks(s in 0.0f64..60.0, y in -3.0f64..3.0, z in -0.5f64..5.0) {
+            let a = Alignment::new("a", &[
+                ElementSpec { length_m: 20.0, radius_m: None, gradient: 0.0, azimuth: None },
+                ElementSpec { length_m: 20.0, radius_m: Some(50.0), gradient: 0.05, azimuth: None },
+                ElementSpec { length_m: 20.0, radius_m: None, gradient: -0.02, azimuth: None },
+            ]).unwrap();
+            let p = a.place(Station { chainage: s, y, z });
+            let q = a.place(a.locate(p));
+            prop_assert!(q.distance(&p) < 1e-9, "{:?} vs {:?}", p, q);
+        }
+    }
+}

@@ -1,0 +1,354 @@
+//! The raster map of the designed roadway space (SPEC §4).
+//!
+//! The space along the alignment is cut into cells of edge (e1 along the chainage, e2
+//! across, e3 up) in the curvilinear section coordinates (s, y, z): cell `(i, j, k)` holds
+//! `s ∈ [i·e1, (i+1)·e1)`, `y ∈ [j·e2, (j+1)·e2)`, `z ∈ [k·e3, (k+1)·e3)`. On a straight
+//! these are boxes of the roadway frame; on a curve they are thin wedges. The section is
+//! the same at every chainage, so the zone of every cell is fixed before any scan by one
+//! table over (j, k): [`RasterGrid`]. Occupancy lives in a sparse [`RasterMap`].
+
+use std::collections::HashMap;
+
+use crate::design::{Band, Design, Station, Surface};
+use crate::error::{within, CoreError, Result};
+
+/// Cell edges, metres.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct CellSize {
+    /// e1: along the chainage, m.
+    pub along: f64,
+    /// e2: across (section y), m.
+    pub across: f64,
+    /// e3: up (section z), m.
+    pub up: f64,
+}
+
+impl CellSize {
+    /// Cells of edge `e` in all three directions (the paper uses 0.10 m).
+    pub fn cube(e: f64) -> Result<CellSize> {
+        CellSize::new(e, e, e)
+    }
+    /// Cells of edges (e1, e2, e3), each between 5 mm and 2 m.
+    pub fn new(along: f64, across: f64, up: f64) -> Result<CellSize> {
+        within("raster.cell_m[0] (along)", along, 0.005, 2.0, "m")?;
+        within("raster.cell_m[1] (across)", across, 0.005, 2.0, "m")?;
+        within("raster.cell_m[2] (up)", up, 0.005, 2.0, "m")?;
+        Ok(CellSize { along, across, up })
+    }
+    /// Volume of one cell on a straight, m³.
+    pub fn volume(&self) -> f64 {
+        self.along * self.across * self.up
+    }
+}
+
+/// The four functional zones of SPEC §4, judged at a cell's centre.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Zone {
+    /// δ < −t_neg: an occupied cell here is residual rock (under-excavation).
+    Drivable,
+    /// −t_neg ≤ δ < 0: within tolerance.
+    ErrorInside,
+    /// 0 ≤ δ ≤ t_pos: within tolerance.
+    ErrorOutside,
+    /// δ > t_pos: an occupied cell here is rock cut beyond the limit (over-excavation).
+    Undrivable,
+}
+
+impl Zone {
+    /// The zone of a deviation `delta` (m) under a tolerance band.
+    pub fn of(delta: f64, band: Band) -> Zone {
+        if delta < -band.under_m {
+            Zone::Drivable
+        } else if delta < 0.0 {
+            Zone::ErrorInside
+        } else if delta <= band.over_m {
+            Zone::ErrorOutside
+        } else {
+            Zone::Undrivable
+        }
+    }
+}
+
+/// A cell's integer address.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+pub struct CellKey {
+    /// Index along the chainage (0 at the opening point).
+    pub i: i32,
+    /// Index across (0 covers y ∈ [0, e2)).
+    pub j: i32,
+    /// Index up (0 covers z ∈ [0, e3)).
+    pub k: i32,
+}
+
+/// What the design says about one (j, k) column of the section table.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SectionCell {
+    /// δ of the cell centre, m.
+    pub delta: f32,
+    /// Zone of the cell centre.
+    pub zone: Zone,
+    /// Surface (floor, wall, roof) at the centre's foot on the outline.
+    pub surface: Surface,
+    /// Tolerance band at the foot.
+    pub band_over_m: f32,
+    /// Tolerance band at the foot.
+    pub band_under_m: f32,
+    /// Index of the unrolled column (outline length bin) of the foot.
+    pub u_bin: u32,
+}
+
+/// The design raster: cell size, extent, and the zone table, all fixed before any scan.
+#[derive(Clone, Debug)]
+pub struct RasterGrid {
+    cell: CellSize,
+    slices: u32,
+    j0: i32,
+    k0: i32,
+    nj: u32,
+    nk: u32,
+    table: Vec<SectionCell>,
+    u_bins: u32,
+    u_bin_m: f64,
+    margin_m: f64,
+}
+
+/// Largest section table accepted (cells per section).
+const MAX_SECTION_CELLS: u64 = 1 << 24;
+
+impl RasterGrid {
+    /// Builds the grid over the design length, and across the outline's bounding box plus
+    /// `margin_m` on every side (points farther out are "outside the raster").
+    pub fn new(design: &Design, cell: CellSize, margin_m: f64) -> Result<RasterGrid> {
+        within("raster.margin_m", margin_m, 0.0, 20.0, "m")?;
+        let outline = design.section.outline();
+        let b = outline.bbox();
+        let j0 = ((b[0] - margin_m) / cell.across).floor() as i32;
+        let j1 = ((b[2] + margin_m) / cell.across).ceil() as i32;
+        let k0 = ((b[1] - margin_m) / cell.up).floor() as i32;
+        let k1 = ((b[3] + margin_m) / cell.up).ceil() as i32;
+        let (nj, nk) = ((j1 - j0) as u32, (k1 - k0) as u32);
+        if nj as u64 * nk as u64 > MAX_SECTION_CELLS {
+            return Err(CoreError::RasterTooLarge {
+                field: "raster.cell_m".into(),
+                cells: nj as u64 * nk as u64,
+                limit: MAX_SECTION_CELLS,
+            });
+        }
+        let slices_f = (design.alignment.length() / cell.along).ceil();
+        if slices_f > i32::MAX as f64 / 2.0 {
+            return Err(CoreError::InvalidValue {
+                field: "raster.cell_m[0] (along)".into(),
+                value: cell.along,
+                expected: "too small for the design length".into(),
+            });
+        }
+        let u_bins = (outline.length() / cell.across.min(cell.up))
+            .ceil()
+            .max(1.0) as u32;
+        let u_bin_m = outline.length() / u_bins as f64;
+        let mut table = Vec::with_capacity((nj * nk) as usize);
+        for j in 0..nj as i32 {
+            for k in 0..nk as i32 {
+                let y = (j + j0) as f64 * cell.across + cell.across / 2.0;
+                let z = (k + k0) as f64 * cell.up + cell.up / 2.0;
+                let dev = outline.deviation([y, z]);
+                let surface = dev.surface();
+                let band = design.tolerance.band(surface);
+                table.push(SectionCell {
+                    delta: dev.delta as f32,
+                    zone: Zone::of(dev.delta, band),
+                    surface,
+                    band_over_m: band.over_m as f32,
+                    band_under_m: band.under_m as f32,
+                    u_bin: ((dev.u / u_bin_m) as u32).min(u_bins - 1),
+                });
+            }
+        }
+        Ok(RasterGrid {
+            cell,
+            slices: slices_f as u32,
+            j0,
+            k0,
+            nj,
+            nk,
+            table,
+            u_bins,
+            u_bin_m,
+            margin_m,
+        })
+    }
+
+    /// Cell edges.
+    pub fn cell(&self) -> CellSize {
+        self.cell
+    }
+    /// Number of slices along the chainage.
+    pub fn slices(&self) -> u32 {
+        self.slices
+    }
+    /// Cells per section (size of the zone table).
+    pub fn cells_per_section(&self) -> usize {
+        self.table.len()
+    }
+    /// Number of unrolled columns around the outline.
+    pub fn u_bins(&self) -> u32 {
+        self.u_bins
+    }
+    /// Outline length per unrolled column, m.
+    pub fn u_bin_m(&self) -> f64 {
+        self.u_bin_m
+    }
+    /// Margin beyond the outline's bounding box, m.
+    pub fn margin_m(&self) -> f64 {
+        self.margin_m
+    }
+    /// Index range of j (across) as `(first, count)`.
+    pub fn j_range(&self) -> (i32, u32) {
+        (self.j0, self.nj)
+    }
+    /// Index range of k (up) as `(first, count)`.
+    pub fn k_range(&self) -> (i32, u32) {
+        (self.k0, self.nk)
+    }
+
+    /// The cell holding a station, or `None` outside the raster.
+    #[inline]
+    pub fn key_of(&self, st: &Station) -> Option<CellKey> {
+        let fi = (st.chainage / self.cell.along).floor();
+        let fj = (st.y / self.cell.across).floor();
+        let fk = (st.z / self.cell.up).floor();
+        if !(fi >= 0.0 && fi < self.slices as f64) {
+            return None;
+        }
+        let (j, k) = (fj as i64 - self.j0 as i64, fk as i64 - self.k0 as i64);
+        if j < 0 || k < 0 || j >= self.nj as i64 || k >= self.nk as i64 {
+            return None;
+        }
+        Some(CellKey {
+            i: fi as i32,
+            j: j as i32 + self.j0,
+            k: k as i32 + self.k0,
+        })
+    }
+
+    /// Packs a key into one integer (slice in the high half, table index in the low).
+    #[inline]
+    pub fn pack(&self, key: CellKey) -> u64 {
+        ((key.i as u64) << 32) | self.table_index(key.j, key.k) as u64
+    }
+    /// Unpacks [`RasterGrid::pack`].
+    #[inline]
+    pub fn unpack(&self, packed: u64) -> CellKey {
+        let t = (packed & 0xffff_ffff) as u32;
+        CellKey {
+            i: (packed >> 32) as i32,
+            j: (t / self.nk) as i32 + self.j0,
+            k: (t % self.nk) as i32 + self.k0,
+        }
+    }
+    #[inline]
+    fn table_index(&self, j: i32, k: i32) -> u32 {
+        (j - self.j0) as u32 * self.nk + (k - self.k0) as u32
+    }
+
+    /// What the design says about the cell's (j, k) column.
+    #[inline]
+    pub fn section_cell(&self, key: CellKey) -> &SectionCell {
+        &self.table[self.table_index(key.j, key.k) as usize]
+    }
+
+    /// The station of a cell's centre.
+    pub fn centre(&self, key: CellKey) -> Station {
+        Station {
+            chainage: (key.i as f64 + 0.5) * self.cell.along,
+            y: (key.j as f64 + 0.5) * self.cell.across,
+            z: (key.k as f64 + 0.5) * self.cell.up,
+        }
+    }
+
+    /// All (j, k) table cells of a zone, for coverage tests.
+    pub fn count_zone(&self, zone: Zone) -> usize {
+        self.table.iter().filter(|c| c.zone == zone).count()
+    }
+}
+
+/// What one cell has seen.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CellStats {
+    /// Points that fell in the cell.
+    pub hits: u32,
+    /// Of them, points that were behind their scan's working face (excavated space).
+    pub excavated_hits: u32,
+    /// Smallest δ of its points, m.
+    pub delta_min: f32,
+    /// Largest δ of its points, m.
+    pub delta_max: f32,
+    /// Sum of the δ of its points, m (mean = sum / hits).
+    pub delta_sum: f32,
+}
+
+impl CellStats {
+    /// Mean δ of the cell's points, m.
+    pub fn delta_mean(&self) -> f32 {
+        if self.hits == 0 {
+            0.0
+        } else {
+            self.delta_sum / self.hits as f32
+        }
+    }
+}
+
+/// The sparse occupancy of the raster: hit statistics per occupied cell.
+///
+/// A hash map keyed by the packed cell address; `foldhash` with a fixed seed keeps runs
+/// reproducible. Iteration order is not sorted: use [`RasterMap::sorted_cells`] for output.
+#[derive(Clone, Debug, Default)]
+pub struct RasterMap {
+    cells: HashMap<u64, CellStats, foldhash::fast::FixedState>,
+}
+
+impl RasterMap {
+    /// An empty map.
+    pub fn new() -> RasterMap {
+        RasterMap::default()
+    }
+    /// Records one point of deviation `delta` (m) in cell `packed`.
+    #[inline]
+    pub fn insert(&mut self, packed: u64, delta: f32, excavated: bool) {
+        let c = self.cells.entry(packed).or_insert(CellStats {
+            hits: 0,
+            excavated_hits: 0,
+            delta_min: f32::INFINITY,
+            delta_max: f32::NEG_INFINITY,
+            delta_sum: 0.0,
+        });
+        c.hits = c.hits.saturating_add(1);
+        c.excavated_hits = c.excavated_hits.saturating_add(excavated as u32);
+        c.delta_min = c.delta_min.min(delta);
+        c.delta_max = c.delta_max.max(delta);
+        c.delta_sum += delta;
+    }
+    /// Number of cells with at least one hit.
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+    /// True if no cell was hit.
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+    /// The stats of a packed cell.
+    pub fn get(&self, packed: u64) -> Option<&CellStats> {
+        self.cells.get(&packed)
+    }
+    /// Removes a cell (e.g. when a re-scan sees through it).
+    pub fn remove(&mut self, packed: u64) -> Option<CellStats> {
+        self.cells.remove(&packed)
+    }
+    /// All cells in packed-key order (chainage, then across, then up): reproducible.
+    pub fn sorted_cells(&self) -> Vec<(u64, CellStats)> {
+        let mut v: Vec<(u64, CellStats)> = self.cells.iter().map(|(k, c)| (*k, *c)).collect();
+        v.sort_unstable_by_key(|(k, _)| *k);
+        v
+    }
+}
