@@ -46,7 +46,7 @@ pub enum FaceRule {
 }
 
 /// Which rule decides a cell's class.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ClassRule {
     /// The paper's rule: the zone of the cell centre.

@@ -39,6 +39,15 @@ pub struct Body;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Roadway;
 
+/// Mine survey frame M: the mine's surveying grid (or any site frame a scan was
+/// registered in), right-handed, Z up. A design's placement says where the roadway
+/// frame's origin and X axis lie in it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Mine;
+
+impl Frame for Mine {
+    const NAME: &'static str = "mine";
+}
 impl Frame for Lidar {
     const NAME: &'static str = "lidar";
 }

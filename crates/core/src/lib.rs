@@ -35,6 +35,8 @@ pub mod design;
 pub mod detect;
 mod error;
 pub mod frames;
+pub mod plan;
 pub mod raster;
 
+pub use cutmap_kinematics as kinematics;
 pub use error::{CoreError, Result};

@@ -1,0 +1,101 @@
+//! Command-line flags, as close to the user's words as possible; validated into library
+//! configurations by each command.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+/// Check and correct a roadheader's cut: map lidar scans into the raster of the designed
+/// roadway, find under- and over-excavation, plan the re-cut.
+#[derive(Parser, Debug)]
+#[command(name = "cutmap", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The commands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Map scans into the design raster and classify every occupied cell.
+    ///
+    /// Scans already in the roadway frame (or the mine frame, with --frame mine) are given
+    /// as arguments; scans in the lidar frame come from a --scan-list with a --machine.
+    /// Writes report.json, sections.csv and cells.ply into --out.
+    Detect(DetectArgs),
+}
+
+/// Which frame positional scan files are in.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ScanFrame {
+    /// The roadway frame: origin at the opening point on the floor centreline, X forward.
+    Roadway,
+    /// The mine survey frame; the design file's [placement] maps it to the roadway.
+    Mine,
+}
+
+/// Which rule decides a cell's class.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RuleArg {
+    /// The cell's own points against the tolerance band (default).
+    Points,
+    /// The paper's rule: the zone of the cell centre.
+    Centre,
+}
+
+/// Flags of `cutmap detect`.
+#[derive(Args, Debug)]
+pub struct DetectArgs {
+    /// Design file (TOML): alignment, section, tolerances, raster. See docs/design-file.md.
+    #[arg(long, value_name = "DESIGN.toml")]
+    pub design: PathBuf,
+    /// Output folder (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Scan files (PLY, XYZ/CSV, LAS/LAZ; format from content) in the frame of --frame.
+    #[arg(value_name = "SCAN")]
+    pub scans: Vec<PathBuf>,
+    /// Frame of the positional scan files.
+    #[arg(long, value_enum, default_value_t = ScanFrame::Roadway)]
+    pub frame: ScanFrame,
+    /// Machine file (TOML): lidar mounting, navigation convention, body mask. Needed with
+    /// --scan-list.
+    #[arg(long, value_name = "MACHINE.toml")]
+    pub machine: Option<PathBuf>,
+    /// Scan list for scans in the lidar frame: one line per scan,
+    /// `file x_m y_m z_m yaw_deg pitch_deg roll_deg` (the machine's pose in the roadway).
+    #[arg(long, value_name = "LIST")]
+    pub scan_list: Option<PathBuf>,
+    /// Cell edge, m, in all three directions (overrides the design file's raster.cell_m).
+    #[arg(long, value_name = "M")]
+    pub cell: Option<f64>,
+    /// Minimum points for a cell to count as occupied (isolated-return filter).
+    #[arg(long, value_name = "N")]
+    pub min_hits: Option<u32>,
+    /// Working face: `auto` (found from each scan), `none`, or a chainage in m.
+    #[arg(long, value_name = "auto|none|M")]
+    pub face: Option<String>,
+    /// Cells within this distance before the face belong to the face, m.
+    #[arg(long, value_name = "M")]
+    pub face_setback: Option<f64>,
+    /// Length of each reported section window, m.
+    #[arg(long, value_name = "M")]
+    pub section_step: Option<f64>,
+    /// Which rule decides a cell's class.
+    #[arg(long, value_enum)]
+    pub rule: Option<RuleArg>,
+    /// Raster margin beyond the outline's bounding box, m: points farther out are dropped
+    /// and counted.
+    #[arg(long, value_name = "M")]
+    pub margin: Option<f64>,
+    /// Drop returns nearer than this to the scanner, m (lidar-frame scans).
+    #[arg(long, value_name = "M")]
+    pub min_range: Option<f64>,
+    /// Drop returns farther than this from the scanner, m (lidar-frame scans).
+    #[arg(long, value_name = "M")]
+    pub max_range: Option<f64>,
+    /// Print the report summary as JSON on stdout instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}

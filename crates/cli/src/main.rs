@@ -1,0 +1,23 @@
+//! `cutmap`: the command line. Argument parsing and glue only; the work is in the
+//! libraries (`cutmap-core`, `cutmap-io`, `cutmap-sim`).
+
+mod args;
+mod detect;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    let cli = args::Cli::parse();
+    let result = match cli.command {
+        args::Command::Detect(a) => detect::run(&a).map(|_| ()),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("cutmap: error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

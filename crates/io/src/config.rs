@@ -1,0 +1,862 @@
+//! The configuration files a user writes: the design (`design.toml`), the machine
+//! (`machine.toml`) and the scan list. Units are in the key names (`_m`, `_deg`):
+//! metres and degrees in files, radians in code.
+//!
+//! Every error names the file, the line when it can be found, the field, what was found
+//! and what was expected: `design.toml:14: section.width_m = -5: must be a finite number
+//! > 0 m`. Field-by-field documentation with examples: `docs/design-file.md`.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use cutmap_core::design::{
+    place_profile, Alignment, Design, ElementSpec, Outline, Section, Shape, Tolerance,
+};
+use cutmap_core::detect::{BodyBox, ClassRule, DetectConfig, FaceRule};
+use cutmap_core::frames::{Body, Lidar, Mine, Roadway, RotationConvention, Transform};
+use cutmap_core::kinematics::KinematicsConfig;
+use cutmap_core::raster::CellSize;
+use cutmap_core::CoreError;
+
+/// A configuration file could not be used.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML or has unknown / mistyped keys.
+    #[error("{path}:{line}: {message}")]
+    Syntax {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line (0 if unknown).
+        line: usize,
+        /// The parser's message.
+        message: String,
+    },
+    /// A value is out of range or inconsistent.
+    #[error("{path}:{line}: {message}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line of the field (0 if the field was not written in the file).
+        line: usize,
+        /// The dotted field name.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A file named by this one could not be read.
+    #[error("{path}: {field}: {source}")]
+    Referenced {
+        /// The configuration file.
+        path: PathBuf,
+        /// The field naming the other file.
+        field: String,
+        /// Why it failed.
+        #[source]
+        source: Box<crate::IoError>,
+    },
+}
+
+fn read(path: &Path) -> Result<String, ConfigError> {
+    let bytes = std::fs::read(path).map_err(|source| ConfigError::Read {
+        path: path.into(),
+        source,
+    })?;
+    String::from_utf8(bytes).map_err(|e| ConfigError::Syntax {
+        path: path.into(),
+        line: 0,
+        message: format!("not UTF-8 text: {e}"),
+    })
+}
+
+fn parse<T: for<'de> Deserialize<'de>>(path: &Path, text: &str) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|e| {
+        let line = e
+            .span()
+            .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
+            .unwrap_or(0);
+        ConfigError::Syntax {
+            path: path.into(),
+            line,
+            message: e.message().trim().to_string(),
+        }
+    })
+}
+
+/// Where each dotted key of a TOML file is written (1-based lines). Arrays of tables get
+/// an index: the second `[[alignment.element]]`'s `length_m` is
+/// `alignment.element[1].length_m`.
+///
+/// Hand-written because the `toml` crate's spans only come with its own errors, and a
+/// validation error found later must still point at a line.
+pub fn key_lines(text: &str) -> HashMap<String, usize> {
+    let mut lines = HashMap::new();
+    let mut table = String::new();
+    let mut counts: HashMap<String, usize> = HashMap::new();
+    for (n, raw) in text.lines().enumerate() {
+        let l = raw.trim();
+        if l.starts_with("[[") {
+            let name = l
+                .trim_start_matches('[')
+                .split(']')
+                .next()
+                .unwrap_or("")
+                .trim();
+            let c = counts.entry(name.to_string()).or_insert(0);
+            table = format!("{name}[{c}]");
+            *c += 1;
+            lines.insert(table.clone(), n + 1);
+        } else if l.starts_with('[') {
+            table = l
+                .trim_start_matches('[')
+                .split(']')
+                .next()
+                .unwrap_or("")
+                .trim()
+                .to_string();
+            lines.insert(table.clone(), n + 1);
+        } else if let Some((k, _)) = l.split_once('=') {
+            let k = k.trim().trim_matches('"');
+            if !k.is_empty() && !k.starts_with('#') {
+                let full = if table.is_empty() {
+                    k.to_string()
+                } else {
+                    format!("{table}.{k}")
+                };
+                lines.insert(full, n + 1);
+            }
+        }
+    }
+    lines
+}
+
+/// The line for a field name from a core error (`raster.cell_m[0] (along)` → the line of
+/// `raster.cell_m`); falls back to the field's table, then 0.
+fn line_of(lines: &HashMap<String, usize>, field: &str) -> usize {
+    let mut f = field.split(' ').next().unwrap_or(field).to_string();
+    loop {
+        if let Some(l) = lines.get(&f) {
+            return *l;
+        }
+        if f.ends_with(']') {
+            if let Some(i) = f.rfind('[') {
+                f.truncate(i);
+                continue;
+            }
+        }
+        match f.rfind('.') {
+            Some(i) => f.truncate(i),
+            None => return 0,
+        }
+    }
+}
+
+fn core_error(path: &Path, lines: &HashMap<String, usize>, e: CoreError) -> ConfigError {
+    let field = match &e {
+        CoreError::InvalidValue { field, .. }
+        | CoreError::OutlineNotClosed { field, .. }
+        | CoreError::OutlineSelfIntersecting { field, .. }
+        | CoreError::OutlineTooSmall { field, .. }
+        | CoreError::Alignment { field, .. }
+        | CoreError::RasterTooLarge { field, .. } => field.clone(),
+        _ => String::new(),
+    };
+    ConfigError::Invalid {
+        path: path.into(),
+        line: line_of(lines, &field),
+        field,
+        message: e.to_string(),
+    }
+}
+
+fn invalid(
+    path: &Path,
+    lines: &HashMap<String, usize>,
+    field: &str,
+    message: String,
+) -> ConfigError {
+    ConfigError::Invalid {
+        path: path.into(),
+        line: line_of(lines, field),
+        field: field.into(),
+        message: format!("{field}: {message}"),
+    }
+}
+
+// ---------------------------------------------------------------- design file
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DesignFile {
+    name: Option<String>,
+    alignment: AlignmentFile,
+    section: SectionFile,
+    #[serde(default)]
+    tolerance: ToleranceFile,
+    #[serde(default)]
+    raster: RasterFile,
+    #[serde(default)]
+    detect: DetectFile,
+    placement: Option<PlacementFile>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PlacementFile {
+    origin_m: [f64; 3],
+    azimuth_deg: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AlignmentFile {
+    element: Vec<ElementFile>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "snake_case")]
+enum ElementKind {
+    Straight,
+    Curve,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "snake_case")]
+enum Turn {
+    Left,
+    Right,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ElementFile {
+    kind: ElementKind,
+    length_m: f64,
+    #[serde(default)]
+    gradient_deg: f64,
+    radius_m: Option<f64>,
+    turn: Option<Turn>,
+    azimuth_deg: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "snake_case")]
+enum ShapeName {
+    Rectangle,
+    Trapezoid,
+    SemicircularArch,
+    SegmentalArch,
+    ThreeCentredArch,
+    Circle,
+    Custom,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SectionFile {
+    shape: ShapeName,
+    width_m: Option<f64>,
+    height_m: Option<f64>,
+    bottom_width_m: Option<f64>,
+    top_width_m: Option<f64>,
+    wall_height_m: Option<f64>,
+    rise_m: Option<f64>,
+    shoulder_radius_m: Option<f64>,
+    diameter_m: Option<f64>,
+    /// Custom: a file of `y z` rows, relative to the design file.
+    file: Option<PathBuf>,
+    /// Custom: inline vertices `[y, z]` or `[y, z, bulge]`.
+    vertices: Option<Vec<Vec<f64>>>,
+    /// Custom: sort the file's points by angle about their centroid.
+    #[serde(default)]
+    sort_by_angle: bool,
+    /// Custom: centre on y = 0 and put the lowest point at z = 0.
+    #[serde(default)]
+    place: bool,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct ToleranceFile {
+    over_m: Option<f64>,
+    under_m: Option<f64>,
+    floor_over_m: Option<f64>,
+    floor_under_m: Option<f64>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RasterFile {
+    cell_m: Option<CellFile>,
+    margin_m: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum CellFile {
+    Cube(f64),
+    Edges([f64; 3]),
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct DetectFile {
+    min_hits: Option<u32>,
+    face: Option<String>,
+    face_chainage_m: Option<f64>,
+    face_setback_m: Option<f64>,
+    face_coverage: Option<f64>,
+    section_step_m: Option<f64>,
+    rule: Option<ClassRule>,
+}
+
+/// A design file, loaded and validated.
+#[derive(Clone, Debug)]
+pub struct DesignConfig {
+    /// The design's name (`name = …`), or the file stem.
+    pub name: String,
+    /// The roadway design.
+    pub design: Design,
+    /// Cell edges (`[raster] cell_m`, default 0.10 m as in the paper).
+    pub cell: CellSize,
+    /// Detection settings (`[raster] margin_m` and `[detect]`), defaults otherwise.
+    pub detect: DetectConfig,
+    /// Where the roadway frame lies in the mine survey frame (`[placement]`): the
+    /// opening point and the azimuth of the roadway's X axis (from mine X towards mine Y).
+    pub placement: Option<Transform<Mine, Roadway>>,
+}
+
+/// Loads and validates a design file.
+pub fn load_design(path: &Path) -> Result<DesignConfig, ConfigError> {
+    let text = read(path)?;
+    let raw: DesignFile = parse(path, &text)?;
+    let lines = key_lines(&text);
+    let ce = |e| core_error(path, &lines, e);
+    let mut specs = Vec::new();
+    for (i, e) in raw.alignment.element.iter().enumerate() {
+        let f = format!("alignment.element[{i}]");
+        let radius = match e.kind {
+            ElementKind::Straight => {
+                if e.radius_m.is_some() || e.turn.is_some() {
+                    return Err(invalid(
+                        path,
+                        &lines,
+                        &format!("{f}.radius_m"),
+                        "a straight has no radius_m or turn".into(),
+                    ));
+                }
+                None
+            }
+            ElementKind::Curve => {
+                let r = e.radius_m.ok_or_else(|| {
+                    invalid(
+                        path,
+                        &lines,
+                        &f,
+                        "a curve needs radius_m (m, > 0) and turn = \"left\" or \"right\"".into(),
+                    )
+                })?;
+                if !(r.is_finite() && r > 0.0) {
+                    return Err(invalid(
+                        path,
+                        &lines,
+                        &format!("{f}.radius_m"),
+                        format!("{r}: must be > 0 m (give the direction with turn)"),
+                    ));
+                }
+                match e.turn {
+                    Some(Turn::Left) => Some(r),
+                    Some(Turn::Right) => Some(-r),
+                    None => {
+                        return Err(invalid(
+                            path,
+                            &lines,
+                            &format!("{f}.turn"),
+                            "missing: expected \"left\" or \"right\"".into(),
+                        ))
+                    }
+                }
+            }
+        };
+        specs.push(ElementSpec {
+            length_m: e.length_m,
+            radius_m: radius,
+            gradient: e.gradient_deg.to_radians(),
+            azimuth: e.azimuth_deg.map(f64::to_radians),
+        });
+    }
+    let alignment = Alignment::new("alignment.element", &specs).map_err(|e| {
+        // Core names the field in radians' terms for gradients; the file has degrees.
+        ce(e)
+    })?;
+    let section = load_section(path, &lines, &raw.section)?;
+    let t = &raw.tolerance;
+    let d = Tolerance::default();
+    let tolerance = Tolerance {
+        over_m: t.over_m.unwrap_or(d.over_m),
+        under_m: t.under_m.unwrap_or(d.under_m),
+        floor_over_m: t.floor_over_m.or(t.over_m).unwrap_or(d.floor_over_m),
+        floor_under_m: t.floor_under_m.or(t.under_m).unwrap_or(d.floor_under_m),
+    };
+    let design = Design::new(alignment, section, tolerance).map_err(ce)?;
+    let cell = match raw.raster.cell_m {
+        None => CellSize::cube(0.10),
+        Some(CellFile::Cube(e)) => CellSize::cube(e),
+        Some(CellFile::Edges(e)) => CellSize::new(e[0], e[1], e[2]),
+    }
+    .map_err(ce)?;
+    let mut detect = DetectConfig::default();
+    if let Some(m) = raw.raster.margin_m {
+        detect.margin_m = m;
+    }
+    let df = &raw.detect;
+    if let Some(v) = df.min_hits {
+        detect.min_hits = v;
+    }
+    detect.face = match (df.face.as_deref(), df.face_chainage_m) {
+        (_, Some(s)) => FaceRule::Given(s),
+        (None | Some("auto"), None) => FaceRule::Auto,
+        (Some("none"), None) => FaceRule::None,
+        (Some(other), None) => {
+            return Err(invalid(
+                path,
+                &lines,
+                "detect.face",
+                format!("\"{other}\": expected \"auto\" or \"none\" (or give face_chainage_m)"),
+            ))
+        }
+    };
+    if let Some(v) = df.face_setback_m {
+        detect.face_setback_m = v;
+    }
+    if let Some(v) = df.face_coverage {
+        detect.face_coverage = v;
+    }
+    if let Some(v) = df.section_step_m {
+        detect.section_step_m = v;
+    }
+    if let Some(v) = df.rule {
+        detect.rule = v;
+    }
+    detect.validate().map_err(ce)?;
+    let name = raw.name.unwrap_or_else(|| {
+        path.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    });
+    let placement = match &raw.placement {
+        None => None,
+        Some(p) => {
+            if !(p.origin_m.iter().all(|v| v.is_finite()) && p.azimuth_deg.is_finite()) {
+                return Err(invalid(
+                    path,
+                    &lines,
+                    "placement.origin_m",
+                    "origin_m and azimuth_deg must be finite (m, degrees)".into(),
+                ));
+            }
+            // Roadway → mine: rotate by the azimuth about Z, then shift to the origin.
+            let to_mine = Transform::<Roadway, Mine>::assume_pose(
+                RotationConvention::YawPitchRoll,
+                [p.azimuth_deg.to_radians(), 0.0, 0.0],
+                p.origin_m,
+            );
+            Some(to_mine.inverse())
+        }
+    };
+    Ok(DesignConfig {
+        name,
+        design,
+        cell,
+        detect,
+        placement,
+    })
+}
+
+fn load_section(
+    path: &Path,
+    lines: &HashMap<String, usize>,
+    s: &SectionFile,
+) -> Result<Section, ConfigError> {
+    let need = |v: Option<f64>, name: &str| {
+        v.ok_or_else(|| {
+            invalid(
+                path,
+                lines,
+                &format!("section.{name}"),
+                "missing: this shape needs it (m)".into(),
+            )
+        })
+    };
+    let shape = match s.shape {
+        ShapeName::Rectangle => Shape::Rectangle {
+            width: need(s.width_m, "width_m")?,
+            height: need(s.height_m, "height_m")?,
+        },
+        ShapeName::Trapezoid => Shape::Trapezoid {
+            bottom_width: need(s.bottom_width_m, "bottom_width_m")?,
+            top_width: need(s.top_width_m, "top_width_m")?,
+            height: need(s.height_m, "height_m")?,
+        },
+        ShapeName::SemicircularArch => Shape::SemicircularArch {
+            width: need(s.width_m, "width_m")?,
+            wall_height: need(s.wall_height_m, "wall_height_m")?,
+        },
+        ShapeName::SegmentalArch => Shape::SegmentalArch {
+            width: need(s.width_m, "width_m")?,
+            wall_height: need(s.wall_height_m, "wall_height_m")?,
+            rise: need(s.rise_m, "rise_m")?,
+        },
+        ShapeName::ThreeCentredArch => Shape::ThreeCentredArch {
+            width: need(s.width_m, "width_m")?,
+            wall_height: need(s.wall_height_m, "wall_height_m")?,
+            rise: need(s.rise_m, "rise_m")?,
+            shoulder_radius: need(s.shoulder_radius_m, "shoulder_radius_m")?,
+        },
+        ShapeName::Circle => Shape::Circle {
+            diameter: need(s.diameter_m, "diameter_m")?,
+        },
+        ShapeName::Custom => return load_custom(path, lines, s),
+    };
+    let section = Section::new("section", shape).map_err(|e| core_error(path, lines, e))?;
+    check_plausible(path, lines, &section)?;
+    Ok(section)
+}
+
+fn load_custom(
+    path: &Path,
+    lines: &HashMap<String, usize>,
+    s: &SectionFile,
+) -> Result<Section, ConfigError> {
+    let (vertices, source): (Vec<([f64; 2], f64)>, String) = match (&s.file, &s.vertices) {
+        (Some(f), None) => {
+            let full = path.parent().unwrap_or(Path::new(".")).join(f);
+            let pts = crate::read_yz_profile(&full).map_err(|e| ConfigError::Referenced {
+                path: path.into(),
+                field: "section.file".into(),
+                source: Box::new(e),
+            })?;
+            let (pts, _) = if s.place || s.sort_by_angle {
+                place_profile(&pts, s.sort_by_angle)
+            } else {
+                (pts, [0.0, 0.0])
+            };
+            (
+                pts.into_iter().map(|p| (p, 0.0)).collect(),
+                f.display().to_string(),
+            )
+        }
+        (None, Some(v)) => {
+            let mut out = Vec::new();
+            for (i, row) in v.iter().enumerate() {
+                match row.as_slice() {
+                    [y, z] => out.push(([*y, *z], 0.0)),
+                    [y, z, b] => out.push(([*y, *z], *b)),
+                    _ => return Err(invalid(
+                        path,
+                        lines,
+                        "section.vertices",
+                        format!(
+                            "vertex {i} has {} numbers: expected [y_m, z_m] or [y_m, z_m, bulge]",
+                            row.len()
+                        ),
+                    )),
+                }
+            }
+            (out, "inline vertices".into())
+        }
+        _ => {
+            return Err(invalid(
+                path,
+                lines,
+                "section.shape",
+                "custom needs exactly one of file = \"…\" or vertices = [[y, z], …]".into(),
+            ))
+        }
+    };
+    let outline = Outline::from_bulged("section.vertices", &vertices)
+        .map_err(|e| core_error(path, lines, e))?;
+    let section = Section::custom(source, outline);
+    check_plausible(path, lines, &section)?;
+    Ok(section)
+}
+
+/// A roadway is metres to tens of metres across: anything else is a unit mistake.
+fn check_plausible(
+    path: &Path,
+    lines: &HashMap<String, usize>,
+    s: &Section,
+) -> Result<(), ConfigError> {
+    for (what, v) in [("width", s.width()), ("height", s.height())] {
+        if !(0.5..=50.0).contains(&v) {
+            return Err(invalid(path, lines, "section", format!("the section is {v:.3} m in {what}: a roadway is 0.5 to 50 m (are the units metres?)")));
+        }
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------- machine file
+
+#[derive(Deserialize)]
+struct MachineFile {
+    name: Option<String>,
+    lidar: LidarFile,
+    #[serde(default)]
+    navigation: NavigationFile,
+    #[serde(default)]
+    body_mask: Vec<BoxFile>,
+    boom: Option<toml::Value>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LidarFile {
+    rotation: RotationConvention,
+    angles_deg: [f64; 3],
+    position_m: [f64; 3],
+    min_range_m: Option<f64>,
+    max_range_m: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NavigationFile {
+    rotation: RotationConvention,
+}
+
+impl Default for NavigationFile {
+    fn default() -> Self {
+        NavigationFile {
+            rotation: RotationConvention::YawPitchRoll,
+        }
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BoxFile {
+    name: String,
+    min_m: [f64; 3],
+    max_m: [f64; 3],
+}
+
+/// The cutting boom of a machine file: geometry, joint limits, cylinders.
+#[derive(Clone, Debug)]
+pub struct MachineKinematics {
+    /// Boom geometry, m.
+    pub geometry: cutmap_core::kinematics::BoomGeometry,
+    /// Joint limits.
+    pub limits: cutmap_core::kinematics::JointLimits,
+    /// The hydraulic cylinders.
+    pub cylinders: cutmap_core::kinematics::Cylinders,
+}
+
+/// A machine file, loaded and validated.
+#[derive(Clone, Debug)]
+pub struct MachineConfig {
+    /// The machine's name.
+    pub name: String,
+    /// The lidar mounting R1, T1 (SPEC eq. 2).
+    pub mount: Transform<Lidar, Body>,
+    /// How the scan list's pose angles compose (`[navigation] rotation`).
+    pub pose_rotation: RotationConvention,
+    /// Range limits of the lidar, m.
+    pub range_m: (Option<f64>, Option<f64>),
+    /// The machine's own body, in the body frame.
+    pub body_mask: Vec<BodyBox>,
+    /// Boom geometry, joint limits and cylinders, if the file has `[boom]` and
+    /// `[cylinders.*]`.
+    pub kinematics: Option<MachineKinematics>,
+}
+
+/// Loads and validates a machine file.
+pub fn load_machine(path: &Path) -> Result<MachineConfig, ConfigError> {
+    let text = read(path)?;
+    let raw: MachineFile = parse(path, &text)?;
+    let lines = key_lines(&text);
+    for (i, a) in raw.lidar.angles_deg.iter().enumerate() {
+        if !(a.is_finite() && a.abs() <= 360.0) {
+            return Err(invalid(
+                path,
+                &lines,
+                "lidar.angles_deg",
+                format!("angle {i} = {a}: must be within ±360°"),
+            ));
+        }
+    }
+    for (i, p) in raw.lidar.position_m.iter().enumerate() {
+        if !(p.is_finite() && p.abs() <= 50.0) {
+            return Err(invalid(
+                path,
+                &lines,
+                "lidar.position_m",
+                format!("coordinate {i} = {p}: must be within ±50 m of the body origin"),
+            ));
+        }
+    }
+    let mut body_mask = Vec::new();
+    for (i, b) in raw.body_mask.iter().enumerate() {
+        for a in 0..3 {
+            if !(b.min_m[a].is_finite()
+                && b.max_m[a].is_finite()
+                && b.min_m[a] <= b.max_m[a]
+                && b.max_m[a].abs() <= 50.0
+                && b.min_m[a].abs() <= 50.0)
+            {
+                return Err(invalid(path, &lines, &format!("body_mask[{i}].max_m"), format!("axis {a}: min {} … max {}: expected finite metres with min <= max, within ±50 m", b.min_m[a], b.max_m[a])));
+            }
+        }
+        body_mask.push(BodyBox {
+            name: b.name.clone(),
+            min: b.min_m,
+            max: b.max_m,
+        });
+    }
+    let angles = raw.lidar.angles_deg.map(f64::to_radians);
+    let mount = Transform::assume_pose(raw.lidar.rotation, angles, raw.lidar.position_m);
+    let kinematics = if raw.boom.is_some() {
+        let k: KinematicsConfig = parse(path, &text)?;
+        let (geometry, limits, cylinders) = k.into_model().map_err(|e| {
+            let msg = e.to_string();
+            let field = msg.split(' ').next().unwrap_or("").to_string();
+            ConfigError::Invalid {
+                path: path.into(),
+                line: line_of(&lines, &field),
+                field,
+                message: msg,
+            }
+        })?;
+        Some(MachineKinematics {
+            geometry,
+            limits,
+            cylinders,
+        })
+    } else {
+        None
+    };
+    Ok(MachineConfig {
+        name: raw.name.unwrap_or_else(|| "machine".into()),
+        mount,
+        pose_rotation: raw.navigation.rotation,
+        range_m: (raw.lidar.min_range_m, raw.lidar.max_range_m),
+        body_mask,
+        kinematics,
+    })
+}
+
+// ---------------------------------------------------------------- scan list
+
+/// One scan of a scan list: its file and the machine's pose in the roadway when it was
+/// taken.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScanEntry {
+    /// The point file, resolved against the scan list's folder.
+    pub file: PathBuf,
+    /// Body origin in the roadway frame (T2), m.
+    pub position_m: [f64; 3],
+    /// The three pose angles (R2), degrees, in the machine file's `[navigation]` order.
+    pub angles_deg: [f64; 3],
+    /// 1-based line in the scan list.
+    pub line: usize,
+}
+
+/// Reads a scan list: one scan per line, `file x_m y_m z_m yaw_deg pitch_deg roll_deg`
+/// (whitespace or commas), `#` comments and blank lines ignored.
+pub fn load_scan_list(path: &Path) -> Result<Vec<ScanEntry>, ConfigError> {
+    let text = read(path)?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut out = Vec::new();
+    for (n, raw) in text.lines().enumerate() {
+        let l = raw.split('#').next().unwrap_or("").trim();
+        if l.is_empty() {
+            continue;
+        }
+        let cols: Vec<&str> = l
+            .split(|c: char| c == ',' || c.is_whitespace())
+            .filter(|c| !c.is_empty())
+            .collect();
+        let bad = |message: String| ConfigError::Syntax {
+            path: path.into(),
+            line: n + 1,
+            message,
+        };
+        if cols.len() != 7 {
+            return Err(bad(format!(
+                "{} columns: expected 7: file x_m y_m z_m yaw_deg pitch_deg roll_deg",
+                cols.len()
+            )));
+        }
+        let mut v = [0.0; 6];
+        const NAMES: [&str; 6] = ["x_m", "y_m", "z_m", "yaw_deg", "pitch_deg", "roll_deg"];
+        for i in 0..6 {
+            v[i] = cols[i + 1].parse::<f64>().map_err(|_| {
+                bad(format!(
+                    "column {} ({}) = \"{}\": expected a number",
+                    i + 2,
+                    NAMES[i],
+                    cols[i + 1]
+                ))
+            })?;
+            let limit = if i < 3 { 1.0e5 } else { 360.0 };
+            if !(v[i].is_finite() && v[i].abs() <= limit) {
+                return Err(bad(format!(
+                    "column {} ({}) = {}: must be finite and within ±{limit}",
+                    i + 2,
+                    NAMES[i],
+                    v[i]
+                )));
+            }
+        }
+        out.push(ScanEntry {
+            file: dir.join(cols[0]),
+            position_m: [v[0], v[1], v[2]],
+            angles_deg: [v[3], v[4], v[5]],
+            line: n + 1,
+        });
+    }
+    if out.is_empty() {
+        return Err(ConfigError::Syntax {
+            path: path.into(),
+            line: 0,
+            message:
+                "no scans listed: expected lines `file x_m y_m z_m yaw_deg pitch_deg roll_deg`"
+                    .into(),
+        });
+    }
+    Ok(out)
+}
+
+/// The pose of one scan list entry as a transform body → roadway.
+pub fn entry_pose(entry: &ScanEntry, convention: RotationConvention) -> Transform<Body, Roadway> {
+    Transform::assume_pose(
+        convention,
+        entry.angles_deg.map(f64::to_radians),
+        entry.position_m,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn key_lines_handles_arrays_of_tables() {
+        let t = "name = \"x\"\n[[alignment.element]]\nkind = \"straight\"\nlength_m = 5\n[[alignment.element]]\nlength_m = 7\n[section]\nwidth_m = -5\n";
+        let l = key_lines(t);
+        assert_eq!(l["alignment.element[1].length_m"], 6);
+        assert_eq!(l["section.width_m"], 8);
+        assert_eq!(line_of(&l, "alignment.element[0].length_m"), 4);
+        assert_eq!(line_of(&l, "section.height_m"), 7);
+    }
+}

@@ -1,0 +1,102 @@
+//! Writing detection results: `report.json`, `sections.csv`, and the classified cells as
+//! PLY. The JSON schema is documented in `docs/report.md`.
+
+use std::io::Write;
+use std::path::Path;
+
+use cutmap_core::detect::{ClassifiedCell, Report};
+
+use crate::{CellRecord, IoError};
+
+fn io_err(path: &Path) -> impl Fn(std::io::Error) -> IoError + '_ {
+    move |source| IoError::Io {
+        path: path.into(),
+        source,
+    }
+}
+
+/// Writes any serialisable value as pretty JSON, atomically (temporary file, then
+/// rename), so a reader never sees half a report.
+pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), IoError> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| IoError::Io {
+        path: path.into(),
+        source: std::io::Error::other(e),
+    })?;
+    write_atomic(path, text.as_bytes())
+}
+
+/// Writes bytes to `path` through a temporary file in the same folder, fsync, rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
+    let tmp = path.with_extension(format!(
+        "{}.tmp",
+        path.extension()
+            .map(|e| e.to_string_lossy())
+            .unwrap_or_default()
+    ));
+    {
+        let mut f = std::fs::File::create(&tmp).map_err(io_err(&tmp))?;
+        f.write_all(bytes).map_err(io_err(&tmp))?;
+        f.sync_all().map_err(io_err(&tmp))?;
+    }
+    std::fs::rename(&tmp, path).map_err(io_err(path))
+}
+
+/// Writes the report as `report.json`.
+pub fn write_report_json(path: &Path, report: &Report) -> Result<(), IoError> {
+    write_json(path, report)
+}
+
+/// Writes the per-section table as CSV, one row per section window.
+pub fn write_sections_csv(path: &Path, report: &Report) -> Result<(), IoError> {
+    let mut s = String::from(
+        "chainage_from_m,chainage_to_m,design_area_m2,as_built_area_m2,under_area_m2,over_area_m2,deviation_percent,max_over_m,max_over_chainage_m,max_over_y_m,max_over_z_m,max_under_m,max_under_chainage_m,max_under_y_m,max_under_z_m,cells_within,cells_out_of_tolerance,cells_under,cells_over,coverage\n",
+    );
+    for r in &report.sections {
+        s.push_str(&format!(
+            "{:.3},{:.3},{:.4},{:.4},{:.4},{:.4},{:.3},{:.4},{:.3},{:.3},{:.3},{:.4},{:.3},{:.3},{:.3},{},{},{},{},{:.4}\n",
+            r.chainage_from_m,
+            r.chainage_to_m,
+            r.design_area_m2,
+            r.as_built_area_m2,
+            r.under_area_m2,
+            r.over_area_m2,
+            r.deviation_percent,
+            r.max_over.deviation_m,
+            r.max_over.chainage_m,
+            r.max_over.y_m,
+            r.max_over.z_m,
+            r.max_under.deviation_m,
+            r.max_under.chainage_m,
+            r.max_under.y_m,
+            r.max_under.z_m,
+            r.cells_within,
+            r.cells_out_of_tolerance,
+            r.cells_under,
+            r.cells_over,
+            r.coverage
+        ));
+    }
+    write_atomic(path, s.as_bytes())
+}
+
+/// Writes classified cells as a PLY (class and δ as vertex properties, colour by class).
+pub fn write_classified_cells_ply(path: &Path, cells: &[ClassifiedCell]) -> Result<(), IoError> {
+    let records: Vec<CellRecord> = cells
+        .iter()
+        .map(|c| {
+            let p = c.centre_roadway;
+            CellRecord {
+                x: p.x(),
+                y: p.y(),
+                z: p.z(),
+                chainage: c.centre.chainage,
+                class: c.class as u8,
+                delta: c.stats.delta_mean(),
+                delta_min: c.stats.delta_min,
+                delta_max: c.stats.delta_max,
+                hits: c.stats.hits,
+            }
+        })
+        .collect();
+    crate::write_cells_ply(path, &records)
+}

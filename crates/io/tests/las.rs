@@ -1,0 +1,167 @@
+//! LAS / LAZ writer + reader tests.
+
+mod common;
+
+use common::{file, tmp};
+use cutmap_io::{detect_format, read_las, read_points, write_las, Format, IoError};
+
+fn sample() -> Vec<[f64; 3]> {
+    (0..1000)
+        .map(|i| {
+            let t = f64::from(i);
+            [
+                500_000.0 + t * 0.123,
+                4_100_000.0 - t * 0.071,
+                -12.5 + (t * 0.37).sin(),
+            ]
+        })
+        .collect()
+}
+
+fn assert_close(a: &[[f64; 3]], b: &[[f64; 3]], tol: f64) {
+    assert_eq!(a.len(), b.len());
+    for (p, q) in a.iter().zip(b) {
+        for k in 0..3 {
+            assert!((p[k] - q[k]).abs() <= tol, "{p:?} vs {q:?}");
+        }
+    }
+}
+
+#[test]
+fn las_round_trip_millimetre() {
+    let pts = sample();
+    let p = tmp("rt.las");
+    write_las(&p, &pts).unwrap();
+    assert_eq!(detect_format(&p).unwrap(), Format::Las);
+    let t = read_las(&p).unwrap();
+    assert_close(&t.xyz, &pts, 0.0005 + 1e-9);
+    assert_eq!(t.intensity.as_ref().map(Vec::len), Some(pts.len()));
+    assert_eq!(read_points(&p).unwrap().xyz, t.xyz);
+
+    // Header: LAS 1.2, scale 0.001, offset = floor(min corner).
+    let b = std::fs::read(&p).unwrap();
+    assert_eq!(&b[..4], b"LASF");
+    assert_eq!((b[24], b[25]), (1, 2));
+    let f = |o: usize| f64::from_le_bytes(b[o..o + 8].try_into().unwrap());
+    assert_eq!([f(131), f(139), f(147)], [0.001; 3]);
+    assert_eq!([f(155), f(163), f(171)], [500_000.0, 4_099_929.0, -14.0]);
+}
+
+#[test]
+fn laz_round_trip_by_extension() {
+    let pts = sample();
+    let p = tmp("rt.laz");
+    write_las(&p, &pts).unwrap();
+    let las = tmp("rt_cmp.las");
+    write_las(&las, &pts).unwrap();
+    let (zl, ll) = (
+        std::fs::metadata(&p).unwrap().len(),
+        std::fs::metadata(&las).unwrap().len(),
+    );
+    assert!(zl < ll, "laz {zl} should be smaller than las {ll}");
+    let t = read_points(&p).unwrap();
+    assert_close(&t.xyz, &pts, 0.0005 + 1e-9);
+}
+
+#[test]
+fn write_las_rejects_non_finite() {
+    let p = tmp("nan.las");
+    let e = write_las(&p, &[[0.0; 3], [f64::INFINITY, 0.0, 0.0]]).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            IoError::NonFinite {
+                vertex: 1,
+                axis: 'x',
+                ..
+            }
+        ),
+        "{e}"
+    );
+}
+
+#[test]
+fn empty_and_zero_point_las() {
+    let p = tmp("zero.las");
+    write_las(&p, &[]).unwrap();
+    assert!(matches!(read_las(&p), Err(IoError::Empty { .. })));
+    let p = file("empty.las", b"");
+    assert!(matches!(read_las(&p), Err(IoError::Empty { .. })));
+}
+
+#[test]
+fn truncated_and_lying_las() {
+    let pts = sample();
+    let p = tmp("src.las");
+    write_las(&p, &pts).unwrap();
+    let b = std::fs::read(&p).unwrap();
+    // Truncated point data.
+    let e = read_las(&file("trunc.las", &b[..b.len() - 100])).unwrap_err();
+    assert!(matches!(e, IoError::Las { .. }), "{e}");
+    assert!(e.to_string().contains("trunc.las"), "{e}");
+    // Header claims 4e9 points (legacy count at byte 107).
+    let mut lie = b.clone();
+    lie[107..111].copy_from_slice(&4_000_000_000u32.to_le_bytes());
+    assert!(read_las(&file("liar.las", &lie)).is_err());
+    // Garbage after the magic.
+    let mut g = b"LASF".to_vec();
+    g.extend([0xAB; 50]);
+    let e = read_points(&file("garbage.las", &g)).unwrap_err();
+    assert!(matches!(e, IoError::Las { .. }), "{e}");
+}
+
+#[test]
+fn write_las_rejects_extent_beyond_i32_millimetres() {
+    let p = tmp("far.las");
+    let e = write_las(&p, &[[0.0; 3], [1e7, 0.0, 0.0]]).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            IoError::LasRange {
+                vertex: 1,
+                axis: 'x',
+                ..
+            }
+        ),
+        "{e}"
+    );
+    // Large absolute coordinates are fine: the offset absorbs them.
+    write_las(&p, &[[6e6, 5e6, 1e3], [6e6 + 1000.0, 5e6, 1e3]]).unwrap();
+    assert_eq!(read_las(&p).unwrap().len(), 2);
+}
+
+mod corrupt {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn source(laz: bool) -> Vec<u8> {
+        let p = tmp(if laz {
+            "corrupt_src.laz"
+        } else {
+            "corrupt_src.las"
+        });
+        write_las(&p, &sample()[..200]).unwrap();
+        std::fs::read(&p).unwrap()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        /// Arbitrary corruption of a valid LAS/LAZ never panics.
+        #[test]
+        fn prop_corrupted_las_never_panics(
+            flips in prop::collection::vec((prop_oneof![0usize..400, 0usize..5000], any::<u8>()), 1..6),
+            cut in 0usize..6000,
+            laz in any::<bool>(),
+        ) {
+            let mut b = source(laz);
+            for (at, v) in flips {
+                if let Some(x) = b.get_mut(at) { *x = v; }
+            }
+            b.truncate(cut);
+            let p = tmp(if laz { "corrupt.laz" } else { "corrupt.las" });
+            std::fs::write(&p, &b).unwrap();
+            let _ = read_points(&p);
+        }
+    }
+}
