@@ -1,0 +1,370 @@
+//! The safety checks every commanded head position and every move between two
+//! setpoints must pass (SPEC §5: "a head centre whose ball would reach past the outline
+//! plus t_pos anywhere is an over-cut, and must never be commanded").
+//!
+//! **Ball test.** For a head centre c (roadway frame) the section at c's own chainage
+//! gives the exact signed deviation δ_c of c from the design outline. The signed distance
+//! to the outline is 1-Lipschitz and so is the map from a roadway point to its section
+//! coordinates (y, z) on straights and level curves (it is the cylindrical projection
+//! about the curve's axis), so no point of the ball reaches more than δ_c + r beyond the
+//! outline. The test is `δ_c + r ≤ t_pos − margin`, t_pos the over-excavation band of
+//! the nearest surface — or, when the floor and the walls have different bands and a
+//! surface with the tighter band lies within reach of the ball, that tighter band.
+//!
+//! **Face test.** With a working face at chainage s_f, the ball must not reach past
+//! s_f + t_pos (walls-and-roof band): `s_c + r ≤ s_f + t_pos − margin`.
+//!
+//! **Moves.** Between two setpoints the controller moves all joints at once, linearly in
+//! joint space. The head's path length is bounded by `ρ_max·|Δθ1| + L_max·|Δθ2| + |Δd|`
+//! (ρ_max = a2 + a34 + d_max, L_max = a34 + d_max), so checking the ball test at
+//! `ceil(bound / step)` evenly spaced joint states leaves no gap longer than `step`.
+//! Joint and stroke limits are convex (a box in joint space, and every stroke is monotonic
+//! in its own joint), so a move between two admissible setpoints stays admissible; the
+//! strokes are checked at every interpolated state anyway.
+
+use crate::design::{Design, SectionXy, Surface};
+use crate::frames::{Body, Point, Roadway, Transform};
+use crate::kinematics::{forward, CylinderStrokes, JointMargin, JointState, KinematicsError};
+
+use super::machine::MachineModel;
+
+/// A command or move that fails the independent safety re-check
+/// ([`check_command_safety`](super::check_command_safety)).
+#[derive(Debug, Clone, PartialEq, thiserror::Error, serde::Serialize)]
+#[non_exhaustive]
+pub enum SafetyViolation {
+    /// The ball would reach beyond the outline plus the over-excavation band.
+    #[error(
+        "command {index}{}: the head ball reaches {reach_m:.4} m beyond the design outline at chainage {chainage_m:.3} m, more than the allowed {allowed_m:.4} m",
+        at(.fraction)
+    )]
+    BeyondOutline {
+        /// Index of the command (for a move: the command the move ends at).
+        index: usize,
+        /// For a move: fraction of the way from the previous command (0–1); `None` at
+        /// the setpoint itself.
+        fraction: Option<f64>,
+        /// Head centre, roadway frame, m.
+        head_roadway: [f64; 3],
+        /// Chainage of the head centre, m.
+        chainage_m: f64,
+        /// How far the ball reaches beyond the outline, δ_c + r, m.
+        reach_m: f64,
+        /// The band t_pos that applies there, m.
+        allowed_m: f64,
+    },
+    /// The ball would reach beyond the working face plus the over-excavation band.
+    #[error(
+        "command {index}{}: the head ball reaches chainage {reach_chainage_m:.3} m, beyond the working face at {face_chainage_m:.3} m plus {allowed_m:.3} m",
+        at(.fraction)
+    )]
+    BeyondFace {
+        /// Index of the command (for a move: the command the move ends at).
+        index: usize,
+        /// For a move: fraction of the way from the previous command.
+        fraction: Option<f64>,
+        /// Head centre, roadway frame, m.
+        head_roadway: [f64; 3],
+        /// Chainage the ball reaches, s_c + r, m.
+        reach_chainage_m: f64,
+        /// The working face chainage, m.
+        face_chainage_m: f64,
+        /// The band t_pos allowed beyond the face, m.
+        allowed_m: f64,
+    },
+    /// A joint or cylinder limit is violated.
+    #[error("command {index}{}: {message}", at(.fraction))]
+    Limits {
+        /// Index of the command.
+        index: usize,
+        /// For a move: fraction of the way from the previous command.
+        fraction: Option<f64>,
+        /// The kinematics error, in words.
+        message: String,
+    },
+    /// The command's fields contradict each other (e.g. `head_roadway` is not where
+    /// the joints put the head, or a stroke does not match the joints).
+    #[error("command {index}: {field} is inconsistent: {message}")]
+    Inconsistent {
+        /// Index of the command.
+        index: usize,
+        /// Field at fault.
+        field: String,
+        /// What disagrees, with values.
+        message: String,
+    },
+}
+
+fn at(fraction: &Option<f64>) -> String {
+    match fraction {
+        Some(f) => format!(
+            " (move from the previous command, {:.1} % of the way)",
+            100.0 * f
+        ),
+        None => String::new(),
+    }
+}
+
+/// Counts and the smallest clearance of all the safety checks of a plan.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct SafetyChecks {
+    /// Setpoints (commands) whose ball, joints and strokes were checked.
+    pub setpoints_checked: u64,
+    /// Interpolated head positions on moves between setpoints that were checked.
+    pub interpolated_checked: u64,
+    /// The smallest t_pos − (δ_c + r) over all checks, m (≥ the safety margin for a
+    /// plan; `+∞` when nothing was checked, serialised as `null`).
+    pub min_clearance_m: f64,
+    /// The smallest (s_f + t_pos) − (s_c + r) over all checks, m, when a face was given.
+    pub min_face_clearance_m: Option<f64>,
+}
+
+impl Default for SafetyChecks {
+    fn default() -> Self {
+        SafetyChecks {
+            setpoints_checked: 0,
+            interpolated_checked: 0,
+            min_clearance_m: f64::INFINITY,
+            min_face_clearance_m: None,
+        }
+    }
+}
+
+impl SafetyChecks {
+    pub(crate) fn record(&mut self, b: &BallCheck, interpolated: bool) {
+        if interpolated {
+            self.interpolated_checked += 1;
+        } else {
+            self.setpoints_checked += 1;
+        }
+        self.min_clearance_m = self.min_clearance_m.min(b.clearance_m);
+        if let Some(f) = b.face_clearance_m {
+            self.min_face_clearance_m = Some(self.min_face_clearance_m.map_or(f, |m| m.min(f)));
+        }
+    }
+}
+
+/// The result of the ball test at one head centre.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct BallCheck {
+    /// Chainage of the head centre, m.
+    pub chainage_m: f64,
+    /// δ_c + r: how far the ball reaches beyond the outline, m.
+    pub reach_m: f64,
+    /// The band that applies, m.
+    pub allowed_m: f64,
+    /// allowed − reach, m.
+    pub clearance_m: f64,
+    /// (face + band) − (s_c + r), m.
+    pub face_clearance_m: Option<f64>,
+}
+
+/// What failed at one head position.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) enum Failure {
+    Outline(BallCheck),
+    Face(BallCheck),
+    Limits(KinematicsError),
+}
+
+impl Failure {
+    pub(crate) fn describe(&self) -> String {
+        match self {
+            Failure::Outline(b) => format!(
+                "the head ball would reach {:.3} m beyond the design outline at chainage {:.3} m (allowed {:.3} m minus the safety margin)",
+                b.reach_m, b.chainage_m, b.allowed_m
+            ),
+            Failure::Face(b) => format!(
+                "the head ball would cut {:.3} m too far beyond the working face",
+                -b.face_clearance_m.unwrap_or(0.0)
+            ),
+            Failure::Limits(e) => super::reach::describe_kinematics(e),
+        }
+    }
+}
+
+/// The geometry the ball test needs, prepared once per plan.
+#[derive(Clone, Debug)]
+pub(crate) struct SafetyModel<'a> {
+    design: &'a Design,
+    radius: f64,
+    face: Option<f64>,
+    face_band: f64,
+    /// Outline samples of the surfaces with the tighter over-excavation band (empty when
+    /// all bands are equal), and that band.
+    tight: Vec<SectionXy>,
+    tight_band: f64,
+    reach_window: f64,
+}
+
+impl<'a> SafetyModel<'a> {
+    pub(crate) fn new(design: &'a Design, radius: f64, face: Option<f64>) -> SafetyModel<'a> {
+        let tol = design.tolerance;
+        let outline = design.section.outline();
+        let (mut tight, mut tight_band) = (Vec::new(), tol.over_m.min(tol.floor_over_m));
+        if tol.over_m != tol.floor_over_m {
+            let floor_tighter = tol.floor_over_m < tol.over_m;
+            let n = (outline.length() / 0.01).ceil().max(8.0) as usize;
+            for k in 0..n {
+                let u = outline.length() * k as f64 / n as f64;
+                let is_floor = Surface::from_normal(outline.normal_at(u)) == Surface::Floor;
+                if is_floor == floor_tighter {
+                    tight.push(outline.point_at(u));
+                }
+            }
+        } else {
+            tight_band = tol.over_m;
+        }
+        SafetyModel {
+            design,
+            radius,
+            face,
+            face_band: tol.over_m,
+            tight,
+            tight_band,
+            reach_window: radius + tol.over_m.max(tol.floor_over_m) + 0.02,
+        }
+    }
+
+    /// The ball test at head centre `c` (roadway frame, m).
+    pub(crate) fn ball(&self, c: [f64; 3]) -> BallCheck {
+        let (st, dev) = self.design.deviation(Point::<Roadway>::from_array(c));
+        let mut allowed = self.design.tolerance.band(dev.surface()).over_m;
+        if allowed > self.tight_band {
+            let w2 = self.reach_window * self.reach_window;
+            let near = self
+                .tight
+                .iter()
+                .any(|p| (p[0] - st.y).powi(2) + (p[1] - st.z).powi(2) <= w2);
+            if near {
+                allowed = self.tight_band;
+            }
+        }
+        let reach = dev.delta + self.radius;
+        BallCheck {
+            chainage_m: st.chainage,
+            reach_m: reach,
+            allowed_m: allowed,
+            clearance_m: allowed - reach,
+            face_clearance_m: self
+                .face
+                .map(|f| f + self.face_band - (st.chainage + self.radius)),
+        }
+    }
+
+    /// The ball test with a margin: `Err` names what fails.
+    pub(crate) fn ball_ok(&self, c: [f64; 3], margin: f64) -> Result<BallCheck, Failure> {
+        let b = self.ball(c);
+        if b.clearance_m.is_nan() || b.clearance_m < margin {
+            return Err(Failure::Outline(b));
+        }
+        if let Some(f) = b.face_clearance_m {
+            if f.is_nan() || f < margin {
+                return Err(Failure::Face(b));
+            }
+        }
+        Ok(b)
+    }
+
+    /// The working face chainage, m.
+    pub(crate) fn face(&self) -> Option<f64> {
+        self.face
+    }
+}
+
+/// Margins a setpoint or move must keep.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Margins {
+    pub ball_m: f64,
+    pub joints: JointMargin,
+    pub stroke_m: f64,
+    pub step_m: f64,
+}
+
+/// Joint limits (with margin) and cylinder strokes (with margin) of `q`.
+pub(crate) fn joints_ok(
+    machine: &MachineModel,
+    q: &JointState,
+    m: &Margins,
+) -> Result<CylinderStrokes, KinematicsError> {
+    machine.limits.contains(q, m.joints)?;
+    let s = machine.cylinders.strokes(q)?;
+    machine.cylinders.check_strokes(&s, m.stroke_m)?;
+    Ok(s)
+}
+
+/// The head centre of joint state `q` in the roadway frame, m.
+pub(crate) fn head_roadway(
+    machine: &MachineModel,
+    pose: &Transform<Body, Roadway>,
+    q: &JointState,
+) -> [f64; 3] {
+    pose.apply(Point::<Body>::from_array(forward(&machine.geometry, q)))
+        .to_array()
+}
+
+/// Full setpoint check: joints, strokes, ball, face.
+pub(crate) fn setpoint_ok(
+    model: &SafetyModel<'_>,
+    machine: &MachineModel,
+    pose: &Transform<Body, Roadway>,
+    q: &JointState,
+    m: &Margins,
+) -> Result<(CylinderStrokes, BallCheck), Failure> {
+    let s = joints_ok(machine, q, m).map_err(Failure::Limits)?;
+    let b = model.ball_ok(head_roadway(machine, pose, q), m.ball_m)?;
+    Ok((s, b))
+}
+
+/// Number of equal joint-space steps that keep every head step ≤ `step_m`.
+pub(crate) fn steps(machine: &MachineModel, a: &JointState, b: &JointState, step_m: f64) -> usize {
+    let g = &machine.geometry;
+    let l_max = g.a34 + machine.limits.d.1.max(a.d).max(b.d);
+    let rho_max = g.a2 + l_max;
+    let bound = rho_max * (b.theta1 - a.theta1).abs()
+        + l_max * (b.theta2 - a.theta2).abs()
+        + (b.d - a.d).abs();
+    ((bound / step_m).ceil() as usize).max(1)
+}
+
+/// Linear joint-space interpolation.
+pub(crate) fn lerp(a: &JointState, b: &JointState, f: f64) -> JointState {
+    JointState::new(
+        a.theta1 + f * (b.theta1 - a.theta1),
+        a.theta2 + f * (b.theta2 - a.theta2),
+        a.d + f * (b.d - a.d),
+    )
+}
+
+/// Checks the interpolated states strictly between `a` and `b` (the end points are
+/// setpoints, checked on their own). Records every check in `tally` only on success;
+/// returns the fraction and failure otherwise.
+pub(crate) fn move_ok(
+    model: &SafetyModel<'_>,
+    machine: &MachineModel,
+    pose: &Transform<Body, Roadway>,
+    a: &JointState,
+    b: &JointState,
+    m: &Margins,
+    tally: &mut SafetyChecks,
+) -> Result<(), (f64, Failure)> {
+    let n = steps(machine, a, b, m.step_m);
+    let mut local = *tally;
+    for k in 1..n {
+        let f = k as f64 / n as f64;
+        let q = lerp(a, b, f);
+        let s = machine
+            .cylinders
+            .strokes(&q)
+            .and_then(|s| machine.cylinders.check_strokes(&s, m.stroke_m).map(|_| s));
+        if let Err(e) = s {
+            return Err((f, Failure::Limits(e)));
+        }
+        let ball = model
+            .ball_ok(head_roadway(machine, pose, &q), m.ball_m)
+            .map_err(|e| (f, e))?;
+        local.record(&ball, true);
+    }
+    *tally = local;
+    Ok(())
+}
