@@ -24,6 +24,32 @@ pub enum Command {
     /// as arguments; scans in the lidar frame come from a --scan-list with a --machine.
     /// Writes report.json, sections.csv and cells.ply into --out.
     Detect(DetectArgs),
+    /// Plan the re-cut: from the under-excavated cells of the scans' map to cutting-head
+    /// setpoints (θ1, θ2, d) with cylinder strokes, checked for safety.
+    ///
+    /// Takes the same scan arguments as detect, plus a machine file with [boom] and
+    /// [cylinders]. The machine's pose is the last scan's (scan list) or --pose. Writes
+    /// commands.csv, commands.json and plan.json (regions, unreachable targets, checks),
+    /// and the detection outputs.
+    Plan(PlanArgs),
+}
+
+/// Flags of `cutmap plan`.
+#[derive(Args, Debug)]
+pub struct PlanArgs {
+    /// The scans, design and detection settings.
+    #[command(flatten)]
+    pub detect: DetectArgs,
+    /// The machine's pose in the roadway for the cut, `x_m,y_m,z_m,yaw_deg,pitch_deg,roll_deg`
+    /// (default: the last scan's pose from the scan list).
+    #[arg(long, value_name = "X,Y,Z,YAW,PITCH,ROLL", allow_hyphen_values = true)]
+    pub pose: Option<String>,
+    /// Safety margin kept inside outline + t_pos and inside every limit, m.
+    #[arg(long, value_name = "M", default_value_t = 0.01)]
+    pub safety_margin: f64,
+    /// Check and report only: write no command files.
+    #[arg(long)]
+    pub dry_run: bool,
 }
 
 /// Which frame positional scan files are in.

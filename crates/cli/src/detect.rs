@@ -6,9 +6,11 @@ use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use cutmap_core::detect::{ClassRule, Detector, FaceRule, Report};
-use cutmap_core::frames::{Cloud, Lidar, Mine, Roadway};
+use cutmap_core::frames::{Body, Cloud, Lidar, Mine, Roadway, Transform};
 use cutmap_core::raster::CellSize;
-use cutmap_io::config::{entry_pose, load_design, load_machine, load_scan_list, DesignConfig};
+use cutmap_io::config::{
+    entry_pose, load_design, load_machine, load_scan_list, DesignConfig, MachineConfig,
+};
 
 use crate::args::{DetectArgs, RuleArg, ScanFrame};
 
@@ -66,9 +68,35 @@ fn progress(n: usize, what: &str) -> ProgressBar {
     pb
 }
 
+/// What `detect` built: the map, and the machine and its last pose if scans came with one.
+pub struct Mapped {
+    /// The detector holding the map.
+    pub detector: Detector,
+    /// The machine file, if given.
+    pub machine: Option<MachineConfig>,
+    /// The machine's pose at the last scan of the scan list.
+    pub last_pose: Option<Transform<Body, Roadway>>,
+}
+
 /// Runs `cutmap detect`.
 pub fn run(a: &DetectArgs) -> Result<Report> {
+    let m = build(a)?;
+    let report = m.detector.report();
+    write_outputs(&a.out, &m.detector, &report)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_summary(&report);
+        println!("wrote {}", a.out.display());
+    }
+    Ok(report)
+}
+
+/// Loads the design and every scan into a detector.
+pub fn build(a: &DetectArgs) -> Result<Mapped> {
     let cfg = load_design(&a.design)?;
+    let mut last_pose = None;
+    let mut machine_cfg = None;
     let mut det = detector_from_args(a, &cfg)?;
     if a.scans.is_empty() && a.scan_list.is_none() {
         bail!("no scans: give scan files, or --scan-list LIST with --machine MACHINE.toml");
@@ -149,16 +177,16 @@ pub fn run(a: &DetectArgs) -> Result<Report> {
             ));
         }
         pb.finish_and_clear();
+        last_pose = entries.last().map(|e| entry_pose(e, machine.pose_rotation));
+        machine_cfg = Some(machine);
+    } else if let Some(p) = &a.machine {
+        machine_cfg = Some(load_machine(p)?);
     }
-    let report = det.report();
-    write_outputs(&a.out, &det, &report)?;
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        print_summary(&report);
-        println!("wrote {}", a.out.display());
-    }
-    Ok(report)
+    Ok(Mapped {
+        detector: det,
+        machine: machine_cfg,
+        last_pose,
+    })
 }
 
 /// Writes report.json, sections.csv and cells.ply into `out`.

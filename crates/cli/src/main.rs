@@ -3,6 +3,7 @@
 
 mod args;
 mod detect;
+mod plan;
 
 use std::process::ExitCode;
 
@@ -12,6 +13,7 @@ fn main() -> ExitCode {
     let cli = args::Cli::parse();
     let result = match cli.command {
         args::Command::Detect(a) => detect::run(&a).map(|_| ()),
+        args::Command::Plan(a) => plan::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,167 @@
+//! The roadheader in the scene: where the lidar is mounted (extrinsics R1, T1) and the
+//! boxes of its body, which the scanners see (so masking gets tested).
+
+use cutmap_core::detect::BodyBox;
+use cutmap_core::frames::{Body, Lidar, Point, RotationConvention, Transform};
+
+use crate::error::{Result, SimError};
+
+/// The machine: lidar mounting and body.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Machine {
+    /// Lidar extrinsics: lidar frame → body frame (SPEC eq. 2).
+    pub mount: Transform<Lidar, Body>,
+    /// The machine body as boxes of the body frame (X forward, Y left, Z up, origin at
+    /// the bottom centre, m).
+    pub body: Vec<BodyBox>,
+}
+
+/// Where the default lidar sits in the body frame: on a mast on top of the machine, 2.1 m
+/// above the floor, 0.8 m ahead of the body origin, on the centreline.
+pub const DEFAULT_LIDAR_POSITION_M: [f64; 3] = [0.8, 0.0, 2.1];
+
+impl Machine {
+    /// A roadheader-ish body ([`Machine::default_body`]) with a two-axis scanner mounted
+    /// at [`DEFAULT_LIDAR_POSITION_M`] looking forward ([`Machine::two_axis_mount`]).
+    pub fn roadheader_two_axis() -> Machine {
+        Machine {
+            mount: Machine::two_axis_mount(DEFAULT_LIDAR_POSITION_M),
+            body: Machine::default_body(),
+        }
+    }
+
+    /// The same body with a multi-beam lidar (x forward, z up) at
+    /// [`DEFAULT_LIDAR_POSITION_M`] ([`Machine::x_forward_mount`]).
+    pub fn roadheader_multibeam() -> Machine {
+        Machine {
+            mount: Machine::x_forward_mount(DEFAULT_LIDAR_POSITION_M),
+            body: Machine::default_body(),
+        }
+    }
+
+    /// Mount for a two-axis scanner (SPEC eq. 1) with y_L forward (body X), z_L up
+    /// (body Z) and so x_L to the right (body −Y): positive α turns right. Yaw −90° in the
+    /// yaw-pitch-roll convention, lidar centre at `position_m` (body frame, m).
+    pub fn two_axis_mount(position_m: [f64; 3]) -> Transform<Lidar, Body> {
+        Transform::assume_pose(
+            RotationConvention::YawPitchRoll,
+            [-std::f64::consts::FRAC_PI_2, 0.0, 0.0],
+            position_m,
+        )
+    }
+
+    /// Mount for a lidar whose own axes are x forward, y left, z up (a spinning
+    /// multi-beam unit): no rotation, centre at `position_m` (body frame, m).
+    pub fn x_forward_mount(position_m: [f64; 3]) -> Transform<Lidar, Body> {
+        Transform::assume_pose(RotationConvention::YawPitchRoll, [0.0; 3], position_m)
+    }
+
+    /// A roadheader-ish body, body frame, m: a main body (crawlers, frame, operator
+    /// deck) behind the lidar, a loading apron on the floor in front, a cutting boom and
+    /// a cutting head (held retracted and low while scanning).
+    pub fn default_body() -> Vec<BodyBox> {
+        let b = |name: &str, min: [f64; 3], max: [f64; 3]| BodyBox {
+            name: name.into(),
+            min,
+            max,
+        };
+        vec![
+            b("main_body", [-6.0, -1.3, 0.0], [0.6, 1.3, 1.6]),
+            b("apron", [0.6, -1.6, 0.0], [2.4, 1.6, 0.35]),
+            b("cutting_boom", [0.6, -0.4, 0.9], [3.4, 0.4, 1.6]),
+            b("cutting_head", [3.4, -0.5, 0.8], [4.2, 0.5, 1.7]),
+        ]
+    }
+
+    /// The body boxes grown by `margin_m` on every side: the mask to give the detector
+    /// (range noise scatters body returns a little off the boxes).
+    pub fn mask(&self, margin_m: f64) -> Vec<BodyBox> {
+        self.body
+            .iter()
+            .map(|b| BodyBox {
+                name: b.name.clone(),
+                min: [
+                    b.min[0] - margin_m,
+                    b.min[1] - margin_m,
+                    b.min[2] - margin_m,
+                ],
+                max: [
+                    b.max[0] + margin_m,
+                    b.max[1] + margin_m,
+                    b.max[2] + margin_m,
+                ],
+            })
+            .collect()
+    }
+
+    /// The lidar centre in the body frame.
+    pub fn lidar_origin(&self) -> Point<Body> {
+        Point::from_array(self.mount.translation())
+    }
+
+    /// Checks the boxes are ordered and finite, and the lidar is outside all of them.
+    pub fn validate(&self) -> Result<()> {
+        for (i, b) in self.body.iter().enumerate() {
+            for a in 0..3 {
+                if !(b.min[a].is_finite() && b.max[a].is_finite() && b.min[a] <= b.max[a]) {
+                    return Err(SimError::InvalidValue {
+                        field: format!("machine.body[{i}].max_m[{a}]"),
+                        value: b.max[a],
+                        expected: format!("must be finite and >= min_m[{a}] = {}", b.min[a]),
+                    });
+                }
+            }
+        }
+        let o = self.mount.translation();
+        if !o.iter().all(|v| v.is_finite()) {
+            return Err(SimError::Placement {
+                field: "machine.mount".into(),
+                message: "the lidar position must be finite".into(),
+            });
+        }
+        if let Some(b) = self.body.iter().find(|b| b.contains(o)) {
+            return Err(SimError::Placement {
+                field: "machine.mount".into(),
+                message: format!(
+                    "the lidar centre ({:.3}, {:.3}, {:.3}) m lies inside body box `{}`",
+                    o[0], o[1], o[2], b.name
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// Distance along a body-frame ray (origin `o`, unit direction `d`) to the nearest
+    /// body box, if one is hit within `max_m` (slab test).
+    pub fn cast_body(&self, o: [f64; 3], d: [f64; 3], max_m: f64) -> Option<f64> {
+        let mut best: Option<f64> = None;
+        for b in &self.body {
+            let (mut t0, mut t1) = (0.0f64, max_m);
+            let mut hit = true;
+            for a in 0..3 {
+                if d[a].abs() < 1e-300 {
+                    if o[a] < b.min[a] || o[a] > b.max[a] {
+                        hit = false;
+                        break;
+                    }
+                } else {
+                    let inv = 1.0 / d[a];
+                    let (mut ta, mut tb) = ((b.min[a] - o[a]) * inv, (b.max[a] - o[a]) * inv);
+                    if ta > tb {
+                        std::mem::swap(&mut ta, &mut tb);
+                    }
+                    t0 = t0.max(ta);
+                    t1 = t1.min(tb);
+                    if t0 > t1 {
+                        hit = false;
+                        break;
+                    }
+                }
+            }
+            if hit && best.is_none_or(|x| t0 < x) {
+                best = Some(t0);
+            }
+        }
+        best
+    }
+}

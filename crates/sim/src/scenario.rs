@@ -1,0 +1,169 @@
+//! A whole rig: design, as-built roadway, machine, scanner and advance, and the
+//! paper's experiment as a built-in default.
+
+use cutmap_core::design::{Alignment, Design, Section, Shape, Tolerance};
+use cutmap_core::detect::{DetectConfig, FaceRule};
+
+use crate::advance::{Advance, PoseSample};
+use crate::asbuilt::{AsBuilt, AsBuiltSpec, Hump, Pocket, Roughness};
+use crate::error::Result;
+use crate::machine::Machine;
+use crate::scanner::{Scanner, SimScan, TwoAxisScanner};
+
+/// Margin by which [`Scenario::detect_config`] grows the body boxes for the mask, m.
+pub const MASK_MARGIN_M: f64 = 0.1;
+
+/// Everything needed to simulate a run of scans.
+#[derive(Clone, Debug)]
+pub struct Scenario {
+    /// The roadway design.
+    pub design: Design,
+    /// What was actually cut.
+    pub as_built: AsBuiltSpec,
+    /// The roadheader: lidar mounting and body.
+    pub machine: Machine,
+    /// The scanner.
+    pub scanner: Scanner,
+    /// The stops, one scan each.
+    pub advance: Advance,
+}
+
+/// The result of [`Scenario::run`].
+#[derive(Clone, Debug)]
+pub struct SimRun {
+    /// The as-built roadway scanned.
+    pub as_built: AsBuilt,
+    /// The stops.
+    pub poses: Vec<PoseSample>,
+    /// One scan per stop.
+    pub scans: Vec<SimScan>,
+}
+
+impl Scenario {
+    /// The paper's experiment (SPEC §6), the default of `cutmap demo`:
+    ///
+    /// * a straight, level roadway 30 m long, rectangular 4.2 m × 3.2 m, ±10 cm;
+    /// * the face at 12 m (3 cm concave), the field over 0–16 m at 2 cm;
+    /// * three under-excavated humps within the boom's reach — left wall (s 9.0 m,
+    ///   25 cm), roof (s 10.0 m, 20 cm), right wall (s 8.6 m, 18 cm) — one over-break
+    ///   pocket in the roof (s 8.2 m, 20 cm), and ±1.5 cm roughness;
+    /// * the default roadheader body with the two-axis scanner 2.1 m above the floor;
+    /// * [`TwoAxisScanner::paper_rig`]: 226 × 204 = 46,104 rays per scan, all returning;
+    /// * three stops at 5, 6, 7 m with ±2 cm / ±0.3° positioning error.
+    pub fn paper_rig() -> Result<Scenario> {
+        let design = Design::new(
+            Alignment::straight(30.0)?,
+            Section::new(
+                "section",
+                Shape::Rectangle {
+                    width: 4.2,
+                    height: 3.2,
+                },
+            )?,
+            Tolerance::default(),
+        )?;
+        // Outline length coordinates of the 4.2 × 3.2 rectangle: left floor 0–2.1, left
+        // wall 2.1–5.3, roof 5.3–9.5 (left to right), right wall 9.5–12.7, right floor
+        // 12.7–14.8.
+        let as_built = AsBuiltSpec {
+            s_min_m: 0.0,
+            s_max_m: 16.0,
+            resolution_m: 0.02,
+            face_chainage_m: 12.0,
+            face_concavity_m: 0.03,
+            humps: vec![
+                Hump {
+                    chainage_m: 9.0,
+                    u_m: 3.9,
+                    length_m: 1.2,
+                    width_m: 1.0,
+                    height_m: 0.25,
+                    ramp_m: 0.2,
+                },
+                Hump {
+                    chainage_m: 10.0,
+                    u_m: 7.0,
+                    length_m: 1.0,
+                    width_m: 1.2,
+                    height_m: 0.20,
+                    ramp_m: 0.2,
+                },
+                Hump {
+                    chainage_m: 8.6,
+                    u_m: 11.0,
+                    length_m: 0.9,
+                    width_m: 0.9,
+                    height_m: 0.18,
+                    ramp_m: 0.2,
+                },
+            ],
+            pockets: vec![Pocket {
+                chainage_m: 8.2,
+                u_m: 8.6,
+                length_m: 0.8,
+                width_m: 0.8,
+                height_m: 0.20,
+                ramp_m: 0.2,
+            }],
+            roughness: Some(Roughness {
+                amplitude_m: 0.015,
+                wavelength_m: 0.8,
+                seed: 7040,
+            }),
+        };
+        Ok(Scenario {
+            design,
+            as_built,
+            machine: Machine::roadheader_two_axis(),
+            scanner: Scanner::TwoAxis(TwoAxisScanner::paper_rig()),
+            advance: Advance::paper_rig(),
+        })
+    }
+
+    /// Builds the as-built roadway.
+    pub fn build_as_built(&self) -> Result<AsBuilt> {
+        AsBuilt::new(self.design.clone(), &self.as_built)
+    }
+
+    /// The stops.
+    pub fn poses(&self) -> Result<Vec<PoseSample>> {
+        self.advance.poses(&self.design)
+    }
+
+    /// Scans `as_built` from one stop (its index selects the random stream).
+    pub fn scan(&self, as_built: &AsBuilt, pose: &PoseSample) -> Result<SimScan> {
+        self.scanner.scan(
+            as_built,
+            &self.machine,
+            &pose.true_pose,
+            &pose.measured_pose,
+            pose.index as u64,
+        )
+    }
+
+    /// Builds the as-built roadway and scans it from every stop.
+    pub fn run(&self) -> Result<SimRun> {
+        let as_built = self.build_as_built()?;
+        let poses = self.poses()?;
+        let scans = poses
+            .iter()
+            .map(|p| self.scan(&as_built, p))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(SimRun {
+            as_built,
+            poses,
+            scans,
+        })
+    }
+
+    /// Detection settings that fit the scenario: default, but the face given (the
+    /// as-built face chainage) and the machine's body boxes grown by
+    /// [`MASK_MARGIN_M`] as the mask.
+    pub fn detect_config(&self) -> DetectConfig {
+        DetectConfig {
+            face: FaceRule::Given(self.as_built.face_chainage_m),
+            body_mask: self.machine.mask(MASK_MARGIN_M),
+            ..DetectConfig::default()
+        }
+    }
+}

@@ -1,0 +1,176 @@
+//! Scans run through the core detector: a perfect roadway is all within tolerance, and
+//! every placed hump (and pocket) is found where it was placed, and nothing else.
+
+use cutmap_core::detect::{CellClass, Detector};
+use cutmap_core::frames::Point;
+use cutmap_core::raster::CellSize;
+use cutmap_sim::{AsBuiltSpec, HitKind, Scanner, Scenario, TwoAxisScanner};
+
+#[test]
+fn perfect_roadway_is_all_within_tolerance() {
+    let mut sc = Scenario::paper_rig().unwrap();
+    sc.as_built = AsBuiltSpec::perfect(0.0, 12.0, 16.0);
+    sc.scanner = Scanner::TwoAxis(TwoAxisScanner {
+        range_noise_m: 0.01,
+        ..TwoAxisScanner::paper_rig()
+    });
+    let run = sc.run().unwrap();
+    let mut det =
+        Detector::new(&sc.design, CellSize::cube(0.1).unwrap(), sc.detect_config()).unwrap();
+    for s in &run.scans {
+        assert_eq!(s.cloud.len(), 46_104);
+        det.add_lidar_scan(&s.cloud, &sc.machine.mount, &s.true_pose);
+    }
+    let r = det.report();
+    assert_eq!(r.cells.under, 0, "{:?}", r.cells);
+    assert_eq!(r.cells.over, 0, "{:?}", r.cells);
+    assert!(r.cells.within > 3000, "{:?}", r.cells);
+    // Every body return was masked.
+    let body: u64 = run
+        .scans
+        .iter()
+        .map(|s| s.kinds.iter().filter(|k| **k == HitKind::Body).count() as u64)
+        .sum();
+    assert!(body > 0);
+    assert_eq!(r.removed.body_mask, body);
+}
+
+#[test]
+fn paper_rig_humps_are_found_where_placed_and_nothing_else() {
+    let sc = Scenario::paper_rig().unwrap();
+    let run = sc.run().unwrap();
+    let mut det =
+        Detector::new(&sc.design, CellSize::cube(0.1).unwrap(), sc.detect_config()).unwrap();
+    for s in &run.scans {
+        assert_eq!(
+            s.cloud.len(),
+            46_104,
+            "one scan = the paper's 46,104 points"
+        );
+        // The detector is given what the positioning system measured.
+        det.add_lidar_scan(&s.cloud, &sc.machine.mount, &s.measured_pose);
+    }
+    let r = det.report();
+    let outline = sc.design.section.outline();
+    let l = outline.length();
+    // A cell centre is at most half a cell diagonal from its points: grow footprints.
+    let grow = 0.1 * 3f64.sqrt() / 2.0 + 0.02;
+    let mut per_hump = vec![0; sc.as_built.humps.len()];
+    let mut per_pocket = vec![0; sc.as_built.pockets.len()];
+    let cells = det.classified_cells();
+    for c in &cells {
+        let u = outline.deviation([c.centre.y, c.centre.z]).u;
+        let s = c.centre.chainage;
+        match c.class {
+            CellClass::Under => {
+                let i = sc
+                    .as_built
+                    .humps
+                    .iter()
+                    .position(|h| h.footprint().grown(grow).contains(s, u, l))
+                    .unwrap_or_else(|| panic!("under cell at s {s:.2} u {u:.2} is on no hump"));
+                per_hump[i] += 1;
+            }
+            CellClass::Over => {
+                let i = sc
+                    .as_built
+                    .pockets
+                    .iter()
+                    .position(|h| h.footprint().grown(grow).contains(s, u, l))
+                    .unwrap_or_else(|| panic!("over cell at s {s:.2} u {u:.2} is on no pocket"));
+                per_pocket[i] += 1;
+            }
+            _ => {}
+        }
+    }
+    eprintln!(
+        "under per hump {per_hump:?}, over per pocket {per_pocket:?}, cells {:?}, occupied {}",
+        r.cells, r.occupied_cells
+    );
+    for (i, n) in per_hump.iter().enumerate() {
+        assert!(*n >= 20, "hump {i}: only {n} under cells ({per_hump:?})");
+    }
+    for (i, n) in per_pocket.iter().enumerate() {
+        assert!(*n >= 10, "pocket {i}: only {n} over cells ({per_pocket:?})");
+    }
+    // And the core of every hump (deeper than tolerance + margin) that was seen is under.
+    for (i, h) in sc.as_built.humps.iter().enumerate() {
+        let core = h.footprint_deeper_than(0.16).unwrap();
+        let seen_core = cells.iter().filter(|c| {
+            let u = outline.deviation([c.centre.y, c.centre.z]).u;
+            core.contains(c.centre.chainage, u, l) && c.class != CellClass::NotExcavated
+        });
+        for c in seen_core {
+            if c.stats.delta_min > -0.12 {
+                continue; // a cell at the hump's surface behind the top (shadow side)
+            }
+            assert_eq!(
+                c.class,
+                CellClass::Under,
+                "hump {i} core cell {:?}",
+                c.centre
+            );
+        }
+    }
+    assert!(
+        r.occupied_cells > 2000 && r.occupied_cells < 20_000,
+        "{}",
+        r.occupied_cells
+    );
+    // Ground truth: every body return lies in the (grown) mask boxes.
+    let mask = sc.machine.mask(cutmap_sim::MASK_MARGIN_M);
+    for s in &run.scans {
+        for (p, k) in s.cloud.iter().zip(&s.kinds) {
+            if *k == HitKind::Body {
+                let b = sc.machine.mount.apply(p).to_array();
+                assert!(mask.iter().any(|m| m.contains(b)), "{b:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn cutting_a_hump_away_clears_its_cells_on_a_rescan() {
+    let sc = Scenario::paper_rig().unwrap();
+    let mut run = sc.run().unwrap();
+    let h = sc.as_built.humps[0]; // left wall, s 9.0, z 1.8
+    let z0 = h.u_m - 2.1;
+    let r = 0.4;
+    let mut z = z0 - h.width_m / 2.0 - 0.1;
+    while z <= z0 + h.width_m / 2.0 + 0.1 {
+        let y = 2.1 - r; // the ball's crown touches the design wall
+        run.as_built
+            .cut_sweep(
+                Point::new(h.chainage_m - h.length_m / 2.0 - 0.2, y, z),
+                Point::new(h.chainage_m + h.length_m / 2.0 + 0.2, y, z),
+                r,
+            )
+            .unwrap();
+        z += 0.05;
+    }
+    let mut det =
+        Detector::new(&sc.design, CellSize::cube(0.1).unwrap(), sc.detect_config()).unwrap();
+    for p in &run.poses {
+        let s = sc.scan(&run.as_built, p).unwrap();
+        det.add_lidar_scan(&s.cloud, &sc.machine.mount, &s.measured_pose);
+    }
+    let outline = sc.design.section.outline();
+    let l = outline.length();
+    let (mut on_cut, mut elsewhere) = (0, 0);
+    for c in det.classified_cells() {
+        if c.class != CellClass::Under {
+            continue;
+        }
+        let u = outline.deviation([c.centre.y, c.centre.z]).u;
+        if h.footprint().grown(0.1).contains(c.centre.chainage, u, l) {
+            on_cut += 1;
+        } else {
+            elsewhere += 1;
+        }
+    }
+    assert_eq!(on_cut, 0, "the cut hump still shows under cells");
+    assert!(
+        elsewhere > 50,
+        "the other humps are still there: {elsewhere}"
+    );
+}
