@@ -32,6 +32,21 @@ pub enum Command {
     /// commands.csv, commands.json and plan.json (regions, unreachable targets, checks),
     /// and the detection outputs.
     Plan(PlanArgs),
+    /// Reproduce the paper's experiment in the digital twin (built-in default): three
+    /// scans from three advances, the 10 cm and 5 cm raster maps, the compensation
+    /// commands, the cut, and a re-scan with no under-excavation left.
+    Demo(DemoArgs),
+}
+
+/// Flags of `cutmap demo`.
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// Output folder for reports, cell PLYs, commands and summary.json.
+    #[arg(long, value_name = "DIR", default_value = "out/demo")]
+    pub out: PathBuf,
+    /// Compensation rounds at most (plan, cut, re-scan), each from the best machine position.
+    #[arg(long, value_name = "N", default_value_t = 6)]
+    pub max_rounds: usize,
 }
 
 /// Flags of `cutmap plan`.

@@ -2,6 +2,7 @@
 //! libraries (`cutmap-core`, `cutmap-io`, `cutmap-sim`).
 
 mod args;
+mod demo;
 mod detect;
 mod plan;
 
@@ -14,6 +15,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         args::Command::Detect(a) => detect::run(&a).map(|_| ()),
         args::Command::Plan(a) => plan::run(&a),
+        args::Command::Demo(a) => demo::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

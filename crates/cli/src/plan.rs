@@ -14,7 +14,9 @@ pub fn parse_pose(s: &str, convention: RotationConvention) -> Result<Transform<B
         .split(',')
         .map(|t| t.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .with_context(|| format!("--pose {s}: expected six numbers x_m,y_m,z_m,yaw_deg,pitch_deg,roll_deg"))?;
+        .with_context(|| {
+            format!("--pose {s}: expected six numbers x_m,y_m,z_m,yaw_deg,pitch_deg,roll_deg")
+        })?;
     if v.len() != 6 || v.iter().any(|x| !x.is_finite()) {
         bail!("--pose {s}: expected six finite numbers x_m,y_m,z_m,yaw_deg,pitch_deg,roll_deg");
     }
@@ -35,7 +37,11 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     let parts = machine_cfg.kinematics.clone().with_context(|| {
         format!(
             "{}: no [boom] section: the plan needs the cutting boom's geometry and cylinders",
-            a.detect.machine.as_ref().map(|p| p.display().to_string()).unwrap_or_default()
+            a.detect
+                .machine
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default()
         )
     })?;
     let machine = MachineModel::new(parts.geometry, parts.limits, parts.cylinders);
@@ -57,8 +63,14 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         report.face_chainage_m,
         &config,
     )?;
-    let checks = check_command_safety(m.detector.design(), &machine, &pose, &p.commands, report.face_chainage_m)
-        .context("the independent safety re-check rejected the plan: no commands written")?;
+    let checks = check_command_safety(
+        m.detector.design(),
+        &machine,
+        &pose,
+        &p.commands,
+        report.face_chainage_m,
+    )
+    .context("the independent safety re-check rejected the plan: no commands written")?;
     let out = &a.detect.out;
     write_outputs(out, &m.detector, &report)?;
     print_summary(&report);
