@@ -36,6 +36,20 @@ pub enum Command {
     /// scans from three advances, the 10 cm and 5 cm raster maps, the compensation
     /// commands, the cut, and a re-scan with no under-excavation left.
     Demo(DemoArgs),
+    /// Write the digital twin's scans (lidar frame, PLY and LAS) with the scan list of
+    /// their measured poses, the design and the machine file, ready for `cutmap detect`.
+    Simulate(SimulateArgs),
+}
+
+/// Flags of `cutmap simulate`.
+#[derive(Args, Debug)]
+pub struct SimulateArgs {
+    /// Output folder.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Seed of the scanner noise and the pose errors (the built-in scenario's by default).
+    #[arg(long, value_name = "N")]
+    pub seed: Option<u64>,
 }
 
 /// Flags of `cutmap demo`.

@@ -5,6 +5,7 @@ mod args;
 mod demo;
 mod detect;
 mod plan;
+mod simulate;
 
 use std::process::ExitCode;
 
@@ -16,6 +17,7 @@ fn main() -> ExitCode {
         args::Command::Detect(a) => detect::run(&a).map(|_| ()),
         args::Command::Plan(a) => plan::run(&a),
         args::Command::Demo(a) => demo::run(&a),
+        args::Command::Simulate(a) => simulate::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
