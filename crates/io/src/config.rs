@@ -190,7 +190,11 @@ fn invalid(
         path: path.into(),
         line: line_of(lines, field),
         field: field.into(),
-        message: format!("{field}: {message}"),
+        message: if message.starts_with("= ") {
+            format!("{field} {message}")
+        } else {
+            format!("{field}: {message}")
+        },
     }
 }
 
@@ -389,6 +393,14 @@ pub fn load_design(path: &Path) -> Result<DesignConfig, ConfigError> {
                 }
             }
         };
+        if !(e.gradient_deg.is_finite() && e.gradient_deg.abs() <= 35.0) {
+            return Err(invalid(
+                path,
+                &lines,
+                &format!("{f}.gradient_deg"),
+                format!("= {}: must be within ±35° (degrees)", e.gradient_deg),
+            ));
+        }
         specs.push(ElementSpec {
             length_m: e.length_m,
             radius_m: radius,
@@ -563,15 +575,17 @@ fn load_custom(
                 match row.as_slice() {
                     [y, z] => out.push(([*y, *z], 0.0)),
                     [y, z, b] => out.push(([*y, *z], *b)),
-                    _ => return Err(invalid(
-                        path,
-                        lines,
-                        "section.vertices",
-                        format!(
+                    _ => {
+                        return Err(invalid(
+                            path,
+                            lines,
+                            "section.vertices",
+                            format!(
                             "vertex {i} has {} numbers: expected [y_m, z_m] or [y_m, z_m, bulge]",
                             row.len()
                         ),
-                    )),
+                        ))
+                    }
                 }
             }
             (out, "inline vertices".into())
