@@ -190,7 +190,7 @@ fn implausibly_wide_roadway() {
 #[test]
 fn gradient_error_is_given_in_degrees() {
     // The file speaks degrees; a 40° gradient must be reported as 40, not as 0.698 rad.
-    let t = format!(
+    let t = String::from(
         "[[alignment.element]]\nkind = \"straight\"\nlength_m = 20.0\ngradient_deg = 40.0\n\n[section]\nshape = \"rectangle\"\nwidth_m = 5.0\nheight_m = 3.5\n"
     );
     let e = err("steep", &t);
