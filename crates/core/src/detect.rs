@@ -11,7 +11,9 @@ use std::collections::HashMap;
 use crate::design::{Design, Station};
 use crate::error::{within, Result};
 use crate::frames::{Body, Cloud, Lidar, Point, Roadway, Transform};
-use crate::raster::{CellKey, CellSize, CellStats, RasterGrid, RasterMap, Zone};
+use crate::raster::{
+    box_exit, CellKey, CellSize, CellStats, RangeImage, RasterGrid, RasterMap, Zone,
+};
 
 /// An axis-aligned box of the machine body frame whose points are the machine itself.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -84,6 +86,15 @@ pub struct DetectConfig {
     pub max_range_m: f64,
     /// The machine's own body, in the body frame.
     pub body_mask: Vec<BodyBox>,
+    /// Free-space clearing: a scan whose scanner position is known empties the cells it
+    /// sees through (with hysteresis, see `raster::RasterMap::miss`).
+    pub clearing: bool,
+    /// Bin size of the range image used for clearing, degrees.
+    pub clear_bin_deg: f64,
+    /// Range noise allowed for before a ray counts as having passed a cell, m.
+    pub clear_noise_m: f64,
+    /// Chainage chunks this far behind the scanner are frozen into compact form, m.
+    pub freeze_behind_m: f64,
 }
 
 impl Default for DetectConfig {
@@ -99,6 +110,10 @@ impl Default for DetectConfig {
             min_range_m: 0.3,
             max_range_m: 80.0,
             body_mask: Vec::new(),
+            clearing: true,
+            clear_bin_deg: 0.25,
+            clear_noise_m: 0.01,
+            freeze_behind_m: 100.0,
         }
     }
 }
@@ -190,6 +205,8 @@ pub struct ScanSummary {
     pub points_in_raster: u64,
     /// The face chainage used for this scan, m (`None`: no face).
     pub face_chainage_m: Option<f64>,
+    /// Cells this scan saw through and emptied (free-space clearing).
+    pub cleared_cells: u64,
     /// Points removed by the filters, by filter (isolated returns are counted in the
     /// report, once all scans are in).
     pub removed: FilterCounts,
@@ -375,8 +392,8 @@ impl Detector {
         let grid = RasterGrid::new(design, cell, config.margin_m)?;
         Ok(Detector {
             design: design.clone(),
+            map: RasterMap::new(&grid),
             grid,
-            map: RasterMap::new(),
             config,
             scans: Vec::new(),
         })
@@ -415,145 +432,230 @@ impl Detector {
         mount: &Transform<Lidar, Body>,
         pose: &Transform<Body, Roadway>,
     ) -> ScanSummary {
-        let mut removed = FilterCounts::default();
-        let (rmin, rmax) = (self.config.min_range_m, self.config.max_range_m);
-        let mut body = Vec::with_capacity(cloud.len());
-        for p in cloud.as_slice() {
-            if !p.iter().all(|c| c.is_finite()) {
-                removed.non_finite += 1;
-                continue;
-            }
-            let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-            if r < rmin || r > rmax {
-                removed.out_of_range += 1;
-                continue;
-            }
-            body.push(*p);
-        }
-        let body = mount.apply_cloud(&Cloud::<Lidar>::assume_frame(body));
-        let mask = &self.config.body_mask;
-        let kept: Vec<[f64; 3]> = body
-            .as_slice()
-            .iter()
-            .filter(|p| {
-                let masked = mask.iter().any(|b| b.contains(**p));
-                removed.body_mask += masked as u64;
-                !masked
-            })
-            .copied()
-            .collect();
-        let roadway = pose.apply_cloud(&Cloud::<Body>::assume_frame(kept));
-        self.insert(cloud.len() as u64, roadway.as_slice(), removed)
+        let chain = Chain {
+            to_body: (!self.config.body_mask.is_empty()).then(|| Affine::of(mount)),
+            to_roadway: Affine::of(&mount.then(pose)),
+            origin: Some([0.0; 3]),
+        };
+        self.insert_scan(cloud.as_slice(), &chain)
     }
 
     /// Adds a scan already in the roadway frame. With the scanner's position `origin`
-    /// the range limits apply; the body mask needs a pose and does not.
+    /// the range limits and free-space clearing apply; the body mask needs a pose and
+    /// does not.
     pub fn add_roadway_scan(
         &mut self,
         cloud: &Cloud<Roadway>,
         origin: Option<Point<Roadway>>,
     ) -> ScanSummary {
-        let mut removed = FilterCounts::default();
-        let (rmin, rmax) = (self.config.min_range_m, self.config.max_range_m);
-        let kept: Vec<[f64; 3]> = cloud
-            .as_slice()
-            .iter()
-            .filter(|p| {
-                if !p.iter().all(|c| c.is_finite()) {
-                    removed.non_finite += 1;
-                    return false;
-                }
-                if let Some(o) = origin {
-                    let r = Point::<Roadway>::from_array(**p).distance(&o);
-                    if r < rmin || r > rmax {
-                        removed.out_of_range += 1;
-                        return false;
-                    }
-                }
-                true
-            })
-            .copied()
-            .collect();
-        self.insert(cloud.len() as u64, &kept, removed)
+        let chain = Chain {
+            to_body: None,
+            to_roadway: Affine::identity(),
+            origin: origin.map(|o| o.to_array()),
+        };
+        self.insert_scan(cloud.as_slice(), &chain)
     }
 
-    fn insert(
-        &mut self,
-        points: u64,
-        roadway: &[[f64; 3]],
-        mut removed: FilterCounts,
-    ) -> ScanSummary {
-        let outline = self.design.section.outline();
-        let mut located: Vec<(u64, f32, f64)> = Vec::with_capacity(roadway.len());
-        for p in roadway {
-            let st = self.design.alignment.locate(Point::from_array(*p));
-            match self.grid.key_of(&st) {
-                Some(key) => {
-                    let delta = outline.deviation([st.y, st.z]).delta as f32;
-                    located.push((self.grid.pack(key), delta, st.chainage));
-                }
-                None => removed.outside_raster += 1,
+    /// Maps raw points through `chain` into the raster: the hot loop. Kept a free
+    /// function over plain arrays so the map can be borrowed mutably beside it.
+    #[allow(clippy::too_many_arguments)]
+    fn map_points(
+        grid: &RasterGrid,
+        design: &Design,
+        config: &DetectConfig,
+        pts: &[[f64; 3]],
+        chain: &Chain,
+        removed: &mut FilterCounts,
+        mut image: Option<&mut RangeImage>,
+        mut emit: impl FnMut(u32, u32, u32, f32),
+    ) -> u64 {
+        let fast = straight_station(design).map(|s| s.after(&chain.to_roadway));
+        let cell = grid.cell();
+        let (inv1, inv2, inv3) = (1.0 / cell.along, 1.0 / cell.across, 1.0 / cell.up);
+        let (j0, nj) = grid.j_range();
+        let (k0, nk) = grid.k_range();
+        let slices = grid.slices() as f64;
+        let field = grid.field();
+        let (rmin2, rmax2) = (config.min_range_m.powi(2), config.max_range_m.powi(2));
+        let mask = &config.body_mask;
+        let mut in_raster = 0u64;
+        for p in pts {
+            if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
+                removed.non_finite += 1;
+                continue;
             }
+            if let Some(o) = chain.origin {
+                let v = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
+                let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+                if r2 < rmin2 || r2 > rmax2 {
+                    removed.out_of_range += 1;
+                    continue;
+                }
+                if let Some(img) = image.as_deref_mut() {
+                    img.add(v);
+                }
+            }
+            if let Some(b) = &chain.to_body {
+                let q = b.apply(*p);
+                if mask.iter().any(|bx| bx.contains(q)) {
+                    removed.body_mask += 1;
+                    continue;
+                }
+            }
+            let [s, y, z] = match &fast {
+                Some(f) => f.apply(*p),
+                None => {
+                    let st = design
+                        .alignment
+                        .locate(Point::from_array(chain.to_roadway.apply(*p)));
+                    [st.chainage, st.y, st.z]
+                }
+            };
+            let fi = (s * inv1).floor();
+            let fj = (y * inv2).floor() - j0 as f64;
+            let fk = (z * inv3).floor() - k0 as f64;
+            if !(fi >= 0.0
+                && fi < slices
+                && fj >= 0.0
+                && fj < nj as f64
+                && fk >= 0.0
+                && fk < nk as f64)
+            {
+                removed.outside_raster += 1;
+                continue;
+            }
+            emit(fi as u32, fj as u32, fk as u32, field.sample(y, z));
+            in_raster += 1;
         }
-        let face = match self.config.face {
-            FaceRule::None => None,
-            FaceRule::Given(s) => Some(s),
-            FaceRule::Auto => self.find_face(&located),
+        in_raster
+    }
+
+    fn insert_scan(&mut self, pts: &[[f64; 3]], chain: &Chain) -> ScanSummary {
+        self.map.begin_scan();
+        let mut removed = FilterCounts::default();
+        let clearing = self.config.clearing && chain.origin.is_some();
+        let mut image = clearing.then(|| RangeImage::new(self.config.clear_bin_deg));
+        let (grid, design, config) = (&self.grid, &self.design, &self.config);
+        let map = &mut self.map;
+        let e1 = grid.cell().along;
+        let nk = grid.k_range().1;
+        let limit_slice = |face: Option<f64>| -> u32 {
+            face.map_or(u32::MAX, |f| {
+                let l = ((f - config.face_setback_m) / e1 - 0.5).ceil();
+                l.clamp(0.0, u32::MAX as f64) as u32
+            })
         };
-        let limit = face.map_or(f64::INFINITY, |f| f - self.config.face_setback_m);
-        let e1 = self.grid.cell().along;
-        for &(packed, delta, _) in &located {
-            let key = self.grid.unpack(packed);
-            // Judge the face by the cell, not the point, so a cell is all one or the other.
-            let excavated = (key.i as f64 + 0.5) * e1 < limit;
-            self.map.insert(packed, delta, excavated);
+        let (face, in_raster) = match config.face {
+            FaceRule::Auto => {
+                let mut buf = Vec::new();
+                let n = Self::map_points(
+                    grid,
+                    design,
+                    config,
+                    pts,
+                    chain,
+                    &mut removed,
+                    image.as_mut(),
+                    |i, j, k, d| buf.push((i, j * nk + k, d)),
+                );
+                let face = find_face(grid, config, &buf);
+                let lim = limit_slice(face);
+                for (i, t, d) in buf {
+                    map.add(grid, i, t, d, i < lim);
+                }
+                (face, n)
+            }
+            rule => {
+                let face = match rule {
+                    FaceRule::Given(s) => Some(s),
+                    _ => None,
+                };
+                let lim = limit_slice(face);
+                let n = Self::map_points(
+                    grid,
+                    design,
+                    config,
+                    pts,
+                    chain,
+                    &mut removed,
+                    image.as_mut(),
+                    |i, j, k, d| map.add_jk(grid, i, j, k, d, i < lim),
+                );
+                (face, n)
+            }
+        };
+        let mut cleared = 0;
+        if let (Some(img), Some(o)) = (&image, chain.origin) {
+            cleared = self.clear(chain, o, img);
+        }
+        if let Some(o) = chain.origin {
+            let s_o = self
+                .design
+                .alignment
+                .locate(Point::from_array(chain.to_roadway.apply(o)))
+                .chainage;
+            let behind = ((s_o - self.config.freeze_behind_m) / e1).floor();
+            if behind > 0.0 {
+                self.map.freeze_before(&self.grid, behind as u32);
+            }
         }
         let summary = ScanSummary {
             index: self.scans.len(),
-            points,
-            points_in_raster: located.len() as u64,
+            points: pts.len() as u64,
+            points_in_raster: in_raster,
             face_chainage_m: face,
+            cleared_cells: cleared,
             removed,
         };
         self.scans.push(summary.clone());
         summary
     }
 
-    /// The first chainage where this scan's points cover `face_coverage` of the
-    /// drivable area of the section within [`FACE_WINDOW_M`].
-    fn find_face(&self, located: &[(u64, f32, f64)]) -> Option<f64> {
-        let drivable = self.grid.count_zone(Zone::Drivable);
-        if drivable == 0 {
-            return None;
-        }
-        let words = self.grid.cells_per_section().div_ceil(64);
-        let mut slices: HashMap<i32, Vec<u64>, foldhash::fast::FixedState> = HashMap::default();
-        for &(packed, _, _) in located {
-            let key = self.grid.unpack(packed);
-            if self.grid.section_cell(key).zone != Zone::Drivable {
+    /// Free-space clearing of one scan: every occupied cell near the scanner that the
+    /// scan saw through loses score. Returns the cells emptied.
+    fn clear(&mut self, chain: &Chain, origin: [f64; 3], img: &RangeImage) -> u64 {
+        let cell = self.grid.cell();
+        let min_edge = cell.along.min(cell.across).min(cell.up);
+        // Beyond this range a bin no longer falls within the cell's half edge.
+        let reach = (0.5 * min_edge / img.bin_rad()).min(self.config.max_range_m);
+        let o_road = Point::<Roadway>::from_array(chain.to_roadway.apply(origin));
+        let o_st = self.design.alignment.locate(o_road);
+        let o_sec = [o_st.chainage, o_st.y, o_st.z];
+        let from = ((o_st.chainage - reach) / cell.along).floor().max(0.0) as u32;
+        let to = ((o_st.chainage + reach) / cell.along).ceil().max(0.0) as u32 + 1;
+        let back = chain.to_roadway.inverse();
+        let half = [cell.along / 2.0, cell.across / 2.0, cell.up / 2.0];
+        let mut cleared = 0;
+        for (i, t) in self.map.active_cells_between(from, to) {
+            let key = RasterMap::key(&self.grid, i, t);
+            let c = self.grid.centre(key);
+            let c_in = back.apply(self.design.alignment.place(c).to_array());
+            let v = [
+                c_in[0] - origin[0],
+                c_in[1] - origin[1],
+                c_in[2] - origin[2],
+            ];
+            let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            if r > reach || r < self.config.min_range_m {
                 continue;
             }
-            let t = (packed & 0xffff_ffff) as usize;
-            let bits = slices.entry(key.i).or_insert_with(|| vec![0; words]);
-            bits[t / 64] |= 1 << (t % 64);
-        }
-        let mut order: Vec<i32> = slices.keys().copied().collect();
-        order.sort_unstable();
-        let w = (FACE_WINDOW_M / self.grid.cell().along).ceil().max(1.0) as i32;
-        let mut union = vec![0u64; words];
-        for &i in &order {
-            union.iter_mut().for_each(|u| *u = 0);
-            for s in i..i + w {
-                if let Some(b) = slices.get(&s) {
-                    union.iter_mut().zip(b).for_each(|(u, b)| *u |= b);
-                }
-            }
-            let covered: u32 = union.iter().map(|u| u.count_ones()).sum();
-            if covered as f64 >= self.config.face_coverage * drivable as f64 {
-                return Some(i as f64 * self.grid.cell().along);
+            // Each bin's ray leaves the cell where the slab test says (in the section
+            // frame at the cell, where the cell is a box); it passed the cell if it ended
+            // beyond that, plus the range noise.
+            let (_, ax, ay, az) = self.design.alignment.frame_at(c.chainage);
+            let to_sec = |d: [f64; 3]| {
+                let r = chain.to_roadway.apply_vector(d);
+                [dot(ax, r), dot(ay, r), dot(az, r)]
+            };
+            let c_sec = [c.chainage, c.y, c.z];
+            let rays = img.rays_beyond(v, 0.5 * min_edge / r, self.config.clear_noise_m, |d| {
+                box_exit(o_sec, to_sec(d), c_sec, half)
+            });
+            if rays > 0 && self.map.miss(i, t, rays) {
+                cleared += 1;
             }
         }
-        None
+        cleared
     }
 
     fn class_of(&self, key: CellKey, stats: &CellStats) -> (CellClass, CellClass, Zone) {
@@ -582,11 +684,11 @@ impl Detector {
     /// Every counted cell (≥ `min_hits`) with its class, in cell-key order.
     pub fn classified_cells(&self) -> Vec<ClassifiedCell> {
         self.map
-            .sorted_cells()
+            .occupied(&self.grid)
             .into_iter()
-            .filter(|(_, s)| s.hits >= self.config.min_hits)
-            .map(|(packed, stats)| {
-                let key = self.grid.unpack(packed);
+            .filter(|(_, _, s)| s.hits >= self.config.min_hits)
+            .map(|(i, t, stats)| {
+                let key = RasterMap::key(&self.grid, i, t);
                 let (class, other_rule_class, zone) = self.class_of(key, &stats);
                 let centre = self.grid.centre(key);
                 ClassifiedCell {
@@ -607,11 +709,11 @@ impl Detector {
     pub fn columns(&self) -> Vec<Column> {
         let mut best: HashMap<(i32, u32), (f32, CellKey), foldhash::fast::FixedState> =
             HashMap::default();
-        for (packed, stats) in self.map.sorted_cells() {
+        for (i, t, stats) in self.map.occupied(&self.grid) {
             if stats.hits < self.config.min_hits || stats.excavated_hits == 0 {
                 continue;
             }
-            let key = self.grid.unpack(packed);
+            let key = RasterMap::key(&self.grid, i, t);
             let sc = self.grid.section_cell(key);
             let d = stats.delta_mean();
             let e = best.entry((key.i, sc.u_bin)).or_insert((d, key));
@@ -762,6 +864,144 @@ impl Detector {
             })
             .collect()
     }
+}
+
+/// A rigid map of plain arrays, for the hot loop.
+#[derive(Clone, Copy, Debug)]
+struct Affine {
+    m: [[f64; 3]; 3],
+    t: [f64; 3],
+}
+
+impl Affine {
+    fn identity() -> Affine {
+        Affine {
+            m: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            t: [0.0; 3],
+        }
+    }
+    fn of<A: crate::frames::Frame, B: crate::frames::Frame>(tr: &Transform<A, B>) -> Affine {
+        let r = tr.rotation();
+        Affine {
+            m: [
+                [r[(0, 0)], r[(0, 1)], r[(0, 2)]],
+                [r[(1, 0)], r[(1, 1)], r[(1, 2)]],
+                [r[(2, 0)], r[(2, 1)], r[(2, 2)]],
+            ],
+            t: tr.translation(),
+        }
+    }
+    #[inline]
+    fn apply(&self, p: [f64; 3]) -> [f64; 3] {
+        let m = &self.m;
+        [
+            m[0][0] * p[0] + m[0][1] * p[1] + m[0][2] * p[2] + self.t[0],
+            m[1][0] * p[0] + m[1][1] * p[1] + m[1][2] * p[2] + self.t[1],
+            m[2][0] * p[0] + m[2][1] * p[1] + m[2][2] * p[2] + self.t[2],
+        ]
+    }
+    #[inline]
+    fn apply_vector(&self, v: [f64; 3]) -> [f64; 3] {
+        let m = &self.m;
+        [
+            m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+            m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+            m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
+        ]
+    }
+    /// `self ∘ first`: apply `first`, then `self`.
+    fn after(&self, first: &Affine) -> Affine {
+        let mut m = [[0.0; 3]; 3];
+        for (r, row) in m.iter_mut().enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = (0..3).map(|k| self.m[r][k] * first.m[k][c]).sum();
+            }
+        }
+        Affine {
+            m,
+            t: self.apply(first.t),
+        }
+    }
+    /// The inverse of a rigid map.
+    fn inverse(&self) -> Affine {
+        let mut m = [[0.0; 3]; 3];
+        for (r, row) in m.iter_mut().enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = self.m[c][r];
+            }
+        }
+        let t = [
+            -(m[0][0] * self.t[0] + m[0][1] * self.t[1] + m[0][2] * self.t[2]),
+            -(m[1][0] * self.t[0] + m[1][1] * self.t[1] + m[1][2] * self.t[2]),
+            -(m[2][0] * self.t[0] + m[2][1] * self.t[1] + m[2][2] * self.t[2]),
+        ];
+        Affine { m, t }
+    }
+}
+
+/// How a scan's points reach the roadway: input → body (for the mask), input →
+/// roadway, and the scanner's position in the input frame (range limits, clearing).
+#[derive(Clone, Copy, Debug)]
+struct Chain {
+    to_body: Option<Affine>,
+    to_roadway: Affine,
+    origin: Option<[f64; 3]>,
+}
+
+/// On a design of one straight element, roadway → (chainage, y, z) is one rigid map;
+/// the hot loop folds it into the scan's transform instead of projecting per point.
+fn straight_station(design: &Design) -> Option<Affine> {
+    let specs = design.alignment.specs();
+    if specs.len() != 1 || specs[0].radius_m.is_some() {
+        return None;
+    }
+    let (c, x, y, z) = design.alignment.frame_at(0.0);
+    let m = [x, y, z];
+    let t = [
+        -(x[0] * c[0] + x[1] * c[1] + x[2] * c[2]),
+        -(y[0] * c[0] + y[1] * c[1] + y[2] * c[2]),
+        -(z[0] * c[0] + z[1] * c[1] + z[2] * c[2]),
+    ];
+    Some(Affine { m, t })
+}
+
+/// The first chainage where a scan's points cover `face_coverage` of the drivable area
+/// of the section within [`FACE_WINDOW_M`].
+fn find_face(grid: &RasterGrid, config: &DetectConfig, located: &[(u32, u32, f32)]) -> Option<f64> {
+    let drivable = grid.count_zone(Zone::Drivable);
+    if drivable == 0 {
+        return None;
+    }
+    let words = grid.cells_per_section().div_ceil(64);
+    let mut slices: HashMap<u32, Vec<u64>, foldhash::fast::FixedState> = HashMap::default();
+    for &(i, t, _) in located {
+        if grid.section_cell_at(t).zone != Zone::Drivable {
+            continue;
+        }
+        let bits = slices.entry(i).or_insert_with(|| vec![0; words]);
+        bits[t as usize / 64] |= 1 << (t % 64);
+    }
+    let mut order: Vec<u32> = slices.keys().copied().collect();
+    order.sort_unstable();
+    let w = (FACE_WINDOW_M / grid.cell().along).ceil().max(1.0) as u32;
+    let mut union = vec![0u64; words];
+    for &i in &order {
+        union.iter_mut().for_each(|u| *u = 0);
+        for s in i..i + w {
+            if let Some(b) = slices.get(&s) {
+                union.iter_mut().zip(b).for_each(|(u, b)| *u |= b);
+            }
+        }
+        let covered: u32 = union.iter().map(|u| u.count_ones()).sum();
+        if covered as f64 >= config.face_coverage * drivable as f64 {
+            return Some(i as f64 * grid.cell().along);
+        }
+    }
+    None
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 fn extreme(dev: f64, st: Station) -> Extreme {

@@ -121,8 +121,10 @@ fn check_all_within(name: &str, design: &Design, s_to: f64) {
             assert_eq!(r.rule_disagreements, 0, "{ctx}");
             for c in det.classified_cells() {
                 assert_eq!(c.class, CellClass::Within, "{ctx}: {c:?}");
-                assert!(c.stats.delta_min >= -(NOISE as f32) - 1e-5, "{ctx}: {c:?}");
-                assert!(c.stats.delta_max <= NOISE as f32 + 1e-5, "{ctx}: {c:?}");
+                // Per-point δ comes from the raster's δ field (within 3.5 mm of exact,
+                // stored to the millimetre).
+                assert!(c.stats.delta_min >= -(NOISE as f32) - 0.004, "{ctx}: {c:?}");
+                assert!(c.stats.delta_max <= NOISE as f32 + 0.004, "{ctx}: {c:?}");
             }
             // Data reduction, from the counts made here.
             assert_eq!(r.points_mapped, pts.len() as u64, "{ctx}");

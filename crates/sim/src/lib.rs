@@ -25,6 +25,7 @@
 
 mod advance;
 mod asbuilt;
+pub mod closed_loop;
 mod error;
 mod machine;
 mod rng;

@@ -5,12 +5,19 @@
 //! `s ∈ [i·e1, (i+1)·e1)`, `y ∈ [j·e2, (j+1)·e2)`, `z ∈ [k·e3, (k+1)·e3)`. On a straight
 //! these are boxes of the roadway frame; on a curve they are thin wedges. The section is
 //! the same at every chainage, so the zone of every cell is fixed before any scan by one
-//! table over (j, k): [`RasterGrid`]. Occupancy lives in a sparse [`RasterMap`].
-
-use std::collections::HashMap;
+//! table over (j, k): [`RasterGrid`]. Occupancy lives in a chunked [`RasterMap`]; the
+//! per-point deviation comes from a fine [`DeltaField`] of the section.
 
 use crate::design::{Band, Design, Station, Surface};
 use crate::error::{within, CoreError, Result};
+
+mod clearing;
+mod field;
+mod map;
+
+pub use clearing::{box_exit, RangeImage};
+pub use field::DeltaField;
+pub use map::{MapMemory, RasterMap, CHUNK_SLICES, MIN_MISS_RAYS, SCORE_MAX};
 
 /// Cell edges, metres.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -111,6 +118,7 @@ pub struct RasterGrid {
     u_bins: u32,
     u_bin_m: f64,
     margin_m: f64,
+    field: DeltaField,
 }
 
 /// Largest section table accepted (cells per section).
@@ -165,7 +173,14 @@ impl RasterGrid {
                 });
             }
         }
+        let field = DeltaField::new(
+            outline,
+            [j0 as f64 * cell.across, k0 as f64 * cell.up],
+            [j1 as f64 * cell.across, k1 as f64 * cell.up],
+            cell.across.min(cell.up) / 4.0,
+        );
         Ok(RasterGrid {
+            field,
             cell,
             slices: slices_f as u32,
             j0,
@@ -247,8 +262,9 @@ impl RasterGrid {
             k: (t % self.nk) as i32 + self.k0,
         }
     }
+    /// Index of a (j, k) column in the section table.
     #[inline]
-    fn table_index(&self, j: i32, k: i32) -> u32 {
+    pub fn table_index(&self, j: i32, k: i32) -> u32 {
         (j - self.j0) as u32 * self.nk + (k - self.k0) as u32
     }
 
@@ -256,6 +272,17 @@ impl RasterGrid {
     #[inline]
     pub fn section_cell(&self, key: CellKey) -> &SectionCell {
         &self.table[self.table_index(key.j, key.k) as usize]
+    }
+
+    /// What the design says about table cell `t` (see [`RasterGrid::table_index`]).
+    #[inline]
+    pub fn section_cell_at(&self, t: u32) -> &SectionCell {
+        &self.table[t as usize]
+    }
+
+    /// The fine deviation field used for per-point δ.
+    pub fn field(&self) -> &DeltaField {
+        &self.field
     }
 
     /// The station of a cell's centre.
@@ -296,59 +323,5 @@ impl CellStats {
         } else {
             self.delta_sum / self.hits as f32
         }
-    }
-}
-
-/// The sparse occupancy of the raster: hit statistics per occupied cell.
-///
-/// A hash map keyed by the packed cell address; `foldhash` with a fixed seed keeps runs
-/// reproducible. Iteration order is not sorted: use [`RasterMap::sorted_cells`] for output.
-#[derive(Clone, Debug, Default)]
-pub struct RasterMap {
-    cells: HashMap<u64, CellStats, foldhash::fast::FixedState>,
-}
-
-impl RasterMap {
-    /// An empty map.
-    pub fn new() -> RasterMap {
-        RasterMap::default()
-    }
-    /// Records one point of deviation `delta` (m) in cell `packed`.
-    #[inline]
-    pub fn insert(&mut self, packed: u64, delta: f32, excavated: bool) {
-        let c = self.cells.entry(packed).or_insert(CellStats {
-            hits: 0,
-            excavated_hits: 0,
-            delta_min: f32::INFINITY,
-            delta_max: f32::NEG_INFINITY,
-            delta_sum: 0.0,
-        });
-        c.hits = c.hits.saturating_add(1);
-        c.excavated_hits = c.excavated_hits.saturating_add(excavated as u32);
-        c.delta_min = c.delta_min.min(delta);
-        c.delta_max = c.delta_max.max(delta);
-        c.delta_sum += delta;
-    }
-    /// Number of cells with at least one hit.
-    pub fn len(&self) -> usize {
-        self.cells.len()
-    }
-    /// True if no cell was hit.
-    pub fn is_empty(&self) -> bool {
-        self.cells.is_empty()
-    }
-    /// The stats of a packed cell.
-    pub fn get(&self, packed: u64) -> Option<&CellStats> {
-        self.cells.get(&packed)
-    }
-    /// Removes a cell (e.g. when a re-scan sees through it).
-    pub fn remove(&mut self, packed: u64) -> Option<CellStats> {
-        self.cells.remove(&packed)
-    }
-    /// All cells in packed-key order (chainage, then across, then up): reproducible.
-    pub fn sorted_cells(&self) -> Vec<(u64, CellStats)> {
-        let mut v: Vec<(u64, CellStats)> = self.cells.iter().map(|(k, c)| (*k, *c)).collect();
-        v.sort_unstable_by_key(|(k, _)| *k);
-        v
     }
 }
