@@ -44,11 +44,15 @@ struct Scan {
     origin: [f64; 3],
 }
 
-fn load(prefix: &PathBuf) -> Result<(Vec<[f64; 3]>, Vec<Scan>, f64)> {
+fn load(prefix: &std::path::Path) -> Result<(Vec<[f64; 3]>, Vec<Scan>, f64)> {
     let f32_path = prefix.with_extension("f32");
     let bytes = std::fs::read(&f32_path).with_context(|| format!("{}", f32_path.display()))?;
     if bytes.len() % 12 != 0 {
-        bail!("{}: {} bytes is not a whole number of float32 x y z records (12 bytes)", f32_path.display(), bytes.len());
+        bail!(
+            "{}: {} bytes is not a whole number of float32 x y z records (12 bytes)",
+            f32_path.display(),
+            bytes.len()
+        );
     }
     let pts: Vec<[f64; 3]> = bytes
         .chunks_exact(12)
@@ -58,7 +62,8 @@ fn load(prefix: &PathBuf) -> Result<(Vec<[f64; 3]>, Vec<Scan>, f64)> {
         })
         .collect();
     let list_path = PathBuf::from(format!("{}.scans.txt", prefix.display()));
-    let text = std::fs::read_to_string(&list_path).with_context(|| format!("{}", list_path.display()))?;
+    let text =
+        std::fs::read_to_string(&list_path).with_context(|| format!("{}", list_path.display()))?;
     let mut scans = Vec::new();
     for (n, l) in text.lines().enumerate() {
         let c: Vec<&str> = l.split_whitespace().collect();
@@ -66,18 +71,38 @@ fn load(prefix: &PathBuf) -> Result<(Vec<[f64; 3]>, Vec<Scan>, f64)> {
             continue;
         }
         if c.len() != 5 {
-            bail!("{}:{}: expected `start count ox oy oz`", list_path.display(), n + 1);
+            bail!(
+                "{}:{}: expected `start count ox oy oz`",
+                list_path.display(),
+                n + 1
+            );
         }
-        let num = |i: usize| c[i].parse::<f64>().with_context(|| format!("{}:{}: column {}", list_path.display(), n + 1, i + 1));
+        let num = |i: usize| {
+            c[i].parse::<f64>()
+                .with_context(|| format!("{}:{}: column {}", list_path.display(), n + 1, i + 1))
+        };
         let (start, count) = (num(0)? as usize, num(1)? as usize);
         if start + count > pts.len() {
-            bail!("{}:{}: scan runs past the {} points", list_path.display(), n + 1, pts.len());
+            bail!(
+                "{}:{}: scan runs past the {} points",
+                list_path.display(),
+                n + 1,
+                pts.len()
+            );
         }
-        scans.push(Scan { start, count, origin: [num(2)?, num(3)?, num(4)?] });
+        scans.push(Scan {
+            start,
+            count,
+            origin: [num(2)?, num(3)?, num(4)?],
+        });
     }
     let json_path = PathBuf::from(format!("{}.json", prefix.display()));
-    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json_path).with_context(|| format!("{}", json_path.display()))?)?;
-    let length = meta["tunnel_length_m"].as_f64().context("tunnel_length_m in the json")?;
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(&json_path).with_context(|| format!("{}", json_path.display()))?,
+    )?;
+    let length = meta["tunnel_length_m"]
+        .as_f64()
+        .context("tunnel_length_m in the json")?;
     Ok((pts, scans, length))
 }
 
@@ -118,9 +143,18 @@ fn config(clearing: bool) -> DetectConfig {
     }
 }
 
-fn run_map(design: &Design, cell: CellSize, pts: &[[f64; 3]], scans: &[Scan], clearing: bool) -> Result<(f64, Detector)> {
+fn run_map(
+    design: &Design,
+    cell: CellSize,
+    pts: &[[f64; 3]],
+    scans: &[Scan],
+    clearing: bool,
+) -> Result<(f64, Detector)> {
     let mut det = Detector::new(design, cell, config(clearing))?;
-    let clouds: Vec<Cloud<Roadway>> = scans.iter().map(|s| Cloud::assume_frame(pts[s.start..s.start + s.count].to_vec())).collect();
+    let clouds: Vec<Cloud<Roadway>> = scans
+        .iter()
+        .map(|s| Cloud::assume_frame(pts[s.start..s.start + s.count].to_vec()))
+        .collect();
     let t = Instant::now();
     for (s, c) in scans.iter().zip(&clouds) {
         let origin = clearing.then(|| Point::from_array(s.origin));
@@ -139,7 +173,9 @@ fn baseline(design: &Design, det: &Detector, pts: &[[f64; 3]]) -> (f64, HashSet<
     let mut zones = [0u64; 4];
     for p in pts {
         let st = design.alignment.locate(Point::from_array(*p));
-        let Some(key) = grid.key_of(&st) else { continue };
+        let Some(key) = grid.key_of(&st) else {
+            continue;
+        };
         let dev = outline.deviation([st.y, st.z]);
         let z = Zone::of(dev.delta, design.tolerance.band(dev.surface()));
         zones[z as usize] += 1;
@@ -155,7 +191,13 @@ fn main() -> Result<()> {
     let (pts, scans, length) = load(&a.prefix)?;
     let design = Design::new(
         Alignment::straight(length)?,
-        Section::new("section", Shape::SemicircularArch { width: 5.0, wall_height: 3.0 })?,
+        Section::new(
+            "section",
+            Shape::SemicircularArch {
+                width: 5.0,
+                wall_height: 3.0,
+            },
+        )?,
         Tolerance::default(),
     )?;
     let cell = CellSize::cube(a.cell)?;
@@ -177,13 +219,20 @@ fn main() -> Result<()> {
         base_set = set;
         last = Some((det, detc));
     }
-    let Some((mut det, detc)) = last else { bail!("--runs must be at least 1") };
-    let ours: HashSet<[i32; 3]> = det.classified_cells().iter().map(|c| [c.key.i, c.key.j, c.key.k]).collect();
+    let Some((mut det, detc)) = last else {
+        bail!("--runs must be at least 1")
+    };
+    let ours: HashSet<[i32; 3]> = det
+        .classified_cells()
+        .iter()
+        .map(|c| [c.key.i, c.key.j, c.key.k])
+        .collect();
     let matches = ours == base_set;
     let occupied = ours.len();
     let active = det.map().memory();
     let grid = det.grid().clone();
-    det.map_mut().freeze_before(&grid, grid.slices() + RasterMap::chunk_slices());
+    det.map_mut()
+        .freeze_before(&grid, grid.slices() + RasterMap::chunk_slices());
     let frozen = det.map().memory();
     let cleared: u64 = detc.scans().iter().map(|s| s.cleared_cells).sum();
 
@@ -201,7 +250,8 @@ fn main() -> Result<()> {
         clearing_points_per_s_1_thread: n / c,
         thread_speedup: 1.0,
         occupied_cells: occupied,
-        bytes_per_occupied_cell: (frozen.frozen_bytes + frozen.active_bytes) as f64 / occupied.max(1) as f64,
+        bytes_per_occupied_cell: (frozen.frozen_bytes + frozen.active_bytes) as f64
+            / occupied.max(1) as f64,
         bytes_per_occupied_cell_active: active.active_bytes as f64 / occupied.max(1) as f64,
         baseline_points_per_s: n / b,
         ratio_to_baseline: b / m,
@@ -212,15 +262,37 @@ fn main() -> Result<()> {
     if a.json {
         println!("{}", serde_json::to_string(&out)?);
     } else {
-        println!("{} points in {} scans, {:.3} m cells, median of {} runs", out.points, out.scans, a.cell, a.runs);
-        println!("map + classify        {:>8.1} M points/s  ({:.1}× the naive baseline at {:.1} M/s)", out.map_classify_points_per_s / 1e6, out.ratio_to_baseline, out.baseline_points_per_s / 1e6);
-        println!("  + free-space clear  {:>8.1} M points/s  ({} cells cleared)", out.clearing_points_per_s / 1e6, cleared);
+        println!(
+            "{} points in {} scans, {:.3} m cells, median of {} runs",
+            out.points, out.scans, a.cell, a.runs
+        );
+        println!(
+            "map + classify        {:>8.1} M points/s  ({:.1}× the naive baseline at {:.1} M/s)",
+            out.map_classify_points_per_s / 1e6,
+            out.ratio_to_baseline,
+            out.baseline_points_per_s / 1e6
+        );
+        println!(
+            "  + free-space clear  {:>8.1} M points/s  ({} cells cleared)",
+            out.clearing_points_per_s / 1e6,
+            cleared
+        );
         println!("occupied cells        {:>8}", occupied);
-        println!("bytes / occupied cell {:>8.1} frozen, {:.1} while active", out.bytes_per_occupied_cell, out.bytes_per_occupied_cell_active);
-        println!("same cells as the baseline: {}", if matches { "yes" } else { "NO" });
+        println!(
+            "bytes / occupied cell {:>8.1} frozen, {:.1} while active",
+            out.bytes_per_occupied_cell, out.bytes_per_occupied_cell_active
+        );
+        println!(
+            "same cells as the baseline: {}",
+            if matches { "yes" } else { "NO" }
+        );
     }
     if !matches {
-        bail!("the occupied cells differ from the naive baseline's ({} vs {})", occupied, base_set.len());
+        bail!(
+            "the occupied cells differ from the naive baseline's ({} vs {})",
+            occupied,
+            base_set.len()
+        );
     }
     Ok(())
 }

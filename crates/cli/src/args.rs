@@ -39,6 +39,18 @@ pub enum Command {
     /// Write the digital twin's scans (lidar frame, PLY and LAS) with the scan list of
     /// their measured poses, the design and the machine file, ready for `cutmap detect`.
     Simulate(SimulateArgs),
+    /// Write one self-contained HTML report (DIR/report.html) from an output folder of
+    /// detect, plan or demo: the summary, the per-section table and the pictures inlined.
+    Report(ReportArgs),
+}
+
+/// Flags of `cutmap report`.
+#[derive(Args, Debug)]
+pub struct ReportArgs {
+    /// Output folder of `cutmap detect`, `plan` or `demo` (holding report.json, or
+    /// sub-folders that do).
+    #[arg(value_name = "DIR")]
+    pub dir: PathBuf,
 }
 
 /// Flags of `cutmap simulate`.
@@ -61,6 +73,10 @@ pub struct DemoArgs {
     /// Compensation rounds at most (plan, cut, re-scan), each from the best machine position.
     #[arg(long, value_name = "N", default_value_t = 6)]
     pub max_rounds: usize,
+    /// Write no pictures (cross-sections, unrolled map, 3D views, commands) and no
+    /// report.html.
+    #[arg(long)]
+    pub no_pictures: bool,
 }
 
 /// Flags of `cutmap plan`.
@@ -153,4 +169,7 @@ pub struct DetectArgs {
     /// Print the report summary as JSON on stdout instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Write no pictures (section_<chainage>.png, unrolled.png, view3d.png, commands.png).
+    #[arg(long)]
+    pub no_pictures: bool,
 }

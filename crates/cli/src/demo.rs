@@ -4,23 +4,26 @@
 //! comparison, a 5 cm one); the under-excavated cells are planned into commands from the
 //! best machine position, the twin cuts along them with the machine's *true* pose (the
 //! plan only knew the measured one), and the roadway is scanned again from the same
-//! stations. Rounds repeat until a re-scan shows no under-excavation or no position can
-//! reach what is left. The re-scan map is built afresh from the re-scans.
+//! stations into the same global map, where free-space clearing empties the cells whose
+//! rock is gone. Rounds repeat until the map shows no under-excavation or no position
+//! can reach what is left (`cutmap_sim::closed_loop`).
 
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 use serde::Serialize;
 
-use cutmap_core::detect::{CellClass, ClassCounts, Detector, Report};
-use cutmap_core::kinematics::{forward, JointState};
-use cutmap_core::plan::{check_command_safety, plan, Command, MachineModel, PlanConfig};
+use cutmap_core::detect::{ClassCounts, Detector, Report};
+use cutmap_core::plan::{MachineModel, PlanConfig};
 use cutmap_core::raster::CellSize;
-use cutmap_sim::{Advance, AsBuilt, PoseSample, Scenario, SimScan};
+use cutmap_sim::closed_loop::{close_loop, Round};
+use cutmap_sim::{Scenario, SimScan};
 
 use crate::args::DemoArgs;
 use crate::detect::write_outputs;
 use crate::plan::write_plan;
+use crate::report::Pictures;
+use cutmap_render::section::PointSample;
 
 /// The paper's figures (SPEC §6).
 const PAPER_POINTS_PER_SCAN: u64 = 46_104;
@@ -51,17 +54,6 @@ struct Stage {
 }
 
 #[derive(Serialize)]
-struct RoundRow {
-    round: usize,
-    machine_chainage_m: f64,
-    commands: usize,
-    unreachable: usize,
-    time_s: f64,
-    under_before: u64,
-    under_after: u64,
-}
-
-#[derive(Serialize)]
 struct Summary {
     scans: Vec<ScanRow>,
     points_total: u64,
@@ -71,7 +63,7 @@ struct Summary {
     before: Stage,
     after: Stage,
     commands: usize,
-    rounds: Vec<RoundRow>,
+    rounds: Vec<Round>,
     cutting_time_s: f64,
     min_clearance_m: f64,
 }
@@ -106,50 +98,6 @@ fn stage(r: &Report) -> Stage {
     }
 }
 
-/// Runs the commands on the twin: the head ball sweeps every move, interpolated in joint
-/// space as the controller drives it, placed with the machine's true pose.
-fn cut(
-    as_built: &mut AsBuilt,
-    machine: &MachineModel,
-    pose: &PoseSample,
-    commands: &[Command],
-) -> Result<()> {
-    let g = &machine.geometry;
-    let head = |q: &JointState| {
-        pose.true_pose
-            .apply(cutmap_core::frames::Point::from_array(forward(g, q)))
-    };
-    let mut prev: Option<JointState> = None;
-    for c in commands {
-        let q = JointState::new(c.theta1_rad, c.theta2_rad, c.d_m);
-        match prev {
-            None => {
-                as_built.cut_ball(head(&q), g.head_radius)?;
-            }
-            Some(p) => {
-                let reach = g.a2 + g.a34 + machine.limits.d.1;
-                let travel = reach * ((q.theta1 - p.theta1).abs() + (q.theta2 - p.theta2).abs())
-                    + (q.d - p.d).abs();
-                let n = (travel / 0.02).ceil().max(1.0) as usize;
-                let mut last = head(&p);
-                for k in 1..=n {
-                    let t = k as f64 / n as f64;
-                    let qi = JointState::new(
-                        p.theta1 + t * (q.theta1 - p.theta1),
-                        p.theta2 + t * (q.theta2 - p.theta2),
-                        p.d + t * (q.d - p.d),
-                    );
-                    let next = head(&qi);
-                    as_built.cut_sweep(last, next, g.head_radius)?;
-                    last = next;
-                }
-            }
-        }
-        prev = Some(q);
-    }
-    Ok(())
-}
-
 /// Runs `cutmap demo`.
 pub fn run(a: &DemoArgs) -> Result<()> {
     let t0 = Instant::now();
@@ -163,8 +111,32 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let det5 = map(&scenario, &run.scans, 0.05)?;
     let r10 = det10.report();
     let r5 = det5.report();
-    write_outputs(&out.join("before"), &det10, &r10)?;
-    write_outputs(&out.join("before_5cm"), &det5, &r5)?;
+    // Scanned points for the cross-section pictures, as the detector sees them.
+    let sample = |scans: &[SimScan]| -> Option<PointSample> {
+        (!a.no_pictures).then(|| {
+            let cfg = scenario.detect_config();
+            let mut p = PointSample::new(0.10, crate::report::POINTS_PER_SLICE);
+            for s in scans {
+                p.add_lidar(
+                    &scenario.design,
+                    &s.cloud,
+                    &scenario.machine.mount,
+                    &s.measured_pose,
+                    &cfg,
+                );
+            }
+            p
+        })
+    };
+    let before_points = sample(&run.scans);
+    let mut after_points = before_points.clone();
+    let pics_before = Pictures {
+        enabled: !a.no_pictures,
+        points: before_points.as_ref(),
+        caption: "before compensation",
+    };
+    write_outputs(&out.join("before"), &det10, &r10, &pics_before)?;
+    write_outputs(&out.join("before_5cm"), &det5, &r5, &Pictures::off())?;
 
     println!("cutmap demo — the paper's experiment in the digital twin (SPEC §6)");
     println!(
@@ -235,104 +207,49 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         r10.removed.isolated
     );
 
-    // Compensation rounds.
-    let face = scenario.as_built.face_chainage_m;
-    let candidates = Advance {
-        start_chainage_m: 2.0,
-        step_m: 0.5,
-        scans: ((face - 4.5 - 2.0) / 0.5).floor().max(1.0) as usize,
-        ..scenario.advance.clone()
-    }
-    .poses(&scenario.design)?;
-    let config = PlanConfig::default();
-    let mut all_commands: Vec<Command> = Vec::new();
-    let mut rounds = Vec::new();
+    // Compensation rounds: plan, cut with the true pose, re-scan into the same global
+    // map (free-space clearing empties what was cut), until nothing is left.
     let mut current = det10;
-    let mut min_clearance = f64::INFINITY;
-    let mut time = 0.0;
-    for round in 0..a.max_rounds {
-        let cells = current.classified_cells();
-        let under_before = cells.iter().filter(|c| c.class == CellClass::Under).count() as u64;
-        if under_before == 0 {
-            break;
-        }
-        let mut best: Option<(usize, cutmap_core::plan::Plan)> = None;
-        for (k, pose) in candidates.iter().enumerate() {
-            let p = plan(
-                &scenario.design,
-                &cells,
-                &machine,
-                &pose.measured_pose,
-                Some(face),
-                &config,
-            )?;
-            if best
-                .as_ref()
-                .is_none_or(|(_, b)| p.commands.len() > b.commands.len())
-            {
-                best = Some((k, p));
-            }
-        }
-        let Some((k, p)) = best else { break };
-        if p.commands.is_empty() {
-            println!(
-                "round {}: no machine position reaches the {} under-excavated cells left",
-                round + 1,
-                under_before
-            );
-            break;
-        }
-        let pose = &candidates[k];
-        let checks = check_command_safety(
-            &scenario.design,
-            &machine,
-            &pose.measured_pose,
-            &p.commands,
-            Some(face),
-        )
-        .context("independent safety re-check")?;
-        min_clearance = min_clearance.min(checks.min_clearance_m);
-        cut(&mut run.as_built, &machine, pose, &p.commands)?;
-        write_plan(&out.join(format!("round{}", round + 1)), &p)?;
+    let res = close_loop(
+        &scenario,
+        &mut run,
+        &mut current,
+        &machine,
+        &PlanConfig::default(),
+        a.max_rounds,
+    )
+    .context("compensation loop")?;
+    for r in &res.rounds {
+        println!(
+            "round {}: machine at {:.1} m, {} commands ({} unreachable from there), {:.0} s of cutting; re-scan cleared {} cells; under-excavated cells {} → {}",
+            r.round, r.machine_chainage_m, r.commands, r.unreachable, r.time_s, r.cleared_cells, r.under_before, r.under_after
+        );
+    }
+    if let Some(p) = &res.last_plan {
+        write_plan(&out.join("last_round"), p)?;
+    }
+    let all_commands = res.commands;
+    let rounds = res.rounds;
+    let time: f64 = rounds.iter().map(|r| r.time_s).sum();
+    let min_clearance = rounds
+        .iter()
+        .map(|r| r.min_clearance_m)
+        .fold(f64::INFINITY, f64::min);
+    if !a.no_pictures {
         let rescans: Vec<SimScan> = run
             .poses
             .iter()
             .map(|s| scenario.scan(&run.as_built, s))
             .collect::<Result<_, _>>()?;
-        current = map(&scenario, &rescans, 0.10)?;
-        let under_after = current
-            .classified_cells()
-            .iter()
-            .filter(|c| c.class == CellClass::Under)
-            .count() as u64;
-        println!(
-            "round {}: machine at {:.1} m, {} commands ({} unreachable from there), {:.0} s of cutting; under-excavated cells {} → {}",
-            round + 1,
-            pose.chainage_m,
-            p.commands.len(),
-            p.unreachable.len(),
-            p.total_time_s,
-            under_before,
-            under_after
-        );
-        rounds.push(RoundRow {
-            round: round + 1,
-            machine_chainage_m: pose.chainage_m,
-            commands: p.commands.len(),
-            unreachable: p.unreachable.len(),
-            time_s: p.total_time_s,
-            under_before,
-            under_after,
-        });
-        for mut c in p.commands {
-            c.time_s += time;
-            c.index = all_commands.len();
-            all_commands.push(c);
-        }
-        time += p.total_time_s;
+        after_points = sample(&rescans);
     }
     let after = current.report();
-    write_outputs(&out.join("after"), &current, &after)?;
+    let pics_after = Pictures {
+        enabled: !a.no_pictures,
+        points: after_points.as_ref(),
+        caption: "after compensation",
+    };
+    write_outputs(&out.join("after"), &current, &after, &pics_after)?;
     cutmap_io::report::write_json(&out.join("commands.json"), &all_commands)?;
     println!();
     println!(
@@ -368,6 +285,11 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         },
     };
     cutmap_io::report::write_json(&out.join("summary.json"), &summary)?;
+    if !a.no_pictures {
+        crate::report::write_commands_picture(out, &all_commands, "all compensation rounds")?;
+        let html = cutmap_render::html::write_report(out)?;
+        println!("report: {}", html.display());
+    }
     println!(
         "wrote {} ({:.1} s)",
         out.display(),

@@ -12,7 +12,10 @@ use cutmap_io::config::{
     entry_pose, load_design, load_machine, load_scan_list, DesignConfig, MachineConfig,
 };
 
+use cutmap_render::section::PointSample;
+
 use crate::args::{DetectArgs, RuleArg, ScanFrame};
+use crate::report::Pictures;
 
 /// Builds the detector from the design file and the flags that override it.
 pub fn detector_from_args(a: &DetectArgs, cfg: &DesignConfig) -> Result<Detector> {
@@ -76,13 +79,21 @@ pub struct Mapped {
     pub machine: Option<MachineConfig>,
     /// The machine's pose at the last scan of the scan list.
     pub last_pose: Option<Transform<Body, Roadway>>,
+    /// A sample of the scanned points for the cross-section pictures (none with
+    /// --no-pictures).
+    pub points: Option<PointSample>,
 }
 
 /// Runs `cutmap detect`.
 pub fn run(a: &DetectArgs) -> Result<Report> {
     let m = build(a)?;
     let report = m.detector.report();
-    write_outputs(&a.out, &m.detector, &report)?;
+    let pics = Pictures {
+        enabled: !a.no_pictures,
+        points: m.points.as_ref(),
+        caption: "",
+    };
+    write_outputs(&a.out, &m.detector, &report, &pics)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -98,6 +109,8 @@ pub fn build(a: &DetectArgs) -> Result<Mapped> {
     let mut last_pose = None;
     let mut machine_cfg = None;
     let mut det = detector_from_args(a, &cfg)?;
+    let mut points = (!a.no_pictures)
+        .then(|| PointSample::new(det.grid().cell().along, crate::report::POINTS_PER_SLICE));
     if a.scans.is_empty() && a.scan_list.is_none() {
         bail!("no scans: give scan files, or --scan-list LIST with --machine MACHINE.toml");
     }
@@ -117,9 +130,18 @@ pub fn build(a: &DetectArgs) -> Result<Mapped> {
         let s = match &mine_to_roadway {
             Some(t) => {
                 let c = t.apply_cloud(&Cloud::<Mine>::assume_frame(table.xyz));
+                if let Some(p) = points.as_mut() {
+                    p.add_roadway(det.design(), c.as_slice());
+                }
                 det.add_roadway_scan(&c, None)
             }
-            None => det.add_roadway_scan(&Cloud::<Roadway>::assume_frame(table.xyz), None),
+            None => {
+                let c = Cloud::<Roadway>::assume_frame(table.xyz);
+                if let Some(p) = points.as_mut() {
+                    p.add_roadway(det.design(), c.as_slice());
+                }
+                det.add_roadway_scan(&c, None)
+            }
         };
         pb.inc(1);
         pb.println(format!(
@@ -163,11 +185,11 @@ pub fn build(a: &DetectArgs) -> Result<Mapped> {
             let table = cutmap_io::read_points(&e.file)
                 .with_context(|| format!("{}:{}", list.display(), e.line))?;
             let pose = entry_pose(e, machine.pose_rotation);
-            let s = det.add_lidar_scan(
-                &Cloud::<Lidar>::assume_frame(table.xyz),
-                &machine.mount,
-                &pose,
-            );
+            let cloud = Cloud::<Lidar>::assume_frame(table.xyz);
+            if let Some(p) = points.as_mut() {
+                p.add_lidar(det.design(), &cloud, &machine.mount, &pose, det.config());
+            }
+            let s = det.add_lidar_scan(&cloud, &machine.mount, &pose);
             pb.inc(1);
             pb.println(format!(
                 "{}: {} points, {} in the raster",
@@ -186,15 +208,23 @@ pub fn build(a: &DetectArgs) -> Result<Mapped> {
         detector: det,
         machine: machine_cfg,
         last_pose,
+        points,
     })
 }
 
-/// Writes report.json, sections.csv and cells.ply into `out`.
-pub fn write_outputs(out: &Path, det: &Detector, report: &Report) -> Result<()> {
+/// Writes report.json, sections.csv and cells.ply into `out`, and the pictures that
+/// `pics` asks for (section_<chainage>.png, unrolled.png, view3d.png).
+pub fn write_outputs(
+    out: &Path,
+    det: &Detector,
+    report: &Report,
+    pics: &Pictures<'_>,
+) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     cutmap_io::report::write_report_json(&out.join("report.json"), report)?;
     cutmap_io::report::write_sections_csv(&out.join("sections.csv"), report)?;
     cutmap_io::report::write_classified_cells_ply(&out.join("cells.ply"), &det.classified_cells())?;
+    crate::report::write_detect_pictures(out, det, report, pics)?;
     Ok(())
 }
 

@@ -5,6 +5,7 @@ mod args;
 mod demo;
 mod detect;
 mod plan;
+mod report;
 mod simulate;
 
 use std::process::ExitCode;
@@ -18,6 +19,7 @@ fn main() -> ExitCode {
         args::Command::Plan(a) => plan::run(&a),
         args::Command::Demo(a) => demo::run(&a),
         args::Command::Simulate(a) => simulate::run(&a),
+        args::Command::Report(a) => report::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

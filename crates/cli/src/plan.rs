@@ -72,7 +72,12 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     )
     .context("the independent safety re-check rejected the plan: no commands written")?;
     let out = &a.detect.out;
-    write_outputs(out, &m.detector, &report)?;
+    let pics = crate::report::Pictures {
+        enabled: !a.detect.no_pictures,
+        points: m.points.as_ref(),
+        caption: "",
+    };
+    write_outputs(out, &m.detector, &report, &pics)?;
     print_summary(&report);
     print_plan(&p);
     println!(
@@ -83,6 +88,9 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         println!("dry run: no command files written");
     } else {
         write_plan(out, &p)?;
+        if !a.detect.no_pictures {
+            crate::report::write_commands_picture(out, &p.commands, "")?;
+        }
         println!("wrote {}", out.display());
     }
     Ok(())

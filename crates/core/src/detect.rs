@@ -639,6 +639,9 @@ impl Detector {
             if r > reach || r < self.config.min_range_m {
                 continue;
             }
+            // Rays within the cell's inscribed angular radius count. (A ray through the
+            // rim may pass a surface lying in the cell's other part at grazing incidence:
+            // such a cell is emptied and re-hit by the next scan — churn, not error.)
             // Each bin's ray leaves the cell where the slab test says (in the section
             // frame at the cell, where the cell is a box); it passed the cell if it ended
             // beyond that, plus the range noise.

@@ -52,7 +52,7 @@ impl RangeImage {
         } else {
             (if v[2] > 0.0 { 4 } else { 5 }, az, v[0], v[1])
         };
-        if !(m > 0.0) {
+        if m.is_nan() || m <= 0.0 {
             return None;
         }
         let u = (a / m + 1.0) * self.inv_bin;

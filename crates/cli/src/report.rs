@@ -1,0 +1,152 @@
+//! Pictures of the detection and plan outputs, and `cutmap report`: the glue between the
+//! commands and `cutmap-render`.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use cutmap_core::detect::{Detector, Report};
+use cutmap_core::plan::Command;
+use cutmap_render::commands::{render_commands, COMMANDS_SIZE};
+use cutmap_render::section::{
+    default_stations, render_section, section_file_name, PointSample, SectionGeometry,
+    SectionInput, SECTION_SIZE,
+};
+use cutmap_render::unrolled::{render_unrolled, UnrolledInput, UNROLLED_SIZE};
+use cutmap_render::view3d::{render_view3d, View3dInput, Viewpoint, VIEW3D_SIZE};
+
+use crate::args::ReportArgs;
+
+/// Which pictures `write_outputs` draws, and with what.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Pictures<'a> {
+    /// Draw pictures at all (`--no-pictures` turns them off).
+    pub enabled: bool,
+    /// Scanned points for the cross-sections (none: cells only).
+    pub points: Option<&'a PointSample>,
+    /// Caption put before each title (e.g. "before compensation"), or empty.
+    pub caption: &'a str,
+}
+
+impl Pictures<'_> {
+    /// No pictures.
+    pub fn off() -> Pictures<'static> {
+        Pictures::default()
+    }
+}
+
+/// Points kept per raster slice for the cross-sections.
+pub const POINTS_PER_SLICE: usize = 4000;
+
+fn bar(n: usize) -> ProgressBar {
+    let pb = ProgressBar::new(n as u64);
+    pb.set_style(
+        ProgressStyle::with_template("pictures [{bar:30}] {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    pb
+}
+
+/// Writes the detection pictures into `out`: `section_<chainage>.png` at the default
+/// stations, `unrolled.png` and `view3d.png`. Earlier `section_*.png` there are removed.
+pub fn write_detect_pictures(
+    out: &Path,
+    det: &Detector,
+    report: &Report,
+    pics: &Pictures<'_>,
+) -> Result<()> {
+    if !pics.enabled {
+        return Ok(());
+    }
+    if let Ok(entries) = std::fs::read_dir(out) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            if name.starts_with("section_") && name.ends_with(".png") {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+    let design = det.design();
+    let cell = det.grid().cell();
+    let cells = det.classified_cells();
+    let columns = det.columns();
+    let stations = default_stations(&columns, cell.along, &report.sections);
+    let pb = bar(stations.len() + 2);
+    let geometry = SectionGeometry::new(design);
+    let half = cell.along / 2.0;
+    for s in &stations {
+        let name = section_file_name(*s);
+        pb.set_message(name.clone());
+        let points = pics.points.map(|p| p.near(*s, half)).unwrap_or_default();
+        let plot = render_section(
+            &SectionInput {
+                design,
+                geometry: &geometry,
+                chainage_m: *s,
+                cell,
+                cells: &cells,
+                points: &points,
+                points_half_width_m: half,
+                caption: pics.caption,
+            },
+            SECTION_SIZE,
+        )?;
+        plot.image.save_png(&out.join(&name))?;
+        pb.inc(1);
+    }
+    pb.set_message("unrolled.png");
+    if !columns.is_empty() {
+        let plot = render_unrolled(
+            &UnrolledInput {
+                design,
+                grid: det.grid(),
+                columns: &columns,
+                face_chainage_m: report.face_chainage_m,
+                caption: pics.caption,
+            },
+            UNROLLED_SIZE,
+        )?;
+        plot.image.save_png(&out.join("unrolled.png"))?;
+    }
+    pb.inc(1);
+    pb.set_message("view3d.png");
+    let title = if pics.caption.is_empty() {
+        "Classified raster map".to_string()
+    } else {
+        format!("Classified raster map — {}", pics.caption)
+    };
+    let img = render_view3d(
+        &View3dInput {
+            cells: &cells,
+            cell,
+            title: &title,
+        },
+        &[Viewpoint::ABOVE_LEFT, Viewpoint::BELOW_RIGHT],
+        VIEW3D_SIZE,
+    )?;
+    img.save_png(&out.join("view3d.png"))?;
+    pb.inc(1);
+    pb.finish_and_clear();
+    Ok(())
+}
+
+/// Writes `commands.png` (θ1, θ2, d and the strokes over time) into `out`, if there are
+/// commands.
+pub fn write_commands_picture(out: &Path, commands: &[Command], caption: &str) -> Result<()> {
+    if commands.is_empty() {
+        return Ok(());
+    }
+    let plot = render_commands(commands, caption, COMMANDS_SIZE)?;
+    plot.image.save_png(&out.join("commands.png"))?;
+    Ok(())
+}
+
+/// Runs `cutmap report DIR`: writes DIR/report.html.
+pub fn run(a: &ReportArgs) -> Result<()> {
+    let path = cutmap_render::html::write_report(&a.dir)
+        .with_context(|| format!("cannot write the report of {}", a.dir.display()))?;
+    println!("wrote {}", path.display());
+    Ok(())
+}

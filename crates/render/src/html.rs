@@ -1,0 +1,537 @@
+//! `report.html`: one self-contained HTML file an engineer opens in any browser — the
+//! summary table, the per-section table and the pictures, inlined as base64 PNG data
+//! URIs. No scripts, no external resources.
+//!
+//! [`collect_dir`] reads an output folder of `cutmap detect`, `plan` or `demo`:
+//! `report.json` (schema: `docs/report.md`) and the pictures beside it; for a demo
+//! folder, each sub-folder holding a `report.json` (`before/`, `before_5cm/`, `after/`)
+//! becomes a part, with `summary.json` and the pictures of the folder itself.
+
+use std::path::{Path, PathBuf};
+
+use base64::Engine;
+use serde_json::Value;
+
+use crate::{RenderError, Result};
+
+/// A picture of the report.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Picture {
+    /// Caption under the picture.
+    pub caption: String,
+    /// The PNG file's bytes.
+    pub png: Vec<u8>,
+}
+
+/// One part of the report: a detection result (a `report.json`) with its pictures.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReportPart {
+    /// Heading of the part.
+    pub heading: String,
+    /// The parsed `report.json`, if any.
+    pub report: Option<Value>,
+    /// The parsed `plan.json`, if any.
+    pub plan: Option<Value>,
+    /// Its pictures.
+    pub pictures: Vec<Picture>,
+}
+
+/// The whole report page.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReportPage {
+    /// The page title.
+    pub title: String,
+    /// The demo's `summary.json`, if any.
+    pub summary: Option<Value>,
+    /// The parts.
+    pub parts: Vec<ReportPart>,
+}
+
+fn read(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|source| RenderError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+fn read_json(path: &Path) -> Result<Option<Value>> {
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let bytes = read(path)?;
+    serde_json::from_slice(&bytes)
+        .map(Some)
+        .map_err(|e| RenderError::Input {
+            path: path.to_path_buf(),
+            message: format!("not valid JSON: {e}"),
+        })
+}
+
+/// Caption and sort key of a picture file name.
+fn caption_of(name: &str) -> (u8, f64, String) {
+    let stem = name.trim_end_matches(".png");
+    if let Some(s) = stem.strip_prefix("section_") {
+        let ch: f64 = s.parse().unwrap_or(f64::MAX);
+        return (
+            0,
+            ch,
+            format!("Cross-section at chainage {s} m, looking in the driving direction"),
+        );
+    }
+    match stem {
+        "unrolled" => (
+            1,
+            0.0,
+            "Unrolled deviation map (chainage × outline length)".into(),
+        ),
+        "view3d" => (2, 0.0, "3D view of the classified raster map".into()),
+        "commands" => (
+            3,
+            0.0,
+            "Cutting commands: θ1, θ2, d and cylinder strokes over time".into(),
+        ),
+        _ => (4, 0.0, stem.replace('_', " ")),
+    }
+}
+
+/// The PNG pictures of a folder, in reading order: cross-sections by chainage, the
+/// unrolled map, the 3D view, the commands, then any others by name.
+pub fn pictures_in(dir: &Path) -> Result<Vec<Picture>> {
+    let mut found = Vec::new();
+    let entries = std::fs::read_dir(dir).map_err(|source| RenderError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    for e in entries.flatten() {
+        let p = e.path();
+        let name = e.file_name().to_string_lossy().to_string();
+        if p.is_file() && name.ends_with(".png") {
+            let (k, ch, caption) = caption_of(&name);
+            found.push((k, ch, name, caption, p));
+        }
+    }
+    found.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
+    found
+        .into_iter()
+        .map(|(_, _, _, caption, p)| {
+            Ok(Picture {
+                caption,
+                png: read(&p)?,
+            })
+        })
+        .collect()
+}
+
+fn heading_of(folder: &str) -> String {
+    match folder {
+        "before" => "Before compensation (10 cm cells)".into(),
+        "before_5cm" => "Before compensation (5 cm cells)".into(),
+        "after" => "After compensation (re-scan, 10 cm cells)".into(),
+        other => other.to_string(),
+    }
+}
+
+/// Reads an output folder of `cutmap detect`, `plan` or `demo` into a report page.
+pub fn collect_dir(dir: &Path) -> Result<ReportPage> {
+    let mut parts = Vec::new();
+    let root_report = read_json(&dir.join("report.json"))?;
+    let summary = read_json(&dir.join("summary.json"))?;
+    let root_plan = read_json(&dir.join("plan.json"))?;
+    let root_pictures = pictures_in(dir)?;
+    let is_single = root_report.is_some();
+    if is_single {
+        parts.push(ReportPart {
+            heading: if root_plan.is_some() {
+                "Detection and plan".into()
+            } else {
+                "Detection".into()
+            },
+            report: root_report,
+            plan: root_plan,
+            pictures: root_pictures.clone(),
+        });
+    } else {
+        let mut subs: Vec<(u8, String, PathBuf)> = std::fs::read_dir(dir)
+            .map_err(|source| RenderError::Io {
+                path: dir.to_path_buf(),
+                source,
+            })?
+            .flatten()
+            .filter(|e| e.path().join("report.json").is_file())
+            .map(|e| {
+                let name = e.file_name().to_string_lossy().to_string();
+                let rank = match name.as_str() {
+                    "before" => 0,
+                    "before_5cm" => 1,
+                    "after" => 2,
+                    _ => 3,
+                };
+                (rank, name, e.path())
+            })
+            .collect();
+        subs.sort();
+        for (_, name, path) in subs {
+            parts.push(ReportPart {
+                heading: heading_of(&name),
+                report: read_json(&path.join("report.json"))?,
+                plan: read_json(&path.join("plan.json"))?,
+                pictures: pictures_in(&path)?,
+            });
+        }
+        if !root_pictures.is_empty() {
+            parts.push(ReportPart {
+                heading: "Compensation".into(),
+                report: None,
+                plan: None,
+                pictures: root_pictures,
+            });
+        }
+    }
+    if !parts.iter().any(|p| p.report.is_some()) {
+        return Err(RenderError::Input {
+            path: dir.join("report.json"),
+            message: "no report.json here or in a sub-folder: give an output folder of cutmap detect, plan or demo".into(),
+        });
+    }
+    let title = format!(
+        "cutmap report — {}",
+        dir.file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_else(|| dir.display().to_string())
+    );
+    Ok(ReportPage {
+        title,
+        summary,
+        parts,
+    })
+}
+
+/// Writes `DIR/report.html` from the folder's outputs and returns its path.
+pub fn write_report(dir: &Path) -> Result<PathBuf> {
+    let page = collect_dir(dir)?;
+    let path = dir.join("report.html");
+    std::fs::write(&path, render_html(&page)).map_err(|source| RenderError::Io {
+        path: path.clone(),
+        source,
+    })?;
+    Ok(path)
+}
+
+/// Escapes text for HTML.
+pub fn escape(s: &str) -> String {
+    let mut o = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => o.push_str("&amp;"),
+            '<' => o.push_str("&lt;"),
+            '>' => o.push_str("&gt;"),
+            '"' => o.push_str("&quot;"),
+            '\'' => o.push_str("&#39;"),
+            c => o.push(c),
+        }
+    }
+    o
+}
+
+fn get<'a>(v: &'a Value, path: &str) -> Option<&'a Value> {
+    path.split('.').try_fold(v, |v, k| v.get(k))
+}
+
+fn num(v: &Value, path: &str, digits: usize) -> String {
+    match get(v, path) {
+        Some(Value::Number(n)) => match (n.as_u64(), n.as_i64(), n.as_f64()) {
+            (Some(u), _, _) if digits == 0 => u.to_string(),
+            (_, Some(i), _) if digits == 0 => i.to_string(),
+            (_, _, Some(f)) => format!("{f:.digits$}"),
+            _ => n.to_string(),
+        },
+        Some(Value::String(s)) => escape(s),
+        Some(Value::Null) | None => "—".into(),
+        Some(other) => escape(&other.to_string()),
+    }
+}
+
+fn pct(v: &Value, path: &str) -> String {
+    match get(v, path).and_then(Value::as_f64) {
+        Some(f) => format!("{:.1} %", 100.0 * f),
+        None => "—".into(),
+    }
+}
+
+fn row(out: &mut String, k: &str, v: String) {
+    out.push_str(&format!("<tr><th>{}</th><td>{}</td></tr>\n", escape(k), v));
+}
+
+fn summary_table(r: &Value) -> String {
+    let mut t = String::from("<table class=\"kv\">\n");
+    row(&mut t, "points read", num(r, "points_in", 0));
+    row(&mut t, "points mapped", num(r, "points_mapped", 0));
+    row(
+        &mut t,
+        "points removed",
+        format!(
+            "non-finite {}, range {}, machine body {}, outside raster {}, isolated {}",
+            num(r, "removed.non_finite", 0),
+            num(r, "removed.out_of_range", 0),
+            num(r, "removed.body_mask", 0),
+            num(r, "removed.outside_raster", 0),
+            num(r, "removed.isolated", 0)
+        ),
+    );
+    row(
+        &mut t,
+        "cell size (m)",
+        format!(
+            "{} × {} × {}",
+            num(r, "cell_size_m.along", 3),
+            num(r, "cell_size_m.across", 3),
+            num(r, "cell_size_m.up", 3)
+        ),
+    );
+    row(&mut t, "occupied cells", num(r, "occupied_cells", 0));
+    row(&mut t, "data reduction", pct(r, "data_reduction"));
+    row(&mut t, "class rule", num(r, "rule", 0));
+    row(
+        &mut t,
+        "cells",
+        format!(
+            "<span class=\"under\">under {}</span>, <span class=\"over\">over {}</span>, within {}, not yet excavated {}",
+            num(r, "cells.under", 0),
+            num(r, "cells.over", 0),
+            num(r, "cells.within", 0),
+            num(r, "cells.not_excavated", 0)
+        ),
+    );
+    row(
+        &mut t,
+        "rule disagreements (cells)",
+        num(r, "rule_disagreements", 0),
+    );
+    row(
+        &mut t,
+        "under-excavation volume",
+        format!(
+            "{} m³ ({} m³/m; beyond tolerance {} m³)",
+            num(r, "volume_m3.under", 3),
+            num(r, "volume_m3.under_per_m", 3),
+            num(r, "volume_m3.under_beyond_tolerance", 3)
+        ),
+    );
+    row(
+        &mut t,
+        "over-excavation volume",
+        format!(
+            "{} m³ ({} m³/m; beyond tolerance {} m³)",
+            num(r, "volume_m3.over", 3),
+            num(r, "volume_m3.over_per_m", 3),
+            num(r, "volume_m3.over_beyond_tolerance", 3)
+        ),
+    );
+    row(
+        &mut t,
+        "evaluated length (m)",
+        num(r, "evaluated_length_m", 2),
+    );
+    row(
+        &mut t,
+        "working face (chainage, m)",
+        num(r, "face_chainage_m", 2),
+    );
+    if let Some(Value::Array(scans)) = get(r, "scans") {
+        row(&mut t, "scans", scans.len().to_string());
+    }
+    t.push_str("</table>\n");
+    t
+}
+
+fn sections_table(r: &Value) -> String {
+    let Some(Value::Array(rows)) = get(r, "sections") else {
+        return "<p>No section windows.</p>\n".into();
+    };
+    let mut t = String::from(
+        "<table class=\"grid\">\n<thead><tr><th>from (m)</th><th>to (m)</th><th>design area (m²)</th><th>as-built area (m²)</th><th>under area (m²)</th><th>over area (m²)</th><th>deviation (%)</th><th>max under (m)</th><th>at chainage, y, z (m)</th><th>max over (m)</th><th>at chainage, y, z (m)</th><th>cells under</th><th>cells over</th><th>cells within</th><th>coverage</th></tr></thead>\n<tbody>\n",
+    );
+    for s in rows {
+        let at = |k: &str| {
+            format!(
+                "{}, {}, {}",
+                num(s, &format!("{k}.chainage_m"), 2),
+                num(s, &format!("{k}.y_m"), 2),
+                num(s, &format!("{k}.z_m"), 2)
+            )
+        };
+        let under_cells = get(s, "cells_under").and_then(Value::as_u64).unwrap_or(0);
+        let over_cells = get(s, "cells_over").and_then(Value::as_u64).unwrap_or(0);
+        t.push_str(&format!(
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td{}>{}</td><td{}>{}</td><td>{}</td><td>{}</td></tr>\n",
+            num(s, "chainage_from_m", 2),
+            num(s, "chainage_to_m", 2),
+            num(s, "design_area_m2", 3),
+            num(s, "as_built_area_m2", 3),
+            num(s, "under_area_m2", 3),
+            num(s, "over_area_m2", 3),
+            num(s, "deviation_percent", 2),
+            num(s, "max_under.deviation_m", 3),
+            at("max_under"),
+            num(s, "max_over.deviation_m", 3),
+            at("max_over"),
+            if under_cells > 0 { " class=\"under\"" } else { "" },
+            num(s, "cells_under", 0),
+            if over_cells > 0 { " class=\"over\"" } else { "" },
+            num(s, "cells_over", 0),
+            num(s, "cells_within", 0),
+            pct(s, "coverage"),
+        ));
+    }
+    t.push_str("</tbody>\n</table>\n");
+    t
+}
+
+fn plan_table(p: &Value) -> String {
+    let len = |k: &str| match get(p, k) {
+        Some(Value::Array(a)) => a.len().to_string(),
+        _ => "—".into(),
+    };
+    let mut t = String::from("<table class=\"kv\">\n");
+    row(&mut t, "regions", len("regions"));
+    row(&mut t, "commands", len("commands"));
+    row(&mut t, "unreachable targets", len("unreachable"));
+    row(&mut t, "cutting time (s)", num(p, "total_time_s", 1));
+    t.push_str("</table>\n");
+    t
+}
+
+fn demo_summary(s: &Value) -> String {
+    let mut t = String::from("<table class=\"kv\">\n");
+    row(&mut t, "points (all scans)", num(s, "points_total", 0));
+    for (k, label) in [("cells_10cm", "10 cm map"), ("cells_5cm", "5 cm map")] {
+        row(
+            &mut t,
+            label,
+            format!(
+                "{} occupied cells from {} points, data reduction {}",
+                num(s, &format!("{k}.occupied"), 0),
+                num(s, &format!("{k}.points_mapped"), 0),
+                pct(s, &format!("{k}.data_reduction"))
+            ),
+        );
+    }
+    row(
+        &mut t,
+        "paper",
+        format!(
+            "{} points per scan, {} cells at 10 cm, data reduction {}",
+            num(s, "paper.points_per_scan", 0),
+            num(s, "paper.cells_10cm", 0),
+            pct(s, "paper.data_reduction")
+        ),
+    );
+    for (k, label) in [
+        ("before", "before compensation"),
+        ("after", "after compensation"),
+    ] {
+        row(
+            &mut t,
+            label,
+            format!(
+                "<span class=\"under\">under {}</span>, <span class=\"over\">over {}</span> cells; under {} m³, over {} m³",
+                num(s, &format!("{k}.cells.under"), 0),
+                num(s, &format!("{k}.cells.over"), 0),
+                num(s, &format!("{k}.volume_m3_under"), 3),
+                num(s, &format!("{k}.volume_m3_over"), 3)
+            ),
+        );
+    }
+    row(&mut t, "commands", num(s, "commands", 0));
+    row(&mut t, "cutting time (s)", num(s, "cutting_time_s", 1));
+    row(
+        &mut t,
+        "minimum clearance (m)",
+        num(s, "min_clearance_m", 3),
+    );
+    t.push_str("</table>\n");
+    if let Some(Value::Array(rounds)) = get(s, "rounds") {
+        if !rounds.is_empty() {
+            t.push_str("<h3>Compensation rounds</h3>\n<table class=\"grid\">\n<thead><tr><th>round</th><th>machine at (m)</th><th>commands</th><th>unreachable</th><th>time (s)</th><th>under cells before</th><th>under cells after</th></tr></thead>\n<tbody>\n");
+            for r in rounds {
+                t.push_str(&format!(
+                    "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
+                    num(r, "round", 0),
+                    num(r, "machine_chainage_m", 2),
+                    num(r, "commands", 0),
+                    num(r, "unreachable", 0),
+                    num(r, "time_s", 1),
+                    num(r, "under_before", 0),
+                    num(r, "under_after", 0)
+                ));
+            }
+            t.push_str("</tbody>\n</table>\n");
+        }
+    }
+    t
+}
+
+/// The base64 data URI of PNG bytes.
+pub fn png_data_uri(png: &[u8]) -> String {
+    format!(
+        "data:image/png;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(png)
+    )
+}
+
+const STYLE: &str = "body{font-family:'DejaVu Sans',Arial,sans-serif;margin:24px;color:#222;max-width:1500px}\
+h1{font-size:24px}h2{font-size:20px;border-bottom:2px solid #ccc;padding-bottom:4px;margin-top:36px}h3{font-size:16px}\
+table{border-collapse:collapse;margin:8px 0 16px 0;font-size:13px}\
+th,td{border:1px solid #ccc;padding:3px 8px;text-align:right}\
+table.kv th{text-align:left;background:#f4f4f4}table.kv td{text-align:left}\
+table.grid thead th{background:#eee;position:sticky;top:0}\
+.under{color:#b2182b;font-weight:bold}.over{color:#2166ac;font-weight:bold}\
+figure{margin:16px 0}figure.half{display:inline-block;width:49%;margin:8px 0.5%;vertical-align:top}figure img{max-width:100%;border:1px solid #ddd}figcaption{font-size:13px;color:#555}\
+.note{font-size:13px;color:#555}";
+
+/// The page as one self-contained HTML document.
+pub fn render_html(page: &ReportPage) -> String {
+    let mut h = String::new();
+    h.push_str("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n");
+    h.push_str("<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n");
+    h.push_str("<link rel=\"icon\" href=\"data:,\">\n");
+    h.push_str(&format!("<title>{}</title>\n", escape(&page.title)));
+    h.push_str(&format!("<style>{STYLE}</style>\n</head>\n<body>\n"));
+    h.push_str(&format!("<h1>{}</h1>\n", escape(&page.title)));
+    h.push_str("<p class=\"note\">Signed deviation δ &gt; 0 beyond the design outline (into the rock, over-excavation), δ &lt; 0 inside the opening (under-excavation: rock still to cut). Lengths in m, areas in m², volumes in m³. Chainage: length along the designed centreline from the opening point.</p>\n");
+    if let Some(s) = &page.summary {
+        h.push_str("<h2>Summary of the run</h2>\n");
+        h.push_str(&demo_summary(s));
+    }
+    for part in &page.parts {
+        h.push_str(&format!("<h2>{}</h2>\n", escape(&part.heading)));
+        if let Some(r) = &part.report {
+            h.push_str("<h3>Summary</h3>\n");
+            h.push_str(&summary_table(r));
+        }
+        if let Some(p) = &part.plan {
+            h.push_str("<h3>Plan</h3>\n");
+            h.push_str(&plan_table(p));
+        }
+        for pic in &part.pictures {
+            let class = if pic.caption.starts_with("Cross-section") {
+                " class=\"half\""
+            } else {
+                ""
+            };
+            h.push_str(&format!(
+                "<figure{}><img src=\"{}\" alt=\"{}\"><figcaption>{}</figcaption></figure>\n",
+                class,
+                png_data_uri(&pic.png),
+                escape(&pic.caption),
+                escape(&pic.caption)
+            ));
+        }
+        if let Some(r) = &part.report {
+            h.push_str("<h3>Per section window</h3>\n");
+            h.push_str(&sections_table(r));
+        }
+    }
+    h.push_str("</body>\n</html>\n");
+    h
+}

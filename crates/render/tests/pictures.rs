@@ -1,0 +1,489 @@
+//! The pictures show what the geometry says: the design outline where it must be, an
+//! under-excavated hump at its chainage and outline position in the unrolled map, and the
+//! report is a well-formed HTML page whose images are PNG data URIs.
+//!
+//! Set `CUTMAP_RENDER_KEEP=DIR` to keep the pictures (to look at them).
+//! Set `CUTMAP_CHROMIUM_TEST=1` to also load the report in headless Chromium
+//! (`.ci/chromium-check.sh`, which installs Debian's `chromium` if missing).
+
+use std::path::{Path, PathBuf};
+
+use base64::Engine;
+use cutmap_core::design::{Alignment, Design, Section, Shape, Tolerance};
+use cutmap_core::detect::{CellClass, DetectConfig, Detector, FaceRule};
+use cutmap_core::frames::{Cloud, Roadway};
+use cutmap_core::kinematics::CylinderStrokes;
+use cutmap_core::plan::{Command, CommandKind};
+use cutmap_core::raster::CellSize;
+use cutmap_render::commands::{render_commands, COMMANDS_SIZE};
+use cutmap_render::html::{collect_dir, render_html, write_report};
+use cutmap_render::section::{
+    default_stations, render_section, section_file_name, PointSample, SectionGeometry,
+    SectionInput, SECTION_SIZE,
+};
+use cutmap_render::unrolled::{is_over_colour, is_under_colour, render_unrolled, UnrolledInput};
+use cutmap_render::view3d::{render_view3d, View3dInput, Viewpoint, VIEW3D_SIZE};
+use cutmap_render::{class_colour, Image, OUTLINE_COLOUR};
+
+const W: f64 = 4.5;
+const WALL: f64 = 2.0;
+const LEN: f64 = 12.0;
+/// The hump: rock 0.30 m proud of the left wall (y = +W/2), chainage 5–6 m, z 0.8–1.6 m.
+const HUMP_H: f64 = 0.30;
+const HUMP_S: (f64, f64) = (5.0, 6.0);
+const HUMP_Z: (f64, f64) = (0.8, 1.6);
+/// Over-break: 0.25 m beyond the roof crown, chainage 8–9 m, |y| < 0.6 m.
+const POCKET_D: f64 = 0.25;
+const POCKET_S: (f64, f64) = (8.0, 9.0);
+
+fn design() -> Design {
+    Design::new(
+        Alignment::straight(LEN).unwrap(),
+        Section::new(
+            "section",
+            Shape::SemicircularArch {
+                width: W,
+                wall_height: WALL,
+            },
+        )
+        .unwrap(),
+        Tolerance::default(),
+    )
+    .unwrap()
+}
+
+/// The design surface every 4 cm, with the hump and the pocket.
+fn scan(design: &Design) -> Vec<[f64; 3]> {
+    let o = design.section.outline();
+    let step = 0.04;
+    let ns = (LEN / step) as usize;
+    let nu = (o.length() / step) as usize;
+    let mut pts = Vec::with_capacity(ns * nu);
+    for a in 0..ns {
+        let s = (a as f64 + 0.3) * step;
+        for b in 0..nu {
+            let u = (b as f64 + 0.3) * o.length() / nu as f64;
+            let p = o.point_at(u);
+            let n = o.normal_at(u);
+            let mut d = 0.0;
+            if s > HUMP_S.0 && s < HUMP_S.1 && n[0] > 0.9 && p[1] > HUMP_Z.0 && p[1] < HUMP_Z.1 {
+                d = -HUMP_H;
+            }
+            if s > POCKET_S.0 && s < POCKET_S.1 && p[1] > WALL + 1.5 && p[0].abs() < 0.6 {
+                d = POCKET_D;
+            }
+            pts.push([s, p[0] + d * n[0], p[1] + d * n[1]]);
+        }
+    }
+    pts
+}
+
+struct Fixture {
+    design: Design,
+    det: Detector,
+    points: Vec<[f64; 3]>,
+}
+
+fn fixture() -> Fixture {
+    let design = design();
+    let cfg = DetectConfig {
+        face: FaceRule::None,
+        ..DetectConfig::default()
+    };
+    let mut det = Detector::new(&design, CellSize::cube(0.1).unwrap(), cfg).unwrap();
+    let points = scan(&design);
+    det.add_roadway_scan(&Cloud::<Roadway>::assume_frame(points.clone()), None);
+    Fixture {
+        design,
+        det,
+        points,
+    }
+}
+
+fn keep(name: &str, img: &Image) {
+    if let Ok(dir) = std::env::var("CUTMAP_RENDER_KEEP") {
+        std::fs::create_dir_all(&dir).unwrap();
+        img.save_png(&Path::new(&dir).join(name)).unwrap();
+    }
+}
+
+/// True if a pixel within `r` of (x, y) is (nearly) the colour `c`.
+fn near_colour(img: &Image, (x, y): (i32, i32), c: [u8; 3], r: i32) -> bool {
+    for dy in -r..=r {
+        for dx in -r..=r {
+            if let Some(p) = img.pixel(x + dx, y + dy) {
+                if (0..3).all(|k| (p[k] as i32 - c[k] as i32).abs() <= 40) {
+                    return true;
+                }
+            }
+        }
+    }
+    false
+}
+
+#[test]
+fn section_plot_draws_the_outline_where_the_geometry_puts_it() {
+    let f = fixture();
+    let geometry = SectionGeometry::new(&f.design);
+    let cells = f.det.classified_cells();
+    let mut sample = PointSample::new(0.1, 3000);
+    sample.add_roadway(&f.design, &f.points);
+    let station = 5.55;
+    let points = sample.near(station, 0.05);
+    assert!(
+        points.len() > 100,
+        "points near the station: {}",
+        points.len()
+    );
+    let plot = render_section(
+        &SectionInput {
+            design: &f.design,
+            geometry: &geometry,
+            chainage_m: station,
+            cell: f.det.grid().cell(),
+            cells: &cells,
+            points: &points,
+            points_half_width_m: 0.05,
+            caption: "test",
+        },
+        SECTION_SIZE,
+    )
+    .unwrap();
+    keep(&section_file_name(station), &plot.image);
+    assert_eq!((plot.image.width, plot.image.height), SECTION_SIZE);
+    // The hump's cells are drawn as under-excavated.
+    assert!(
+        plot.cells_drawn[0] > 0,
+        "under cells drawn: {:?}",
+        plot.cells_drawn
+    );
+    // Outline points: floor corners, wall mid-heights, the crown, shoulders.
+    let r = W / 2.0;
+    let on_outline = [
+        [0.0, 0.0],
+        [1.5, 0.0],
+        [-r, 1.0],
+        [-r, 1.9],
+        [0.0, WALL + r],
+        [
+            r * std::f64::consts::FRAC_1_SQRT_2,
+            WALL + r * std::f64::consts::FRAC_1_SQRT_2,
+        ],
+        [
+            -r * std::f64::consts::FRAC_1_SQRT_2,
+            WALL + r * std::f64::consts::FRAC_1_SQRT_2,
+        ],
+    ];
+    for p in on_outline {
+        let px = plot.pixel_of(p[0], p[1]);
+        assert!(
+            near_colour(&plot.image, px, OUTLINE_COLOUR, 1),
+            "outline colour missing at y {} z {} (pixel {:?})",
+            p[0],
+            p[1],
+            px
+        );
+    }
+    // Left wall on the left of the picture (looking in the driving direction).
+    assert!(plot.pixel_of(r, 1.0).0 < plot.pixel_of(-r, 1.0).0);
+    // Equal scale: 1 m across and 1 m up are the same number of pixels (±1).
+    let (a, b, c) = (
+        plot.pixel_of(0.0, 0.0),
+        plot.pixel_of(-1.0, 0.0),
+        plot.pixel_of(0.0, 1.0),
+    );
+    assert!(((b.0 - a.0) - (a.1 - c.1)).abs() <= 1, "{a:?} {b:?} {c:?}");
+    // The pixel mapping inverts.
+    let (x, y) = plot.map.from_pixel(a.0, a.1).unwrap();
+    assert!(x.abs() < 0.02 && y.abs() < 0.02, "{x} {y}");
+}
+
+#[test]
+fn unrolled_map_shows_the_hump_at_its_chainage_and_outline_position() {
+    let f = fixture();
+    let columns = f.det.columns();
+    let plot = render_unrolled(
+        &UnrolledInput {
+            design: &f.design,
+            grid: f.det.grid(),
+            columns: &columns,
+            face_chainage_m: None,
+            caption: "",
+        },
+        (1400, 700),
+    )
+    .unwrap();
+    keep("unrolled.png", &plot.image);
+    assert_eq!((plot.image.width, plot.image.height), (1400, 700));
+    let o = f.design.section.outline();
+    let hump_u = o.deviation([W / 2.0, (HUMP_Z.0 + HUMP_Z.1) / 2.0]).u;
+    let crown_u = o.deviation([0.0, WALL + W / 2.0]).u;
+    let s = (HUMP_S.0 + HUMP_S.1) / 2.0;
+    for (ds, du) in [(0.0, 0.0), (-0.2, 0.1), (0.2, -0.1)] {
+        let px = plot.map.to_pixel(s + ds, hump_u + du);
+        let c = plot.image.pixel(px.0, px.1).unwrap();
+        assert!(is_under_colour(c), "hump pixel {px:?} colour {c:?}");
+    }
+    // The over-break pocket is on the other side of the bar.
+    let px = plot.map.to_pixel((POCKET_S.0 + POCKET_S.1) / 2.0, crown_u);
+    let c = plot.image.pixel(px.0, px.1).unwrap();
+    assert!(is_over_colour(c), "pocket pixel {px:?} colour {c:?}");
+    // Elsewhere the surface is on the design: neither side.
+    let px = plot.map.to_pixel(2.0, hump_u);
+    let c = plot.image.pixel(px.0, px.1).unwrap();
+    assert!(
+        !is_under_colour(c) && !is_over_colour(c),
+        "plain wall {c:?}"
+    );
+}
+
+#[test]
+fn view3d_shows_the_classes() {
+    let f = fixture();
+    let cells = f.det.classified_cells();
+    assert!(cells.iter().any(|c| c.class == CellClass::Under));
+    let img = render_view3d(
+        &View3dInput {
+            cells: &cells,
+            cell: f.det.grid().cell(),
+            title: "Raster map (test)",
+        },
+        &[Viewpoint::ABOVE_LEFT, Viewpoint::BELOW_RIGHT],
+        VIEW3D_SIZE,
+    )
+    .unwrap();
+    keep("view3d.png", &img);
+    assert_eq!((img.width, img.height), VIEW3D_SIZE);
+    // Some pixel of the under-excavated hump (on the left wall) shows in a shade of red.
+    let red = class_colour(CellClass::Under);
+    let reddish = img.rgb.chunks(3).filter(|p| {
+        let s = p[0] as f64 / red[0] as f64;
+        s > 0.4
+            && (p[1] as f64 - red[1] as f64 * s).abs() < 12.0
+            && (p[2] as f64 - red[2] as f64 * s).abs() < 12.0
+            && p[0] > 90
+    });
+    assert!(reddish.count() > 50);
+}
+
+fn commands() -> Vec<Command> {
+    (0..40)
+        .map(|k| {
+            let t = k as f64 * 1.5;
+            let th1 = 20.0 * (k as f64 / 6.0).sin();
+            let th2 = 10.0 + 0.3 * k as f64;
+            Command {
+                index: k,
+                time_s: t,
+                kind: if k % 10 == 0 {
+                    CommandKind::Retreat
+                } else {
+                    CommandKind::Cut
+                },
+                region: 0,
+                pass: 1,
+                offset_m: 0.0,
+                theta1_rad: th1.to_radians(),
+                theta2_rad: th2.to_radians(),
+                d_m: 0.2 + 0.01 * k as f64,
+                theta1_deg: th1,
+                theta2_deg: th2,
+                strokes: CylinderStrokes {
+                    slew_left: 0.01 * th1,
+                    slew_right: -0.01 * th1,
+                    lift: 0.005 * th2,
+                    telescopic: 0.2 + 0.01 * k as f64,
+                },
+                head_roadway: [0.0; 3],
+                target_roadway: [0.0; 3],
+                target_chainage_m: 5.0,
+                target_y_m: 0.0,
+                target_z_m: 0.0,
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn command_plot_draws_theta1_where_it_is() {
+    let cmds = commands();
+    let plot = render_commands(&cmds, "test", COMMANDS_SIZE).unwrap();
+    keep("commands.png", &plot.image);
+    assert_eq!((plot.image.width, plot.image.height), COMMANDS_SIZE);
+    // θ1's line (red) passes through its setpoints.
+    for c in cmds.iter().step_by(7) {
+        let px = plot.angles.to_pixel(c.time_s, c.theta1_deg);
+        assert!(
+            near_colour(&plot.image, px, [214, 39, 40], 2),
+            "θ1 at {px:?}"
+        );
+    }
+    // d (green) in the middle panel.
+    let c = &cmds[20];
+    let px = plot.extension.to_pixel(c.time_s, c.d_m);
+    assert!(near_colour(&plot.image, px, [44, 160, 44], 2));
+    assert!(render_commands(&[], "", COMMANDS_SIZE).is_err());
+}
+
+/// Writes a detect-like output folder with report.json and the pictures.
+fn write_folder(dir: &Path) {
+    let f = fixture();
+    let report = f.det.report();
+    std::fs::write(
+        dir.join("report.json"),
+        serde_json::to_vec_pretty(&report).unwrap(),
+    )
+    .unwrap();
+    let cells = f.det.classified_cells();
+    let columns = f.det.columns();
+    let geometry = SectionGeometry::new(&f.design);
+    let stations = default_stations(&columns, 0.1, &report.sections);
+    assert!(stations.len() >= 3, "{stations:?}");
+    assert!(
+        stations.iter().any(|s| *s > HUMP_S.0 && *s < HUMP_S.1),
+        "the deepest under-excavation has a station: {stations:?}"
+    );
+    for s in stations.iter().take(2) {
+        let plot = render_section(
+            &SectionInput {
+                design: &f.design,
+                geometry: &geometry,
+                chainage_m: *s,
+                cell: f.det.grid().cell(),
+                cells: &cells,
+                points: &[],
+                points_half_width_m: 0.05,
+                caption: "",
+            },
+            (500, 400),
+        )
+        .unwrap();
+        plot.image
+            .save_png(&dir.join(section_file_name(*s)))
+            .unwrap();
+    }
+    let plot = render_unrolled(
+        &UnrolledInput {
+            design: &f.design,
+            grid: f.det.grid(),
+            columns: &columns,
+            face_chainage_m: None,
+            caption: "",
+        },
+        (700, 350),
+    )
+    .unwrap();
+    plot.image.save_png(&dir.join("unrolled.png")).unwrap();
+    let plot = render_commands(&commands(), "", (600, 450)).unwrap();
+    plot.image.save_png(&dir.join("commands.png")).unwrap();
+}
+
+/// A strict-enough well-formedness check: every non-void element closed in order.
+fn check_well_formed(html: &str) {
+    const VOID: [&str; 4] = ["meta", "link", "img", "br"];
+    let mut stack: Vec<String> = Vec::new();
+    let mut rest = html;
+    while let Some(i) = rest.find('<') {
+        rest = &rest[i + 1..];
+        let end = rest.find('>').expect("unclosed tag");
+        let tag = &rest[..end];
+        rest = &rest[end + 1..];
+        if tag.starts_with('!') {
+            continue;
+        }
+        let name: String = tag
+            .trim_start_matches('/')
+            .chars()
+            .take_while(|c| c.is_ascii_alphanumeric())
+            .collect();
+        if tag.starts_with('/') {
+            assert_eq!(
+                stack.pop().as_deref(),
+                Some(name.as_str()),
+                "mismatched </{name}>"
+            );
+        } else if !VOID.contains(&name.as_str()) {
+            stack.push(name);
+        }
+    }
+    assert!(stack.is_empty(), "unclosed: {stack:?}");
+}
+
+fn chromium_script() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.ci/chromium-check.sh")
+}
+
+#[test]
+fn html_report_is_self_contained_and_well_formed() {
+    let dir = tempfile::tempdir().unwrap();
+    write_folder(dir.path());
+    let path = write_report(dir.path()).unwrap();
+    let html = std::fs::read_to_string(&path).unwrap();
+    if let Ok(keep) = std::env::var("CUTMAP_RENDER_KEEP") {
+        std::fs::create_dir_all(&keep).unwrap();
+        std::fs::copy(&path, Path::new(&keep).join("report.html")).unwrap();
+    }
+    assert!(html.starts_with("<!DOCTYPE html>"));
+    check_well_formed(&html);
+    assert!(!html.contains("<script"), "no scripts");
+    assert!(html.contains("Per section window"));
+    let sections = collect_dir(dir.path()).unwrap().parts[0]
+        .report
+        .as_ref()
+        .unwrap()["sections"]
+        .as_array()
+        .unwrap()
+        .len();
+    assert!(
+        html.matches("<tr>").count() > sections,
+        "one row per section window"
+    );
+    // Every image is a PNG data URI that decodes to the picture written.
+    let mut n = 0;
+    for part in html.split("<img src=\"").skip(1) {
+        let uri = &part[..part.find('"').unwrap()];
+        let b64 = uri
+            .strip_prefix("data:image/png;base64,")
+            .expect("image is a PNG data URI");
+        let png = base64::engine::general_purpose::STANDARD
+            .decode(b64)
+            .unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+        let img = image::load_from_memory(&png).unwrap();
+        assert!(img.width() >= 400 && img.height() >= 300);
+        n += 1;
+    }
+    assert_eq!(n, 4, "two sections, the unrolled map, the commands");
+    // No reference to anything outside the file.
+    for bad in ["src=\"http", "href=\"http", "src=\"file", "url("] {
+        assert!(!html.contains(bad), "external reference {bad}");
+    }
+    if std::env::var("CUTMAP_CHROMIUM_TEST").as_deref() == Ok("1") {
+        let out = std::process::Command::new("bash")
+            .arg(chromium_script())
+            .arg(&path)
+            .output()
+            .expect("run .ci/chromium-check.sh");
+        assert!(
+            out.status.success(),
+            "headless Chromium: {}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
+
+#[test]
+fn report_of_a_folder_without_report_json_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = collect_dir(dir.path()).unwrap_err().to_string();
+    assert!(e.contains("report.json"), "{e}");
+    // Escaping.
+    let page = cutmap_render::html::ReportPage {
+        title: "<x & y>".into(),
+        summary: None,
+        parts: vec![],
+    };
+    let html = render_html(&page);
+    assert!(html.contains("&lt;x &amp; y&gt;"));
+}
