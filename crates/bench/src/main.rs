@@ -36,6 +36,9 @@ struct Args {
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
+    /// Only time map + classify, `runs` times (for profiling).
+    #[arg(long)]
+    profile_map: bool,
 }
 
 struct Scan {
@@ -204,6 +207,13 @@ fn main() -> Result<()> {
     let n = pts.len() as f64;
     let threads = rayon::current_num_threads();
 
+    if a.profile_map {
+        for _ in 0..a.runs {
+            let (dt, _) = run_map(&design, cell, &pts, &scans, false)?;
+            println!("map + classify {:.1} M points/s", n / dt / 1e6);
+        }
+        return Ok(());
+    }
     let mut t_map = Vec::new();
     let mut t_clear = Vec::new();
     let mut t_base = Vec::new();

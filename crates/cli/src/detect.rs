@@ -256,4 +256,12 @@ pub fn print_summary(r: &Report) {
     if let Some(f) = r.face_chainage_m {
         println!("working face         {f:.2} m");
     }
+    for s in r.scans.iter().filter(|s| !s.faults.is_empty()) {
+        println!(
+            "scan {} {}: {:?}",
+            s.index + 1,
+            if s.merged { "suspect (kept)" } else { "REJECTED, kept out of the map" },
+            s.faults
+        );
+    }
 }

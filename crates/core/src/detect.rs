@@ -95,6 +95,8 @@ pub struct DetectConfig {
     pub clear_noise_m: f64,
     /// Chainage chunks this far behind the scanner are frozen into compact form, m.
     pub freeze_behind_m: f64,
+    /// Scan checks (pose jump, partial scan, dust, wrong roadway).
+    pub faults: FaultLimits,
 }
 
 impl Default for DetectConfig {
@@ -114,6 +116,7 @@ impl Default for DetectConfig {
             clear_bin_deg: 0.25,
             clear_noise_m: 0.01,
             freeze_behind_m: 100.0,
+            faults: FaultLimits::default(),
         }
     }
 }
@@ -179,7 +182,7 @@ pub enum CellClass {
 }
 
 /// Points removed by each filter.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct FilterCounts {
     /// NaN or infinite coordinates.
     pub non_finite: u64,
@@ -194,8 +197,83 @@ pub struct FilterCounts {
     pub isolated: u64,
 }
 
+/// A reason not to trust a scan.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "fault", rename_all = "snake_case")]
+pub enum ScanFault {
+    /// The scan does not agree with the map where both saw the roadway: the pose the
+    /// scan came with is wrong (a jump of the positioning system).
+    PoseJump {
+        /// Median difference between this scan's surface and the map's, over the
+        /// unrolled columns both saw, m.
+        median_residual_m: f64,
+        /// The limit, m.
+        limit_m: f64,
+    },
+    /// Far fewer returns than the scans before: the sensor dropped out over part of
+    /// the sweep.
+    PartialScan {
+        /// Returns in this scan.
+        points: u64,
+        /// Median returns of the accepted scans before it.
+        expected: u64,
+    },
+    /// Many returns right in front of the scanner: dust or spray.
+    Dust {
+        /// Fraction of returns nearer than `range_m`.
+        near_fraction: f64,
+        /// The range counted as near, m.
+        range_m: f64,
+    },
+    /// Most returns lie far from the design outline: a scan of another roadway, or in
+    /// the wrong frame.
+    WrongRoadway {
+        /// Fraction of returns within the design band.
+        near_design_fraction: f64,
+        /// The limit.
+        expected_at_least: f64,
+    },
+}
+
+/// Limits of the scan checks ([`ScanFault`]).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct FaultLimits {
+    /// Keep faulty scans out of the map (default true).
+    pub reject: bool,
+    /// Distance from the outline counted as "on the design", m.
+    pub design_band_m: f64,
+    /// Fewest returns on the design for a scan of this roadway (fraction).
+    pub min_design_fraction: f64,
+    /// Fewest returns relative to the median of earlier scans.
+    pub min_points_ratio: f64,
+    /// Range counted as "right in front of the scanner", m.
+    pub dust_range_m: f64,
+    /// Most returns allowed that near (fraction).
+    pub max_dust_fraction: f64,
+    /// Fewest unrolled columns seen by both the scan and the map for the pose check to
+    /// judge.
+    pub min_overlap_cells: u64,
+    /// Largest median surface difference between a scan and the map, m.
+    pub max_pose_residual_m: f64,
+}
+
+impl Default for FaultLimits {
+    fn default() -> Self {
+        FaultLimits {
+            reject: true,
+            design_band_m: 0.5,
+            min_design_fraction: 0.3,
+            min_points_ratio: 0.6,
+            dust_range_m: 1.0,
+            max_dust_fraction: 0.02,
+            min_overlap_cells: 100,
+            max_pose_residual_m: 0.05,
+        }
+    }
+}
+
 /// What one scan contributed.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ScanSummary {
     /// Scan number, from 0.
     pub index: usize,
@@ -207,6 +285,10 @@ pub struct ScanSummary {
     pub face_chainage_m: Option<f64>,
     /// Cells this scan saw through and emptied (free-space clearing).
     pub cleared_cells: u64,
+    /// Whether the scan changed the map (a faulty scan is kept out of it).
+    pub merged: bool,
+    /// What is wrong with the scan, if anything.
+    pub faults: Vec<ScanFault>,
     /// Points removed by the filters, by filter (isolated returns are counted in the
     /// report, once all scans are in).
     pub removed: FilterCounts,
@@ -399,6 +481,24 @@ impl Detector {
         })
     }
 
+    /// Rebuilds a detector from saved parts (map snapshots): the design, cell size and
+    /// settings it was made with, its occupied cells as `(slice, table index, stats)`
+    /// and its scan summaries.
+    pub fn from_parts(
+        design: &Design,
+        cell: CellSize,
+        config: DetectConfig,
+        cells: &[(u32, u32, CellStats)],
+        scans: Vec<ScanSummary>,
+    ) -> Result<Detector> {
+        let mut det = Detector::new(design, cell, config)?;
+        for (i, t, s) in cells {
+            det.map.insert_stats(&det.grid, *i, *t, s);
+        }
+        det.scans = scans;
+        Ok(det)
+    }
+
     /// The design.
     pub fn design(&self) -> &Design {
         &self.design
@@ -411,6 +511,12 @@ impl Detector {
     pub fn map(&self) -> &RasterMap {
         &self.map
     }
+    /// Every occupied cell as `(slice, table index, stats)`, in that order (for
+    /// snapshots; see [`Detector::from_parts`]).
+    pub fn occupied_raw(&self) -> Vec<(u32, u32, CellStats)> {
+        self.map.occupied(&self.grid)
+    }
+
     /// Mutable access to the occupancy map (free-space clearing, tests).
     pub fn map_mut(&mut self) -> &mut RasterMap {
         &mut self.map
@@ -451,7 +557,10 @@ impl Detector {
         let chain = Chain {
             to_body: None,
             to_roadway: Affine::identity(),
-            origin: origin.map(|o| o.to_array()),
+            // A scanner position that is not a number can limit nothing.
+            origin: origin
+                .map(|o| o.to_array())
+                .filter(|o| o.iter().all(|v| v.is_finite())),
         };
         self.insert_scan(cloud.as_slice(), &chain)
     }
@@ -466,9 +575,11 @@ impl Detector {
         pts: &[[f64; 3]],
         chain: &Chain,
         removed: &mut FilterCounts,
+        near: &mut u64,
         mut image: Option<&mut RangeImage>,
         mut emit: impl FnMut(u32, u32, u32, f32),
     ) -> u64 {
+        let dust2 = config.faults.dust_range_m.powi(2);
         let fast = straight_station(design).map(|s| s.after(&chain.to_roadway));
         let cell = grid.cell();
         let (inv1, inv2, inv3) = (1.0 / cell.along, 1.0 / cell.across, 1.0 / cell.up);
@@ -484,9 +595,10 @@ impl Detector {
                 removed.non_finite += 1;
                 continue;
             }
+            let mut r2 = f64::INFINITY;
             if let Some(o) = chain.origin {
                 let v = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
-                let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+                r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
                 if r2 < rmin2 || r2 > rmax2 {
                     removed.out_of_range += 1;
                     continue;
@@ -502,6 +614,7 @@ impl Detector {
                     continue;
                 }
             }
+            *near += (r2 < dust2) as u64;
             let [s, y, z] = match &fast {
                 Some(f) => f.apply(*p),
                 None => {
@@ -536,67 +649,49 @@ impl Detector {
         let clearing = self.config.clearing && chain.origin.is_some();
         let mut image = clearing.then(|| RangeImage::new(self.config.clear_bin_deg));
         let (grid, design, config) = (&self.grid, &self.design, &self.config);
-        let map = &mut self.map;
         let e1 = grid.cell().along;
         let nk = grid.k_range().1;
-        let limit_slice = |face: Option<f64>| -> u32 {
-            face.map_or(u32::MAX, |f| {
-                let l = ((f - config.face_setback_m) / e1 - 0.5).ceil();
-                l.clamp(0.0, u32::MAX as f64) as u32
-            })
-        };
-        let (face, in_raster) = match config.face {
-            FaceRule::Auto => {
-                let mut buf = Vec::new();
-                let n = Self::map_points(
-                    grid,
-                    design,
-                    config,
-                    pts,
-                    chain,
-                    &mut removed,
-                    image.as_mut(),
-                    |i, j, k, d| buf.push((i, j * nk + k, d)),
-                );
-                let face = find_face(grid, config, &buf);
-                let lim = limit_slice(face);
-                for (i, t, d) in buf {
-                    map.add(grid, i, t, d, i < lim);
-                }
-                (face, n)
-            }
-            rule => {
-                let face = match rule {
-                    FaceRule::Given(s) => Some(s),
-                    _ => None,
-                };
-                let lim = limit_slice(face);
-                let n = Self::map_points(
-                    grid,
-                    design,
-                    config,
-                    pts,
-                    chain,
-                    &mut removed,
-                    image.as_mut(),
-                    |i, j, k, d| map.add_jk(grid, i, j, k, d, i < lim),
-                );
-                (face, n)
-            }
+        let mut near = 0u64;
+        let mut buf: Vec<(u32, u32, f32)> = Vec::with_capacity(pts.len());
+        let in_raster = Self::map_points(
+            grid,
+            design,
+            config,
+            pts,
+            chain,
+            &mut removed,
+            &mut near,
+            image.as_mut(),
+            |i, j, k, d| buf.push((i, j * nk + k, d)),
+        );
+        let faults = self.assess(pts.len() as u64, &buf, &removed, near);
+        let face = match self.config.face {
+            FaceRule::None => None,
+            FaceRule::Given(s) => Some(s),
+            FaceRule::Auto => find_face(&self.grid, &self.config, &buf),
         };
         let mut cleared = 0;
-        if let (Some(img), Some(o)) = (&image, chain.origin) {
-            cleared = self.clear(chain, o, img);
-        }
-        if let Some(o) = chain.origin {
-            let s_o = self
-                .design
-                .alignment
-                .locate(Point::from_array(chain.to_roadway.apply(o)))
-                .chainage;
-            let behind = ((s_o - self.config.freeze_behind_m) / e1).floor();
-            if behind > 0.0 {
-                self.map.freeze_before(&self.grid, behind as u32);
+        if faults.is_empty() || !self.config.faults.reject {
+            let lim = face.map_or(u32::MAX, |f| {
+                let l = ((f - self.config.face_setback_m) / e1 - 0.5).ceil();
+                l.clamp(0.0, u32::MAX as f64) as u32
+            });
+            for &(i, t, d) in &buf {
+                self.map.add(&self.grid, i, t, d, i < lim);
+            }
+            if let (Some(img), Some(o)) = (&image, chain.origin) {
+                cleared = self.clear(chain, o, img);
+            }
+            if let Some(o) = chain.origin {
+                let s_o = self
+                    .design
+                    .alignment
+                    .locate(Point::from_array(chain.to_roadway.apply(o)))
+                    .chainage;
+                let behind = ((s_o - self.config.freeze_behind_m) / e1).floor();
+                if behind > 0.0 {
+                    self.map.freeze_before(&self.grid, behind as u32);
+                }
             }
         }
         let summary = ScanSummary {
@@ -605,10 +700,104 @@ impl Detector {
             points_in_raster: in_raster,
             face_chainage_m: face,
             cleared_cells: cleared,
+            merged: faults.is_empty() || !self.config.faults.reject,
+            faults,
             removed,
         };
         self.scans.push(summary.clone());
         summary
+    }
+
+    /// Checks a scan before it may change the map: the faults of issue 8 that would
+    /// otherwise put a wrong picture of the roadway in front of the cutting head.
+    fn assess(
+        &self,
+        points: u64,
+        buf: &[(u32, u32, f32)],
+        removed: &FilterCounts,
+        near: u64,
+    ) -> Vec<ScanFault> {
+        let lim = &self.config.faults;
+        let mut faults = Vec::new();
+        let in_raster = buf.len() as u64;
+        let considered = in_raster + removed.outside_raster;
+        // Wrong roadway: most returns far from this design's outline.
+        if considered > 0 {
+            let near_design = buf
+                .iter()
+                .filter(|b| b.2.abs() <= lim.design_band_m as f32)
+                .count() as f64;
+            let fraction = near_design / considered as f64;
+            if fraction < lim.min_design_fraction {
+                faults.push(ScanFault::WrongRoadway {
+                    near_design_fraction: fraction,
+                    expected_at_least: lim.min_design_fraction,
+                });
+            }
+        }
+        // Partial scan: far fewer returns than the accepted scans before it.
+        let mut prior: Vec<u64> = self
+            .scans
+            .iter()
+            .filter(|s| s.faults.is_empty())
+            .map(|s| s.points)
+            .collect();
+        if !prior.is_empty() {
+            prior.sort_unstable();
+            let median = prior[prior.len() / 2];
+            if (points as f64) < lim.min_points_ratio * median as f64 {
+                faults.push(ScanFault::PartialScan {
+                    points,
+                    expected: median,
+                });
+            }
+        }
+        // Dust: many returns right in front of the scanner.
+        if points > 0 {
+            let f = near as f64 / points as f64;
+            if f > lim.max_dust_fraction {
+                faults.push(ScanFault::Dust {
+                    near_fraction: f,
+                    range_m: lim.dust_range_m,
+                });
+            }
+        }
+        // Pose jump: where the map has seen the surface before, this scan's surface must
+        // lie where the map's does (per unrolled column, the median difference of δ).
+        if !self.map.is_empty_fast() {
+            let prior: HashMap<(i32, u32), f64, foldhash::fast::FixedState> = self
+                .columns()
+                .into_iter()
+                .map(|c| ((c.i, c.u_bin), c.delta))
+                .collect();
+            let mut cols: HashMap<(i32, u32), (f64, u32), foldhash::fast::FixedState> =
+                HashMap::default();
+            for &(i, t, d) in buf {
+                if d.abs() <= lim.design_band_m as f32 {
+                    let e = cols
+                        .entry((i as i32, self.grid.section_cell_at(t).u_bin))
+                        .or_insert((0.0, 0));
+                    e.0 += d as f64;
+                    e.1 += 1;
+                }
+            }
+            let mut diffs: Vec<f64> = cols
+                .iter()
+                .filter(|(_, v)| v.1 >= 2)
+                .filter_map(|(k, v)| prior.get(k).map(|p| (v.0 / v.1 as f64 - p).abs()))
+                .collect();
+            if diffs.len() as u64 >= lim.min_overlap_cells {
+                diffs.sort_by(f64::total_cmp);
+                let median = diffs[diffs.len() / 2];
+                if median > lim.max_pose_residual_m {
+                    faults.push(ScanFault::PoseJump {
+                        median_residual_m: median,
+                        limit_m: lim.max_pose_residual_m,
+                    });
+                }
+            }
+        }
+        faults
     }
 
     /// Free-space clearing of one scan: every occupied cell near the scanner that the
@@ -622,7 +811,10 @@ impl Detector {
         let o_st = self.design.alignment.locate(o_road);
         let o_sec = [o_st.chainage, o_st.y, o_st.z];
         let from = ((o_st.chainage - reach) / cell.along).floor().max(0.0) as u32;
-        let to = ((o_st.chainage + reach) / cell.along).ceil().max(0.0) as u32 + 1;
+        if !(o_st.chainage.is_finite() && o_st.y.is_finite() && o_st.z.is_finite()) {
+            return 0;
+        }
+        let to = (((o_st.chainage + reach) / cell.along).ceil().max(0.0) as u32).saturating_add(1);
         let back = chain.to_roadway.inverse();
         let half = [cell.along / 2.0, cell.across / 2.0, cell.up / 2.0];
         let mut cleared = 0;

@@ -30,6 +30,11 @@
 //! # Ok::<(), cutmap_core::CoreError>(())
 //! ```
 #![deny(missing_docs)]
+// No panics reachable from input: library code returns errors (issue 8).
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
 pub mod design;
 pub mod detect;

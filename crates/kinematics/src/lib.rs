@@ -28,6 +28,11 @@
 //! # Ok::<(), cutmap_kinematics::KinematicsError>(())
 //! ```
 #![deny(missing_docs)]
+// No panics reachable from input: library code returns errors (issue 8).
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
 mod cylinders;
 mod error;

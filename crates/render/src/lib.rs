@@ -19,6 +19,11 @@
 //!
 //! Text is drawn with the embedded DejaVu Sans font (no system fonts needed).
 #![deny(missing_docs)]
+// No panics reachable from input: library code returns errors (issue 8).
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
 pub mod commands;
 pub mod html;

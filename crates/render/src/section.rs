@@ -455,7 +455,8 @@ pub fn render_section(input: &SectionInput<'_>, size: (u32, u32)) -> Result<Sect
     })?;
     Ok(SectionPlot {
         image,
-        map: map.expect("the plot sets its map"),
+        map: map
+            .ok_or_else(|| crate::RenderError::Draw("the plot set no coordinate map".into()))?,
         cells_drawn: drawn,
     })
 }

@@ -347,7 +347,8 @@ pub fn render_unrolled(input: &UnrolledInput<'_>, size: (u32, u32)) -> Result<Un
     })?;
     Ok(UnrolledPlot {
         image,
-        map: map.expect("the plot sets its map"),
+        map: map
+            .ok_or_else(|| crate::RenderError::Draw("the plot set no coordinate map".into()))?,
         range_m: range,
     })
 }

@@ -49,8 +49,13 @@ impl DeltaField {
     /// Bilinear δ at (y, z), m; clamped to the field's edge outside it.
     #[inline]
     pub fn sample(&self, y: f64, z: f64) -> f32 {
-        let fx = ((y - self.origin[0]) * self.inv_h).clamp(0.0, (self.nx - 2) as f64);
-        let fy = ((z - self.origin[1]) * self.inv_h).clamp(0.0, (self.ny - 2) as f64);
+        // max/min rather than clamp: no assertion, no libm on the hot path.
+        let fx = ((y - self.origin[0]) * self.inv_h)
+            .max(0.0)
+            .min((self.nx - 2) as f64);
+        let fy = ((z - self.origin[1]) * self.inv_h)
+            .max(0.0)
+            .min((self.ny - 2) as f64);
         let (ix, iy) = (fx as usize, fy as usize);
         let (tx, ty) = ((fx - ix as f64) as f32, (fy - iy as f64) as f32);
         let i = iy * self.nx + ix;

@@ -87,7 +87,9 @@ pub struct RasterMap {
 
 #[inline]
 fn to_mm(d: f32) -> i16 {
-    (d * 1000.0).round().clamp(-32767.0, 32767.0) as i16
+    // Round half away from zero by hand: `round` is a libm call on baseline x86-64.
+    let x = (d * 1000.0).clamp(-32767.0, 32767.0);
+    (x + if x >= 0.0 { 0.5 } else { -0.5 }) as i16
 }
 
 impl RasterMap {
@@ -199,6 +201,73 @@ impl RasterMap {
         cell.dmin_mm = cell.dmin_mm.min(mm);
         cell.dmax_mm = cell.dmax_mm.max(mm);
         cell.dsum += delta;
+    }
+
+    /// Puts back a cell's statistics as saved (map snapshots): replaces what the cell
+    /// held, with the score of its hits.
+    pub fn insert_stats(&mut self, grid: &RasterGrid, i: u32, t: u32, stats: &CellStats) {
+        if i >= self.slices || t >= self.nj * self.nk || stats.hits == 0 {
+            return;
+        }
+        let (b, c) = self.split(i, t);
+        if self.index[b] == 0 {
+            self.thaw_chunk(grid, i / CHUNK_SLICES);
+            if self.index[b] == 0 {
+                let slot = self.new_block() + 1;
+                self.index[b] = slot;
+            }
+        }
+        let slot = self.index[b];
+        self.block_mut(slot)[c] = DenseCell {
+            hits: stats.hits.min(u16::MAX as u32) as u16,
+            score: (stats.hits.min(SCORE_MAX as u32)) as u8,
+            flags: LISTED
+                | if stats.excavated_hits > 0 {
+                    EXCAVATED
+                } else {
+                    0
+                },
+            dmin_mm: to_mm(stats.delta_min),
+            dmax_mm: to_mm(stats.delta_max),
+            dsum: stats.delta_sum,
+        };
+    }
+
+    /// The free-space clearing score of cell (i, t) if it is occupied and dense (`None`
+    /// for a free or frozen cell; a frozen cell thaws with the score of its hits). For map
+    /// snapshots, with [`RasterMap::set_score`].
+    pub fn score(&self, i: u32, t: u32) -> Option<u8> {
+        if i >= self.slices || t >= self.nj * self.nk {
+            return None;
+        }
+        let (b, c) = self.split(i, t);
+        let slot = self.index[b];
+        if slot == 0 {
+            return None;
+        }
+        let cell = &self.block(slot)?[c];
+        (cell.hits > 0).then_some(cell.score)
+    }
+
+    /// Sets the clearing score (clamped to 1…[`SCORE_MAX`]) of an occupied dense cell
+    /// (i, t), as saved in a map snapshot. Returns false (and changes nothing) if the cell
+    /// is not occupied and dense.
+    pub fn set_score(&mut self, i: u32, t: u32, score: u8) -> bool {
+        if i >= self.slices || t >= self.nj * self.nk {
+            return false;
+        }
+        let (b, c) = self.split(i, t);
+        let slot = self.index[b];
+        if slot == 0 || self.block(slot).is_none_or(|bl| bl[c].hits == 0) {
+            return false;
+        }
+        self.block_mut(slot)[c].score = score.clamp(1, SCORE_MAX);
+        true
+    }
+
+    /// The highest clearing score ([`SCORE_MAX`]).
+    pub fn score_max() -> u8 {
+        SCORE_MAX
     }
 
     /// A scan saw `rays` rays pass through cell (i, t). Returns true if that cleared it.
@@ -401,6 +470,27 @@ impl RasterMap {
     /// Bytes held by the dense blocks alone (without the block index).
     pub fn block_bytes(&self) -> u64 {
         (self.blocks.iter().flatten().count() * std::mem::size_of::<Block>()) as u64
+    }
+
+    /// True if nothing was ever added (cheap; cleared cells still count as added).
+    pub fn is_empty_fast(&self) -> bool {
+        self.blocks.is_empty() && self.frozen.iter().all(Option::is_none)
+    }
+
+    /// True if any block of slice `i`'s block row exists or its chunk is frozen: the map
+    /// has seen the roadway there.
+    pub fn slice_observed(&self, i: u32) -> bool {
+        if i >= self.slices {
+            return false;
+        }
+        if matches!(self.frozen.get((i / CHUNK_SLICES) as usize), Some(Some(_))) {
+            return true;
+        }
+        let bi = i / B;
+        let row = (bi * self.nb[1] * self.nb[2]) as usize;
+        self.index[row..row + (self.nb[1] * self.nb[2]) as usize]
+            .iter()
+            .any(|s| *s != 0)
     }
 
     /// Number of occupied cells.

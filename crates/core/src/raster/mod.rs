@@ -301,7 +301,7 @@ impl RasterGrid {
 }
 
 /// What one cell has seen.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CellStats {
     /// Points that fell in the cell.
     pub hits: u32,
