@@ -676,7 +676,25 @@ impl Detector {
                 let l = ((f - self.config.face_setback_m) / e1 - 0.5).ceil();
                 l.clamp(0.0, u32::MAX as f64) as u32
             });
-            for &(i, t, d) in &buf {
+            // Merge block row by block row (a counting sort on the slice's block row):
+            // each row's blocks then stay in cache while its points land.
+            let lo = buf.iter().map(|b| b.0).min().unwrap_or(0) / 4;
+            let hi = buf.iter().map(|b| b.0).max().unwrap_or(0) / 4;
+            let mut counts = vec![0u32; (hi - lo + 2) as usize];
+            for b in &buf {
+                counts[(b.0 / 4 - lo + 1) as usize] += 1;
+            }
+            for r in 1..counts.len() {
+                counts[r] += counts[r - 1];
+            }
+            let mut order = vec![0u32; buf.len()];
+            for (n, b) in buf.iter().enumerate() {
+                let r = (b.0 / 4 - lo) as usize;
+                order[counts[r] as usize] = n as u32;
+                counts[r] += 1;
+            }
+            for &n in &order {
+                let (i, t, d) = buf[n as usize];
                 self.map.add(&self.grid, i, t, d, i < lim);
             }
             if let (Some(img), Some(o)) = (&image, chain.origin) {
@@ -765,27 +783,41 @@ impl Detector {
         // Pose jump: where the map has seen the surface before, this scan's surface must
         // lie where the map's does (per unrolled column, the median difference of δ).
         if !self.map.is_empty_fast() {
-            let prior: HashMap<(i32, u32), f64, foldhash::fast::FixedState> = self
-                .columns()
-                .into_iter()
-                .map(|c| ((c.i, c.u_bin), c.delta))
-                .collect();
-            let mut cols: HashMap<(i32, u32), (f64, u32), foldhash::fast::FixedState> =
+            let mut cols: HashMap<(u32, u32), (f64, u32), foldhash::fast::FixedState> =
                 HashMap::default();
             for &(i, t, d) in buf {
                 if d.abs() <= lim.design_band_m as f32 {
                     let e = cols
-                        .entry((i as i32, self.grid.section_cell_at(t).u_bin))
+                        .entry((i, self.grid.section_cell_at(t).u_bin))
                         .or_insert((0.0, 0));
                     e.0 += d as f64;
                     e.1 += 1;
                 }
             }
-            let mut diffs: Vec<f64> = cols
+            let mut keys: Vec<(u32, u32)> = cols
                 .iter()
                 .filter(|(_, v)| v.1 >= 2)
-                .filter_map(|(k, v)| prior.get(k).map(|p| (v.0 / v.1 as f64 - p).abs()))
+                .map(|(k, _)| *k)
                 .collect();
+            keys.sort_unstable();
+            // A sample is enough to judge a pose, and keeps the check cheap.
+            let stride = (keys.len() / 4096).max(1);
+            let mut diffs = Vec::new();
+            for &(i, u) in keys.iter().step_by(stride) {
+                // The map's surface in this column: its innermost counted, excavated cell.
+                let prior = self
+                    .grid
+                    .column_cells(u)
+                    .iter()
+                    .filter_map(|&t| self.map.get(&self.grid, i, t))
+                    .filter(|st| st.hits >= self.config.min_hits && st.excavated_hits > 0)
+                    .map(|st| st.delta_mean() as f64)
+                    .fold(f64::INFINITY, f64::min);
+                if prior.is_finite() {
+                    let (sum, n) = cols[&(i, u)];
+                    diffs.push((sum / n as f64 - prior).abs());
+                }
+            }
             if diffs.len() as u64 >= lim.min_overlap_cells {
                 diffs.sort_by(f64::total_cmp);
                 let median = diffs[diffs.len() / 2];
@@ -902,9 +934,14 @@ impl Detector {
     /// The unrolled map: for each observed (slice, outline bin), the as-built surface's
     /// deviation (its innermost counted, excavated cell), sorted by (slice, bin).
     pub fn columns(&self) -> Vec<Column> {
+        self.columns_between(0, self.grid.slices())
+    }
+
+    /// [`Detector::columns`] of slices `[from, to)` only.
+    pub fn columns_between(&self, from: u32, to: u32) -> Vec<Column> {
         let mut best: HashMap<(i32, u32), (f32, CellKey), foldhash::fast::FixedState> =
             HashMap::default();
-        for (i, t, stats) in self.map.occupied(&self.grid) {
+        for (i, t, stats) in self.map.occupied_between(&self.grid, from, to) {
             if stats.hits < self.config.min_hits || stats.excavated_hits == 0 {
                 continue;
             }

@@ -154,7 +154,8 @@ impl RasterMap {
     /// Records one point of deviation `delta` (m) in slice `i`, table cell `t`.
     #[inline]
     pub fn add(&mut self, grid: &RasterGrid, i: u32, t: u32, delta: f32, excavated: bool) {
-        self.add_jk(grid, i, t / self.nk, t % self.nk, delta, excavated)
+        let (j, k) = grid.jk_of(t);
+        self.add_jk(grid, i, j, k, delta, excavated)
     }
 
     /// [`RasterMap::add`] with the table cell given as (j − j0, k − k0): the hot loop
@@ -344,19 +345,37 @@ impl RasterMap {
 
     /// Every occupied cell with its statistics, in (slice, table index) order.
     pub fn occupied(&self, grid: &RasterGrid) -> Vec<(u32, u32, CellStats)> {
+        self.occupied_between(grid, 0, self.slices)
+    }
+
+    /// Every occupied cell in slices `[from, to)`, in (slice, table index) order.
+    pub fn occupied_between(
+        &self,
+        grid: &RasterGrid,
+        from: u32,
+        to: u32,
+    ) -> Vec<(u32, u32, CellStats)> {
+        let to = to.min(self.slices);
         let mut out = Vec::new();
-        self.for_dense(0, self.slices, |i, t, c| out.push((i, t, dense_stats(c))));
-        for (ci, f) in self.frozen.iter().enumerate() {
-            let Some(f) = f else { continue };
-            let base = ci as u32 * CHUNK_SLICES;
-            for s in 0..CHUNK_SLICES as usize {
-                for c in &f.cells[f.offsets[s] as usize..f.offsets[s + 1] as usize] {
+        if from >= to {
+            return out;
+        }
+        self.for_dense(from, to, |i, t, c| out.push((i, t, dense_stats(c))));
+        for ci in from / CHUNK_SLICES..to.div_ceil(CHUNK_SLICES) {
+            let Some(Some(f)) = self.frozen.get(ci as usize) else {
+                continue;
+            };
+            let base = ci * CHUNK_SLICES;
+            for s in 0..CHUNK_SLICES {
+                let i = base + s;
+                if i < from || i >= to {
+                    continue;
+                }
+                for c in
+                    &f.cells[f.offsets[s as usize] as usize..f.offsets[s as usize + 1] as usize]
+                {
                     let t = c & 0xffff;
-                    out.push((
-                        base + s as u32,
-                        t,
-                        frozen_stats(*c, grid.section_cell_at(t)),
-                    ));
+                    out.push((i, t, frozen_stats(*c, grid.section_cell_at(t))));
                 }
             }
         }

@@ -119,6 +119,11 @@ pub struct RasterGrid {
     u_bin_m: f64,
     margin_m: f64,
     field: DeltaField,
+    /// The table cells of each unrolled column (by outline bin).
+    column_cells: Vec<Vec<u32>>,
+    /// (j − j0, k − k0) of each table cell: a lookup beats two integer divisions on
+    /// the hot path.
+    jk: Vec<[u16; 2]>,
 }
 
 /// Largest section table accepted (cells per section).
@@ -179,7 +184,21 @@ impl RasterGrid {
             [j1 as f64 * cell.across, k1 as f64 * cell.up],
             cell.across.min(cell.up) / 4.0,
         );
+        let mut column_cells = vec![Vec::new(); u_bins as usize];
+        for (t, c) in table.iter().enumerate() {
+            column_cells[c.u_bin as usize].push(t as u32);
+        }
+        let jk = (0..nj * nk)
+            .map(|t| {
+                [
+                    (t / nk).min(u16::MAX as u32) as u16,
+                    (t % nk).min(u16::MAX as u32) as u16,
+                ]
+            })
+            .collect();
         Ok(RasterGrid {
+            jk,
+            column_cells,
             field,
             cell,
             slices: slices_f as u32,
@@ -278,6 +297,24 @@ impl RasterGrid {
     #[inline]
     pub fn section_cell_at(&self, t: u32) -> &SectionCell {
         &self.table[t as usize]
+    }
+
+    /// (j − j0, k − k0) of table cell `t`.
+    #[inline]
+    pub fn jk_of(&self, t: u32) -> (u32, u32) {
+        match self.jk.get(t as usize) {
+            Some(v) if self.nj <= u16::MAX as u32 && self.nk <= u16::MAX as u32 => {
+                (v[0] as u32, v[1] as u32)
+            }
+            _ => (t / self.nk, t % self.nk),
+        }
+    }
+
+    /// The table cells whose foot falls in unrolled column `u_bin`.
+    pub fn column_cells(&self, u_bin: u32) -> &[u32] {
+        self.column_cells
+            .get(u_bin as usize)
+            .map_or(&[], |v| v.as_slice())
     }
 
     /// The fine deviation field used for per-point δ.
