@@ -644,27 +644,148 @@ impl Detector {
     }
 
     fn insert_scan(&mut self, pts: &[[f64; 3]], chain: &Chain) -> ScanSummary {
-        self.map.begin_scan();
-        let mut removed = FilterCounts::default();
+        let mut scan = self.begin(*chain);
+        self.add_to(&mut scan, pts);
+        self.finish(scan)
+    }
+
+    /// Starts a lidar-frame scan to be read in pieces ([`Detector::add_points`], then
+    /// [`Detector::finish_scan`]); the same as [`Detector::add_lidar_scan`] in one go.
+    pub fn begin_lidar_scan(
+        &self,
+        mount: &Transform<Lidar, Body>,
+        pose: &Transform<Body, Roadway>,
+    ) -> PendingScan<Lidar> {
+        let chain = Chain {
+            to_body: (!self.config.body_mask.is_empty()).then(|| Affine::of(mount)),
+            to_roadway: Affine::of(&mount.then(pose)),
+            origin: Some([0.0; 3]),
+        };
+        PendingScan {
+            inner: self.begin(chain),
+            frame: std::marker::PhantomData,
+        }
+    }
+
+    /// Starts a roadway-frame scan to be read in pieces; see [`Detector::add_roadway_scan`].
+    pub fn begin_roadway_scan(&self, origin: Option<Point<Roadway>>) -> PendingScan<Roadway> {
+        let chain = Chain {
+            to_body: None,
+            to_roadway: Affine::identity(),
+            origin: origin
+                .map(|o| o.to_array())
+                .filter(|o| o.iter().all(|v| v.is_finite())),
+        };
+        PendingScan {
+            inner: self.begin(chain),
+            frame: std::marker::PhantomData,
+        }
+    }
+
+    /// Adds a piece of a scan. With the scan checks off and no automatic face, points go
+    /// straight into the map (memory bounded by the piece); otherwise they wait, 12
+    /// bytes each, until [`Detector::finish_scan`] has judged the whole scan.
+    pub fn add_points<F: crate::frames::Frame>(
+        &mut self,
+        scan: &mut PendingScan<F>,
+        cloud: &Cloud<F>,
+    ) {
+        self.add_to(&mut scan.inner, cloud.as_slice());
+    }
+
+    /// Judges and merges a scan read in pieces.
+    pub fn finish_scan<F: crate::frames::Frame>(&mut self, scan: PendingScan<F>) -> ScanSummary {
+        self.finish(scan.inner)
+    }
+
+    fn begin(&self, chain: Chain) -> Pending {
         let clearing = self.config.clearing && chain.origin.is_some();
-        let mut image = clearing.then(|| RangeImage::new(self.config.clear_bin_deg));
-        let (grid, design, config) = (&self.grid, &self.design, &self.config);
-        let e1 = grid.cell().along;
-        let nk = grid.k_range().1;
-        let mut near = 0u64;
-        let mut buf: Vec<(u32, u32, f32)> = Vec::with_capacity(pts.len());
-        let in_raster = Self::map_points(
-            grid,
-            design,
-            config,
-            pts,
+        let direct = !self.config.faults.reject && !matches!(self.config.face, FaceRule::Auto);
+        Pending {
             chain,
-            &mut removed,
-            &mut near,
-            image.as_mut(),
-            |i, j, k, d| buf.push((i, j * nk + k, d)),
-        );
-        let faults = self.assess(pts.len() as u64, &buf, &removed, near);
+            buf: Vec::new(),
+            removed: FilterCounts::default(),
+            near: 0,
+            image: clearing.then(|| RangeImage::new(self.config.clear_bin_deg)),
+            points: 0,
+            in_raster: 0,
+            direct,
+            started: false,
+        }
+    }
+
+    fn add_to(&mut self, p: &mut Pending, pts: &[[f64; 3]]) {
+        if !p.started {
+            self.map.begin_scan();
+            p.started = true;
+        }
+        let (grid, design, config) = (&self.grid, &self.design, &self.config);
+        let nk = grid.k_range().1;
+        p.points += pts.len() as u64;
+        if p.direct {
+            let lim = self.face_limit(match config.face {
+                FaceRule::Given(s) => Some(s),
+                _ => None,
+            });
+            let map = &mut self.map;
+            p.in_raster += Self::map_points(
+                grid,
+                design,
+                config,
+                pts,
+                &p.chain,
+                &mut p.removed,
+                &mut p.near,
+                p.image.as_mut(),
+                |i, j, k, d| map.add_jk(grid, i, j, k, d, i < lim),
+            );
+        } else {
+            let buf = &mut p.buf;
+            buf.reserve(pts.len());
+            p.in_raster += Self::map_points(
+                grid,
+                design,
+                config,
+                pts,
+                &p.chain,
+                &mut p.removed,
+                &mut p.near,
+                p.image.as_mut(),
+                |i, j, k, d| buf.push((i, j * nk + k, d)),
+            );
+        }
+    }
+
+    fn face_limit(&self, face: Option<f64>) -> u32 {
+        let e1 = self.grid.cell().along;
+        face.map_or(u32::MAX, |f| {
+            let l = ((f - self.config.face_setback_m) / e1 - 0.5).ceil();
+            l.clamp(0.0, u32::MAX as f64) as u32
+        })
+    }
+
+    fn finish(&mut self, p: Pending) -> ScanSummary {
+        if !p.started {
+            self.map.begin_scan();
+        }
+        let Pending {
+            chain,
+            buf,
+            removed,
+            near,
+            image,
+            points,
+            in_raster,
+            direct,
+            ..
+        } = p;
+        let chain = &chain;
+        let e1 = self.grid.cell().along;
+        let faults = if direct {
+            Vec::new()
+        } else {
+            self.assess(points, &buf, &removed, near)
+        };
         let face = match self.config.face {
             FaceRule::None => None,
             FaceRule::Given(s) => Some(s),
@@ -672,10 +793,7 @@ impl Detector {
         };
         let mut cleared = 0;
         if faults.is_empty() || !self.config.faults.reject {
-            let lim = face.map_or(u32::MAX, |f| {
-                let l = ((f - self.config.face_setback_m) / e1 - 0.5).ceil();
-                l.clamp(0.0, u32::MAX as f64) as u32
-            });
+            let lim = self.face_limit(face);
             // Merge block row by block row (a counting sort on the slice's block row):
             // each row's blocks then stay in cache while its points land.
             let lo = buf.iter().map(|b| b.0).min().unwrap_or(0) / 4;
@@ -714,7 +832,7 @@ impl Detector {
         }
         let summary = ScanSummary {
             index: self.scans.len(),
-            points: pts.len() as u64,
+            points,
             points_in_raster: in_raster,
             face_chainage_m: face,
             cleared_cells: cleared,
@@ -1096,6 +1214,28 @@ impl Detector {
             })
             .collect()
     }
+}
+
+/// A scan being read in pieces, in frame `F` ([`Detector::begin_lidar_scan`],
+/// [`Detector::begin_roadway_scan`]).
+#[derive(Debug)]
+pub struct PendingScan<F: crate::frames::Frame> {
+    inner: Pending,
+    frame: std::marker::PhantomData<F>,
+}
+
+#[derive(Debug)]
+struct Pending {
+    chain: Chain,
+    buf: Vec<(u32, u32, f32)>,
+    removed: FilterCounts,
+    near: u64,
+    image: Option<RangeImage>,
+    points: u64,
+    in_raster: u64,
+    /// Points went straight into the map (no checks, no automatic face).
+    direct: bool,
+    started: bool,
 }
 
 /// A rigid map of plain arrays, for the hot loop.
