@@ -22,7 +22,8 @@ pub enum Command {
     ///
     /// Scans already in the roadway frame (or the mine frame, with --frame mine) are given
     /// as arguments; scans in the lidar frame come from a --scan-list with a --machine.
-    /// Writes report.json, sections.csv and cells.ply into --out.
+    /// Writes report.json, sections.csv and cells.ply into --out, and after each scan the
+    /// map so far, map.cutmap, from which --resume continues an interrupted run.
     Detect(DetectArgs),
     /// Plan the re-cut: from the under-excavated cells of the scans' map to cutting-head
     /// setpoints (θ1, θ2, d) with cylinder strokes, checked for safety.
@@ -169,6 +170,12 @@ pub struct DetectArgs {
     /// Print the report summary as JSON on stdout instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Resume an interrupted run from the map it saved after each scan, DIR/map.cutmap
+    /// (DIR is normally that run's --out folder; a map file may be named directly): the
+    /// scans already in it (same files, sizes, content and poses, in the same order) are
+    /// skipped, the rest mapped. The map must come from the same design file and settings.
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
     /// Write no pictures (section_<chainage>.png, unrolled.png, view3d.png, commands.png).
     #[arg(long)]
     pub no_pictures: bool,

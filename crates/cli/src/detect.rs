@@ -1,6 +1,6 @@
 //! `cutmap detect`: scans in, classified raster and reports out.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -11,6 +11,7 @@ use cutmap_core::raster::CellSize;
 use cutmap_io::config::{
     entry_pose, load_design, load_machine, load_scan_list, DesignConfig, MachineConfig,
 };
+use cutmap_io::mapfile::{self, MapIdentity, MapMeta, ScanRecord};
 
 use cutmap_render::section::PointSample;
 
@@ -103,7 +104,9 @@ pub fn run(a: &DetectArgs) -> Result<Report> {
     Ok(report)
 }
 
-/// Loads the design and every scan into a detector.
+/// Loads the design and every scan into a detector. After each scan the map so far is
+/// saved to `--out/map.cutmap`; with `--resume` the run starts from a saved map and skips
+/// the scans already in it.
 pub fn build(a: &DetectArgs) -> Result<Mapped> {
     let cfg = load_design(&a.design)?;
     let mut last_pose = None;
@@ -122,36 +125,9 @@ pub fn build(a: &DetectArgs) -> Result<Mapped> {
         (ScanFrame::Mine, Some(p)) => Some(*p),
         (ScanFrame::Roadway, _) => None,
     };
-    let total = a.scans.len();
-    let pb = progress(total, "scans");
-    for path in &a.scans {
-        pb.set_message(path.display().to_string());
-        let table = cutmap_io::read_points(path)?;
-        let s = match &mine_to_roadway {
-            Some(t) => {
-                let c = t.apply_cloud(&Cloud::<Mine>::assume_frame(table.xyz));
-                if let Some(p) = points.as_mut() {
-                    p.add_roadway(det.design(), c.as_slice());
-                }
-                det.add_roadway_scan(&c, None)
-            }
-            None => {
-                let c = Cloud::<Roadway>::assume_frame(table.xyz);
-                if let Some(p) = points.as_mut() {
-                    p.add_roadway(det.design(), c.as_slice());
-                }
-                det.add_roadway_scan(&c, None)
-            }
-        };
-        pb.inc(1);
-        pb.println(format!(
-            "{}: {} points, {} in the raster",
-            path.display(),
-            s.points,
-            s.points_in_raster
-        ));
-    }
-    pb.finish_and_clear();
+    // The machine file's settings go into the detector before any scan is mapped (and
+    // into the map's identity).
+    let mut listed = None;
     if let Some(list) = &a.scan_list {
         let machine_path = a
             .machine
@@ -172,16 +148,69 @@ pub fn build(a: &DetectArgs) -> Result<Mapped> {
         }
         cfg2.body_mask = machine.body_mask.clone();
         if &cfg2 != det.config() {
-            det = Detector::new(det.design(), det.grid().cell(), cfg2)
-                .context("machine file settings")?;
-            // Positional scans, if any, were already in: re-run is cheaper than merging.
             if !a.scans.is_empty() {
                 bail!("give either positional scans or --scan-list, not both");
             }
+            det = Detector::new(det.design(), det.grid().cell(), cfg2)
+                .context("machine file settings")?;
         }
+        listed = Some((list, machine, entries));
+    }
+    let total = a.scans.len() + listed.as_ref().map_or(0, |l| l.2.len());
+    let mut saver = MapSaver::new(a, &det)?;
+    saver.resume(&mut det, total)?;
+    let pb = progress(a.scans.len(), "scans");
+    for path in &a.scans {
+        pb.set_message(path.display().to_string());
+        let fresh = saver.begin(path, None)?;
+        if !fresh && points.is_none() {
+            pb.inc(1);
+            pb.println(format!("{}: already in the map", path.display()));
+            continue;
+        }
+        let table = cutmap_io::read_points(path)?;
+        let c = match &mine_to_roadway {
+            Some(t) => t.apply_cloud(&Cloud::<Mine>::assume_frame(table.xyz)),
+            None => Cloud::<Roadway>::assume_frame(table.xyz),
+        };
+        if let Some(p) = points.as_mut() {
+            p.add_roadway(det.design(), c.as_slice());
+        }
+        pb.inc(1);
+        if !fresh {
+            pb.println(format!("{}: already in the map", path.display()));
+            continue;
+        }
+        let s = det.add_roadway_scan(&c, None);
+        saver.save(&det)?;
+        pb.println(format!(
+            "{}: {} points, {} in the raster",
+            path.display(),
+            s.points,
+            s.points_in_raster
+        ));
+    }
+    pb.finish_and_clear();
+    if let Some((list, machine, entries)) = listed {
         let pb = progress(entries.len(), "scans");
         for e in &entries {
             pb.set_message(e.file.display().to_string());
+            let pose_rec = [
+                e.position_m[0],
+                e.position_m[1],
+                e.position_m[2],
+                e.angles_deg[0],
+                e.angles_deg[1],
+                e.angles_deg[2],
+            ];
+            let fresh = saver
+                .begin(&e.file, Some(pose_rec))
+                .with_context(|| format!("{}:{}", list.display(), e.line))?;
+            if !fresh && points.is_none() {
+                pb.inc(1);
+                pb.println(format!("{}: already in the map", e.file.display()));
+                continue;
+            }
             let table = cutmap_io::read_points(&e.file)
                 .with_context(|| format!("{}:{}", list.display(), e.line))?;
             let pose = entry_pose(e, machine.pose_rotation);
@@ -189,8 +218,13 @@ pub fn build(a: &DetectArgs) -> Result<Mapped> {
             if let Some(p) = points.as_mut() {
                 p.add_lidar(det.design(), &cloud, &machine.mount, &pose, det.config());
             }
-            let s = det.add_lidar_scan(&cloud, &machine.mount, &pose);
             pb.inc(1);
+            if !fresh {
+                pb.println(format!("{}: already in the map", e.file.display()));
+                continue;
+            }
+            let s = det.add_lidar_scan(&cloud, &machine.mount, &pose);
+            saver.save(&det)?;
             pb.println(format!(
                 "{}: {} points, {} in the raster",
                 e.file.display(),
@@ -204,12 +238,174 @@ pub fn build(a: &DetectArgs) -> Result<Mapped> {
     } else if let Some(p) = &a.machine {
         machine_cfg = Some(load_machine(p)?);
     }
+    saver.finish(&det)?;
     Ok(Mapped {
         detector: det,
         machine: machine_cfg,
         last_pose,
         points,
     })
+}
+
+/// The map file of a run (`--out/map.cutmap`): saved after each scan, loaded by
+/// `--resume`, matched scan by scan against the run's scans.
+struct MapSaver {
+    /// Where this run saves its map.
+    path: PathBuf,
+    /// Design file, as named (for messages).
+    design_file: PathBuf,
+    meta: MapMeta,
+    /// Scans of the resumed map, in order.
+    done: Vec<ScanRecord>,
+    /// Scans of this run seen so far (done or mapped).
+    seen: usize,
+    /// The record of the scan being mapped.
+    pending: Option<ScanRecord>,
+    /// `--resume`.
+    resume: Option<PathBuf>,
+    /// Scans in the map last saved.
+    saved: usize,
+}
+
+impl MapSaver {
+    fn new(a: &DetectArgs, det: &Detector) -> Result<MapSaver> {
+        let design_bytes = std::fs::read(&a.design)
+            .with_context(|| format!("cannot read {}", a.design.display()))?;
+        let machine_hash = match (&a.scan_list, &a.machine) {
+            (Some(_), Some(m)) => {
+                let (_, h) = mapfile::file_fingerprint(m)?;
+                serde_json::Value::String(format!("{h:016x}"))
+            }
+            _ => serde_json::Value::Null,
+        };
+        let settings = serde_json::json!({
+            "cell_m": det.grid().cell(),
+            "detect": det.config(),
+            "frame": match a.frame {
+                ScanFrame::Roadway => "roadway",
+                ScanFrame::Mine => "mine",
+            },
+            "machine_file_hash": machine_hash,
+        })
+        .to_string();
+        std::fs::create_dir_all(&a.out)
+            .with_context(|| format!("cannot create {}", a.out.display()))?;
+        Ok(MapSaver {
+            path: a.out.join(mapfile::MAP_FILE_NAME),
+            design_file: a.design.clone(),
+            meta: MapMeta {
+                identity: MapIdentity::new(&design_bytes, settings),
+                scans: Vec::new(),
+            },
+            done: Vec::new(),
+            seen: 0,
+            pending: None,
+            resume: a.resume.clone(),
+            saved: 0,
+        })
+    }
+
+    /// With `--resume`, replaces `det` by the saved map (checked against this run's design
+    /// and settings). `total`: the scans of this run.
+    fn resume(&mut self, det: &mut Detector, total: usize) -> Result<()> {
+        let Some(dir) = self.resume.as_ref().map(|d| {
+            if d.is_dir() {
+                d.join(mapfile::MAP_FILE_NAME)
+            } else {
+                d.clone()
+            }
+        }) else {
+            return Ok(());
+        };
+        let dir = &dir;
+        let (loaded, meta) = mapfile::load_map(
+            dir,
+            det.design(),
+            &self.design_file,
+            det.grid().cell(),
+            det.config(),
+            &self.meta.identity,
+        )?;
+        if meta.scans.len() > total {
+            bail!(
+                "{}: the map holds {} scans, this run gives only {total}; resume with the \
+                 same scans (and more), in the same order",
+                dir.display(),
+                meta.scans.len()
+            );
+        }
+        eprintln!(
+            "resuming from {}: {} of {total} scans already in the map",
+            dir.display(),
+            meta.scans.len()
+        );
+        *det = loaded;
+        self.done = meta.scans;
+        Ok(())
+    }
+
+    /// The next scan of the run: `Ok(false)` if the resumed map already holds it (same
+    /// path, size, content and pose), `Ok(true)` if it is to be mapped; an error if the
+    /// run's scans diverge from the map's.
+    fn begin(&mut self, file: &Path, pose: Option<[f64; 6]>) -> Result<bool> {
+        let (size, hash) = mapfile::file_fingerprint(file)?;
+        let path = std::fs::canonicalize(file)
+            .unwrap_or_else(|_| file.to_path_buf())
+            .display()
+            .to_string();
+        let rec = ScanRecord {
+            path,
+            size,
+            hash,
+            pose,
+        };
+        let n = self.seen;
+        self.seen += 1;
+        if let Some(d) = self.done.get(n) {
+            if *d != rec {
+                let what = if d.path != rec.path {
+                    format!("file {} in the map, {} now", d.path, rec.path)
+                } else if d.size != rec.size || d.hash != rec.hash {
+                    format!(
+                        "{} was {} bytes (hash {:016x}) when mapped, is {} bytes (hash {:016x}) now",
+                        rec.path, d.size, d.hash, rec.size, rec.hash
+                    )
+                } else {
+                    format!("pose {:?} in the map, {:?} now", d.pose, rec.pose)
+                };
+                bail!(
+                    "cannot resume: scan {} of this run differs from scan {} of the map: {what}; \
+                     resume with the same scans in the same order, or start a new map without --resume",
+                    n + 1,
+                    n + 1
+                );
+            }
+            self.meta.scans.push(rec);
+            return Ok(false);
+        }
+        self.pending = Some(rec);
+        Ok(true)
+    }
+
+    /// The scan begun last is in `det`: saves the map with it.
+    fn save(&mut self, det: &Detector) -> Result<()> {
+        if let Some(r) = self.pending.take() {
+            self.meta.scans.push(r);
+        }
+        mapfile::save_map(&self.path, det, &self.meta)
+            .with_context(|| format!("cannot save the map {}", self.path.display()))?;
+        self.saved = self.meta.scans.len();
+        Ok(())
+    }
+
+    /// All scans are in: saves the map if the last save does not hold them all (a resumed
+    /// run with no new scan).
+    fn finish(&mut self, det: &Detector) -> Result<()> {
+        if self.meta.scans.len() != self.saved {
+            self.save(det)?;
+        }
+        Ok(())
+    }
 }
 
 /// Writes report.json, sections.csv and cells.ply into `out`, and the pictures that
@@ -260,7 +456,11 @@ pub fn print_summary(r: &Report) {
         println!(
             "scan {} {}: {:?}",
             s.index + 1,
-            if s.merged { "suspect (kept)" } else { "REJECTED, kept out of the map" },
+            if s.merged {
+                "suspect (kept)"
+            } else {
+                "REJECTED, kept out of the map"
+            },
             s.faults
         );
     }

@@ -781,7 +781,9 @@ impl Detector {
         } = p;
         let chain = &chain;
         let e1 = self.grid.cell().along;
-        let faults = if direct {
+        // The checks judge a machine's scan (its scanner position known); a survey file
+        // registered in the roadway or mine frame is taken as it is.
+        let faults = if direct || chain.origin.is_none() {
             Vec::new()
         } else {
             self.assess(points, &buf, &removed, near)

@@ -5,10 +5,10 @@ use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
 
-use las::point::Format as PointFormat;
-use las::{Builder, Point, PointDataBuilder, Reader, Transform, Vector, Writer};
+use las::point::{Classification, Format as PointFormat};
+use las::{Builder, Point, PointDataBuilder, Reader, Transform, Vector, Vlr, Writer};
 
-use crate::{check_finite, IoError, PointTable};
+use crate::{check_finite, check_len, sink, IoError, PointTable, Sink};
 
 /// Bytes of point records decoded per call to the `las` reader (bounds memory whatever the
 /// header claims).
@@ -33,8 +33,23 @@ fn las_err(path: &Path, source: las::Error) -> IoError {
 /// [`IoError::LasDecode`] if the LAZ decoder gives up on corrupt data, [`IoError::NonFinite`] (point index) if scale/offset yield NaN/∞,
 /// [`IoError::Empty`] for zero points.
 pub fn read_las(path: &Path) -> Result<PointTable, IoError> {
-    let mut file = File::open(path).map_err(|e| IoError::io(path, e))?;
+    sink::collect(path, |s| read_las_file(path, s))
+}
+
+pub(crate) fn read_las_file(path: &Path, sink: &mut Sink) -> Result<(), IoError> {
+    let file = File::open(path).map_err(|e| IoError::io(path, e))?;
     let file_len = file.metadata().map_err(|e| IoError::io(path, e))?.len();
+    read_las_stream(path, file, file_len, sink)
+}
+
+/// Reads LAS/LAZ from any seekable source of `file_len` bytes into `sink`, point chunk by
+/// point chunk.
+pub(crate) fn read_las_stream<R: Read + Seek + Send + Sync + 'static>(
+    path: &Path,
+    mut file: R,
+    file_len: u64,
+    sink: &mut Sink,
+) -> Result<(), IoError> {
     if file_len == 0 {
         return Err(IoError::empty(path));
     }
@@ -43,7 +58,7 @@ pub fn read_las(path: &Path) -> Result<PointTable, IoError> {
         .map_err(|e| IoError::io(path, e))?;
     // The LAZ decoder asserts on some corrupt streams (found by the corruption proptest); turn
     // such a panic into an error. This relies on `panic = "unwind"` (the default profile).
-    match catch_unwind(AssertUnwindSafe(|| decode(path, file, file_len))) {
+    match catch_unwind(AssertUnwindSafe(|| decode(path, file, file_len, sink))) {
         Ok(r) => r,
         Err(panic) => {
             let found = panic
@@ -59,7 +74,12 @@ pub fn read_las(path: &Path) -> Result<PointTable, IoError> {
     }
 }
 
-fn decode(path: &Path, file: File, file_len: u64) -> Result<PointTable, IoError> {
+fn decode<R: Read + Seek + Send + Sync + 'static>(
+    path: &Path,
+    file: R,
+    file_len: u64,
+    sink: &mut Sink,
+) -> Result<(), IoError> {
     let mut reader = Reader::new(BufReader::new(file)).map_err(|e| las_err(path, e))?;
     let header = reader.header();
     let claimed = header.number_of_points();
@@ -71,9 +91,7 @@ fn decode(path: &Path, file: File, file_len: u64) -> Result<PointTable, IoError>
     } else {
         claimed.min(file_len / record_len)
     };
-    let cap = usize::try_from(cap).unwrap_or(0);
-    let mut xyz = Vec::with_capacity(cap);
-    let mut intensity = Vec::with_capacity(cap);
+    sink.begin(true, cap)?;
     let mut pd = PointDataBuilder::new().for_header(header).build();
     let chunk = (CHUNK_BYTES / record_len).max(1);
     loop {
@@ -83,23 +101,17 @@ fn decode(path: &Path, file: File, file_len: u64) -> Result<PointTable, IoError>
         if n == 0 {
             break;
         }
-        for ((x, y), z) in pd.x().zip(pd.y()).zip(pd.z()) {
-            let p = [x, y, z];
-            check_finite(path, xyz.len() as u64, &p)?;
-            xyz.push(p);
+        for (((x, y), z), i) in pd.x().zip(pd.y()).zip(pd.z()).zip(pd.intensity()) {
+            sink.push(path, [x, y, z], Some(f32::from(i)))?;
         }
-        intensity.extend(pd.intensity().map(f32::from));
     }
-    if xyz.is_empty() {
-        return Err(IoError::empty(path));
-    }
-    Ok(PointTable {
-        xyz,
-        intensity: Some(intensity),
-    })
+    Ok(())
 }
 
-fn read_at<const N: usize>(file: &mut File, offset: u64) -> std::io::Result<Option<[u8; N]>> {
+fn read_at<const N: usize>(
+    file: &mut (impl Read + Seek),
+    offset: u64,
+) -> std::io::Result<Option<[u8; N]>> {
     let mut b = [0u8; N];
     file.seek(SeekFrom::Start(offset))?;
     let mut got = 0;
@@ -117,7 +129,7 @@ fn read_at<const N: usize>(file: &mut File, offset: u64) -> std::io::Result<Opti
 /// Checks the sizes that the `las`/`laz` crates use to allocate memory (EVLR lengths, the LAZ
 /// chunk count) against the file size, because an allocation failure aborts the process
 /// instead of returning an error. Anything else is left to the `las` crate.
-fn precheck(path: &Path, file: &mut File, file_len: u64) -> Result<(), IoError> {
+fn precheck<R: Read + Seek>(path: &Path, file: &mut R, file_len: u64) -> Result<(), IoError> {
     let bad = |offset: u64, expected: String, found: String| IoError::LasHeader {
         path: path.to_path_buf(),
         offset,
@@ -192,6 +204,111 @@ fn precheck(path: &Path, file: &mut File, file_len: u64) -> Result<(), IoError> 
                 }
             }
         }
+        let limit = if table > point_offset as i64 && (table as u64) <= file_len {
+            table as u64
+        } else {
+            file_len
+        };
+        let vlrs = u32_at(100);
+        if let Some((first, layers)) = laszip_layers(file, header_size, vlrs).map_err(io)? {
+            precheck_layered(path, file, file_len, first, layers, point_offset, limit)?;
+        }
+    }
+    Ok(())
+}
+
+/// Reads the laszip VLR: for the layered compressor (point formats 6–10), the raw first-point
+/// size and the number of layers per chunk, from its item list (the `laz` crate goes by these
+/// items, not by the header's point format); `None` for other compressors or no VLR.
+fn laszip_layers<R: Read + Seek>(
+    file: &mut R,
+    header_size: u64,
+    vlrs: u32,
+) -> std::io::Result<Option<(usize, usize)>> {
+    let mut pos = header_size;
+    for _ in 0..vlrs.min(1024) {
+        let Some(v) = read_at::<54>(file, pos)? else {
+            return Ok(None);
+        };
+        let len = u64::from(u16::from_le_bytes([v[20], v[21]]));
+        let record_id = u16::from_le_bytes([v[18], v[19]]);
+        if v[2..16] == *b"laszip encoded" && record_id == 22204 {
+            let Some(d) = read_at::<34>(file, pos + 54)? else {
+                return Ok(None);
+            };
+            if u16::from_le_bytes([d[0], d[1]]) != 3 {
+                return Ok(None); // not the layered-chunked compressor
+            }
+            let items = u16::from_le_bytes([d[32], d[33]]);
+            let (mut first, mut layers) = (0usize, 0usize);
+            for k in 0..u64::from(items) {
+                let Some(it) = read_at::<6>(file, pos + 54 + 34 + 6 * k)? else {
+                    return Ok(None);
+                };
+                let size = usize::from(u16::from_le_bytes([it[2], it[3]]));
+                first += size;
+                layers += match u16::from_le_bytes([it[0], it[1]]) {
+                    10 => 9,
+                    11 | 13 => 1,
+                    12 => 2,
+                    14 => size,
+                    _ => return Ok(None),
+                };
+            }
+            return Ok(Some((first, layers)));
+        }
+        pos += 54 + len;
+    }
+    Ok(None)
+}
+
+/// For the layered LAZ of point formats 6–10, walks the chunks (first point, point count,
+/// one `u32` size per layer, then the layers) and checks that no layer size runs past the
+/// end of the file: the `laz` crate allocates each claimed layer size before reading it
+/// (found by fuzzing: an 883-byte file asked for 1.7 GB).
+fn precheck_layered<R: Read + Seek>(
+    path: &Path,
+    file: &mut R,
+    file_len: u64,
+    record_len: usize,
+    layers: usize,
+    point_offset: u64,
+    limit: u64,
+) -> Result<(), IoError> {
+    let mut sizes = vec![0u8; 4 * layers];
+    let mut pos = point_offset.saturating_add(8);
+    let mut chunk = 0u64;
+    while pos < limit {
+        let at = pos.saturating_add(record_len as u64 + 4);
+        file.seek(SeekFrom::Start(at))
+            .map_err(|e| IoError::io(path, e))?;
+        let mut got = 0;
+        while got < sizes.len() {
+            match file.read(&mut sizes[got..]) {
+                Ok(0) => return Ok(()), // short: the laz crate reports it
+                Ok(n) => got += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(IoError::io(path, e)),
+            }
+        }
+        let total: u64 = sizes
+            .chunks_exact(4)
+            .map(|b| u64::from(u32::from_le_bytes([b[0], b[1], b[2], b[3]])))
+            .sum();
+        let data = at + sizes.len() as u64;
+        if data.saturating_add(total) > file_len {
+            return Err(IoError::LasHeader {
+                path: path.to_path_buf(),
+                offset: at,
+                expected: format!(
+                    "laz chunk {chunk} layer sizes within the {} bytes left in the file",
+                    file_len.saturating_sub(data)
+                ),
+                found: format!("{total} bytes of layers"),
+            });
+        }
+        pos = data + total;
+        chunk += 1;
     }
     Ok(())
 }
@@ -207,6 +324,25 @@ fn precheck(path: &Path, file: &mut File, file_len: u64) -> Result<(), IoError> 
 /// than 2,147,483.647 m from the offset (nothing is written then), [`IoError::Las`] if writing
 /// fails.
 pub fn write_las(path: &Path, xyz: &[[f64; 3]]) -> Result<(), IoError> {
+    let mut builder = Builder::from((1, 2));
+    builder.point_format = PointFormat::new(0).map_err(|e| las_err(path, e))?;
+    write_points(path, xyz, builder, |_, p| {
+        Ok(Point {
+            x: p[0],
+            y: p[1],
+            z: p[2],
+            ..Default::default()
+        })
+    })
+}
+
+/// Shared LAS/LAZ writing: validates, sets scale/offset, writes `make(i, p)` per point.
+fn write_points(
+    path: &Path,
+    xyz: &[[f64; 3]],
+    mut builder: Builder,
+    make: impl Fn(usize, &[f64; 3]) -> las::Result<Point>,
+) -> Result<(), IoError> {
     let mut min = [f64::INFINITY; 3];
     for (i, p) in xyz.iter().enumerate() {
         check_finite(path, i as u64, p)?;
@@ -221,8 +357,6 @@ pub fn write_las(path: &Path, xyz: &[[f64; 3]]) -> Result<(), IoError> {
             min[k].floor()
         }
     };
-    let mut builder = Builder::from((1, 2));
-    builder.point_format = PointFormat::new(0).map_err(|e| las_err(path, e))?;
     builder.generating_software = "cutmap-io".to_string();
     builder.transforms = Vector {
         x: Transform {
@@ -269,13 +403,8 @@ pub fn write_las(path: &Path, xyz: &[[f64; 3]]) -> Result<(), IoError> {
     // `from_path` picks LAZ compression from a `.laz` extension.
     let mut writer = Writer::from_path(path, header).map_err(|e| las_err(path, e))?;
     let mut result = Ok(());
-    for p in xyz {
-        result = writer.write_point(Point {
-            x: p[0],
-            y: p[1],
-            z: p[2],
-            ..Default::default()
-        });
+    for (i, p) in xyz.iter().enumerate() {
+        result = make(i, p).and_then(|pt| writer.write_point(pt));
         if result.is_err() {
             break;
         }
@@ -290,4 +419,75 @@ pub fn write_las(path: &Path, xyz: &[[f64; 3]]) -> Result<(), IoError> {
         return Err(las_err(path, e));
     }
     Ok(())
+}
+
+/// ASPRS classification code of cutmap class 0 (within tolerance) in LAS files written by
+/// [`write_classified_las`]: codes 64–255 are "user definable" in LAS 1.4, so cutmap's
+/// classes never collide with the standard ground/vegetation/building codes.
+///
+/// Mapping: class 0 within → 64, 1 under → 65, 2 over → 66, 3 not yet excavated → 67; any
+/// other class → 1 (ASPRS "unclassified").
+pub const LAS_CLASS_BASE: u8 = 64;
+
+/// ASPRS code for a cutmap class (see [`LAS_CLASS_BASE`]).
+fn las_class(class: u8) -> u8 {
+    if class <= 3 {
+        LAS_CLASS_BASE + class
+    } else {
+        1
+    }
+}
+
+/// The LAS 1.4 "extra bytes" VLR (LASF_Spec, record 4) describing one float32 field `delta`.
+fn delta_extra_bytes_vlr() -> Vlr {
+    let mut d = vec![0u8; 192];
+    d[2] = 9; // data type 9 = float (4 bytes)
+    d[3] = 0; // options: no no_data/min/max/scale/offset
+    d[4..9].copy_from_slice(b"delta");
+    let desc = b"signed deviation from design, m";
+    d[160..160 + desc.len()].copy_from_slice(desc);
+    Vlr {
+        user_id: "LASF_Spec".to_string(),
+        record_id: 4,
+        description: "cutmap extra bytes".to_string(),
+        data: d,
+    }
+}
+
+/// Writes classified points as LAS 1.4, point format 6 (LAZ if the extension is `laz`), with
+/// the class as ASPRS classification (user-definable codes: within 64, under 65, over 66, not
+/// yet excavated 67, other classes 1 = unclassified; see [`LAS_CLASS_BASE`]) and δ (metres)
+/// as a float32 extra-bytes field named `delta` (described by an extra-bytes VLR, so PDAL,
+/// laspy and CloudCompare show it by name).
+///
+/// Coordinates: scale 0.001 m, offset = floor of the minimum corner, as [`write_las`].
+///
+/// Errors: [`IoError::LengthMismatch`] if `class`/`delta` are not one per point,
+/// [`IoError::NonFinite`], [`IoError::LasRange`] (nothing written then), [`IoError::Las`].
+pub fn write_classified_las(
+    path: &Path,
+    xyz: &[[f64; 3]],
+    class: &[u8],
+    delta: &[f32],
+) -> Result<(), IoError> {
+    check_len(path, "class", xyz.len(), class.len())?;
+    check_len(path, "delta", xyz.len(), delta.len())?;
+    let mut format = PointFormat::new(6).map_err(|e| las_err(path, e))?;
+    format.extra_bytes = 4;
+    let mut builder = Builder::from((1, 4));
+    builder.point_format = format;
+    builder.vlrs.push(delta_extra_bytes_vlr());
+    write_points(path, xyz, builder, |i, p| {
+        Ok(Point {
+            x: p[0],
+            y: p[1],
+            z: p[2],
+            return_number: 1,
+            number_of_returns: 1,
+            classification: Classification::new(las_class(class[i]))?,
+            gps_time: Some(0.0),
+            extra_bytes: delta[i].to_le_bytes().to_vec(),
+            ..Default::default()
+        })
+    })
 }

@@ -3,30 +3,58 @@
 //! Readers return a plain [`PointTable`] (coordinates in metres, in whatever frame the file
 //! uses — this crate does not know frames; the caller tags them). Writers take plain arrays.
 //!
-//! Supported formats:
+//! Supported formats (see [`Format`]; [`read_points`] dispatches on the content):
 //! - PLY (ascii, binary little- and big-endian), hand-written streaming parser: [`read_ply`],
-//!   [`write_points_ply`], [`write_cells_ply`];
+//!   [`write_points_ply`], [`write_cells_ply`], [`write_classified_points_ply`];
+//! - PCD (ascii, binary, binary_compressed/LZF), hand-written streaming parser: [`read_pcd`],
+//!   [`write_classified_points_pcd`];
 //! - XYZ / CSV / TXT text columns: [`read_xyz`], and two-column section profiles:
 //!   [`read_yz_profile`];
-//! - LAS / LAZ through the `las` crate: [`read_las`], [`write_las`].
+//! - raw polar records `range_m alpha_deg beta_deg` of a two-axis scanner: [`read_polar`];
+//! - LAS / LAZ through the `las` crate: [`read_las`], [`write_las`], [`write_classified_las`];
+//! - E57 through the `e57` crate: [`read_e57`];
+//! - ROS 2 bags in MCAP holding `sensor_msgs/msg/PointCloud2`: [`read_mcap`],
+//!   [`read_mcap_scans`].
 //!
-//! All errors are [`IoError`]; no input can make these functions panic.
+//! Large files are streamed with [`read_points_chunked`] (bounded memory for PLY, PCD
+//! ascii/binary, XYZ, polar and LAS/LAZ). Fuzzing and in-memory use go through
+//! [`read_points_from_bytes`].
+//!
+//! All errors are [`IoError`]; no input can make these functions panic, and no reader
+//! allocates what a header merely claims before the file shows it holds that much.
 
 #![deny(missing_docs)]
+// No panics reachable from input: library code returns errors (issue 8).
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
 use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
 pub mod config;
+mod e57io;
 mod lasio;
+pub mod mapfile;
+mod mcapio;
+mod pcd;
 mod ply;
+mod polar;
 pub mod report;
+mod sink;
 mod text;
 
-pub use lasio::{read_las, write_las};
-pub use ply::{read_ply, write_cells_ply, write_points_ply};
+pub use e57io::read_e57;
+pub use lasio::{read_las, write_classified_las, write_las, LAS_CLASS_BASE};
+pub use mcapio::{read_mcap, read_mcap_scans, McapScan};
+pub use pcd::{read_pcd, write_classified_points_pcd};
+pub use ply::{read_ply, write_cells_ply, write_classified_points_ply, write_points_ply};
+pub use polar::{polar_to_cartesian, read_polar};
 pub use text::{read_xyz, read_yz_profile};
+
+pub(crate) use sink::Sink;
 
 /// Raw points as read from a file, frame unknown to this crate (the caller tags it).
 ///
@@ -61,6 +89,15 @@ pub enum Format {
     Xyz,
     /// ASPRS LAS, and its compressed form LAZ.
     Las,
+    /// PCL's PCD (ascii, binary, binary_compressed).
+    Pcd,
+    /// ASTM E57.
+    E57,
+    /// Raw polar records of a two-axis scanner: text with a `# cutmap polar:` header line
+    /// naming the columns `range_m alpha_deg beta_deg` (see [`read_polar`]).
+    Polar,
+    /// MCAP (ROS 2 bag) holding `sensor_msgs/msg/PointCloud2` messages.
+    Mcap,
 }
 
 /// One classified raster cell for output (see [`write_cells_ply`]).
@@ -109,8 +146,9 @@ pub enum IoError {
     },
     /// The format could not be recognised from content, extension or text sniffing.
     #[error(
-        "unknown point-cloud format of {path}: expected \"ply\" or \"LASF\" magic, a known \
-         extension (ply, las, laz, xyz, txt, csv, pts, asc) or numeric text columns, found {found}"
+        "unknown point-cloud format of {path}: expected \"ply\", \"LASF\", \"# .PCD\", \
+         \"ASTM-E57\", MCAP or \"# cutmap polar:\" magic, a known extension (ply, pcd, las, \
+         laz, e57, mcap, polar, xyz, txt, csv, pts, asc) or numeric text columns, found {found}"
     )]
     UnknownFormat {
         /// File concerned.
@@ -245,6 +283,32 @@ pub enum IoError {
         /// Number of columns found.
         found: usize,
     },
+    /// Malformed content of a PCD, E57, MCAP/PointCloud2 or polar file (header or data).
+    #[error("{path}: {format} {at}: expected {expected}, found {found}")]
+    Malformed {
+        /// File concerned.
+        path: PathBuf,
+        /// Format name (`pcd`, `e57`, `mcap`, `polar`…).
+        format: &'static str,
+        /// Where: `line N`, `byte offset N`, `message N byte offset M`…
+        at: String,
+        /// What was expected.
+        expected: String,
+        /// What was found.
+        found: String,
+    },
+    /// Per-point arrays given to a writer differ in length.
+    #[error("{path}: {what} has {found} entries; expected {expected} (one per point)")]
+    LengthMismatch {
+        /// File concerned.
+        path: PathBuf,
+        /// Which array (`class`, `delta`).
+        what: &'static str,
+        /// Number of points.
+        expected: usize,
+        /// Length given.
+        found: usize,
+    },
     /// Error reported by the `las` crate while reading or writing LAS/LAZ.
     #[error("{path}: las/laz error: {source}")]
     Las {
@@ -269,6 +333,41 @@ impl IoError {
             path: path.to_path_buf(),
         }
     }
+
+    pub(crate) fn malformed(
+        path: &Path,
+        format: &'static str,
+        at: impl Into<String>,
+        expected: impl Into<String>,
+        found: impl Into<String>,
+    ) -> Self {
+        IoError::Malformed {
+            path: path.to_path_buf(),
+            format,
+            at: at.into(),
+            expected: expected.into(),
+            found: found.into(),
+        }
+    }
+}
+
+/// Checks that per-point arrays match the number of points (writers).
+pub(crate) fn check_len(
+    path: &Path,
+    what: &'static str,
+    expected: usize,
+    found: usize,
+) -> Result<(), IoError> {
+    if expected == found {
+        Ok(())
+    } else {
+        Err(IoError::LengthMismatch {
+            path: path.to_path_buf(),
+            what,
+            expected,
+            found,
+        })
+    }
 }
 
 /// Checks that all three coordinates are finite; `vertex` is the 0-based index for the error.
@@ -289,11 +388,80 @@ pub(crate) fn check_finite(path: &Path, vertex: u64, p: &[f64; 3]) -> Result<(),
 /// Number of bytes sniffed by [`detect_format`].
 const SNIFF_LEN: u64 = 4096;
 
+/// MCAP magic bytes.
+pub(crate) const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
+/// `true` if a text head starts (after blank lines) with a PCD header.
+fn looks_like_pcd(head: &[u8]) -> bool {
+    let text = String::from_utf8_lossy(&head[..head.len().min(512)]);
+    for line in text.lines() {
+        let t = line.trim();
+        if t.is_empty() {
+            continue;
+        }
+        if t.starts_with("# .PCD") {
+            return true;
+        }
+        if t.starts_with('#') {
+            continue;
+        }
+        return t.starts_with("VERSION") || t.starts_with("FIELDS");
+    }
+    false
+}
+
+/// Detects a format from the first bytes of a file and, failing that, its extension.
+/// `None`: not recognised (caller then sniffs text columns).
+fn detect_head(head: &[u8], ext: Option<&str>) -> Option<Format> {
+    if head.starts_with(b"ply\n") || head.starts_with(b"ply\r\n") {
+        return Some(Format::Ply);
+    }
+    if head.starts_with(b"LASF") {
+        return Some(Format::Las);
+    }
+    if head.starts_with(b"ASTM-E57") {
+        return Some(Format::E57);
+    }
+    if head.starts_with(MCAP_MAGIC) {
+        return Some(Format::Mcap);
+    }
+    if polar::looks_like_polar(head) {
+        return Some(Format::Polar);
+    }
+    if looks_like_pcd(head) {
+        return Some(Format::Pcd);
+    }
+    match ext.map(|e| e.to_ascii_lowercase()).as_deref() {
+        Some("ply") => Some(Format::Ply),
+        Some("las" | "laz") => Some(Format::Las),
+        Some("pcd") => Some(Format::Pcd),
+        Some("e57") => Some(Format::E57),
+        Some("mcap") => Some(Format::Mcap),
+        Some("polar") => Some(Format::Polar),
+        Some("xyz" | "txt" | "csv" | "pts" | "asc" | "tsv") => Some(Format::Xyz),
+        _ => None,
+    }
+}
+
+fn unknown(path: &Path, head: &[u8]) -> IoError {
+    let shown: String = String::from_utf8_lossy(&head[..head.len().min(16)])
+        .chars()
+        .map(|c| if c.is_control() { '.' } else { c })
+        .collect();
+    IoError::UnknownFormat {
+        path: path.to_path_buf(),
+        found: format!("{shown:?}"),
+    }
+}
+
 /// Detects the format of a point-cloud file.
 ///
-/// Order: content magic bytes (`ply` + newline → [`Format::Ply`], `LASF` → [`Format::Las`]),
-/// then the file extension (`ply`; `las`, `laz`; `xyz`, `txt`, `csv`, `pts`, `asc`, `tsv`),
-/// then text sniffing (a line of at least three numeric columns → [`Format::Xyz`]).
+/// Order: content magic bytes (`ply` + newline → [`Format::Ply`], `LASF` → [`Format::Las`],
+/// `ASTM-E57` → [`Format::E57`], `\x89MCAP0\r\n` → [`Format::Mcap`], a `# cutmap polar:`
+/// first line → [`Format::Polar`], `# .PCD` or a first `VERSION`/`FIELDS` line →
+/// [`Format::Pcd`]), then the file extension (`ply`; `pcd`; `las`, `laz`; `e57`; `mcap`;
+/// `polar`; `xyz`, `txt`, `csv`, `pts`, `asc`, `tsv`), then text sniffing (a line of at least
+/// three numeric columns → [`Format::Xyz`]).
 ///
 /// Errors: [`IoError::Io`] if the file cannot be read, [`IoError::Empty`] for a zero-byte file,
 /// [`IoError::UnknownFormat`] otherwise.
@@ -306,42 +474,139 @@ pub fn detect_format(path: &Path) -> Result<Format, IoError> {
     if head.is_empty() {
         return Err(IoError::empty(path));
     }
-    if head.starts_with(b"ply\n") || head.starts_with(b"ply\r\n") {
-        return Ok(Format::Ply);
-    }
-    if head.starts_with(b"LASF") {
-        return Ok(Format::Las);
-    }
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase());
-    match ext.as_deref() {
-        Some("ply") => return Ok(Format::Ply),
-        Some("las" | "laz") => return Ok(Format::Las),
-        Some("xyz" | "txt" | "csv" | "pts" | "asc" | "tsv") => return Ok(Format::Xyz),
-        _ => {}
+    let ext = path.extension().and_then(|e| e.to_str());
+    if let Some(f) = detect_head(&head, ext) {
+        return Ok(f);
     }
     if text::looks_like_xyz(&head, head.len() as u64 == SNIFF_LEN) {
         return Ok(Format::Xyz);
     }
-    let shown: String = String::from_utf8_lossy(&head[..head.len().min(16)])
-        .chars()
-        .map(|c| if c.is_control() { '.' } else { c })
-        .collect();
-    Err(IoError::UnknownFormat {
-        path: path.to_path_buf(),
-        found: format!("{shown:?}"),
-    })
+    Err(unknown(path, &head))
 }
+
+/// Detects the format of in-memory file contents (magic bytes, then text sniffing).
+///
+/// Errors: [`IoError::Empty`] for no bytes, [`IoError::UnknownFormat`] otherwise; the path in
+/// errors is `<bytes>`.
+pub fn detect_format_bytes(bytes: &[u8]) -> Result<Format, IoError> {
+    let name = Path::new(BYTES_NAME);
+    if bytes.is_empty() {
+        return Err(IoError::empty(name));
+    }
+    let head = &bytes[..bytes.len().min(SNIFF_LEN as usize)];
+    if let Some(f) = detect_head(head, None) {
+        return Ok(f);
+    }
+    if text::looks_like_xyz(head, head.len() < bytes.len()) {
+        return Ok(Format::Xyz);
+    }
+    Err(unknown(name, head))
+}
+
+/// The name that errors from [`read_points_from_bytes`] give as the path.
+pub const BYTES_NAME: &str = "<bytes>";
 
 /// Reads a point-cloud file of any supported format, dispatching on [`detect_format`].
 ///
-/// Coordinates are returned as stored (metres, file frame).
+/// Coordinates are returned as stored (metres, file frame); polar records are converted to
+/// Cartesian in the lidar frame (SPEC eq. 1); an MCAP bag gives all its PointCloud2 scans
+/// concatenated (use [`read_mcap_scans`] to keep them apart).
 pub fn read_points(path: &Path) -> Result<PointTable, IoError> {
-    match detect_format(path)? {
-        Format::Ply => read_ply(path),
-        Format::Xyz => read_xyz(path),
-        Format::Las => read_las(path),
+    sink::collect(path, |sink| read_into(path, detect_format(path)?, sink))
+}
+
+/// Streams a point-cloud file of any supported format in chunks of at most `chunk_points`
+/// points (`0` is taken as 1), calling `f` with each chunk in file order. Returns the number
+/// of points read.
+///
+/// Memory stays bounded by the chunk (plus a fixed read buffer) for PLY (ascii and binary),
+/// PCD ascii and binary, XYZ/CSV text, polar text and LAS/LAZ. PCD binary_compressed is
+/// decompressed whole (its layout is column-major); E57 and MCAP files are read whole, then
+/// chunked (an MCAP chunk never spans two messages, so with a large `chunk_points` each
+/// chunk is one scan). An error from `f` stops the read and is returned.
+///
+/// Errors: as [`read_points`]; [`IoError::Empty`] if the file holds no point.
+pub fn read_points_chunked(
+    path: &Path,
+    chunk_points: usize,
+    f: &mut dyn FnMut(PointTable) -> Result<(), IoError>,
+) -> Result<u64, IoError> {
+    read_points_chunked_with_progress(path, chunk_points, f, &|_| {})
+}
+
+/// [`read_points_chunked`] with a progress callback, called after each chunk with the number
+/// of points read so far (e.g. to draw an `indicatif` bar; [`point_count_hint`] gives the
+/// bar's length).
+pub fn read_points_chunked_with_progress(
+    path: &Path,
+    chunk_points: usize,
+    f: &mut dyn FnMut(PointTable) -> Result<(), IoError>,
+    progress: &dyn Fn(u64),
+) -> Result<u64, IoError> {
+    let format = detect_format(path)?;
+    let mut sink = Sink::new(chunk_points, f, progress);
+    read_into(path, format, &mut sink)?;
+    let n = sink.finish()?;
+    if n == 0 {
+        return Err(IoError::empty(path));
     }
+    Ok(n)
+}
+
+/// The number of points a file's header announces (PLY vertex count, PCD `POINTS`, LAS point
+/// count), if its format has one; `None` for text, E57 and MCAP. Only a hint for progress
+/// bars: a lying header is caught when the points are read.
+pub fn point_count_hint(path: &Path) -> Result<Option<u64>, IoError> {
+    Ok(match detect_format(path)? {
+        Format::Ply => ply::count_hint(path),
+        Format::Pcd => pcd::count_hint(path),
+        Format::Las => las::Reader::from_path(path)
+            .ok()
+            .map(|r| r.header().number_of_points()),
+        _ => None,
+    })
+}
+
+fn read_into(path: &Path, format: Format, sink: &mut Sink) -> Result<(), IoError> {
+    match format {
+        Format::Ply => ply::read_ply_file(path, sink),
+        Format::Xyz => text::read_xyz_file(path, sink),
+        Format::Las => lasio::read_las_file(path, sink),
+        Format::Pcd => pcd::read_pcd_file(path, sink),
+        Format::E57 => e57io::read_e57_file(path, sink),
+        Format::Polar => polar::read_polar_file(path, sink),
+        Format::Mcap => mcapio::read_mcap_file(path, sink),
+    }
+}
+
+/// Reads in-memory file contents, in the format `format_hint` or, if `None`, the one
+/// [`detect_format_bytes`] finds. Same rules and errors as [`read_points`]; errors name the
+/// path `<bytes>` ([`BYTES_NAME`]). Used by the fuzz targets.
+pub fn read_points_from_bytes(
+    bytes: &[u8],
+    format_hint: Option<Format>,
+) -> Result<PointTable, IoError> {
+    let name = Path::new(BYTES_NAME);
+    let format = match format_hint {
+        Some(f) => f,
+        None => detect_format_bytes(bytes)?,
+    };
+    sink::collect(name, |sink| match format {
+        Format::Ply => {
+            ply::read_ply_stream(name, std::io::Cursor::new(bytes), bytes.len() as u64, sink)
+        }
+        Format::Xyz => text::read_xyz_stream(name, std::io::Cursor::new(bytes), sink),
+        Format::Polar => polar::read_polar_stream(name, std::io::Cursor::new(bytes), sink),
+        Format::Pcd => {
+            pcd::read_pcd_stream(name, std::io::Cursor::new(bytes), bytes.len() as u64, sink)
+        }
+        Format::Las => lasio::read_las_stream(
+            name,
+            std::io::Cursor::new(bytes.to_vec()),
+            bytes.len() as u64,
+            sink,
+        ),
+        Format::E57 => e57io::read_e57_stream(name, std::io::Cursor::new(bytes), sink),
+        Format::Mcap => mcapio::read_mcap_bytes(name, bytes, sink),
+    })
 }

@@ -11,7 +11,7 @@ use std::fs::File;
 use std::io::{self, BufRead, BufReader, BufWriter, Read, Write};
 use std::path::Path;
 
-use crate::{check_finite, CellRecord, IoError, PointTable};
+use crate::{check_finite, check_len, sink, CellRecord, IoError, PointTable, Sink};
 
 /// Longest header line accepted, bytes (guards against a binary file with no newline).
 const MAX_HEADER_LINE: u64 = 64 * 1024;
@@ -360,12 +360,41 @@ fn read_full<R: Read>(reader: &mut R, buf: &mut [u8]) -> io::Result<usize> {
 /// claims more data than the file holds, [`IoError::PlyAscii`] (line) for bad ascii data,
 /// [`IoError::NonFinite`] (vertex index) for NaN/∞ coordinates.
 pub fn read_ply(path: &Path) -> Result<PointTable, IoError> {
+    sink::collect(path, |s| read_ply_file(path, s))
+}
+
+/// The vertex count of a PLY header (a progress hint), `None` if unreadable.
+pub(crate) fn count_hint(path: &Path) -> Option<u64> {
+    let file = File::open(path).ok()?;
+    let header = parse_header(path, &mut BufReader::new(file)).ok()?;
+    header
+        .elements
+        .iter()
+        .find(|e| e.name == "vertex")
+        .map(|e| e.count)
+}
+
+pub(crate) fn read_ply_file(path: &Path, sink: &mut Sink) -> Result<(), IoError> {
     let file = File::open(path).map_err(|e| IoError::io(path, e))?;
     let file_len = file.metadata().map_err(|e| IoError::io(path, e))?.len();
+    read_ply_stream(
+        path,
+        BufReader::with_capacity(CHUNK_BYTES, file),
+        file_len,
+        sink,
+    )
+}
+
+/// Reads PLY from any buffered source of `file_len` bytes into `sink`.
+pub(crate) fn read_ply_stream<R: BufRead>(
+    path: &Path,
+    mut reader: R,
+    file_len: u64,
+    sink: &mut Sink,
+) -> Result<(), IoError> {
     if file_len == 0 {
         return Err(IoError::empty(path));
     }
-    let mut reader = BufReader::with_capacity(CHUNK_BYTES, file);
     let header = parse_header(path, &mut reader)?;
     let Some(vi) = header.elements.iter().position(|e| e.name == "vertex") else {
         return Err(header_err(
@@ -380,42 +409,27 @@ pub fn read_ply(path: &Path) -> Result<PointTable, IoError> {
         return Err(IoError::empty(path));
     }
     let available = file_len.saturating_sub(header.data_offset);
-    let table = match header.encoding {
-        Encoding::Ascii => read_ascii(path, reader, &header, vi, &layout, available)?,
+    match header.encoding {
+        Encoding::Ascii => read_ascii(path, reader, &header, vi, &layout, available, sink),
         Encoding::BinaryLe | Encoding::BinaryBe => {
-            read_binary(path, reader, &header, vi, &layout, available)?
+            read_binary(path, reader, &header, vi, &layout, available, sink)
         }
-    };
-    if table.xyz.is_empty() {
-        return Err(IoError::empty(path));
-    }
-    Ok(table)
-}
-
-/// Allocates output vectors with a capacity bounded by what the file can actually hold.
-fn with_capacity(count: u64, available: u64, min_record: u64, intensity: bool) -> PointTable {
-    let cap = count
-        .min(available / min_record.max(1))
-        .min(usize::MAX as u64) as usize;
-    PointTable {
-        xyz: Vec::with_capacity(cap),
-        intensity: intensity.then(|| Vec::with_capacity(cap)),
     }
 }
 
-fn push_point(
-    path: &Path,
-    table: &mut PointTable,
-    index: u64,
-    p: [f64; 3],
-    i: Option<f64>,
+/// Declares the vertex stream to the sink, reserving only what the file can actually hold.
+fn begin(
+    sink: &mut Sink,
+    count: u64,
+    available: u64,
+    min_record: u64,
+    intensity: bool,
 ) -> Result<(), IoError> {
-    check_finite(path, index, &p)?;
-    table.xyz.push(p);
-    if let (Some(v), Some(i)) = (table.intensity.as_mut(), i) {
-        v.push(i as f32);
-    }
-    Ok(())
+    sink.begin(intensity, count.min(available / min_record.max(1)))
+}
+
+fn push_point(path: &Path, sink: &mut Sink, p: [f64; 3], i: Option<f64>) -> Result<(), IoError> {
+    sink.push(path, p, i.map(|v| v as f32))
 }
 
 fn truncated(path: &Path, offset: u64, expected: String) -> IoError {
@@ -434,7 +448,8 @@ fn read_binary<R: BufRead>(
     vi: usize,
     layout: &VertexLayout,
     available: u64,
-) -> Result<PointTable, IoError> {
+    sink: &mut Sink,
+) -> Result<(), IoError> {
     let big = header.encoding == Encoding::BinaryBe;
     // Up-front check: do the elements up to and including `vertex` fit in the file at all?
     let mut need = 0u64;
@@ -464,12 +479,13 @@ fn read_binary<R: BufRead>(
     }
 
     let el = &header.elements[vi];
-    let mut table = with_capacity(
+    begin(
+        sink,
         el.count,
         available,
         el.min_binary_size(),
         layout.intensity.is_some(),
-    );
+    )?;
     match el.fixed_size() {
         Some(rs) => {
             let rs = rs.max(1);
@@ -521,7 +537,7 @@ fn read_binary<R: BufRead>(
                 for rec in want.chunks_exact(rs) {
                     let p = [dec(rec, fx), dec(rec, fy), dec(rec, fz)];
                     let i = fi.map(|f| dec(rec, f));
-                    push_point(path, &mut table, index, p, i)?;
+                    push_point(path, sink, p, i)?;
                     index += 1;
                 }
                 pos += want.len() as u64;
@@ -537,11 +553,11 @@ fn read_binary<R: BufRead>(
                     vals[layout.xyz[2]],
                 ];
                 let i = layout.intensity.map(|k| vals[k]);
-                push_point(path, &mut table, index, p, i)?;
+                push_point(path, sink, p, i)?;
             }
         }
     }
-    Ok(table)
+    Ok(())
 }
 
 fn skip_binary_element<R: BufRead>(
@@ -688,7 +704,8 @@ fn read_ascii<R: BufRead>(
     vi: usize,
     layout: &VertexLayout,
     available: u64,
-) -> Result<PointTable, IoError> {
+    sink: &mut Sink,
+) -> Result<(), IoError> {
     let mut toks = Tokens {
         reader,
         line: Vec::new(),
@@ -702,12 +719,13 @@ fn read_ascii<R: BufRead>(
     }
     let el = &header.elements[vi];
     // Each ascii value takes at least two bytes (a digit and a separator).
-    let mut table = with_capacity(
+    begin(
+        sink,
         el.count,
         available,
         2 * el.props.len() as u64,
         layout.intensity.is_some(),
-    );
+    )?;
     let mut vals = vec![0f64; el.props.len()];
     for index in 0..el.count {
         ascii_record(path, &mut toks, el, index, Some(&mut vals))?;
@@ -717,9 +735,9 @@ fn read_ascii<R: BufRead>(
             vals[layout.xyz[2]],
         ];
         let i = layout.intensity.map(|k| vals[k]);
-        push_point(path, &mut table, index, p, i)?;
+        push_point(path, sink, p, i)?;
     }
-    Ok(table)
+    Ok(())
 }
 
 fn ascii_record<R: BufRead>(
@@ -881,6 +899,54 @@ pub fn write_cells_ply(path: &Path, cells: &[CellRecord]) -> Result<(), IoError>
             rec[41..45].copy_from_slice(&c.delta_max.to_le_bytes());
             rec[45..49].copy_from_slice(&c.hits.to_le_bytes());
             rec[49..52].copy_from_slice(&class_colour(c.class));
+            w.write_all(&rec)?;
+        }
+        w.flush()
+    };
+    run(&mut w).map_err(|e| IoError::io(path, e))
+}
+
+/// Writes classified points as a binary little-endian PLY that CloudCompare opens.
+///
+/// Element `vertex` with, in order: `double x, y, z` (metres), `uchar class` (0 within,
+/// 1 under, 2 over, 3 not yet excavated, as in [`CellRecord::class`]), `float delta` (signed
+/// deviation δ from design, metres, > 0 beyond the outline) and `uchar red, green, blue`
+/// coloured by class as in [`write_cells_ply`]. 32 bytes per point.
+///
+/// Errors: [`IoError::LengthMismatch`] if `class` or `delta` is not one per point,
+/// [`IoError::NonFinite`] if x/y/z is NaN/∞ (nothing is written then), [`IoError::Io`] on
+/// write failure.
+pub fn write_classified_points_ply(
+    path: &Path,
+    xyz: &[[f64; 3]],
+    class: &[u8],
+    delta: &[f32],
+) -> Result<(), IoError> {
+    check_len(path, "class", xyz.len(), class.len())?;
+    check_len(path, "delta", xyz.len(), delta.len())?;
+    check_all_finite(path, xyz.iter())?;
+    let mut w = create(path)?;
+    let run = |w: &mut BufWriter<File>| -> io::Result<()> {
+        write!(
+            w,
+            "ply\nformat binary_little_endian 1.0\n\
+             comment cutmap-io classified points, lengths in metres\n\
+             comment class 0 within, 1 under, 2 over, 3 not yet excavated\n\
+             element vertex {}\n\
+             property double x\nproperty double y\nproperty double z\n\
+             property uchar class\nproperty float delta\n\
+             property uchar red\nproperty uchar green\nproperty uchar blue\n\
+             end_header\n",
+            xyz.len()
+        )?;
+        let mut rec = [0u8; 32];
+        for ((p, &c), &d) in xyz.iter().zip(class).zip(delta) {
+            rec[0..8].copy_from_slice(&p[0].to_le_bytes());
+            rec[8..16].copy_from_slice(&p[1].to_le_bytes());
+            rec[16..24].copy_from_slice(&p[2].to_le_bytes());
+            rec[24] = c;
+            rec[25..29].copy_from_slice(&d.to_le_bytes());
+            rec[29..32].copy_from_slice(&class_colour(c));
             w.write_all(&rec)?;
         }
         w.flush()

@@ -25,7 +25,9 @@ pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), IoE
     write_atomic(path, text.as_bytes())
 }
 
-/// Writes bytes to `path` through a temporary file in the same folder, fsync, rename.
+/// Writes bytes to `path` through a temporary file in the same folder, fsync, rename, then
+/// fsync of the folder (so the rename itself survives a power cut): a reader, or a run
+/// resumed after a crash, sees either the old file or the new one, never a mix.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
     let tmp = path.with_extension(format!(
         "{}.tmp",
@@ -38,7 +40,25 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
         f.write_all(bytes).map_err(io_err(&tmp))?;
         f.sync_all().map_err(io_err(&tmp))?;
     }
-    std::fs::rename(&tmp, path).map_err(io_err(path))
+    std::fs::rename(&tmp, path).map_err(io_err(path))?;
+    sync_parent_dir(path)
+}
+
+/// Fsyncs the folder holding `path` (Unix; elsewhere a folder cannot be opened to sync it,
+/// and the rename is as durable as the platform makes it).
+fn sync_parent_dir(path: &Path) -> Result<(), IoError> {
+    #[cfg(unix)]
+    {
+        let dir = match path.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => Path::new("."),
+        };
+        let d = std::fs::File::open(dir).map_err(io_err(dir))?;
+        d.sync_all().map_err(io_err(dir))?;
+    }
+    #[cfg(not(unix))]
+    let _ = path;
+    Ok(())
 }
 
 /// Writes the report as `report.json`.

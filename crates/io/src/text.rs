@@ -4,14 +4,14 @@
 //! encoding (e.g. GB18030) do not fail the read.
 
 use std::fs::File;
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
 
-use crate::{IoError, PointTable};
+use crate::{sink, IoError, PointTable, Sink};
 
 /// Field delimiter of a text file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Delim {
+pub(crate) enum Delim {
     Whitespace,
     Comma,
     Semicolon,
@@ -20,7 +20,7 @@ enum Delim {
 
 impl Delim {
     /// Guesses the delimiter from the first data (or header) line.
-    fn detect(line: &str) -> Self {
+    pub(crate) fn detect(line: &str) -> Self {
         if line.contains(';') {
             Delim::Semicolon
         } else if line.contains(',') {
@@ -33,7 +33,7 @@ impl Delim {
     }
 
     /// Splits a line into trimmed fields (trailing empty fields dropped).
-    fn split<'a>(self, line: &'a str, out: &mut Vec<&'a str>) {
+    pub(crate) fn split<'a>(self, line: &'a str, out: &mut Vec<&'a str>) {
         out.clear();
         match self {
             Delim::Whitespace => out.extend(line.split_whitespace()),
@@ -48,13 +48,13 @@ impl Delim {
 }
 
 /// `true` for comment lines (`#` or `//`, after leading blanks) and blank lines.
-fn is_skipped(line: &str) -> bool {
+pub(crate) fn is_skipped(line: &str) -> bool {
     let t = line.trim_start();
     t.is_empty() || t.starts_with('#') || t.starts_with("//")
 }
 
 /// Parses a number; in semicolon files a decimal comma (`1,5`) is accepted too.
-fn parse_num(s: &str, delim: Delim) -> Option<f64> {
+pub(crate) fn parse_num(s: &str, delim: Delim) -> Option<f64> {
     match s.parse::<f64>() {
         Ok(v) => Some(v),
         Err(_) if delim == Delim::Semicolon && s.contains(',') => {
@@ -66,36 +66,75 @@ fn parse_num(s: &str, delim: Delim) -> Option<f64> {
 
 /// Streams the data lines of a text file: `(1-based line number, lossily decoded text)`,
 /// comments and blank lines skipped.
-struct Lines {
-    reader: BufReader<File>,
+pub(crate) struct Lines<R> {
+    reader: R,
     buf: Vec<u8>,
-    text: String,
-    line_no: usize,
+    /// The current line, decoded, without its line ending.
+    pub(crate) text: String,
+    /// 1-based number of the current line.
+    pub(crate) line_no: usize,
+    /// `true` if the current line is a comment (only with [`Lines::next_any`]).
+    pub(crate) comment: bool,
 }
 
-impl Lines {
-    fn open(path: &Path) -> Result<Self, IoError> {
+/// Longest text line accepted, bytes (a binary file with no newline must not be read whole
+/// into one line).
+const MAX_LINE: u64 = 1 << 20;
+
+impl Lines<BufReader<File>> {
+    pub(crate) fn open(path: &Path) -> Result<Self, IoError> {
         let file = File::open(path).map_err(|e| IoError::io(path, e))?;
-        Ok(Lines {
-            reader: BufReader::with_capacity(256 * 1024, file),
+        Ok(Lines::new(BufReader::with_capacity(256 * 1024, file)))
+    }
+}
+
+impl<R: BufRead> Lines<R> {
+    pub(crate) fn new(reader: R) -> Self {
+        Lines {
+            reader,
             buf: Vec::new(),
             text: String::new(),
             line_no: 0,
-        })
+            comment: false,
+        }
     }
 
     /// Advances to the next data line; `false` at end of file.
-    fn next(&mut self, path: &Path) -> Result<bool, IoError> {
+    pub(crate) fn next(&mut self, path: &Path) -> Result<bool, IoError> {
+        loop {
+            if !self.next_any(path)? {
+                return Ok(false);
+            }
+            if !self.comment {
+                return Ok(true);
+            }
+        }
+    }
+
+    /// Advances to the next line, comments included (blank lines skipped); `false` at end of
+    /// file.
+    pub(crate) fn next_any(&mut self, path: &Path) -> Result<bool, IoError> {
         loop {
             self.buf.clear();
             let n = self
                 .reader
+                .by_ref()
+                .take(MAX_LINE)
                 .read_until(b'\n', &mut self.buf)
                 .map_err(|e| IoError::io(path, e))?;
             if n == 0 {
                 return Ok(false);
             }
             self.line_no += 1;
+            if n as u64 == MAX_LINE && self.buf.last() != Some(&b'\n') {
+                return Err(IoError::TextField {
+                    path: path.to_path_buf(),
+                    line: self.line_no,
+                    column: 1,
+                    expected: format!("a text line shorter than {MAX_LINE} bytes"),
+                    found: "a longer line (binary data?)".to_string(),
+                });
+            }
             let mut bytes = &self.buf[..];
             if self.line_no == 1 {
                 bytes = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(bytes);
@@ -104,14 +143,23 @@ impl Lines {
             self.text.push_str(&String::from_utf8_lossy(bytes));
             let trimmed = self.text.trim_end_matches(['\n', '\r']).len();
             self.text.truncate(trimmed);
-            if !is_skipped(&self.text) {
-                return Ok(true);
+            let t = self.text.trim_start();
+            if t.is_empty() {
+                continue;
             }
+            self.comment = t.starts_with('#') || t.starts_with("//");
+            return Ok(true);
         }
     }
 }
 
-fn field_err(path: &Path, line: usize, column: usize, expected: &str, found: &str) -> IoError {
+pub(crate) fn field_err(
+    path: &Path,
+    line: usize,
+    column: usize,
+    expected: &str,
+    found: &str,
+) -> IoError {
     IoError::TextField {
         path: path.to_path_buf(),
         line,
@@ -122,7 +170,7 @@ fn field_err(path: &Path, line: usize, column: usize, expected: &str, found: &st
 }
 
 /// Parses the listed columns (0-based) of one line into `out`.
-fn parse_columns(
+pub(crate) fn parse_columns(
     path: &Path,
     line: usize,
     fields: &[&str],
@@ -152,7 +200,7 @@ fn parse_columns(
 
 /// Empties a field buffer and detaches it from the line it borrowed, keeping its allocation
 /// (in-place collect), so one buffer serves every line.
-fn recycle<'a>(mut v: Vec<&str>) -> Vec<&'a str> {
+pub(crate) fn recycle<'a>(mut v: Vec<&str>) -> Vec<&'a str> {
     v.clear();
     v.into_iter().map(|_| "").collect()
 }
@@ -175,7 +223,21 @@ fn numeric_prefix(fields: &[&str], n: usize, delim: Delim) -> bool {
 /// Errors: [`IoError::TextField`] (line, column, text found) for a bad or non-finite number,
 /// [`IoError::TextColumns`] for a short line, [`IoError::Empty`] if no point is found.
 pub fn read_xyz(path: &Path) -> Result<PointTable, IoError> {
-    let mut lines = Lines::open(path)?;
+    sink::collect(path, |s| read_xyz_file(path, s))
+}
+
+pub(crate) fn read_xyz_file(path: &Path, sink: &mut Sink) -> Result<(), IoError> {
+    let file = File::open(path).map_err(|e| IoError::io(path, e))?;
+    read_xyz_stream(path, BufReader::with_capacity(256 * 1024, file), sink)
+}
+
+/// Reads XYZ text from any buffered source into `sink`.
+pub(crate) fn read_xyz_stream<R: BufRead>(
+    path: &Path,
+    reader: R,
+    sink: &mut Sink,
+) -> Result<(), IoError> {
+    let mut lines = Lines::new(reader);
     if !lines.next(path)? {
         return Err(IoError::empty(path));
     }
@@ -216,10 +278,7 @@ pub fn read_xyz(path: &Path) -> Result<PointTable, IoError> {
     }
 
     let with_intensity = cols.len() == 4;
-    let mut table = PointTable {
-        xyz: Vec::new(),
-        intensity: with_intensity.then(Vec::new),
-    };
+    sink.begin(with_intensity, 0)?;
     let mut vals = [0f64; 4];
     loop {
         let mut fields = recycle(std::mem::take(&mut spare));
@@ -233,15 +292,13 @@ pub fn read_xyz(path: &Path) -> Result<PointTable, IoError> {
             &mut vals[..cols.len()],
         )?;
         spare = recycle(fields);
-        table.xyz.push([vals[0], vals[1], vals[2]]);
-        if let Some(i) = table.intensity.as_mut() {
-            i.push(vals[3] as f32);
-        }
+        let i = with_intensity.then_some(vals[3] as f32);
+        sink.push(path, [vals[0], vals[1], vals[2]], i)?;
         if !lines.next(path)? {
             break;
         }
     }
-    Ok(table)
+    Ok(())
 }
 
 /// Reads a two-column section profile: one `a b` pair per line (e.g. horizontal offset and

@@ -165,3 +165,69 @@ mod corrupt {
         }
     }
 }
+
+#[test]
+fn las_1_4_point_format_6_scale_and_offset_are_honoured() {
+    // Written with the las crate directly: scale 0.01 / 0.02 / 0.005, odd offsets.
+    let p = tmp("v14.las");
+    let mut b = las::Builder::from((1, 4));
+    b.point_format = las::point::Format::new(6).unwrap();
+    b.transforms = las::Vector {
+        x: las::Transform {
+            scale: 0.01,
+            offset: 1000.5,
+        },
+        y: las::Transform {
+            scale: 0.02,
+            offset: -250.0,
+        },
+        z: las::Transform {
+            scale: 0.005,
+            offset: 12.0,
+        },
+    };
+    let header = b.into_header().unwrap();
+    let pts = [
+        [1000.5, -250.0, 12.0],
+        [1012.37, -240.02, 11.995],
+        [990.0, -300.5, 20.0],
+    ];
+    {
+        let mut w = las::Writer::from_path(&p, header).unwrap();
+        for q in pts {
+            w.write_point(las::Point {
+                x: q[0],
+                y: q[1],
+                z: q[2],
+                intensity: 7,
+                gps_time: Some(1.0),
+                return_number: 1,
+                number_of_returns: 1,
+                ..Default::default()
+            })
+            .unwrap();
+        }
+        w.close().unwrap();
+    }
+    let bytes = std::fs::read(&p).unwrap();
+    assert_eq!((bytes[24], bytes[25]), (1, 4));
+    // Raw integer of point 2's x: (1012.37 - 1000.5) / 0.01 = 1187.
+    let t = read_las(&p).unwrap();
+    assert_close(&t.xyz, &pts, 1e-9);
+    assert_eq!(t.intensity, Some(vec![7.0; 3]));
+}
+
+/// Fuzz finding (las target): an 883-byte LAZ 1.4 (point format 6) whose chunk claims a
+/// 1.7 GB layer; the laz crate allocated the claimed size before reading. Now a header error.
+#[test]
+fn fuzz_regression_laz_layer_size_larger_than_file() {
+    // The second one also changes the header's record length: the layers are counted from
+    // the laszip VLR's items, as the laz crate does.
+    for name in ["las_layer_size_oom.laz", "las_layer_size_oom2.laz"] {
+        let p = common::data(&format!("fuzz/{name}"));
+        let e = read_las(&p).unwrap_err();
+        assert!(matches!(e, IoError::LasHeader { .. }), "{e}");
+        let msg = e.to_string();
+        assert!(msg.contains(name) && msg.contains("layer"), "{msg}");
+    }
+}

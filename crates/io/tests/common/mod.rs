@@ -1,6 +1,8 @@
 //! Shared test helpers.
 #![allow(dead_code)]
 
+pub mod gen;
+
 use std::path::PathBuf;
 
 /// A fresh path in Cargo's per-target scratch directory.

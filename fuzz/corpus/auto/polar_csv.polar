@@ -1,0 +1,2 @@
+# cutmap polar: beta_rad,alpha_rad,range_m
+0,0,3
