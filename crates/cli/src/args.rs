@@ -161,6 +161,11 @@ pub struct DetectArgs {
     /// and counted.
     #[arg(long, value_name = "M")]
     pub margin: Option<f64>,
+    /// Turn off the scan checks (pose jump, partial scan, dust, wrong roadway). With a
+    /// face rule other than auto, points then go straight into the map, so a file larger
+    /// than memory streams through.
+    #[arg(long)]
+    pub no_scan_checks: bool,
     /// Drop returns nearer than this to the scanner, m (lidar-frame scans).
     #[arg(long, value_name = "M")]
     pub min_range: Option<f64>,

@@ -55,6 +55,9 @@ pub fn detector_from_args(a: &DetectArgs, cfg: &DesignConfig) -> Result<Detector
     if let Some(v) = a.min_range {
         detect.min_range_m = v;
     }
+    if a.no_scan_checks {
+        detect.faults.reject = false;
+    }
     if let Some(v) = a.max_range {
         detect.max_range_m = v;
     }
@@ -168,20 +171,50 @@ pub fn build(a: &DetectArgs) -> Result<Mapped> {
             pb.println(format!("{}: already in the map", path.display()));
             continue;
         }
-        let table = cutmap_io::read_points(path)?;
-        let c = match &mine_to_roadway {
-            Some(t) => t.apply_cloud(&Cloud::<Mine>::assume_frame(table.xyz)),
-            None => Cloud::<Roadway>::assume_frame(table.xyz),
-        };
-        if let Some(p) = points.as_mut() {
-            p.add_roadway(det.design(), c.as_slice());
+        // Read in chunks: a survey file larger than memory never has to be loaded
+        // whole (with --no-scan-checks and a face rule other than auto the points go
+        // straight into the map).
+        let bar = ProgressBar::new(
+            cutmap_io::point_count_hint(path)
+                .ok()
+                .flatten()
+                .unwrap_or(0),
+        );
+        bar.set_style(
+            ProgressStyle::with_template("  {msg} [{bar:30}] {pos}/{len} points")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        bar.set_message(path.display().to_string());
+        let mut pending = det.begin_roadway_scan(None);
+        let read = cutmap_io::read_points_chunked_with_progress(
+            path,
+            1 << 20,
+            &mut |chunk| {
+                let c = match &mine_to_roadway {
+                    Some(t) => t.apply_cloud(&Cloud::<Mine>::assume_frame(chunk.xyz)),
+                    None => Cloud::<Roadway>::assume_frame(chunk.xyz),
+                };
+                if let Some(p) = points.as_mut() {
+                    p.add_roadway(det.design(), c.as_slice());
+                }
+                if fresh {
+                    det.add_points(&mut pending, &c);
+                }
+                Ok(())
+            },
+            &|n| bar.set_position(n),
+        )?;
+        bar.finish_and_clear();
+        if read == 0 {
+            bail!("{}: no points: expected at least one point", path.display());
         }
         pb.inc(1);
         if !fresh {
             pb.println(format!("{}: already in the map", path.display()));
             continue;
         }
-        let s = det.add_roadway_scan(&c, None);
+        let s = det.finish_scan(pending);
         saver.save(&det)?;
         pb.println(format!(
             "{}: {} points, {} in the raster",
