@@ -86,6 +86,11 @@ pub struct PlanArgs {
     /// The scans, design and detection settings.
     #[command(flatten)]
     pub detect: DetectArgs,
+    /// Plan from a map saved by `cutmap detect` (its --out/map.cutmap) instead of
+    /// mapping scans again; give the design (and, if the map came from a scan list, the
+    /// same --machine and --scan-list) it was made with.
+    #[arg(long, value_name = "MAP")]
+    pub map: Option<PathBuf>,
     /// The machine's pose in the roadway for the cut, `x_m,y_m,z_m,yaw_deg,pitch_deg,roll_deg`
     /// (default: the last scan's pose from the scan list).
     #[arg(long, value_name = "X,Y,Z,YAW,PITCH,ROLL", allow_hyphen_values = true)]
@@ -117,7 +122,7 @@ pub enum RuleArg {
 }
 
 /// Flags of `cutmap detect`.
-#[derive(Args, Debug)]
+#[derive(Args, Debug, Clone)]
 pub struct DetectArgs {
     /// Design file (TOML): alignment, section, tolerances, raster. See docs/design-file.md.
     #[arg(long, value_name = "DESIGN.toml")]

@@ -117,7 +117,7 @@ pub fn build(a: &DetectArgs) -> Result<Mapped> {
     let mut det = detector_from_args(a, &cfg)?;
     let mut points = (!a.no_pictures)
         .then(|| PointSample::new(det.grid().cell().along, crate::report::POINTS_PER_SLICE));
-    if a.scans.is_empty() && a.scan_list.is_none() {
+    if a.scans.is_empty() && a.scan_list.is_none() && a.resume.is_none() {
         bail!("no scans: give scan files, or --scan-list LIST with --machine MACHINE.toml");
     }
     let mine_to_roadway = match (a.frame, &cfg.placement) {
@@ -359,7 +359,8 @@ impl MapSaver {
             det.config(),
             &self.meta.identity,
         )?;
-        if meta.scans.len() > total {
+        // No scans at all: use the map as it was saved (plan --map).
+        if meta.scans.len() > total && total > 0 {
             bail!(
                 "{}: the map holds {} scans, this run gives only {total}; resume with the \
                  same scans (and more), in the same order",

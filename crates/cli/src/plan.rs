@@ -29,7 +29,14 @@ pub fn parse_pose(s: &str, convention: RotationConvention) -> Result<Transform<B
 
 /// Runs `cutmap plan`.
 pub fn run(a: &PlanArgs) -> Result<()> {
-    let m = build(&a.detect)?;
+    let mut detect_args = a.detect.clone();
+    if let Some(map) = &a.map {
+        if detect_args.resume.is_some() {
+            bail!("give --map or --resume, not both");
+        }
+        detect_args.resume = Some(map.clone());
+    }
+    let m = build(&detect_args)?;
     let machine_cfg = m
         .machine
         .as_ref()
