@@ -132,7 +132,45 @@ struct Out {
     ratio_to_baseline: f64,
     matches_baseline: bool,
     cleared_cells: u64,
-    ray_stepping_points_per_s: f64,
+    /// One 46,104-point scan of the paper's rig (the twin): map update + classification +
+    /// compensation plan, median ms.
+    paper_scan_update_classify_plan_ms: f64,
+    /// Of which the map update alone, ms.
+    paper_scan_update_ms: f64,
+}
+
+/// The latency figure: the third scan of the paper rig into a map of two, then
+/// the classified cells and a compensation plan from the machine's pose.
+fn paper_scan_latency(runs: usize) -> Result<(f64, f64)> {
+    use cutmap_core::plan::{plan, MachineModel, PlanConfig};
+    let sc = cutmap_sim::Scenario::paper_rig()?;
+    let run = sc.run()?;
+    let machine = MachineModel::ebz_class_example();
+    let pose = sc.poses()?[0].measured_pose;
+    let (mut total, mut update) = (Vec::new(), Vec::new());
+    for _ in 0..runs.max(1) {
+        let mut det = Detector::new(&sc.design, CellSize::cube(0.1)?, sc.detect_config())?;
+        for s in &run.scans[..2] {
+            det.add_lidar_scan(&s.cloud, &sc.machine.mount, &s.measured_pose);
+        }
+        let s = &run.scans[2];
+        let t = Instant::now();
+        det.add_lidar_scan(&s.cloud, &sc.machine.mount, &s.measured_pose);
+        let u = t.elapsed().as_secs_f64();
+        let cells = det.classified_cells();
+        let p = plan(
+            &sc.design,
+            &cells,
+            &machine,
+            &pose,
+            Some(sc.as_built.face_chainage_m),
+            &PlanConfig::default(),
+        )?;
+        std::hint::black_box(p.commands.len());
+        total.push(t.elapsed().as_secs_f64() * 1e3);
+        update.push(u * 1e3);
+    }
+    Ok((median(total), median(update)))
 }
 
 fn config(clearing: bool) -> DetectConfig {
@@ -246,6 +284,7 @@ fn main() -> Result<()> {
     let frozen = det.map().memory();
     let cleared: u64 = detc.scans().iter().map(|s| s.cleared_cells).sum();
 
+    let lat = paper_scan_latency(a.runs)?;
     let m = median(t_map.clone());
     let c = median(t_clear.clone());
     let b = median(t_base.clone());
@@ -267,7 +306,8 @@ fn main() -> Result<()> {
         ratio_to_baseline: b / m,
         matches_baseline: matches,
         cleared_cells: cleared,
-        ray_stepping_points_per_s: 0.0,
+        paper_scan_update_classify_plan_ms: lat.0,
+        paper_scan_update_ms: lat.1,
     };
     if a.json {
         println!("{}", serde_json::to_string(&out)?);
@@ -295,6 +335,10 @@ fn main() -> Result<()> {
         println!(
             "same cells as the baseline: {}",
             if matches { "yes" } else { "NO" }
+        );
+        println!(
+            "one 46,104-point scan of the paper rig: update + classify + plan {:.1} ms (update {:.1} ms)",
+            out.paper_scan_update_classify_plan_ms, out.paper_scan_update_ms
         );
     }
     if !matches {
