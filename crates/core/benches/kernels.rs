@@ -1,0 +1,159 @@
+//! Criterion-style micro-benchmarks of the hot kernels (divan): `cargo bench -p cutmap-core`.
+//! Compare kernels within one run; the machine is shared and noisy.
+
+use cutmap_core::design::{Alignment, Design, ElementSpec, Section, Shape, Station, Tolerance};
+use cutmap_core::detect::{DetectConfig, Detector, FaceRule};
+use cutmap_core::frames::{Cloud, Point, Roadway};
+use cutmap_core::raster::{CellSize, RangeImage};
+
+fn main() {
+    divan::main();
+}
+
+fn arch() -> Section {
+    Section::new(
+        "section",
+        Shape::SemicircularArch {
+            width: 5.0,
+            wall_height: 3.0,
+        },
+    )
+    .unwrap()
+}
+
+fn straight() -> Design {
+    Design::new(
+        Alignment::straight(60.0).unwrap(),
+        arch(),
+        Tolerance::default(),
+    )
+    .unwrap()
+}
+
+fn curved() -> Design {
+    let e = |l: f64, r: Option<f64>| ElementSpec {
+        length_m: l,
+        radius_m: r,
+        gradient: 0.02,
+        azimuth: None,
+    };
+    Design::new(
+        Alignment::new("a", &[e(20.0, None), e(20.0, Some(60.0)), e(20.0, None)]).unwrap(),
+        arch(),
+        Tolerance::default(),
+    )
+    .unwrap()
+}
+
+/// Points on the design surface, every 2 cm of chainage over 20 m, in the roadway frame.
+fn surface(d: &Design) -> Vec<[f64; 3]> {
+    let o = d.section.outline();
+    let n = (o.length() / 0.05) as usize;
+    let mut pts = Vec::new();
+    let mut s = 20.0;
+    while s < 40.0 {
+        for k in 0..n {
+            let p = o.point_at(k as f64 * o.length() / n as f64);
+            pts.push(
+                d.alignment
+                    .place(Station {
+                        chainage: s,
+                        y: p[0],
+                        z: p[1],
+                    })
+                    .to_array(),
+            );
+        }
+        s += 0.02;
+    }
+    pts
+}
+
+#[divan::bench]
+fn deviation_exact(b: divan::Bencher) {
+    let o = arch().outline().clone();
+    b.counter(divan::counter::ItemsCount::new(1000usize))
+        .bench(|| {
+            let mut acc = 0.0;
+            for k in 0..1000 {
+                let t = k as f64 * 0.001;
+                acc += o.deviation([-2.6 + 5.2 * t, 5.6 * t]).delta;
+            }
+            divan::black_box(acc)
+        });
+}
+
+#[divan::bench]
+fn deviation_field(b: divan::Bencher) {
+    let d = straight();
+    let det = Detector::new(&d, CellSize::cube(0.05).unwrap(), DetectConfig::default()).unwrap();
+    let f = det.grid().field().clone();
+    b.counter(divan::counter::ItemsCount::new(1000usize))
+        .bench(|| {
+            let mut acc = 0.0f32;
+            for k in 0..1000 {
+                let t = k as f64 * 0.001;
+                acc += f.sample(-2.6 + 5.2 * t, 5.6 * t);
+            }
+            divan::black_box(acc)
+        });
+}
+
+#[divan::bench(args = ["straight", "curved"])]
+fn locate(b: divan::Bencher, which: &str) {
+    let d = if which == "straight" {
+        straight()
+    } else {
+        curved()
+    };
+    let pts: Vec<Point<Roadway>> = surface(&d)
+        .into_iter()
+        .take(1000)
+        .map(Point::from_array)
+        .collect();
+    b.counter(divan::counter::ItemsCount::new(pts.len()))
+        .bench(|| {
+            let mut acc = 0.0;
+            for p in &pts {
+                acc += d.alignment.locate(*p).chainage;
+            }
+            divan::black_box(acc)
+        });
+}
+
+#[divan::bench(args = [0.05, 0.10])]
+fn map_scan(b: divan::Bencher, cell: f64) {
+    let d = straight();
+    let pts = surface(&d);
+    let cfg = DetectConfig {
+        face: FaceRule::None,
+        clearing: false,
+        ..DetectConfig::default()
+    };
+    b.counter(divan::counter::ItemsCount::new(pts.len()))
+        .with_inputs(|| {
+            (
+                Detector::new(&d, CellSize::cube(cell).unwrap(), cfg.clone()).unwrap(),
+                Cloud::<Roadway>::assume_frame(pts.clone()),
+            )
+        })
+        .bench_local_values(|(mut det, cloud)| {
+            det.add_roadway_scan(&cloud, None);
+            det
+        });
+}
+
+#[divan::bench]
+fn range_image_add(b: divan::Bencher) {
+    let d = straight();
+    let pts = surface(&d);
+    let o = [25.0, 0.0, 1.5];
+    b.counter(divan::counter::ItemsCount::new(pts.len()))
+        .bench(|| {
+            let mut img = RangeImage::new(0.25);
+            for p in &pts {
+                img.add([p[0] - o[0], p[1] - o[1], p[2] - o[2]]);
+            }
+            divan::black_box(img)
+        });
+}
