@@ -115,7 +115,9 @@ impl Default for DetectConfig {
             clearing: true,
             clear_bin_deg: 0.25,
             clear_noise_m: 0.01,
-            freeze_behind_m: 100.0,
+            // Frozen cells keep hits up to 31, mean δ to 1 cm (±1.27 m) and only the point
+            // rule's verdict: exact reports by default; long runs opt in.
+            freeze_behind_m: 1.0e6,
             faults: FaultLimits::default(),
         }
     }
@@ -961,7 +963,6 @@ impl Detector {
         let reach = (0.5 * min_edge / img.bin_rad()).min(self.config.max_range_m);
         let o_road = Point::<Roadway>::from_array(chain.to_roadway.apply(origin));
         let o_st = self.design.alignment.locate(o_road);
-        let o_sec = [o_st.chainage, o_st.y, o_st.z];
         let from = ((o_st.chainage - reach) / cell.along).floor().max(0.0) as u32;
         if !(o_st.chainage.is_finite() && o_st.y.is_finite() && o_st.z.is_finite()) {
             return 0;
@@ -989,14 +990,18 @@ impl Detector {
             // Each bin's ray leaves the cell where the slab test says (in the section
             // frame at the cell, where the cell is a box); it passed the cell if it ended
             // beyond that, plus the range noise.
-            let (_, ax, ay, az) = self.design.alignment.frame_at(c.chainage);
+            // The scanner, the ray and the cell all in the cell's own local frame (on a
+            // curve the scanner's station coordinates are not that frame).
+            let (fp, ax, ay, az) = self.design.alignment.frame_at(c.chainage);
             let to_sec = |d: [f64; 3]| {
                 let r = chain.to_roadway.apply_vector(d);
                 [dot(ax, r), dot(ay, r), dot(az, r)]
             };
+            let w = [o_road.x() - fp[0], o_road.y() - fp[1], o_road.z() - fp[2]];
+            let o_loc = [c.chainage + dot(ax, w), dot(ay, w), dot(az, w)];
             let c_sec = [c.chainage, c.y, c.z];
             let rays = img.rays_beyond(v, 0.5 * min_edge / r, self.config.clear_noise_m, |d| {
-                box_exit(o_sec, to_sec(d), c_sec, half)
+                box_exit(o_loc, to_sec(d), c_sec, half)
             });
             if rays > 0 && self.map.miss(i, t, rays) {
                 cleared += 1;
@@ -1094,6 +1099,16 @@ impl Detector {
         cols
     }
 
+    /// The working face the map stands for: the last face found by a merged scan (a
+    /// rejected scan's face is not trusted), m.
+    pub fn face_chainage_m(&self) -> Option<f64> {
+        self.scans
+            .iter()
+            .rev()
+            .filter(|s| s.merged)
+            .find_map(|s| s.face_chainage_m)
+    }
+
     /// Classifies the map and measures it.
     pub fn report(&self) -> Report {
         let cells = self.classified_cells();
@@ -1104,9 +1119,16 @@ impl Detector {
             removed.body_mask += s.removed.body_mask;
             removed.outside_raster += s.removed.outside_raster;
         }
-        let in_raster: u64 = self.scans.iter().map(|s| s.points_in_raster).sum();
+        let in_raster: u64 = self
+            .scans
+            .iter()
+            .filter(|s| s.merged)
+            .map(|s| s.points_in_raster)
+            .sum();
         let counted: u64 = cells.iter().map(|c| c.stats.hits as u64).sum();
-        removed.isolated = in_raster - counted;
+        // Points of merged scans that landed in the raster but in no counted cell. (Cells
+        // emptied by clearing count here too: their points are no longer in the map.)
+        removed.isolated = in_raster.saturating_sub(counted);
         let mut counts = ClassCounts::default();
         let mut other = ClassCounts::default();
         let mut disagree = 0;
@@ -1148,7 +1170,7 @@ impl Detector {
             rule_disagreements: disagree,
             volume_m3: vol,
             evaluated_length_m: evaluated,
-            face_chainage_m: self.scans.last().and_then(|s| s.face_chainage_m),
+            face_chainage_m: self.face_chainage_m(),
             scans: self.scans.clone(),
             sections: self.sections(&cells, &columns),
         }

@@ -61,7 +61,7 @@ pub enum CoreError {
         message: String,
     },
     /// A raster map would be too large to hold.
-    #[error("{field}: the raster would have {cells} cells per section, over the limit of {limit}")]
+    #[error("{field}: the raster would have {cells} cells (per section, or blocks of them in all), over the limit of {limit}")]
     RasterTooLarge {
         /// Field at fault.
         field: String,

@@ -307,6 +307,18 @@ impl PlanConfig {
                 "must be between 0.001 and 0.1 m",
             ));
         }
+        // Between sampled states the head is within half a step of a checked one: the
+        // safety margin must cover that half step.
+        if s > 2.0 * self.safety_margin_m {
+            return Err(bad(
+                "interpolation_step_m",
+                s,
+                &format!(
+                    "must be at most twice safety_margin_m ({} m), so no state between samples reaches past the limit",
+                    self.safety_margin_m
+                ),
+            ));
+        }
         if !(self.dwell_s.is_finite() && (0.0..=3600.0).contains(&self.dwell_s)) {
             return Err(bad("dwell_s", self.dwell_s, "must be between 0 and 3600 s"));
         }
@@ -781,14 +793,14 @@ fn connect(
 }
 
 /// The default interpolation step of [`check_command_safety`], m.
-pub const CHECK_STEP_M: f64 = 0.02;
+pub const CHECK_STEP_M: f64 = 0.005;
 
 /// Re-checks a command list on its own, from the joint values alone: every command's
 /// joints within their limits and its strokes within theirs (no margins: the hard
 /// limits), its strokes and head position consistent with its joints, its ball within
-/// outline + t_pos and face + t_pos (no margin), and every move between consecutive
-/// commands, interpolated linearly in joint space at ≤ [`CHECK_STEP_M`] of head travel,
-/// likewise.
+/// outline + t_pos and face + t_pos less half a check step, and every move between
+/// consecutive commands, interpolated linearly in joint space at ≤ [`CHECK_STEP_M`] of
+/// head travel, likewise — so no state between two samples reaches past the limit.
 pub fn check_command_safety(
     design: &Design,
     machine: &MachineModel,
@@ -797,8 +809,10 @@ pub fn check_command_safety(
     face_chainage_m: Option<f64>,
 ) -> Result<SafetyChecks, SafetyViolation> {
     let model = SafetyModel::new(design, machine.head_radius(), face_chainage_m);
+    // Between two sampled states the head is within half a step of one of them, so the
+    // ball must keep that half step clear of outline + t_pos to be safe all along.
     let m = Margins {
-        ball_m: 0.0,
+        ball_m: CHECK_STEP_M / 2.0,
         joints: JointMargin::ZERO,
         stroke_m: 0.0,
         step_m: CHECK_STEP_M,

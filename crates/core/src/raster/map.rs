@@ -406,11 +406,19 @@ impl RasterMap {
                 continue;
             }
             cells.sort_unstable_by_key(|(i, t, _)| ((*i as u64) << 32) | *t as u64);
-            let mut f = self.frozen[ci as usize].take().unwrap_or_default();
-            if !f.cells.is_empty() {
-                // Merge with what froze earlier: thaw first (rare: a machine that reversed).
-                continue;
+            if self.frozen[ci as usize]
+                .as_ref()
+                .is_some_and(|f| !f.cells.is_empty())
+            {
+                // Cells of this chunk froze before and some were thawed since (rare: a
+                // machine that reversed): put them all back dense, then freeze the whole.
+                self.thaw_chunk(grid, ci);
+                cells.clear();
+                self.for_dense(from, to, |i, t, c| cells.push((i, t, *c)));
+                cells.sort_unstable_by_key(|(i, t, _)| ((*i as u64) << 32) | *t as u64);
             }
+            let mut f = self.frozen[ci as usize].take().unwrap_or_default();
+            f.cells.clear();
             f.offsets.clear();
             let mut k = 0;
             for s in from..to {

@@ -156,6 +156,15 @@ impl RasterGrid {
                 expected: "too small for the design length".into(),
             });
         }
+        // The map's block index has an entry per 4 × 4 × 4 cells of the whole raster.
+        let blocks = (slices_f / 4.0).ceil() * (nj as f64 / 4.0).ceil() * (nk as f64 / 4.0).ceil();
+        if blocks > (1u64 << 28) as f64 {
+            return Err(CoreError::RasterTooLarge {
+                field: "raster.cell_m".into(),
+                cells: (blocks * 64.0) as u64,
+                limit: 1 << 34,
+            });
+        }
         let u_bins = (outline.length() / cell.across.min(cell.up))
             .ceil()
             .max(1.0) as u32;

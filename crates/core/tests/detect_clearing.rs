@@ -1,0 +1,114 @@
+//! Free-space clearing: a re-scan empties the cells whose rock is gone, on a straight and
+//! on curves (left and right), and leaves the rest.
+
+use cutmap_core::design::{Alignment, Design, ElementSpec, Section, Shape, Station, Tolerance};
+use cutmap_core::detect::{DetectConfig, Detector, FaceRule};
+use cutmap_core::frames::{Cloud, Roadway};
+use cutmap_core::raster::CellSize;
+
+fn design(radius: Option<f64>) -> Design {
+    Design::new(
+        Alignment::new(
+            "a",
+            &[ElementSpec {
+                length_m: 20.0,
+                radius_m: radius,
+                gradient: 0.0,
+                azimuth: None,
+            }],
+        )
+        .unwrap(),
+        Section::new(
+            "section",
+            Shape::Rectangle {
+                width: 4.0,
+                height: 3.0,
+            },
+        )
+        .unwrap(),
+        Tolerance::default(),
+    )
+    .unwrap()
+}
+
+/// The left wall and the floor between chainage 4 and 12 m, every 1.5 cm, with rock
+/// 0.3 m proud of the left wall at chainage 7–8 m, 1–2 m up, if `bump`.
+fn scan(d: &Design, bump: bool) -> Vec<[f64; 3]> {
+    let mut pts = Vec::new();
+    let mut s = 4.0;
+    while s < 12.0 {
+        let mut z = 0.02;
+        while z < 2.98 {
+            let proud = bump && (7.0..8.0).contains(&s) && (1.0..2.0).contains(&z);
+            pts.push(
+                d.alignment
+                    .place(Station {
+                        chainage: s,
+                        y: if proud { 1.7 } else { 2.0 },
+                        z,
+                    })
+                    .to_array(),
+            );
+            z += 0.015;
+        }
+        let mut y = -1.98;
+        while y < 1.98 {
+            pts.push(
+                d.alignment
+                    .place(Station {
+                        chainage: s,
+                        y,
+                        z: 0.0,
+                    })
+                    .to_array(),
+            );
+            y += 0.015;
+        }
+        s += 0.015;
+    }
+    pts
+}
+
+#[test]
+fn rescans_clear_cut_rock_on_straights_and_curves() {
+    for radius in [None, Some(30.0), Some(-30.0), Some(15.0)] {
+        let d = design(radius);
+        let cfg = DetectConfig {
+            face: FaceRule::None,
+            ..DetectConfig::default()
+        };
+        let mut det = Detector::new(&d, CellSize::cube(0.1).unwrap(), cfg).unwrap();
+        // The scanner on the centreline, 1.5 m up, 3 m before the bump.
+        let origin = d.alignment.place(Station {
+            chainage: 4.5,
+            y: 0.0,
+            z: 1.5,
+        });
+        det.add_roadway_scan(
+            &Cloud::<Roadway>::assume_frame(scan(&d, true)),
+            Some(origin),
+        );
+        let before = det.report();
+        assert!(before.cells.under > 20, "{radius:?}: {:?}", before.cells);
+        let within = before.cells.within;
+        for _ in 0..2 {
+            let s = det.add_roadway_scan(
+                &Cloud::<Roadway>::assume_frame(scan(&d, false)),
+                Some(origin),
+            );
+            assert!(s.faults.is_empty(), "{radius:?}: {:?}", s.faults);
+        }
+        let after = det.report();
+        assert_eq!(
+            after.cells.under, 0,
+            "{radius:?}: the cut rock's cells must be cleared"
+        );
+        // The wall itself stays (the re-scans hit it).
+        assert!(
+            after.cells.within as f64 > 0.9 * within as f64,
+            "{radius:?}: {} → {}",
+            within,
+            after.cells.within
+        );
+    }
+}
