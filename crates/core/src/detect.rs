@@ -540,12 +540,9 @@ impl Detector {
         mount: &Transform<Lidar, Body>,
         pose: &Transform<Body, Roadway>,
     ) -> ScanSummary {
-        let chain = Chain {
-            to_body: (!self.config.body_mask.is_empty()).then(|| Affine::of(mount)),
-            to_roadway: Affine::of(&mount.then(pose)),
-            origin: Some([0.0; 3]),
-        };
-        self.insert_scan(cloud.as_slice(), &chain)
+        let mut scan = self.begin_lidar_scan(mount, pose);
+        self.add_points(&mut scan, cloud);
+        self.finish_scan(scan)
     }
 
     /// Adds a scan already in the roadway frame. With the scanner's position `origin`
@@ -556,15 +553,9 @@ impl Detector {
         cloud: &Cloud<Roadway>,
         origin: Option<Point<Roadway>>,
     ) -> ScanSummary {
-        let chain = Chain {
-            to_body: None,
-            to_roadway: Affine::identity(),
-            // A scanner position that is not a number can limit nothing.
-            origin: origin
-                .map(|o| o.to_array())
-                .filter(|o| o.iter().all(|v| v.is_finite())),
-        };
-        self.insert_scan(cloud.as_slice(), &chain)
+        let mut scan = self.begin_roadway_scan(origin);
+        self.add_points(&mut scan, cloud);
+        self.finish_scan(scan)
     }
 
     /// Maps raw points through `chain` into the raster: the hot loop. Kept a free
@@ -645,12 +636,6 @@ impl Detector {
         in_raster
     }
 
-    fn insert_scan(&mut self, pts: &[[f64; 3]], chain: &Chain) -> ScanSummary {
-        let mut scan = self.begin(*chain);
-        self.add_to(&mut scan, pts);
-        self.finish(scan)
-    }
-
     /// Starts a lidar-frame scan to be read in pieces ([`Detector::add_points`], then
     /// [`Detector::finish_scan`]); the same as [`Detector::add_lidar_scan`] in one go.
     pub fn begin_lidar_scan(
@@ -674,6 +659,7 @@ impl Detector {
         let chain = Chain {
             to_body: None,
             to_roadway: Affine::identity(),
+            // A scanner position that is not a number can limit nothing.
             origin: origin
                 .map(|o| o.to_array())
                 .filter(|o| o.iter().all(|v| v.is_finite())),
