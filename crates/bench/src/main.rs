@@ -18,7 +18,8 @@ use serde::Serialize;
 use cutmap_core::design::{Alignment, Design, Section, Shape, Tolerance};
 use cutmap_core::detect::{DetectConfig, Detector, FaceRule};
 use cutmap_core::frames::{Cloud, Point, Roadway};
-use cutmap_core::raster::{CellSize, RasterMap, Zone};
+use cutmap_core::live::{LiveConfig, LiveMap};
+use cutmap_core::raster::{CellSize, RasterGrid, Zone};
 
 /// Throughput of cutmap's raster map on the shared tunnel files.
 #[derive(Parser, Debug)]
@@ -47,7 +48,15 @@ struct Scan {
     origin: [f64; 3],
 }
 
-fn load(prefix: &std::path::Path) -> Result<(Vec<[f64; 3]>, Vec<Scan>, f64)> {
+/// A benchmark file: points, scans, tunnel length (m), the scanner's angular step (°).
+struct Bench {
+    pts: Vec<[f32; 3]>,
+    scans: Vec<Scan>,
+    length_m: f64,
+    step_deg: f64,
+}
+
+fn load(prefix: &std::path::Path) -> Result<Bench> {
     let f32_path = prefix.with_extension("f32");
     let bytes = std::fs::read(&f32_path).with_context(|| format!("{}", f32_path.display()))?;
     if bytes.len() % 12 != 0 {
@@ -57,10 +66,10 @@ fn load(prefix: &std::path::Path) -> Result<(Vec<[f64; 3]>, Vec<Scan>, f64)> {
             bytes.len()
         );
     }
-    let pts: Vec<[f64; 3]> = bytes
+    let pts: Vec<[f32; 3]> = bytes
         .chunks_exact(12)
         .map(|c| {
-            let v = |i: usize| f32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]) as f64;
+            let v = |i: usize| f32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]);
             [v(0), v(4), v(8)]
         })
         .collect();
@@ -106,7 +115,14 @@ fn load(prefix: &std::path::Path) -> Result<(Vec<[f64; 3]>, Vec<Scan>, f64)> {
     let length = meta["tunnel_length_m"]
         .as_f64()
         .context("tunnel_length_m in the json")?;
-    Ok((pts, scans, length))
+    // The scanner's angular step sets the range image's bins.
+    let step = meta["step_deg"].as_f64().unwrap_or(0.25);
+    Ok(Bench {
+        pts,
+        scans,
+        length_m: length,
+        step_deg: step,
+    })
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -119,45 +135,73 @@ struct Out {
     points: usize,
     scans: usize,
     cell_size_m: f64,
+    /// Threads of the "all threads" figures.
     threads: usize,
+    /// Map + classify (frame transform, cell index, zone, hit count) of the whole file
+    /// as one batch, one thread.
     map_classify_points_per_s: f64,
-    map_classify_points_per_s_1_thread: f64,
+    map_classify_points_per_s_all_threads: f64,
+    /// The same scan by scan (about 45 k points a call), one thread.
+    map_classify_per_scan_points_per_s: f64,
+    map_classify_per_scan_points_per_s_all_threads: f64,
+    /// The same with free-space clearing before every scan's hits, one thread.
     clearing_points_per_s: f64,
-    clearing_points_per_s_1_thread: f64,
+    clearing_points_per_s_all_threads: f64,
+    /// All threads over one thread, map + classify (whole file).
     thread_speedup: f64,
+    /// All threads over one thread, map + classify scan by scan.
+    thread_speedup_per_scan: f64,
+    /// All threads over one thread, with clearing.
+    thread_speedup_clearing: f64,
     occupied_cells: usize,
+    /// Occupancy layer bytes (scores, chunk indexes) per occupied cell.
     bytes_per_occupied_cell: f64,
-    bytes_per_occupied_cell_active: f64,
     baseline_points_per_s: f64,
+    /// Map + classify one thread over the baseline.
     ratio_to_baseline: f64,
     matches_baseline: bool,
     cleared_cells: u64,
-    /// One 46,104-point scan of the paper's rig (the twin): map update + classification +
-    /// compensation plan, median ms.
+    /// The report path (`Detector`: per-point δ statistics as well), one thread.
+    detector_points_per_s: f64,
+    detector_with_clearing_points_per_s: f64,
+    /// One 46,104-point scan of the paper's rig (the twin) into the live map: map update
+    /// (with clearing) + classification + compensation plan, median ms.
     paper_scan_update_classify_plan_ms: f64,
     /// Of which the map update alone, ms.
     paper_scan_update_ms: f64,
 }
 
-/// The latency figure: the third scan of the paper rig into a map of two, then
-/// the classified cells and a compensation plan from the machine's pose.
+/// The latency figure: the third scan of the paper rig into a live map of two,
+/// then the classified cells and a compensation plan from the machine's pose.
 fn paper_scan_latency(runs: usize) -> Result<(f64, f64)> {
     use cutmap_core::plan::{plan, MachineModel, PlanConfig};
     let sc = cutmap_sim::Scenario::paper_rig()?;
     let run = sc.run()?;
     let machine = MachineModel::ebz_class_example();
     let pose = sc.poses()?[0].measured_pose;
+    let dc = sc.detect_config();
+    let cfg = LiveConfig {
+        clearing: true,
+        clear_bin_deg: dc.clear_bin_deg,
+        clear_noise_m: dc.clear_noise_m,
+        min_range_m: dc.min_range_m,
+        max_range_m: dc.max_range_m,
+        min_score: (dc.min_hits.clamp(1, 7) as u8) * cutmap_core::raster::OCC_HIT,
+        body_mask: dc.body_mask.clone(),
+        ..LiveConfig::default()
+    };
     let (mut total, mut update) = (Vec::new(), Vec::new());
     for _ in 0..runs.max(1) {
-        let mut det = Detector::new(&sc.design, CellSize::cube(0.1)?, sc.detect_config())?;
+        let mut live = LiveMap::new(&sc.design, CellSize::cube(0.1)?, cfg.clone())?;
+        live.set_face_chainage(Some(sc.as_built.face_chainage_m));
         for s in &run.scans[..2] {
-            det.add_lidar_scan(&s.cloud, &sc.machine.mount, &s.measured_pose);
+            live.add_lidar_scan(s.cloud.as_slice(), &sc.machine.mount, &s.measured_pose);
         }
         let s = &run.scans[2];
         let t = Instant::now();
-        det.add_lidar_scan(&s.cloud, &sc.machine.mount, &s.measured_pose);
+        live.add_lidar_scan(s.cloud.as_slice(), &sc.machine.mount, &s.measured_pose);
         let u = t.elapsed().as_secs_f64();
-        let cells = det.classified_cells();
+        let cells = live.classified_cells();
         let p = plan(
             &sc.design,
             &cells,
@@ -173,47 +217,93 @@ fn paper_scan_latency(runs: usize) -> Result<(f64, f64)> {
     Ok((median(total), median(update)))
 }
 
-fn config(clearing: bool) -> DetectConfig {
+fn detector_config(clearing: bool, bin_deg: f64) -> DetectConfig {
     DetectConfig {
         min_hits: 1,
         face: FaceRule::None,
         clearing,
+        clear_bin_deg: bin_deg,
         min_range_m: 0.0,
         max_range_m: 1.0e4,
         ..DetectConfig::default()
     }
 }
 
-fn run_map(
+fn live_config(clearing: bool, bin_deg: f64, threads: usize) -> LiveConfig {
+    LiveConfig {
+        clearing,
+        clear_bin_deg: bin_deg,
+        min_range_m: 0.0,
+        max_range_m: 1.0e4,
+        min_score: 1,
+        threads,
+        ..LiveConfig::default()
+    }
+}
+
+/// The live map over the whole file in one call (no scanner: no range limits, no
+/// clearing); seconds and the map.
+fn run_live_batch(
     design: &Design,
     cell: CellSize,
-    pts: &[[f64; 3]],
+    pts: &[[f32; 3]],
+    cfg: LiveConfig,
+) -> Result<(f64, LiveMap)> {
+    let mut live = LiveMap::new(design, cell, cfg)?;
+    let t = Instant::now();
+    live.add_roadway_scan(pts, None);
+    Ok((t.elapsed().as_secs_f64(), live))
+}
+
+/// The live map over every scan in turn; seconds and the map.
+fn run_live(
+    design: &Design,
+    cell: CellSize,
+    pts: &[[f32; 3]],
+    scans: &[Scan],
+    cfg: LiveConfig,
+) -> Result<(f64, LiveMap, u64)> {
+    let clearing = cfg.clearing;
+    let mut live = LiveMap::new(design, cell, cfg)?;
+    let mut cleared = 0;
+    let t = Instant::now();
+    for s in scans {
+        let origin = clearing.then(|| Point::<Roadway>::from_array(s.origin));
+        cleared += live
+            .add_roadway_scan(&pts[s.start..s.start + s.count], origin)
+            .cleared_cells;
+    }
+    Ok((t.elapsed().as_secs_f64(), live, cleared))
+}
+
+/// The report path for comparison: the detector with its δ statistics.
+fn run_detector(
+    design: &Design,
+    cell: CellSize,
+    clouds: &[Cloud<Roadway>],
     scans: &[Scan],
     clearing: bool,
-) -> Result<(f64, Detector)> {
-    let mut det = Detector::new(design, cell, config(clearing))?;
-    let clouds: Vec<Cloud<Roadway>> = scans
-        .iter()
-        .map(|s| Cloud::assume_frame(pts[s.start..s.start + s.count].to_vec()))
-        .collect();
+    bin_deg: f64,
+) -> Result<f64> {
+    let mut det = Detector::new(design, cell, detector_config(clearing, bin_deg))?;
     let t = Instant::now();
-    for (s, c) in scans.iter().zip(&clouds) {
+    for (s, c) in scans.iter().zip(clouds) {
         let origin = clearing.then(|| Point::from_array(s.origin));
         det.add_roadway_scan(c, origin);
     }
-    Ok((t.elapsed().as_secs_f64(), det))
+    Ok(t.elapsed().as_secs_f64())
 }
 
-/// The naive way: a std hash map keyed by integer cell, exact deviation and zone per
-/// point. Same raster bounds, so the occupied sets must match.
-fn baseline(design: &Design, det: &Detector, pts: &[[f64; 3]]) -> (f64, HashSet<[i32; 3]>) {
-    let grid = det.grid();
+/// The naive way: a std hash map keyed by integer cell, exact station, deviation and
+/// zone per point. Same raster bounds, so the occupied sets must match.
+fn baseline(design: &Design, grid: &RasterGrid, pts: &[[f32; 3]]) -> (f64, HashSet<[i32; 3]>) {
     let outline = design.section.outline();
     let t = Instant::now();
     let mut map: HashMap<[i32; 3], u32> = HashMap::new();
     let mut zones = [0u64; 4];
     for p in pts {
-        let st = design.alignment.locate(Point::from_array(*p));
+        let p = [p[0] as f64, p[1] as f64, p[2] as f64];
+        let st = design.alignment.locate(Point::from_array(p));
         let Some(key) = grid.key_of(&st) else {
             continue;
         };
@@ -229,7 +319,12 @@ fn baseline(design: &Design, det: &Detector, pts: &[[f64; 3]]) -> (f64, HashSet<
 
 fn main() -> Result<()> {
     let a = Args::parse();
-    let (pts, scans, length) = load(&a.prefix)?;
+    let Bench {
+        pts,
+        scans,
+        length_m: length,
+        step_deg,
+    } = load(&a.prefix)?;
     let design = Design::new(
         Alignment::straight(length)?,
         Section::new(
@@ -244,68 +339,107 @@ fn main() -> Result<()> {
     let cell = CellSize::cube(a.cell)?;
     let n = pts.len() as f64;
     let threads = rayon::current_num_threads();
+    if a.runs == 0 {
+        bail!("--runs must be at least 1");
+    }
 
     if a.profile_map {
         for _ in 0..a.runs {
-            let (dt, _) = run_map(&design, cell, &pts, &scans, false)?;
+            let (dt, _) = run_live_batch(&design, cell, &pts, live_config(false, step_deg, 1))?;
             println!("map + classify {:.1} M points/s", n / dt / 1e6);
         }
         return Ok(());
     }
-    let mut t_map = Vec::new();
-    let mut t_clear = Vec::new();
-    let mut t_base = Vec::new();
+    let clouds: Vec<Cloud<Roadway>> = scans
+        .iter()
+        .map(|s| {
+            Cloud::assume_frame(
+                pts[s.start..s.start + s.count]
+                    .iter()
+                    .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+                    .collect(),
+            )
+        })
+        .collect();
+    let mut t = [const { Vec::new() }; 9];
     let mut last = None;
     let mut base_set = HashSet::new();
+    let mut cleared = 0;
     for _ in 0..a.runs {
-        let (dt, det) = run_map(&design, cell, &pts, &scans, false)?;
-        t_map.push(dt);
-        let (dc, detc) = run_map(&design, cell, &pts, &scans, true)?;
-        t_clear.push(dc);
-        let (db, set) = baseline(&design, &det, &pts);
-        t_base.push(db);
+        let (d0, live) = run_live_batch(&design, cell, &pts, live_config(false, step_deg, 1))?;
+        let (d1, live_par) =
+            run_live_batch(&design, cell, &pts, live_config(false, step_deg, threads))?;
+        let (d6, live_scans, _) =
+            run_live(&design, cell, &pts, &scans, live_config(false, step_deg, 1))?;
+        let (d7, _, _) = run_live(
+            &design,
+            cell,
+            &pts,
+            &scans,
+            live_config(false, step_deg, threads),
+        )?;
+        let (d2, _, c1) = run_live(&design, cell, &pts, &scans, live_config(true, step_deg, 1))?;
+        let (d3, _, c2) = run_live(
+            &design,
+            cell,
+            &pts,
+            &scans,
+            live_config(true, step_deg, threads),
+        )?;
+        if c1 != c2 {
+            bail!("clearing on {threads} threads freed {c2} cells, on one {c1}");
+        }
+        cleared = c1;
+        let (db, set) = baseline(&design, live.grid(), &pts);
+        let d4 = run_detector(&design, cell, &clouds, &scans, false, step_deg)?;
+        let d5 = run_detector(&design, cell, &clouds, &scans, true, step_deg)?;
+        for (v, d) in t.iter_mut().zip([d0, d1, d2, d3, db, d4, d5, d6, d7]) {
+            v.push(d);
+        }
         base_set = set;
-        last = Some((det, detc));
+        last = Some((live, live_par, live_scans));
     }
-    let Some((mut det, detc)) = last else {
+    let Some((live, live_par, live_scans)) = last else {
         bail!("--runs must be at least 1")
     };
-    let ours: HashSet<[i32; 3]> = det
-        .classified_cells()
-        .iter()
-        .map(|c| [c.key.i, c.key.j, c.key.k])
-        .collect();
-    let matches = ours == base_set;
+    let collect = |l: &LiveMap| {
+        let mut set = HashSet::new();
+        l.occupancy()
+            .for_each_occupied(0, l.grid().slices(), |i, j, k, _| {
+                let key = l.occupancy().key(i, j, k);
+                set.insert([key.i, key.j, key.k]);
+            });
+        set
+    };
+    let ours = collect(&live);
+    let matches = ours == base_set && collect(&live_par) == ours && collect(&live_scans) == ours;
     let occupied = ours.len();
-    let active = det.map().memory();
-    let grid = det.grid().clone();
-    det.map_mut()
-        .freeze_before(&grid, grid.slices() + RasterMap::chunk_slices());
-    let frozen = det.map().memory();
-    let cleared: u64 = detc.scans().iter().map(|s| s.cleared_cells).sum();
+    let bytes = live.occupancy().bytes();
 
     let lat = paper_scan_latency(a.runs)?;
-    let m = median(t_map.clone());
-    let c = median(t_clear.clone());
-    let b = median(t_base.clone());
+    let m: Vec<f64> = t.iter().map(|v| median(v.clone())).collect();
     let out = Out {
         points: pts.len(),
         scans: scans.len(),
         cell_size_m: a.cell,
         threads,
-        map_classify_points_per_s: n / m,
-        map_classify_points_per_s_1_thread: n / m,
-        clearing_points_per_s: n / c,
-        clearing_points_per_s_1_thread: n / c,
-        thread_speedup: 1.0,
+        map_classify_points_per_s: n / m[0],
+        map_classify_points_per_s_all_threads: n / m[1],
+        clearing_points_per_s: n / m[2],
+        clearing_points_per_s_all_threads: n / m[3],
+        map_classify_per_scan_points_per_s: n / m[7],
+        map_classify_per_scan_points_per_s_all_threads: n / m[8],
+        thread_speedup: m[0] / m[1],
+        thread_speedup_per_scan: m[7] / m[8],
+        thread_speedup_clearing: m[2] / m[3],
         occupied_cells: occupied,
-        bytes_per_occupied_cell: (frozen.frozen_bytes + frozen.active_bytes) as f64
-            / occupied.max(1) as f64,
-        bytes_per_occupied_cell_active: active.active_bytes as f64 / occupied.max(1) as f64,
-        baseline_points_per_s: n / b,
-        ratio_to_baseline: b / m,
+        bytes_per_occupied_cell: bytes as f64 / occupied.max(1) as f64,
+        baseline_points_per_s: n / m[4],
+        ratio_to_baseline: m[4] / m[0],
         matches_baseline: matches,
         cleared_cells: cleared,
+        detector_points_per_s: n / m[5],
+        detector_with_clearing_points_per_s: n / m[6],
         paper_scan_update_classify_plan_ms: lat.0,
         paper_scan_update_ms: lat.1,
     };
@@ -313,31 +447,43 @@ fn main() -> Result<()> {
         println!("{}", serde_json::to_string(&out)?);
     } else {
         println!(
-            "{} points in {} scans, {:.3} m cells, median of {} runs",
-            out.points, out.scans, a.cell, a.runs
+            "{} points in {} scans, {:.3} m cells, median of {} runs; 1 thread | {} threads",
+            out.points, out.scans, a.cell, a.runs, threads
         );
         println!(
-            "map + classify        {:>8.1} M points/s  ({:.1}× the naive baseline at {:.1} M/s)",
+            "map + classify        {:>8.1} | {:>6.1} M points/s ({:.2}×)  {:.1}× the naive baseline at {:.2} M/s",
             out.map_classify_points_per_s / 1e6,
+            out.map_classify_points_per_s_all_threads / 1e6,
+            out.thread_speedup,
             out.ratio_to_baseline,
             out.baseline_points_per_s / 1e6
         );
         println!(
-            "  + free-space clear  {:>8.1} M points/s  ({} cells cleared)",
+            "  scan by scan        {:>8.1} | {:>6.1} M points/s ({:.2}×)",
+            out.map_classify_per_scan_points_per_s / 1e6,
+            out.map_classify_per_scan_points_per_s_all_threads / 1e6,
+            out.thread_speedup_per_scan,
+        );
+        println!(
+            "  + free-space clear  {:>8.1} | {:>6.1} M points/s ({:.2}×)  {} cells cleared",
             out.clearing_points_per_s / 1e6,
+            out.clearing_points_per_s_all_threads / 1e6,
+            out.thread_speedup_clearing,
             cleared
         );
         println!("occupied cells        {:>8}", occupied);
+        println!("bytes / occupied cell {:>8.2}", out.bytes_per_occupied_cell);
         println!(
-            "bytes / occupied cell {:>8.1} frozen, {:.1} while active",
-            out.bytes_per_occupied_cell, out.bytes_per_occupied_cell_active
-        );
-        println!(
-            "same cells as the baseline: {}",
+            "same cells as the baseline (1 and {threads} threads, one batch and scan by scan): {}",
             if matches { "yes" } else { "NO" }
         );
         println!(
-            "one 46,104-point scan of the paper rig: update + classify + plan {:.1} ms (update {:.1} ms)",
+            "report path (Detector, δ statistics per point): {:.1} M points/s, {:.1} with clearing",
+            out.detector_points_per_s / 1e6,
+            out.detector_with_clearing_points_per_s / 1e6
+        );
+        println!(
+            "one 46,104-point scan of the paper rig: update + classify + plan {:.2} ms (update {:.2} ms)",
             out.paper_scan_update_classify_plan_ms, out.paper_scan_update_ms
         );
     }

@@ -1250,19 +1250,21 @@ struct Pending {
 
 /// A rigid map of plain arrays, for the hot loop.
 #[derive(Clone, Copy, Debug)]
-struct Affine {
+pub(crate) struct Affine {
     m: [[f64; 3]; 3],
     t: [f64; 3],
 }
 
 impl Affine {
-    fn identity() -> Affine {
+    pub(crate) fn identity() -> Affine {
         Affine {
             m: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
             t: [0.0; 3],
         }
     }
-    fn of<A: crate::frames::Frame, B: crate::frames::Frame>(tr: &Transform<A, B>) -> Affine {
+    pub(crate) fn of<A: crate::frames::Frame, B: crate::frames::Frame>(
+        tr: &Transform<A, B>,
+    ) -> Affine {
         let r = tr.rotation();
         Affine {
             m: [
@@ -1274,7 +1276,7 @@ impl Affine {
         }
     }
     #[inline]
-    fn apply(&self, p: [f64; 3]) -> [f64; 3] {
+    pub(crate) fn apply(&self, p: [f64; 3]) -> [f64; 3] {
         let m = &self.m;
         [
             m[0][0] * p[0] + m[0][1] * p[1] + m[0][2] * p[2] + self.t[0],
@@ -1292,7 +1294,7 @@ impl Affine {
         ]
     }
     /// `self ∘ first`: apply `first`, then `self`.
-    fn after(&self, first: &Affine) -> Affine {
+    pub(crate) fn after(&self, first: &Affine) -> Affine {
         let mut m = [[0.0; 3]; 3];
         for (r, row) in m.iter_mut().enumerate() {
             for (c, v) in row.iter_mut().enumerate() {
@@ -1305,7 +1307,7 @@ impl Affine {
         }
     }
     /// The inverse of a rigid map.
-    fn inverse(&self) -> Affine {
+    pub(crate) fn inverse(&self) -> Affine {
         let mut m = [[0.0; 3]; 3];
         for (r, row) in m.iter_mut().enumerate() {
             for (c, v) in row.iter_mut().enumerate() {
@@ -1332,7 +1334,7 @@ struct Chain {
 
 /// On a design of one straight element, roadway → (chainage, y, z) is one rigid map;
 /// the hot loop folds it into the scan's transform instead of projecting per point.
-fn straight_station(design: &Design) -> Option<Affine> {
+pub(crate) fn straight_station(design: &Design) -> Option<Affine> {
     let specs = design.alignment.specs();
     if specs.len() != 1 || specs[0].radius_m.is_some() {
         return None;

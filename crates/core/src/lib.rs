@@ -40,6 +40,7 @@ pub mod design;
 pub mod detect;
 mod error;
 pub mod frames;
+pub mod live;
 pub mod plan;
 pub mod raster;
 

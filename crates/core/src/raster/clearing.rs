@@ -17,9 +17,17 @@ pub struct RangeImage {
     n: usize,
     inv_bin: f64,
     bin_rad: f64,
+    inv_bin_rad: f64,
     /// Per bin: rays, and the nearest return's range (m).
     count: Vec<u16>,
     nearest: Vec<f32>,
+    /// Farthest return added, m.
+    max_range: f32,
+    /// Per bin, the unit direction of the nearest return and its range (0: empty), if
+    /// kept ([`RangeImage::with_returns`]); one load per bin on the clearing path.
+    returns: Vec<[f32; 4]>,
+    /// Bins that hold returns, so that [`RangeImage::reset`] costs what the scan used.
+    touched: Vec<u32>,
 }
 
 impl RangeImage {
@@ -32,9 +40,38 @@ impl RangeImage {
             n,
             inv_bin: n as f64 / 2.0,
             bin_rad,
+            inv_bin_rad: 1.0 / bin_rad,
             count: vec![0; 6 * n * n],
             nearest: vec![f32::INFINITY; 6 * n * n],
+            max_range: 0.0,
+            returns: Vec::new(),
+            touched: Vec::new(),
         }
+    }
+
+    /// Empties the image for the next scan, keeping its memory.
+    pub fn reset(&mut self) {
+        let keep = !self.returns.is_empty();
+        for &b in &self.touched {
+            let b = b as usize;
+            self.count[b] = 0;
+            self.nearest[b] = f32::INFINITY;
+            if keep {
+                self.returns[b] = [0.0; 4];
+            }
+        }
+        self.touched.clear();
+        self.max_range = 0.0;
+    }
+
+    /// An empty image that also keeps each bin's nearest return, so that
+    /// [`RangeImage::seen_through`] tests the ray itself rather than the bin's middle
+    /// direction: a bin is wide against a far cell at grazing incidence, and its middle
+    /// can pass through a cell its ray missed.
+    pub fn with_returns(bin_deg: f64) -> RangeImage {
+        let mut img = RangeImage::new(bin_deg);
+        img.returns = vec![[0.0; 4]; img.count.len()];
+        img
     }
 
     /// Bin angle, rad.
@@ -55,8 +92,9 @@ impl RangeImage {
         if m.is_nan() || m <= 0.0 {
             return None;
         }
-        let u = (a / m + 1.0) * self.inv_bin;
-        let w = (b / m + 1.0) * self.inv_bin;
+        let k = self.inv_bin / m;
+        let u = a * k + self.inv_bin;
+        let w = b * k + self.inv_bin;
         Some((face, u, w))
     }
 
@@ -73,12 +111,114 @@ impl RangeImage {
         if let Some((face, u, w)) = self.face_uv(v) {
             if let Some(b) = self.bin(face, u as isize, w as isize) {
                 let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() as f32;
+                if self.count[b] == 0 {
+                    self.touched.push(b as u32);
+                }
                 self.count[b] = self.count[b].saturating_add(1);
                 if r < self.nearest[b] {
                     self.nearest[b] = r;
+                    if let Some(q) = self.returns.get_mut(b) {
+                        let inv = 1.0 / r as f64;
+                        *q = [
+                            (v[0] * inv) as f32,
+                            (v[1] * inv) as f32,
+                            (v[2] * inv) as f32,
+                            r,
+                        ];
+                    }
+                }
+                if r > self.max_range {
+                    self.max_range = r;
                 }
             }
         }
+    }
+
+    /// The farthest return added, m (0 for an empty image).
+    pub fn max_range_m(&self) -> f64 {
+        self.max_range as f64
+    }
+
+    /// The nearest return in the bin of direction `v` (relative to the origin), if the
+    /// bin holds any.
+    #[inline]
+    pub fn nearest_at(&self, v: [f64; 3]) -> Option<f32> {
+        let (face, u, w) = self.face_uv(v)?;
+        let b = self.bin(face, u as isize, w as isize)?;
+        (self.count[b] > 0).then(|| self.nearest[b])
+    }
+
+    /// True if the scan saw through the cell centred at `v` (relative to the origin),
+    /// of half-edges `half_min` (the smallest) and half-diagonal `half_diag`: of the
+    /// nearest returns kept in the bins the cell can reach, at least one ray passes
+    /// within `half_min` of its centre (so through the cell) and ends beyond its far
+    /// side by more than `noise_m`, and no ray that passes within `half_diag` (it may
+    /// touch the cell) ends inside it or before it. Balls instead of the box: a ray
+    /// counts as through only if it surely crossed, as blocking if it may have. Needs
+    /// [`RangeImage::with_returns`].
+    #[inline]
+    pub fn seen_through(&self, v: [f64; 3], half_min: f64, half_diag: f64, noise_m: f64) -> bool {
+        if self.returns.is_empty() {
+            return false;
+        }
+        let Some((face, u, w)) = self.face_uv(v) else {
+            return false;
+        };
+        let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+        // The bins the cell can reach: its angular half-size in bins (a face's bins are
+        // up to 2× narrower at its corners), at most 3 either side.
+        let a = (2.0 * half_diag * self.inv_bin_rad / r2.sqrt().max(1e-6)).min(3.0);
+        // Truncation is floor here: u, w ≥ 0 and a ≤ 3 (`floor` is a libm call).
+        let fl = |x: f64| (x + 4.0) as isize - 4;
+        let n = self.n as isize;
+        let (u0, u1) = (fl(u - a).max(0), fl(u + a).min(n - 1));
+        let (w0, w1) = (fl(w - a).max(0), fl(w + a).min(n - 1));
+        let (hin2, hd2) = (half_min * half_min, half_diag * half_diag);
+        let base = face * self.n;
+        let mut through = false;
+        for wb in w0..=w1 {
+            let row = (base + wb as usize) * self.n;
+            for ub in u0..=u1 {
+                let d = self.returns[row + ub as usize];
+                if d[3] == 0.0 {
+                    continue;
+                }
+                let t = v[0] * d[0] as f64 + v[1] * d[1] as f64 + v[2] * d[2] as f64;
+                let perp2 = r2 - t * t;
+                if perp2 > hd2 || t <= 0.0 {
+                    continue;
+                }
+                if d[3] as f64 <= t + half_diag + noise_m {
+                    return false;
+                }
+                through |= perp2 <= hin2;
+            }
+        }
+        through
+    }
+
+    /// Adds another image of the same bins (the same scan's other points).
+    pub fn merge(&mut self, other: &RangeImage) {
+        if other.n != self.n {
+            return;
+        }
+        let keep =
+            self.returns.len() == self.count.len() && other.returns.len() == self.count.len();
+        for &b in &other.touched {
+            let b = b as usize;
+            let (c, r) = (&other.count[b], &other.nearest[b]);
+            if self.count[b] == 0 {
+                self.touched.push(b as u32);
+            }
+            self.count[b] = self.count[b].saturating_add(*c);
+            if *r < self.nearest[b] {
+                self.nearest[b] = *r;
+                if keep {
+                    self.returns[b] = other.returns[b];
+                }
+            }
+        }
+        self.max_range = self.max_range.max(other.max_range);
     }
 
     fn direction(&self, face: usize, u: isize, w: isize) -> [f64; 3] {

@@ -14,10 +14,15 @@ use crate::error::{within, CoreError, Result};
 mod clearing;
 mod field;
 mod map;
+mod occupancy;
 
 pub use clearing::{box_exit, RangeImage};
 pub use field::DeltaField;
 pub use map::{MapMemory, RasterMap, CHUNK_SLICES, MIN_MISS_RAYS, SCORE_MAX};
+pub use occupancy::{
+    HitCounts, Occupancy, RangeLimits, Xyz, OCC_CHUNK_SLICES, OCC_HIT, OCC_MISS, OCC_SCORE_MAX,
+    PAR_MIN_POINTS,
+};
 
 /// Cell edges, metres.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]

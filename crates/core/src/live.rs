@@ -1,0 +1,431 @@
+//! The live map: the occupancy layer driven scan by scan, as a machine's controller
+//! runs it beside the lidar.
+//!
+//! Per scan: frame chain → station → cell → zone of the cell centre → hit score
+//! ([`Occupancy`]), after free-space clearing against the scan's range image. No
+//! per-point δ statistics are kept (that is the [`crate::detect::Detector`]'s report
+//! path): cells are classified by the paper's centre rule, which is what the
+//! compensation planner needs, and a whole scan costs a few milliseconds.
+
+use crate::design::Design;
+use crate::detect::{straight_station, Affine, BodyBox, CellClass, ClassCounts, ClassifiedCell};
+use crate::error::{within, Result};
+use crate::frames::{Body, Lidar, Point, Roadway, Transform};
+use crate::raster::{
+    CellSize, CellStats, HitCounts, Occupancy, RangeImage, RangeLimits, RasterGrid, Xyz, Zone,
+    OCC_HIT,
+};
+
+/// Settings of a [`LiveMap`].
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct LiveConfig {
+    /// Margin of the raster beyond the outline's bounding box, m.
+    pub margin_m: f64,
+    /// Free-space clearing for scans whose scanner position is known.
+    pub clearing: bool,
+    /// Range image bin, degrees: about the scanner's angular step.
+    pub clear_bin_deg: f64,
+    /// Range noise allowed before a return counts as beyond a cell, m.
+    pub clear_noise_m: f64,
+    /// Returns nearer than this to the scanner are dropped (the machine itself), m.
+    pub min_range_m: f64,
+    /// Returns farther than this are dropped, m.
+    pub max_range_m: f64,
+    /// Score a cell needs to be counted and classified ([`OCC_HIT`] per point; 4: two
+    /// points, a lone return is noise).
+    pub min_score: u8,
+    /// Cells within this of the working face are left to the face, m.
+    pub face_setback_m: f64,
+    /// Threads for mapping and clearing (1: the caller's thread only).
+    pub threads: usize,
+    /// Boxes of the machine body frame whose points are the machine itself (lidar
+    /// scans only: they come with the mount).
+    pub body_mask: Vec<BodyBox>,
+}
+
+impl Default for LiveConfig {
+    fn default() -> Self {
+        LiveConfig {
+            margin_m: 0.5,
+            clearing: true,
+            clear_bin_deg: 0.25,
+            clear_noise_m: 0.01,
+            min_range_m: 0.5,
+            max_range_m: 60.0,
+            min_score: 2 * OCC_HIT,
+            face_setback_m: 0.2,
+            threads: 1,
+            body_mask: Vec::new(),
+        }
+    }
+}
+
+impl LiveConfig {
+    /// Checks every field, naming the one at fault.
+    pub fn validate(&self) -> Result<()> {
+        within("live.margin_m", self.margin_m, 0.0, 20.0, "m")?;
+        within(
+            "live.clear_bin_deg",
+            self.clear_bin_deg,
+            0.01,
+            10.0,
+            "degrees",
+        )?;
+        within("live.clear_noise_m", self.clear_noise_m, 0.0, 1.0, "m")?;
+        within("live.min_range_m", self.min_range_m, 0.0, 100.0, "m")?;
+        within("live.max_range_m", self.max_range_m, 0.1, 1.0e4, "m")?;
+        within("live.min_score", self.min_score as f64, 1.0, 15.0, "score")?;
+        within("live.face_setback_m", self.face_setback_m, 0.0, 10.0, "m")?;
+        within("live.threads", self.threads as f64, 1.0, 1024.0, "threads")?;
+        if self.min_range_m >= self.max_range_m {
+            return Err(crate::CoreError::InvalidValue {
+                field: "live.min_range_m".into(),
+                value: self.min_range_m,
+                expected: format!("less than live.max_range_m ({})", self.max_range_m),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// What one scan did to the live map.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct LiveScan {
+    /// Points given.
+    pub points: u64,
+    /// Mapping counts: in the raster, outside, out of range, per zone, new cells.
+    pub hits: HitCounts,
+    /// Points on the machine body (the body mask).
+    pub masked: u64,
+    /// Cells this scan saw through and freed.
+    pub cleared_cells: u64,
+    /// Occupied cells after the scan.
+    pub occupied_cells: u64,
+}
+
+/// How points of a scan's frame reach (chainage, y, z), and back.
+#[derive(Clone, Copy, Debug)]
+enum StationMap {
+    /// One straight element: a rigid map both ways.
+    Straight { to: Affine, from: Affine },
+    /// Curves: input → roadway, then the alignment's projection.
+    Curved {
+        to_roadway: Affine,
+        from_roadway: Affine,
+    },
+}
+
+/// The occupancy of a designed roadway, scan by scan.
+#[derive(Clone, Debug)]
+pub struct LiveMap {
+    design: Design,
+    grid: RasterGrid,
+    occ: Occupancy,
+    config: LiveConfig,
+    straight: Option<Affine>,
+    face_chainage_m: Option<f64>,
+    /// Range images, one per thread, kept between scans.
+    images: Vec<RangeImage>,
+}
+
+impl LiveMap {
+    /// An empty map of `design` with cells of `cell`.
+    pub fn new(design: &Design, cell: CellSize, config: LiveConfig) -> Result<LiveMap> {
+        config.validate()?;
+        let grid = RasterGrid::new(design, cell, config.margin_m)?;
+        Ok(LiveMap {
+            occ: Occupancy::new(&grid),
+            grid,
+            design: design.clone(),
+            straight: straight_station(design),
+            config,
+            face_chainage_m: None,
+            images: Vec::new(),
+        })
+    }
+
+    /// The raster.
+    pub fn grid(&self) -> &RasterGrid {
+        &self.grid
+    }
+    /// The occupancy scores.
+    pub fn occupancy(&self) -> &Occupancy {
+        &self.occ
+    }
+    /// The settings.
+    pub fn config(&self) -> &LiveConfig {
+        &self.config
+    }
+    /// Sets the threads used from now on (at least 1).
+    pub fn set_threads(&mut self, threads: usize) {
+        self.config.threads = threads.max(1);
+    }
+    /// The working face, m of chainage: cells at or beyond it are not yet excavated.
+    pub fn set_face_chainage(&mut self, face_m: Option<f64>) {
+        self.face_chainage_m = face_m.filter(|f| f.is_finite());
+    }
+
+    fn map_for(&self, to_roadway: Affine) -> StationMap {
+        match &self.straight {
+            Some(s) => {
+                let to = s.after(&to_roadway);
+                StationMap::Straight {
+                    to,
+                    from: to.inverse(),
+                }
+            }
+            None => StationMap::Curved {
+                to_roadway,
+                from_roadway: to_roadway.inverse(),
+            },
+        }
+    }
+
+    /// Adds a scan whose points are in the roadway frame; `origin` is the scanner's
+    /// position (range limits and clearing need it).
+    pub fn add_roadway_scan<P: Xyz>(
+        &mut self,
+        pts: &[P],
+        origin: Option<Point<Roadway>>,
+    ) -> LiveScan {
+        let map = self.map_for(Affine::identity());
+        let origin = origin
+            .map(|o| o.to_array())
+            .filter(|o| o.iter().all(|v| v.is_finite()));
+        self.add(pts, map, origin)
+    }
+
+    /// Adds a scan in the lidar frame, carried through the mount and the machine's pose.
+    pub fn add_lidar_scan<P: Xyz>(
+        &mut self,
+        pts: &[P],
+        mount: &Transform<Lidar, Body>,
+        pose: &Transform<Body, Roadway>,
+    ) -> LiveScan {
+        let map = self.map_for(Affine::of(&mount.then(pose)));
+        if self.config.body_mask.is_empty() {
+            return self.add(pts, map, Some([0.0; 3]));
+        }
+        let to_body = Affine::of(mount);
+        let kept: Vec<[f64; 3]> = pts
+            .iter()
+            .map(Xyz::xyz)
+            .filter(|p| {
+                let q = to_body.apply(*p);
+                !self.config.body_mask.iter().any(|b| b.contains(q))
+            })
+            .collect();
+        let mut scan = self.add(&kept, map, Some([0.0; 3]));
+        scan.masked = (pts.len() - kept.len()) as u64;
+        scan.points = pts.len() as u64;
+        scan
+    }
+
+    fn add<P: Xyz>(&mut self, pts: &[P], map: StationMap, origin: Option<[f64; 3]>) -> LiveScan {
+        let threads = self.config.threads.max(1);
+        let range = origin.map(|o| RangeLimits {
+            origin: o,
+            min_m: self.config.min_range_m,
+            max_m: self.config.max_range_m,
+        });
+        let mut cleared = 0;
+        let mut image_back = None;
+        if let (true, Some(o)) = (self.config.clearing, origin) {
+            let image = self.range_image(pts, o, threads);
+            let s_o = self.station_of(&map, o)[0];
+            // On a curve a cell within the image's reach can lie farther along the
+            // chainage than the reach: give it the section's half-size on top.
+            let b = self.design.section.outline().bbox();
+            let reach =
+                image.max_range_m() + 0.5 * ((b[2] - b[0]).powi(2) + (b[3] - b[1]).powi(2)).sqrt();
+            let design = &self.design;
+            cleared = match map {
+                StationMap::Straight { from, .. } => self.occ.clear(
+                    &self.grid,
+                    &image,
+                    o,
+                    s_o,
+                    reach,
+                    self.config.clear_noise_m,
+                    &|st| from.apply(st),
+                    threads,
+                ),
+                StationMap::Curved { from_roadway, .. } => self.occ.clear(
+                    &self.grid,
+                    &image,
+                    o,
+                    s_o,
+                    reach,
+                    self.config.clear_noise_m,
+                    &|st: [f64; 3]| {
+                        let p = design.alignment.place(crate::design::Station {
+                            chainage: st[0],
+                            y: st[1],
+                            z: st[2],
+                        });
+                        from_roadway.apply(p.to_array())
+                    },
+                    threads,
+                ),
+            };
+            image_back = Some(image);
+        }
+        let design = &self.design;
+        let hits = match map {
+            StationMap::Straight { to, .. } => {
+                self.occ
+                    .add_points_par(&|p| to.apply(p), range, pts, threads)
+            }
+            StationMap::Curved { to_roadway, .. } => self.occ.add_points_par(
+                &|p| {
+                    let st = design
+                        .alignment
+                        .locate(Point::from_array(to_roadway.apply(p)));
+                    [st.chainage, st.y, st.z]
+                },
+                range,
+                pts,
+                threads,
+            ),
+        };
+        if let Some(img) = image_back {
+            self.images.insert(0, img);
+        }
+        self.occ.shrink();
+        LiveScan {
+            points: pts.len() as u64,
+            masked: 0,
+            hits,
+            cleared_cells: cleared,
+            occupied_cells: self.occ.occupied_cells(),
+        }
+    }
+
+    fn station_of(&self, map: &StationMap, p: [f64; 3]) -> [f64; 3] {
+        match map {
+            StationMap::Straight { to, .. } => to.apply(p),
+            StationMap::Curved { to_roadway, .. } => {
+                let st = self
+                    .design
+                    .alignment
+                    .locate(Point::from_array(to_roadway.apply(p)));
+                [st.chainage, st.y, st.z]
+            }
+        }
+    }
+
+    /// The scan's range image around `o`, built on `threads` threads into the kept
+    /// images (the first holds the result).
+    fn range_image<P: Xyz>(&mut self, pts: &[P], o: [f64; 3], threads: usize) -> RangeImage {
+        let (rmin2, rmax2) = (
+            self.config.min_range_m.powi(2),
+            self.config.max_range_m.powi(2),
+        );
+        let bin = self.config.clear_bin_deg;
+        let parts = if threads <= 1 || pts.len() < 8192 {
+            1
+        } else {
+            threads
+        };
+        let mut images = std::mem::take(&mut self.images);
+        images.resize_with(parts.max(images.len()), || RangeImage::with_returns(bin));
+        let fill = |img: &mut RangeImage, part: &[P]| {
+            img.reset();
+            for p in part {
+                let p = p.xyz();
+                let v = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
+                let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+                if r2 >= rmin2 && r2 <= rmax2 {
+                    img.add(v);
+                }
+            }
+        };
+        if parts == 1 {
+            fill(&mut images[0], pts);
+        } else {
+            use rayon::prelude::*;
+            let per = pts.len().div_ceil(parts);
+            images
+                .par_iter_mut()
+                .zip(pts.par_chunks(per))
+                .for_each(|(img, part)| fill(img, part));
+            let (first, rest) = images.split_at_mut(1);
+            for img in rest.iter().take(parts - 1) {
+                first[0].merge(img);
+            }
+        }
+        let first = images.remove(0);
+        self.images = images;
+        first
+    }
+
+    /// Every cell with at least [`LiveConfig::min_score`], classified by the centre
+    /// rule, in cell-key order: what [`crate::plan::plan`] takes. Its statistics carry
+    /// the score as hits and the centre's δ (the live map keeps no per-point δ).
+    pub fn classified_cells(&self) -> Vec<ClassifiedCell> {
+        let e1 = self.grid.cell().along;
+        // The detector's rule: slices whose centre lies before face − setback.
+        let lim = self.face_chainage_m.map_or(u32::MAX, |f| {
+            ((f - self.config.face_setback_m) / e1 - 0.5)
+                .ceil()
+                .clamp(0.0, u32::MAX as f64) as u32
+        });
+        let nk = self.grid.k_range().1;
+        let mut out = Vec::new();
+        let min = self.config.min_score;
+        self.occ
+            .for_each_occupied(0, self.grid.slices(), |i, j, k, score| {
+                if score < min {
+                    return;
+                }
+                let key = self.occ.key(i, j, k);
+                let sc = self.grid.section_cell_at(j * nk + k);
+                let excavated = i < lim;
+                let class = if !excavated {
+                    CellClass::NotExcavated
+                } else {
+                    match sc.zone {
+                        Zone::Drivable => CellClass::Under,
+                        Zone::Undrivable => CellClass::Over,
+                        _ => CellClass::Within,
+                    }
+                };
+                let centre = self.grid.centre(key);
+                out.push(ClassifiedCell {
+                    key,
+                    centre,
+                    centre_roadway: self.design.alignment.place(centre),
+                    stats: CellStats {
+                        hits: score.div_ceil(OCC_HIT) as u32,
+                        excavated_hits: if excavated {
+                            score.div_ceil(OCC_HIT) as u32
+                        } else {
+                            0
+                        },
+                        delta_min: sc.delta,
+                        delta_max: sc.delta,
+                        delta_sum: sc.delta * score.div_ceil(OCC_HIT) as f32,
+                    },
+                    zone: sc.zone,
+                    class,
+                    other_rule_class: class,
+                });
+            });
+        out.sort_unstable_by_key(|c| c.key);
+        out
+    }
+
+    /// Counted cells per class (centre rule).
+    pub fn counts(&self) -> ClassCounts {
+        let mut c = ClassCounts::default();
+        for cell in self.classified_cells() {
+            match cell.class {
+                CellClass::Under => c.under += 1,
+                CellClass::Over => c.over += 1,
+                CellClass::Within => c.within += 1,
+                CellClass::NotExcavated => c.not_excavated += 1,
+            }
+        }
+        c
+    }
+}

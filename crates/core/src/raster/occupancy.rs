@@ -1,0 +1,837 @@
+//! The occupancy layer: which cells of the raster hold rock, in half a byte per cell.
+//!
+//! Every cell keeps a 4-bit hysteresis score: +[`OCC_HIT`] per point that falls in it (up
+//! to [`OCC_SCORE_MAX`]), −[`OCC_MISS`] per scan that saw through it; a cell is occupied
+//! while its score is above 0. Scores live in blocks of 16 × 2 × 2 cells (16 slices along the chainage,
+//! 2 × 2 across and up; 32 bytes), because a roadway's surface runs along the chainage and
+//! crosses few cells of a section: thin blocks across the surface waste the least (on the
+//! shared 1 M-point tunnel file at 5 cm, 14.6 occupied cells per block of 64 against 9.4
+//! for 4 × 4 × 4 cubes, i.e. 2.2 instead of 3.4 bytes of scores per occupied cell).
+//!
+//! One *chunk* per block length of chainage owns its blocks and a 16-bit index over the
+//! section's 2 × 2 block positions, made when the chunk is first touched. Chunks are
+//! independent, so threads can map disjoint chainage ranges with no locking
+//! ([`Occupancy::add_points_par`]), and a chunk far behind the machine can be dropped or
+//! spilled whole.
+//!
+//! Written by hand rather than taken from a voxel crate: no crate keys its voxels by the
+//! roadway's own (chainage, section) raster, and a general hashed or tree map is what the
+//! benchmark's baseline and peers (Bonxai, OctoMap) already are.
+
+use std::collections::HashMap;
+
+use super::{RangeImage, RasterGrid};
+
+/// Highest score a cell can hold (4 bits).
+pub const OCC_SCORE_MAX: u8 = 15;
+/// Score a point adds to its cell.
+pub const OCC_HIT: u8 = 2;
+/// Score a scan that saw through a cell takes off it. Half a hit, as OctoMap's default
+/// log-odds (+0.85 hit, −0.4 miss): a cell one point put there needs two scans to see
+/// through it before it is free, so one stray ray never flips it.
+pub const OCC_MISS: u8 = 1;
+/// Slices per chunk, and the block length along the chainage.
+pub const OCC_CHUNK_SLICES: u32 = 16;
+/// A block's score bytes: 64 cells of 4 bits.
+type Block = [u8; 32];
+/// Index value of a block found in the chunk's overflow table (chunks of more than
+/// 65,534 blocks: only sections of millions of cells get there).
+const OVERFLOW: u16 = u16::MAX;
+
+/// The blocks of one chunk of [`OCC_CHUNK_SLICES`] slices.
+#[derive(Clone, Debug, Default)]
+struct Chunk {
+    /// Per 2 × 2 block position of the section: 0 none, n block n − 1, or [`OVERFLOW`].
+    /// Empty until the chunk is first touched.
+    index: Vec<u16>,
+    blocks: Vec<Block>,
+    overflow: HashMap<u32, u32, foldhash::fast::FixedState>,
+    /// Cells with a score above 0.
+    occupied: u64,
+}
+
+impl Chunk {
+    #[inline]
+    fn block(&self, pos: u32) -> Option<&Block> {
+        match *self.index.get(pos as usize)? {
+            0 => None,
+            OVERFLOW => self.blocks.get(*self.overflow.get(&pos)? as usize),
+            e => self.blocks.get(e as usize - 1),
+        }
+    }
+
+    #[inline(always)]
+    fn block_mut_or_new(&mut self, pos: u32, positions: u32) -> &mut Block {
+        let e = self.index.get(pos as usize).copied().unwrap_or(0);
+        if e != 0 && e != OVERFLOW && (e as usize) <= self.blocks.len() {
+            return &mut self.blocks[e as usize - 1];
+        }
+        self.block_slow(pos, positions)
+    }
+
+    /// The id of the block at `pos`, made if new.
+    #[inline(always)]
+    fn block_id_or_new(&mut self, pos: u32, positions: u32) -> u32 {
+        let e = self.index.get(pos as usize).copied().unwrap_or(0);
+        if e != 0 && e != OVERFLOW {
+            return e as u32 - 1;
+        }
+        self.block_slow_id(pos, positions) as u32
+    }
+
+    /// A block not in the index yet, in the overflow table, or a first touch of the chunk.
+    #[cold]
+    #[inline(never)]
+    fn block_slow(&mut self, pos: u32, positions: u32) -> &mut Block {
+        let id = self.block_slow_id(pos, positions);
+        &mut self.blocks[id]
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn block_slow_id(&mut self, pos: u32, positions: u32) -> usize {
+        if self.index.is_empty() {
+            self.index = vec![0; positions as usize];
+        }
+        let id = match self.index.get(pos as usize).copied().unwrap_or(0) {
+            OVERFLOW => self.overflow.get(&pos).map_or(0, |v| *v as usize),
+            0 => {
+                let id = self.blocks.len();
+                if id == self.blocks.capacity() {
+                    // Grow by an eighth, not double: the pool is most of the memory.
+                    self.blocks.reserve_exact((id / 8).max(16));
+                }
+                self.blocks.push([0; 32]);
+                if id < OVERFLOW as usize - 1 {
+                    self.index[pos as usize] = id as u16 + 1;
+                } else {
+                    self.index[pos as usize] = OVERFLOW;
+                    self.overflow.insert(pos, id as u32);
+                }
+                id
+            }
+            e => e as usize - 1,
+        };
+        id
+    }
+
+    #[inline]
+    fn block_mut(&mut self, pos: u32) -> Option<&mut Block> {
+        let id = match *self.index.get(pos as usize)? {
+            0 => return None,
+            OVERFLOW => *self.overflow.get(&pos)? as usize,
+            e => e as usize - 1,
+        };
+        self.blocks.get_mut(id)
+    }
+
+    fn bytes(&self) -> u64 {
+        (self.index.capacity() * 2
+            + self.blocks.capacity() * 32
+            + self.overflow.capacity() * 16
+            + std::mem::size_of::<Chunk>()) as u64
+    }
+
+    /// Calls `f(position, block id)` for every block.
+    fn for_blocks(&self, mut f: impl FnMut(u32, usize)) {
+        for (pos, &e) in self.index.iter().enumerate() {
+            match e {
+                0 => {}
+                OVERFLOW => {
+                    if let Some(id) = self.overflow.get(&(pos as u32)) {
+                        f(pos as u32, *id as usize)
+                    }
+                }
+                e => f(pos as u32, e as usize - 1),
+            }
+        }
+    }
+}
+
+/// Cell `c` (0..64) of a block: the slice within the chunk, then across, then up.
+#[inline]
+fn cell_in_block(li: u32, j: u32, k: u32) -> u32 {
+    (li << 2) | ((j & 1) << 1) | (k & 1)
+}
+
+#[inline]
+fn get_score(b: &Block, c: u32) -> u8 {
+    (b[(c >> 1) as usize] >> ((c & 1) * 4)) & 0xf
+}
+
+/// Adds one to a score (saturating); true if the cell was free.
+#[inline]
+fn bump(b: &mut Block, c: u32) -> bool {
+    let byte = &mut b[(c >> 1) as usize];
+    let sh = (c & 1) * 4;
+    let v = (*byte >> sh) & 0xf;
+    let n = (v + OCC_HIT).min(OCC_SCORE_MAX);
+    *byte = (*byte & !(0xf << sh)) | (n << sh);
+    v == 0
+}
+
+/// Takes one off a score; true if that freed the cell.
+#[inline]
+fn drop_one(b: &mut Block, c: u32) -> bool {
+    let byte = &mut b[(c >> 1) as usize];
+    let sh = (c & 1) * 4;
+    let v = (*byte >> sh) & 0xf;
+    let n = v.saturating_sub(OCC_MISS);
+    *byte = (*byte & !(0xf << sh)) | (n << sh);
+    v > 0 && n == 0
+}
+
+/// The raster's geometry as the hot loops need it.
+#[derive(Clone, Copy, Debug)]
+struct Geo {
+    inv: [f64; 3],
+    j0: f64,
+    k0: f64,
+    nj: f64,
+    nk: f64,
+    slices: f64,
+    nk_u: u32,
+    nbk: u32,
+    positions: u32,
+}
+
+/// What mapping a batch of points did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct HitCounts {
+    /// Points that landed in a cell of the raster.
+    pub in_raster: u64,
+    /// Points outside the raster (or not finite).
+    pub outside_raster: u64,
+    /// Points beyond the range limits from the scanner.
+    pub out_of_range: u64,
+    /// Points per zone of their cell's centre (SPEC §4), in [`super::Zone`] order:
+    /// drivable, error inside, error outside, undrivable.
+    pub per_zone: [u64; 4],
+    /// Cells that were free and are occupied now.
+    pub new_cells: u64,
+}
+
+impl HitCounts {
+    fn add(&mut self, o: &HitCounts) {
+        self.in_raster += o.in_raster;
+        self.outside_raster += o.outside_raster;
+        self.out_of_range += o.out_of_range;
+        for z in 0..4 {
+            self.per_zone[z] += o.per_zone[z];
+        }
+        self.new_cells += o.new_cells;
+    }
+}
+
+/// Range limits around a scanner, m (squared distances are compared).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RangeLimits {
+    /// Scanner position in the points' frame.
+    pub origin: [f64; 3],
+    /// Returns nearer than this are dropped, m.
+    pub min_m: f64,
+    /// Returns farther than this are dropped, m.
+    pub max_m: f64,
+}
+
+/// A point's coordinates as f64 (the map reads f32 files and f64 clouds alike).
+pub trait Xyz: Sync {
+    /// x, y, z in the points' frame, m.
+    fn xyz(&self) -> [f64; 3];
+}
+impl Xyz for [f64; 3] {
+    #[inline]
+    fn xyz(&self) -> [f64; 3] {
+        *self
+    }
+}
+impl Xyz for [f32; 3] {
+    #[inline]
+    fn xyz(&self) -> [f64; 3] {
+        [self[0] as f64, self[1] as f64, self[2] as f64]
+    }
+}
+
+/// The occupancy scores of a [`RasterGrid`].
+#[derive(Clone, Debug)]
+pub struct Occupancy {
+    geo: Geo,
+    j0: i32,
+    k0: i32,
+    nj: u32,
+    nk: u32,
+    slices: u32,
+    zones: Vec<u8>,
+    chunks: Vec<Chunk>,
+    /// The cell codes of the parallel path's first pass, kept between scans.
+    scratch: Vec<u64>,
+}
+
+impl Occupancy {
+    /// An empty layer over `grid`.
+    pub fn new(grid: &RasterGrid) -> Occupancy {
+        let (j0, nj) = grid.j_range();
+        let (k0, nk) = grid.k_range();
+        let cell = grid.cell();
+        let (nbj, nbk) = (nj.div_ceil(2), nk.div_ceil(2));
+        let slices = grid.slices();
+        Occupancy {
+            geo: Geo {
+                inv: [1.0 / cell.along, 1.0 / cell.across, 1.0 / cell.up],
+                j0: j0 as f64,
+                k0: k0 as f64,
+                nj: nj as f64,
+                nk: nk as f64,
+                slices: slices as f64,
+                nk_u: nk,
+                nbk,
+                positions: nbj * nbk,
+            },
+            j0,
+            k0,
+            nj,
+            nk,
+            slices,
+            zones: (0..nj * nk)
+                .map(|t| grid.section_cell_at(t).zone as u8)
+                .collect(),
+            chunks: vec![Chunk::default(); slices.div_ceil(OCC_CHUNK_SLICES) as usize],
+            scratch: Vec::new(),
+        }
+    }
+
+    /// Number of chunks along the chainage.
+    pub fn chunks(&self) -> usize {
+        self.chunks.len()
+    }
+
+    #[inline]
+    fn locate(&self, i: u32, j: u32, k: u32) -> Option<(usize, u32, u32)> {
+        (i < self.slices && j < self.nj && k < self.nk).then(|| {
+            (
+                (i / OCC_CHUNK_SLICES) as usize,
+                (j >> 1) * self.geo.nbk + (k >> 1),
+                cell_in_block(i % OCC_CHUNK_SLICES, j, k),
+            )
+        })
+    }
+
+    /// One point in cell (i, j − j0, k − k0). Returns true if the cell was free.
+    pub fn hit(&mut self, i: u32, j: u32, k: u32) -> bool {
+        let Some((ci, pos, c)) = self.locate(i, j, k) else {
+            return false;
+        };
+        let positions = self.geo.positions;
+        let ch = &mut self.chunks[ci];
+        let new = bump(ch.block_mut_or_new(pos, positions), c);
+        ch.occupied += new as u64;
+        new
+    }
+
+    /// One scan saw through cell (i, j − j0, k − k0). Returns true if that freed it.
+    pub fn miss(&mut self, i: u32, j: u32, k: u32) -> bool {
+        let Some((ci, pos, c)) = self.locate(i, j, k) else {
+            return false;
+        };
+        let ch = &mut self.chunks[ci];
+        let freed = ch.block_mut(pos).is_some_and(|b| drop_one(b, c));
+        ch.occupied -= freed as u64;
+        freed
+    }
+
+    /// The score of cell (i, j − j0, k − k0); 0 is free.
+    pub fn score(&self, i: u32, j: u32, k: u32) -> u8 {
+        self.locate(i, j, k)
+            .and_then(|(ci, pos, c)| self.chunks[ci].block(pos).map(|b| get_score(b, c)))
+            .unwrap_or(0)
+    }
+
+    /// Cells with a score above 0.
+    pub fn occupied_cells(&self) -> u64 {
+        self.chunks.iter().map(|c| c.occupied).sum()
+    }
+
+    /// Bytes held: blocks, chunk indexes and chunk headers (the zone table is the
+    /// grid's and counted there).
+    pub fn bytes(&self) -> u64 {
+        self.chunks.iter().map(Chunk::bytes).sum::<u64>() + self.zones.capacity() as u64
+    }
+
+    /// Gives back the spare capacity of the block pools (after a scan: the next
+    /// growth of a pool copies it, a few kB).
+    pub fn shrink(&mut self) {
+        for c in &mut self.chunks {
+            if c.blocks.capacity() > c.blocks.len() {
+                c.blocks.shrink_to_fit();
+            }
+        }
+        self.scratch = Vec::new();
+    }
+
+    /// Calls `f(i, j − j0, k − k0, score)` for every occupied cell of slices
+    /// `[from, to)`, chunk by chunk (not in key order).
+    pub fn for_each_occupied(&self, from: u32, to: u32, mut f: impl FnMut(u32, u32, u32, u8)) {
+        let to = to.min(self.slices);
+        if from >= to {
+            return;
+        }
+        for ci in from / OCC_CHUNK_SLICES..to.div_ceil(OCC_CHUNK_SLICES) {
+            let ch = &self.chunks[ci as usize];
+            let i0 = ci * OCC_CHUNK_SLICES;
+            ch.for_blocks(|pos, id| {
+                let (jb, kb) = (pos / self.geo.nbk, pos % self.geo.nbk);
+                for_nonzero(&ch.blocks[id], |c, s| {
+                    let (i, j, k) = (i0 + (c >> 2), jb * 2 + ((c >> 1) & 1), kb * 2 + (c & 1));
+                    if i >= from && i < to && j < self.nj && k < self.nk {
+                        f(i, j, k, s);
+                    }
+                });
+            });
+        }
+    }
+
+    /// The cell's (i, j, k) in raster indices from table-relative ones.
+    pub fn key(&self, i: u32, j: u32, k: u32) -> super::CellKey {
+        super::CellKey {
+            i: i as i32,
+            j: j as i32 + self.j0,
+            k: k as i32 + self.k0,
+        }
+    }
+
+    /// Maps points: `station` carries a point of the input frame to (chainage, y, z);
+    /// `range` drops returns outside the limits. Zone of every point, hit of every cell.
+    pub fn add_points<P: Xyz>(
+        &mut self,
+        station: &(impl Fn([f64; 3]) -> [f64; 3] + Sync),
+        range: Option<RangeLimits>,
+        pts: &[P],
+    ) -> HitCounts {
+        let mut counts = HitCounts::default();
+        let (g, zones) = (self.geo, &self.zones);
+        let chunks = &mut self.chunks;
+        let mut per_zone = [0u64; 4];
+        // In batches: first the arithmetic of a batch, then its block lookups, then its
+        // scores, so that the lookups of many points are in flight at once instead of
+        // each waiting on the one before (the map is a few MB, beyond the L2 cache).
+        let mut codes = [0u64; BATCH];
+        let mut m = 0;
+        for p in pts {
+            match where_of(&g, zones, station, range.as_ref(), p.xyz()) {
+                Where::Cell { code, zone } => {
+                    codes[m] = code;
+                    m += 1;
+                    per_zone[zone as usize & 3] += 1;
+                    if m == BATCH {
+                        counts.new_cells += apply_codes(chunks, 0, &codes, g.positions);
+                        m = 0;
+                    }
+                }
+                Where::Outside => counts.outside_raster += 1,
+                Where::OutOfRange => counts.out_of_range += 1,
+            }
+        }
+        counts.new_cells += apply_codes(chunks, 0, &codes[..m], g.positions);
+        counts.in_raster = per_zone.iter().sum();
+        counts.per_zone = per_zone;
+        counts
+    }
+
+    /// [`Occupancy::add_points`] on `threads` threads (rayon's pool), in two passes. The
+    /// first, over equal shares of the points, does the arithmetic (frame, cell, zone)
+    /// and writes each point's cell code; the second gives each thread a contiguous
+    /// range of chunks, balanced on a sample of the codes, to apply the hits it owns.
+    /// Same result as one thread.
+    pub fn add_points_par<P: Xyz>(
+        &mut self,
+        station: &(impl Fn([f64; 3]) -> [f64; 3] + Sync),
+        range: Option<RangeLimits>,
+        pts: &[P],
+        threads: usize,
+    ) -> HitCounts {
+        let nch = self.chunks.len();
+        if threads <= 1 || nch < 2 || pts.len() < PAR_MIN_POINTS {
+            return self.add_points(station, range, pts);
+        }
+        use rayon::prelude::*;
+        let (g, zones) = (self.geo, &self.zones);
+        let mut codes = std::mem::take(&mut self.scratch);
+        codes.clear();
+        codes.resize(pts.len(), NO_CODE);
+        let per = pts.len().div_ceil(threads);
+        let mut counts = pts
+            .par_chunks(per)
+            .zip(codes.par_chunks_mut(per))
+            .map(|(ps, cs)| {
+                let mut k = HitCounts::default();
+                for (p, c) in ps.iter().zip(cs.iter_mut()) {
+                    match where_of(&g, zones, station, range.as_ref(), p.xyz()) {
+                        Where::Cell { code, zone } => {
+                            *c = code;
+                            k.in_raster += 1;
+                            k.per_zone[zone as usize & 3] += 1;
+                        }
+                        Where::Outside => k.outside_raster += 1,
+                        Where::OutOfRange => k.out_of_range += 1,
+                    }
+                }
+                k
+            })
+            .reduce(HitCounts::default, |mut a, b| {
+                a.add(&b);
+                a
+            });
+        // Cut the chunks where a sample of the codes is shared out evenly.
+        let mut hist = vec![0u32; nch + 1];
+        for c in codes.iter().step_by((codes.len() / 4096).max(1)) {
+            hist[((c >> 32) as usize).min(nch)] += 1;
+        }
+        let total: u32 = hist[..nch].iter().sum();
+        let mut parts: Vec<(u32, &mut [Chunk])> = Vec::with_capacity(threads);
+        let mut rest: &mut [Chunk] = &mut self.chunks;
+        let (mut lo, mut acc, mut next) = (0usize, 0u32, 1usize);
+        for (ci, h) in hist[..nch].iter().enumerate() {
+            acc += h;
+            if next < threads && acc as u64 * threads as u64 >= next as u64 * total as u64 {
+                let cut = ci + 1;
+                let (a, b) = std::mem::take(&mut rest).split_at_mut(cut - lo);
+                parts.push((lo as u32, a));
+                rest = b;
+                lo = cut;
+                next += 1;
+            }
+        }
+        parts.push((lo as u32, rest));
+        let positions = g.positions;
+        let codes_ref = &codes;
+        counts.new_cells += parts
+            .into_par_iter()
+            .map(|(lo, chunks)| {
+                // Codes of other threads' chunks (and NO_CODE) fall outside `chunks`.
+                codes_ref
+                    .chunks(BATCH)
+                    .map(|batch| apply_codes(chunks, lo as u64, batch, positions))
+                    .sum::<u64>()
+            })
+            .sum::<u64>();
+        self.scratch = codes;
+        counts
+    }
+
+    /// Free-space clearing of one scan (run it before the scan's own hits): every
+    /// occupied cell within the image's reach that the scan saw through
+    /// ([`RangeImage::seen_through`]: a kept ray crosses the cell and ends beyond it by
+    /// more than `noise_m`, none ends in it) loses [`OCC_MISS`]. On a straight the cell is
+    /// a box; on a curve its box is the tangent approximation of the wedge. `place` carries a (chainage, y, z) to the scan's frame, where
+    /// the image's `origin` is; `reach_m` bounds the chainage searched either side of
+    /// `origin_chainage`. Returns the cells freed.
+    #[allow(clippy::too_many_arguments)]
+    pub fn clear(
+        &mut self,
+        grid: &RasterGrid,
+        image: &RangeImage,
+        origin: [f64; 3],
+        origin_chainage: f64,
+        reach_m: f64,
+        noise_m: f64,
+        place: &(impl Fn([f64; 3]) -> [f64; 3] + Sync),
+        threads: usize,
+    ) -> u64 {
+        let cell = grid.cell();
+        let (lo, hi) = self.chunk_span(origin_chainage, reach_m, cell.along);
+        if lo >= hi {
+            return 0;
+        }
+        let ctx = ClearCtx {
+            cell: [cell.along, cell.across, cell.up],
+            j0: self.j0,
+            k0: self.k0,
+            nj: self.nj,
+            nk: self.nk,
+            nbk: self.geo.nbk,
+            half_min: 0.5 * cell.along.min(cell.across).min(cell.up),
+            half_diag: 0.5
+                * (cell.along * cell.along + cell.across * cell.across + cell.up * cell.up).sqrt(),
+            noise_m,
+            reach2: image.max_range_m().powi(2),
+            origin,
+        };
+        let chunks = &mut self.chunks[lo as usize..hi as usize];
+        if threads <= 1 || chunks.len() < 2 {
+            return chunks
+                .iter_mut()
+                .enumerate()
+                .map(|(n, ch)| clear_chunk(ch, lo + n as u32, &ctx, image, place))
+                .sum();
+        }
+        use rayon::prelude::*;
+        // Small pieces that rayon shares out as threads free up: the work per chunk is
+        // far from even (cells near the scanner test many bins).
+        const PIECE: usize = 2;
+        chunks
+            .par_chunks_mut(PIECE)
+            .enumerate()
+            .map(|(p, part)| {
+                part.iter_mut()
+                    .enumerate()
+                    .map(|(n, ch)| clear_chunk(ch, lo + (p * PIECE + n) as u32, &ctx, image, place))
+                    .sum::<u64>()
+            })
+            .sum()
+    }
+
+    fn chunk_span(&self, s: f64, reach: f64, e1: f64) -> (u32, u32) {
+        let len = OCC_CHUNK_SLICES as f64 * e1;
+        let n = self.chunks.len() as f64;
+        let lo = ((s - reach) / len).floor().clamp(0.0, n);
+        let hi = ((s + reach) / len).ceil().clamp(0.0, n);
+        if lo.is_nan() || hi.is_nan() || lo >= hi {
+            return (0, 0);
+        }
+        (lo as u32, hi as u32)
+    }
+}
+
+/// Calls `f(c, score)` for every nonzero score of a block.
+#[inline]
+fn for_nonzero(b: &Block, mut f: impl FnMut(u32, u8)) {
+    for w in 0..4 {
+        let mut word = u64::from_le_bytes([
+            b[w * 8],
+            b[w * 8 + 1],
+            b[w * 8 + 2],
+            b[w * 8 + 3],
+            b[w * 8 + 4],
+            b[w * 8 + 5],
+            b[w * 8 + 6],
+            b[w * 8 + 7],
+        ]);
+        while word != 0 {
+            let nib = word.trailing_zeros() / 4;
+            f(w as u32 * 16 + nib, ((word >> (nib * 4)) & 0xf) as u8);
+            word &= !(0xf << (nib * 4));
+        }
+    }
+}
+
+struct ClearCtx {
+    cell: [f64; 3],
+    j0: i32,
+    k0: i32,
+    nj: u32,
+    nk: u32,
+    nbk: u32,
+    half_min: f64,
+    half_diag: f64,
+    noise_m: f64,
+    reach2: f64,
+    origin: [f64; 3],
+}
+
+fn clear_chunk(
+    ch: &mut Chunk,
+    ci: u32,
+    x: &ClearCtx,
+    image: &RangeImage,
+    place: &impl Fn([f64; 3]) -> [f64; 3],
+) -> u64 {
+    if ch.occupied == 0 {
+        return 0;
+    }
+    let i0 = ci * OCC_CHUNK_SLICES;
+    let mut freed = 0u64;
+    let Chunk {
+        index,
+        blocks,
+        overflow,
+        occupied,
+    } = ch;
+    let mut visit = |pos: u32, id: usize| {
+        let (jb, kb) = (pos / x.nbk, pos % x.nbk);
+        let Some(block) = blocks.get_mut(id) else {
+            return;
+        };
+        // The block's middle, to skip blocks out of the image's reach in one test.
+        let mid = place([
+            (i0 as f64 + 0.5 * OCC_CHUNK_SLICES as f64) * x.cell[0],
+            ((jb * 2) as f64 + x.j0 as f64 + 1.0) * x.cell[1],
+            ((kb * 2) as f64 + x.k0 as f64 + 1.0) * x.cell[2],
+        ]);
+        let half_len = 0.5 * OCC_CHUNK_SLICES as f64 * x.cell[0] + x.cell[1] + x.cell[2];
+        let d = [
+            mid[0] - x.origin[0],
+            mid[1] - x.origin[1],
+            mid[2] - x.origin[2],
+        ];
+        let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() - half_len;
+        if r > 0.0 && r * r > x.reach2 {
+            return;
+        }
+        let mut gone = 0u64;
+        for_nonzero(block, |c, _| {
+            let (i, j, k) = (i0 + (c >> 2), jb * 2 + ((c >> 1) & 1), kb * 2 + (c & 1));
+            if j >= x.nj || k >= x.nk {
+                return;
+            }
+            let p = place([
+                (i as f64 + 0.5) * x.cell[0],
+                (j as f64 + x.j0 as f64 + 0.5) * x.cell[1],
+                (k as f64 + x.k0 as f64 + 0.5) * x.cell[2],
+            ]);
+            let v = [p[0] - x.origin[0], p[1] - x.origin[1], p[2] - x.origin[2]];
+            let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+            if r2 > x.reach2 {
+                return;
+            }
+            if image.seen_through(v, x.half_min, x.half_diag, x.noise_m) {
+                gone |= 1 << c;
+            }
+        });
+        while gone != 0 {
+            let c = gone.trailing_zeros();
+            gone &= gone - 1;
+            if drop_one(block, c) {
+                freed += 1;
+            }
+        }
+    };
+    for (pos, &e) in index.iter().enumerate() {
+        match e {
+            0 => {}
+            OVERFLOW => {
+                if let Some(id) = overflow.get(&(pos as u32)) {
+                    visit(pos as u32, *id as usize)
+                }
+            }
+            e => visit(pos as u32, e as usize - 1),
+        }
+    }
+    *occupied -= freed;
+    freed
+}
+
+/// Fewer points than this map on one thread: two parallel passes cost two thread
+/// wake-ups, about 100 µs each on this project's 2-core VMs, more than the 0.4 ms a
+/// 45 k-point scan takes on one thread (`cutmap-bench`, "scan by scan").
+pub const PAR_MIN_POINTS: usize = 200_000;
+
+/// Points per batch of [`apply_codes`].
+const BATCH: usize = 64;
+
+/// Applies the hits of `codes` whose chunk lies in `chunks` (which start at chunk
+/// `lo`); returns the cells that were free.
+#[inline]
+fn apply_codes(chunks: &mut [Chunk], lo: u64, codes: &[u64], positions: u32) -> u64 {
+    let mut ids = [u32::MAX; BATCH];
+    for (id, &code) in ids.iter_mut().zip(codes) {
+        let ci = (code >> 32).wrapping_sub(lo) as usize;
+        if let Some(ch) = chunks.get_mut(ci) {
+            *id = ch.block_id_or_new(((code >> 6) & 0x3ff_ffff) as u32, positions);
+        }
+    }
+    let mut new_cells = 0;
+    for (&id, &code) in ids.iter().zip(codes) {
+        let ci = (code >> 32).wrapping_sub(lo) as usize;
+        if let Some(b) = chunks
+            .get_mut(ci)
+            .and_then(|ch| ch.blocks.get_mut(id as usize))
+        {
+            let new = bump(b, (code & 63) as u32);
+            new_cells += new as u64;
+            chunks[ci].occupied += new as u64;
+        }
+    }
+    new_cells
+}
+
+/// A code with no cell (the second pass skips it: its chunk is past every range).
+const NO_CODE: u64 = u64::MAX;
+
+/// Where a point goes.
+enum Where {
+    /// Into the cell of `code` (chunk « 32 | block position « 6 | cell), in the zone `zone`.
+    Cell { code: u64, zone: u8 },
+    /// Outside the raster, or not a number.
+    Outside,
+    /// Beyond the range limits.
+    OutOfRange,
+}
+
+/// The per-point arithmetic: frame, range, cell, zone.
+#[inline(always)]
+fn where_of(
+    g: &Geo,
+    zones: &[u8],
+    station: &impl Fn([f64; 3]) -> [f64; 3],
+    range: Option<&RangeLimits>,
+    p: [f64; 3],
+) -> Where {
+    if let Some(r) = range {
+        let v = [p[0] - r.origin[0], p[1] - r.origin[1], p[2] - r.origin[2]];
+        let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+        if !(r2 >= r.min_m * r.min_m && r2 <= r.max_m * r.max_m) {
+            return Where::OutOfRange;
+        }
+    }
+    let [s, y, z] = station(p);
+    // floor(y / e) − j0 = floor(y / e − j0): offset first, then truncate, which is floor
+    // for the non-negative values kept (`floor` is a libm call on baseline x86-64 and
+    // costs more than the rest of the loop). NaN fails every test.
+    let fi = s * g.inv[0];
+    let fj = y * g.inv[1] - g.j0;
+    let fk = z * g.inv[2] - g.k0;
+    if !(fi >= 0.0 && fi < g.slices && fj >= 0.0 && fj < g.nj && fk >= 0.0 && fk < g.nk) {
+        return Where::Outside;
+    }
+    let (i, j, k) = (fi as u32, fj as u32, fk as u32);
+    let code = ((i / OCC_CHUNK_SLICES) as u64) << 32
+        | (((j >> 1) * g.nbk + (k >> 1)) as u64) << 6
+        | cell_in_block(i % OCC_CHUNK_SLICES, j, k) as u64;
+    let zone = zones.get((j * g.nk_u + k) as usize).copied().unwrap_or(0);
+    Where::Cell { code, zone }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::design::{Alignment, Design, Section, Shape, Tolerance};
+    use crate::raster::CellSize;
+
+    fn grid() -> RasterGrid {
+        let d = Design::new(
+            Alignment::straight(20.0).unwrap(),
+            Section::new(
+                "s",
+                Shape::Rectangle {
+                    width: 4.0,
+                    height: 3.0,
+                },
+            )
+            .unwrap(),
+            Tolerance::default(),
+        )
+        .unwrap();
+        RasterGrid::new(&d, CellSize::cube(0.1).unwrap(), 0.5).unwrap()
+    }
+
+    #[test]
+    fn scores_saturate_and_clear() {
+        let g = grid();
+        let mut o = Occupancy::new(&g);
+        assert!(o.hit(17, 3, 5));
+        assert_eq!(o.score(17, 3, 5), OCC_HIT);
+        for _ in 0..40 {
+            o.hit(17, 3, 5);
+        }
+        assert_eq!(o.score(17, 3, 5), OCC_SCORE_MAX);
+        assert_eq!(o.score(17, 3, 4), 0, "its neighbour in the same byte");
+        assert_eq!(o.occupied_cells(), 1);
+        for _ in 0..(OCC_SCORE_MAX / OCC_MISS - 1) {
+            assert!(!o.miss(17, 3, 5));
+        }
+        assert!(o.miss(17, 3, 5));
+        assert_eq!(o.occupied_cells(), 0);
+        assert!(!o.miss(17, 3, 5), "a free cell stays free");
+        assert!(!o.hit(10_000, 0, 0), "outside the raster");
+    }
+}
