@@ -4,6 +4,7 @@
 use cutmap_core::design::{Alignment, Design, ElementSpec, Section, Shape, Station, Tolerance};
 use cutmap_core::detect::{DetectConfig, Detector, FaceRule};
 use cutmap_core::frames::{Cloud, Point, Roadway};
+use cutmap_core::live::{LiveConfig, LiveMap};
 use cutmap_core::raster::{CellSize, RangeImage};
 
 fn main() {
@@ -155,5 +156,69 @@ fn range_image_add(b: divan::Bencher) {
                 img.add([p[0] - o[0], p[1] - o[1], p[2] - o[2]]);
             }
             divan::black_box(img)
+        });
+}
+
+/// The live map's update (occupancy, zone, score), no clearing, against the detector's
+/// `map_scan` above on the same points.
+#[divan::bench(args = [0.05, 0.10])]
+fn live_scan(b: divan::Bencher, cell: f64) {
+    let d = straight();
+    let pts = surface(&d);
+    let cfg = LiveConfig {
+        clearing: false,
+        ..LiveConfig::default()
+    };
+    b.counter(divan::counter::ItemsCount::new(pts.len()))
+        .with_inputs(|| LiveMap::new(&d, CellSize::cube(cell).unwrap(), cfg.clone()).unwrap())
+        .bench_local_values(|mut live| {
+            live.add_roadway_scan(&pts, None);
+            live
+        });
+}
+
+/// The live map's update with free-space clearing: a second scan of the same surface
+/// from 3 m farther along, so every cell near the scanner is tested.
+#[divan::bench]
+fn live_scan_clearing(b: divan::Bencher) {
+    let d = straight();
+    let pts = surface(&d);
+    let cfg = LiveConfig {
+        clear_bin_deg: 0.5,
+        ..LiveConfig::default()
+    };
+    let o1 = Point::<Roadway>::from_array([27.0, 0.0, 1.5]);
+    let o2 = Point::<Roadway>::from_array([30.0, 0.0, 1.5]);
+    b.counter(divan::counter::ItemsCount::new(pts.len()))
+        .with_inputs(|| {
+            let mut live = LiveMap::new(&d, CellSize::cube(0.05).unwrap(), cfg.clone()).unwrap();
+            live.add_roadway_scan(&pts, Some(o1));
+            live
+        })
+        .bench_local_values(|mut live| {
+            live.add_roadway_scan(&pts, Some(o2));
+            live
+        });
+}
+
+/// One clearing test per call: a cell 10 m out against an image of 0.5° bins.
+#[divan::bench]
+fn rays_through(b: divan::Bencher) {
+    let d = straight();
+    let pts = surface(&d);
+    let o = [25.0, 0.0, 1.5];
+    let mut img = RangeImage::with_returns(0.5);
+    for p in &pts {
+        img.add([p[0] - o[0], p[1] - o[1], p[2] - o[2]]);
+    }
+    let cells: Vec<[f64; 3]> = (0..1000)
+        .map(|k| [-10.0 + 0.02 * k as f64, 2.0, 0.5 + 0.001 * k as f64])
+        .collect();
+    b.counter(divan::counter::ItemsCount::new(cells.len()))
+        .bench(|| {
+            cells
+                .iter()
+                .map(|v| img.rays_through(*v, 0.025, 0.0433, 0.01))
+                .sum::<u32>()
         });
 }

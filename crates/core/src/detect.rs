@@ -11,9 +11,7 @@ use std::collections::HashMap;
 use crate::design::{Design, Station};
 use crate::error::{within, Result};
 use crate::frames::{Body, Cloud, Lidar, Point, Roadway, Transform};
-use crate::raster::{
-    box_exit, CellKey, CellSize, CellStats, RangeImage, RasterGrid, RasterMap, Zone,
-};
+use crate::raster::{CellKey, CellSize, CellStats, RangeImage, RasterGrid, RasterMap, Zone};
 
 /// An axis-aligned box of the machine body frame whose points are the machine itself.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -694,7 +692,7 @@ impl Detector {
             buf: Vec::new(),
             removed: FilterCounts::default(),
             near: 0,
-            image: clearing.then(|| RangeImage::new(self.config.clear_bin_deg)),
+            image: clearing.then(|| RangeImage::with_returns(self.config.clear_bin_deg)),
             points: 0,
             in_raster: 0,
             direct,
@@ -944,51 +942,43 @@ impl Detector {
     /// scan saw through loses score. Returns the cells emptied.
     fn clear(&mut self, chain: &Chain, origin: [f64; 3], img: &RangeImage) -> u64 {
         let cell = self.grid.cell();
-        let min_edge = cell.along.min(cell.across).min(cell.up);
-        // Beyond this range a bin no longer falls within the cell's half edge.
-        let reach = (0.5 * min_edge / img.bin_rad()).min(self.config.max_range_m);
+        let half_min = 0.5 * cell.along.min(cell.across).min(cell.up);
+        let half_diag =
+            0.5 * (cell.along * cell.along + cell.across * cell.across + cell.up * cell.up).sqrt();
+        let reach = img.max_range_m().min(self.config.max_range_m);
         let o_road = Point::<Roadway>::from_array(chain.to_roadway.apply(origin));
         let o_st = self.design.alignment.locate(o_road);
-        let from = ((o_st.chainage - reach) / cell.along).floor().max(0.0) as u32;
         if !(o_st.chainage.is_finite() && o_st.y.is_finite() && o_st.z.is_finite()) {
             return 0;
         }
-        let to = (((o_st.chainage + reach) / cell.along).ceil().max(0.0) as u32).saturating_add(1);
+        // On a curve a cell within reach can lie farther along the chainage than the
+        // reach: give it the section's half-size on top.
+        let b = self.design.section.outline().bbox();
+        let along = reach + 0.5 * ((b[2] - b[0]).powi(2) + (b[3] - b[1]).powi(2)).sqrt();
+        let from = ((o_st.chainage - along) / cell.along).floor().max(0.0) as u32;
+        let to = (((o_st.chainage + along) / cell.along).ceil().max(0.0) as u32).saturating_add(1);
         let back = chain.to_roadway.inverse();
-        let half = [cell.along / 2.0, cell.across / 2.0, cell.up / 2.0];
         let mut cleared = 0;
         for (i, t) in self.map.active_cells_between(from, to) {
             let key = RasterMap::key(&self.grid, i, t);
-            let c = self.grid.centre(key);
-            let c_in = back.apply(self.design.alignment.place(c).to_array());
+            let c_in = back.apply(
+                self.design
+                    .alignment
+                    .place(self.grid.centre(key))
+                    .to_array(),
+            );
             let v = [
                 c_in[0] - origin[0],
                 c_in[1] - origin[1],
                 c_in[2] - origin[2],
             ];
-            let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-            if r > reach || r < self.config.min_range_m {
+            let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+            if r2 > reach * reach || r2 < self.config.min_range_m.powi(2) {
                 continue;
             }
-            // Rays within the cell's inscribed angular radius count. (A ray through the
-            // rim may pass a surface lying in the cell's other part at grazing incidence:
-            // such a cell is emptied and re-hit by the next scan — churn, not error.)
-            // Each bin's ray leaves the cell where the slab test says (in the section
-            // frame at the cell, where the cell is a box); it passed the cell if it ended
-            // beyond that, plus the range noise.
-            // The scanner, the ray and the cell all in the cell's own local frame (on a
-            // curve the scanner's station coordinates are not that frame).
-            let (fp, ax, ay, az) = self.design.alignment.frame_at(c.chainage);
-            let to_sec = |d: [f64; 3]| {
-                let r = chain.to_roadway.apply_vector(d);
-                [dot(ax, r), dot(ay, r), dot(az, r)]
-            };
-            let w = [o_road.x() - fp[0], o_road.y() - fp[1], o_road.z() - fp[2]];
-            let o_loc = [c.chainage + dot(ax, w), dot(ay, w), dot(az, w)];
-            let c_sec = [c.chainage, c.y, c.z];
-            let rays = img.rays_beyond(v, 0.5 * min_edge / r, self.config.clear_noise_m, |d| {
-                box_exit(o_loc, to_sec(d), c_sec, half)
-            });
+            // The kept nearest return of each bin the cell can reach, tested against
+            // the cell itself (the live map's test, `RangeImage::rays_through`).
+            let rays = img.rays_through(v, half_min, half_diag, self.config.clear_noise_m);
             if rays > 0 && self.map.miss(i, t, rays) {
                 cleared += 1;
             }
@@ -1284,15 +1274,6 @@ impl Affine {
             m[2][0] * p[0] + m[2][1] * p[1] + m[2][2] * p[2] + self.t[2],
         ]
     }
-    #[inline]
-    fn apply_vector(&self, v: [f64; 3]) -> [f64; 3] {
-        let m = &self.m;
-        [
-            m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
-            m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
-            m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
-        ]
-    }
     /// `self ∘ first`: apply `first`, then `self`.
     pub(crate) fn after(&self, first: &Affine) -> Affine {
         let mut m = [[0.0; 3]; 3];
@@ -1382,10 +1363,6 @@ fn find_face(grid: &RasterGrid, config: &DetectConfig, located: &[(u32, u32, f32
         }
     }
     None
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 fn extreme(dev: f64, st: Station) -> Extreme {

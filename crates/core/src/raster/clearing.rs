@@ -65,7 +65,7 @@ impl RangeImage {
     }
 
     /// An empty image that also keeps each bin's nearest return, so that
-    /// [`RangeImage::seen_through`] tests the ray itself rather than the bin's middle
+    /// [`RangeImage::rays_through`] tests the ray itself rather than the bin's middle
     /// direction: a bin is wide against a far cell at grazing incidence, and its middle
     /// can pass through a cell its ray missed.
     pub fn with_returns(bin_deg: f64) -> RangeImage {
@@ -148,21 +148,21 @@ impl RangeImage {
         (self.count[b] > 0).then(|| self.nearest[b])
     }
 
-    /// True if the scan saw through the cell centred at `v` (relative to the origin),
-    /// of half-edges `half_min` (the smallest) and half-diagonal `half_diag`: of the
-    /// nearest returns kept in the bins the cell can reach, at least one ray passes
-    /// within `half_min` of its centre (so through the cell) and ends beyond its far
-    /// side by more than `noise_m`, and no ray that passes within `half_diag` (it may
-    /// touch the cell) ends inside it or before it. Balls instead of the box: a ray
+    /// The rays of this scan that passed through the cell centred at `v` (relative to
+    /// the origin), of smallest half-edge `half_min` and half-diagonal `half_diag`: of
+    /// the nearest returns kept in the bins the cell can reach, those whose ray passes
+    /// within `half_min` of its centre (so through the cell) and ends beyond its far side
+    /// by more than `noise_m` — or 0 as soon as a ray that passes within `half_diag` (it
+    /// may touch the cell) ends inside it or before it. Balls instead of the box: a ray
     /// counts as through only if it surely crossed, as blocking if it may have. Needs
     /// [`RangeImage::with_returns`].
     #[inline]
-    pub fn seen_through(&self, v: [f64; 3], half_min: f64, half_diag: f64, noise_m: f64) -> bool {
+    pub fn rays_through(&self, v: [f64; 3], half_min: f64, half_diag: f64, noise_m: f64) -> u32 {
         if self.returns.is_empty() {
-            return false;
+            return 0;
         }
         let Some((face, u, w)) = self.face_uv(v) else {
-            return false;
+            return 0;
         };
         let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
         // The bins the cell can reach: its angular half-size in bins (a face's bins are
@@ -175,7 +175,7 @@ impl RangeImage {
         let (w0, w1) = (fl(w - a).max(0), fl(w + a).min(n - 1));
         let (hin2, hd2) = (half_min * half_min, half_diag * half_diag);
         let base = face * self.n;
-        let mut through = false;
+        let mut through = 0u32;
         for wb in w0..=w1 {
             let row = (base + wb as usize) * self.n;
             for ub in u0..=u1 {
@@ -189,12 +189,18 @@ impl RangeImage {
                     continue;
                 }
                 if d[3] as f64 <= t + half_diag + noise_m {
-                    return false;
+                    return 0;
                 }
-                through |= perp2 <= hin2;
+                through += (perp2 <= hin2) as u32;
             }
         }
         through
+    }
+
+    /// True if at least one ray passed through the cell ([`RangeImage::rays_through`]).
+    #[inline]
+    pub fn seen_through(&self, v: [f64; 3], half_min: f64, half_diag: f64, noise_m: f64) -> bool {
+        self.rays_through(v, half_min, half_diag, noise_m) > 0
     }
 
     /// Adds another image of the same bins (the same scan's other points).

@@ -26,8 +26,8 @@ use super::{RangeImage, RasterGrid};
 pub const OCC_SCORE_MAX: u8 = 15;
 /// Score a point adds to its cell.
 pub const OCC_HIT: u8 = 2;
-/// Score a scan that saw through a cell takes off it. Half a hit, as OctoMap's default
-/// log-odds (+0.85 hit, −0.4 miss): a cell one point put there needs two scans to see
+/// Score a ray that passed through a cell takes off it. Half a hit, as OctoMap's
+/// default log-odds (+0.85 hit, −0.4 miss): a cell one point put there needs two rays
 /// through it before it is free, so one stray ray never flips it.
 pub const OCC_MISS: u8 = 1;
 /// Slices per chunk, and the block length along the chainage.
@@ -170,13 +170,19 @@ fn bump(b: &mut Block, c: u32) -> bool {
     v == 0
 }
 
-/// Takes one off a score; true if that freed the cell.
+/// Takes [`OCC_MISS`] off a score; true if that freed the cell.
 #[inline]
 fn drop_one(b: &mut Block, c: u32) -> bool {
+    drop_by(b, c, OCC_MISS)
+}
+
+/// Takes `by` off a score; true if that freed the cell.
+#[inline]
+fn drop_by(b: &mut Block, c: u32, by: u8) -> bool {
     let byte = &mut b[(c >> 1) as usize];
     let sh = (c & 1) * 4;
     let v = (*byte >> sh) & 0xf;
-    let n = v.saturating_sub(OCC_MISS);
+    let n = v.saturating_sub(by);
     *byte = (*byte & !(0xf << sh)) | (n << sh);
     v > 0 && n == 0
 }
@@ -263,8 +269,9 @@ pub struct Occupancy {
     slices: u32,
     zones: Vec<u8>,
     chunks: Vec<Chunk>,
-    /// The cell codes of the parallel path's first pass, kept between scans.
-    scratch: Vec<u64>,
+    /// The cell codes of the parallel path's first pass (per share of the points and
+    /// part of the chunks), kept between calls.
+    scratch: Vec<Vec<u64>>,
 }
 
 impl Occupancy {
@@ -455,19 +462,29 @@ impl Occupancy {
         }
         use rayon::prelude::*;
         let (g, zones) = (self.geo, &self.zones);
-        let mut codes = std::mem::take(&mut self.scratch);
-        codes.clear();
-        codes.resize(pts.len(), NO_CODE);
+        // Cut the chunks where a sample of the points is shared out evenly.
+        let cuts = balanced_cuts(&g, nch, station, pts, threads);
+        let parts_n = cuts.len() + 1;
+        let part_of = |code: u64| cuts.partition_point(|c| (*c as u64) <= code >> 32);
+        // Pass one: each share of the points sorts its codes into one bucket per part.
         let per = pts.len().div_ceil(threads);
+        let shares = pts.len().div_ceil(per);
+        let mut buckets = std::mem::take(&mut self.scratch);
+        buckets.resize_with(shares * parts_n, Vec::new);
+        for b in &mut buckets {
+            b.clear();
+        }
         let mut counts = pts
             .par_chunks(per)
-            .zip(codes.par_chunks_mut(per))
-            .map(|(ps, cs)| {
+            .zip(buckets.par_chunks_mut(parts_n))
+            .map(|(ps, out)| {
                 let mut k = HitCounts::default();
-                for (p, c) in ps.iter().zip(cs.iter_mut()) {
+                for p in ps {
                     match where_of(&g, zones, station, range.as_ref(), p.xyz()) {
                         Where::Cell { code, zone } => {
-                            *c = code;
+                            if let Some(b) = out.get_mut(part_of(code)) {
+                                b.push(code);
+                            }
                             k.in_raster += 1;
                             k.per_zone[zone as usize & 3] += 1;
                         }
@@ -481,40 +498,31 @@ impl Occupancy {
                 a.add(&b);
                 a
             });
-        // Cut the chunks where a sample of the codes is shared out evenly.
-        let mut hist = vec![0u32; nch + 1];
-        for c in codes.iter().step_by((codes.len() / 4096).max(1)) {
-            hist[((c >> 32) as usize).min(nch)] += 1;
-        }
-        let total: u32 = hist[..nch].iter().sum();
-        let mut parts: Vec<(u32, &mut [Chunk])> = Vec::with_capacity(threads);
+        // Pass two: each part applies its buckets to the chunks it owns.
+        let mut parts: Vec<(u32, &mut [Chunk])> = Vec::with_capacity(parts_n);
         let mut rest: &mut [Chunk] = &mut self.chunks;
-        let (mut lo, mut acc, mut next) = (0usize, 0u32, 1usize);
-        for (ci, h) in hist[..nch].iter().enumerate() {
-            acc += h;
-            if next < threads && acc as u64 * threads as u64 >= next as u64 * total as u64 {
-                let cut = ci + 1;
-                let (a, b) = std::mem::take(&mut rest).split_at_mut(cut - lo);
-                parts.push((lo as u32, a));
-                rest = b;
-                lo = cut;
-                next += 1;
-            }
+        let mut lo = 0usize;
+        for &cut in &cuts {
+            let (a, b) = std::mem::take(&mut rest).split_at_mut(cut as usize - lo);
+            parts.push((lo as u32, a));
+            rest = b;
+            lo = cut as usize;
         }
         parts.push((lo as u32, rest));
         let positions = g.positions;
-        let codes_ref = &codes;
+        let buckets_ref = &buckets;
         counts.new_cells += parts
             .into_par_iter()
-            .map(|(lo, chunks)| {
-                // Codes of other threads' chunks (and NO_CODE) fall outside `chunks`.
-                codes_ref
-                    .chunks(BATCH)
+            .enumerate()
+            .map(|(p, (lo, chunks))| {
+                (0..shares)
+                    .filter_map(|sh| buckets_ref.get(sh * parts_n + p))
+                    .flat_map(|b| b.chunks(BATCH))
                     .map(|batch| apply_codes(chunks, lo as u64, batch, positions))
                     .sum::<u64>()
             })
             .sum::<u64>();
-        self.scratch = codes;
+        self.scratch = buckets;
         counts
     }
 
@@ -667,7 +675,9 @@ fn clear_chunk(
         if r > 0.0 && r * r > x.reach2 {
             return;
         }
-        let mut gone = 0u64;
+        // Per cell of the block, the score to take off.
+        let mut gone = [0u8; 64];
+        let mut any = false;
         for_nonzero(block, |c, _| {
             let (i, j, k) = (i0 + (c >> 2), jb * 2 + ((c >> 1) & 1), kb * 2 + (c & 1));
             if j >= x.nj || k >= x.nk {
@@ -683,15 +693,17 @@ fn clear_chunk(
             if r2 > x.reach2 {
                 return;
             }
-            if image.seen_through(v, x.half_min, x.half_diag, x.noise_m) {
-                gone |= 1 << c;
+            let rays = image.rays_through(v, x.half_min, x.half_diag, x.noise_m);
+            if rays > 0 {
+                gone[c as usize] = (rays.min(OCC_SCORE_MAX as u32) as u8).saturating_mul(OCC_MISS);
+                any = true;
             }
         });
-        while gone != 0 {
-            let c = gone.trailing_zeros();
-            gone &= gone - 1;
-            if drop_one(block, c) {
-                freed += 1;
+        if any {
+            for (c, &by) in gone.iter().enumerate() {
+                if by > 0 && drop_by(block, c as u32, by) {
+                    freed += 1;
+                }
             }
         }
     };
@@ -714,6 +726,40 @@ fn clear_chunk(
 /// wake-ups, about 100 µs each on this project's 2-core VMs, more than the 0.4 ms a
 /// 45 k-point scan takes on one thread (`cutmap-bench`, "scan by scan").
 pub const PAR_MIN_POINTS: usize = 200_000;
+
+/// Chunk indices, increasing, that split a sample of `pts` into `threads` parts of
+/// about equal points (fewer cuts if the points bunch up).
+fn balanced_cuts<P: Xyz>(
+    g: &Geo,
+    nch: usize,
+    station: &impl Fn([f64; 3]) -> [f64; 3],
+    pts: &[P],
+    threads: usize,
+) -> Vec<u32> {
+    let mut hist = vec![0u32; nch];
+    let inv = g.inv[0] / OCC_CHUNK_SLICES as f64;
+    let mut total = 0u32;
+    for p in pts.iter().step_by((pts.len() / 4096).max(1)) {
+        let c = station(p.xyz())[0] * inv;
+        if c >= 0.0 && c < nch as f64 {
+            hist[c as usize] += 1;
+            total += 1;
+        }
+    }
+    let mut cuts: Vec<u32> = Vec::with_capacity(threads);
+    let (mut acc, mut next) = (0u32, 1usize);
+    for (c, h) in hist.iter().enumerate() {
+        acc += h;
+        while next < threads && acc as u64 * threads as u64 >= next as u64 * total as u64 {
+            let cut = (c as u32 + 1).min(nch as u32 - 1);
+            if cut > 0 && cuts.last().is_none_or(|l| *l < cut) {
+                cuts.push(cut);
+            }
+            next += 1;
+        }
+    }
+    cuts
+}
 
 /// Points per batch of [`apply_codes`].
 const BATCH: usize = 64;
@@ -743,9 +789,6 @@ fn apply_codes(chunks: &mut [Chunk], lo: u64, codes: &[u64], positions: u32) -> 
     }
     new_cells
 }
-
-/// A code with no cell (the second pass skips it: its chunk is past every range).
-const NO_CODE: u64 = u64::MAX;
 
 /// Where a point goes.
 enum Where {
