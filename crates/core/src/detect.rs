@@ -25,6 +25,24 @@ pub struct BodyBox {
 }
 
 impl BodyBox {
+    /// Checks every box of a mask: finite corners, max ≥ min, within 1 km.
+    pub fn validate_all(mask: &[BodyBox]) -> Result<()> {
+        for (i, b) in mask.iter().enumerate() {
+            for a in 0..3 {
+                within(
+                    &format!("body_mask[{i}].min_m[{a}]"),
+                    b.min[a],
+                    -1.0e3,
+                    1.0e3,
+                    "m",
+                )?;
+                let f = format!("body_mask[{i}].max_m[{a}]");
+                within(&f, b.max[a], b.min[a], 1.0e3, "m (>= min_m)")?;
+            }
+        }
+        Ok(())
+    }
+
     /// True if the body-frame point lies in the box.
     #[inline]
     pub fn contains(&self, p: [f64; 3]) -> bool {
@@ -157,15 +175,21 @@ impl DetectConfig {
             1.0e5,
             "m",
         )?;
-        for (i, b) in self.body_mask.iter().enumerate() {
-            for a in 0..3 {
-                let f = format!("body_mask[{i}].max_m[{a}]");
-                within(&f, b.max[a], b.min[a], 1.0e3, "m (>= min_m)")?;
-            }
-        }
-        Ok(())
+        within(
+            "detect.clear_bin_deg",
+            self.clear_bin_deg,
+            CLEAR_BIN_DEG.0,
+            CLEAR_BIN_DEG.1,
+            "degrees",
+        )?;
+        within("detect.clear_noise_m", self.clear_noise_m, 0.0, 1.0, "m")?;
+        BodyBox::validate_all(&self.body_mask)
     }
 }
+
+/// The range image's bin size a config may ask for, degrees (what
+/// [`RangeImage::new`] can honour: 1 mrad to 0.2 rad).
+pub const CLEAR_BIN_DEG: (f64, f64) = (0.06, 11.0);
 
 /// A cell's class.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]

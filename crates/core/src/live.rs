@@ -8,7 +8,9 @@
 //! compensation planner needs, and a whole scan costs a few milliseconds.
 
 use crate::design::Design;
-use crate::detect::{straight_station, Affine, BodyBox, CellClass, ClassCounts, ClassifiedCell};
+use crate::detect::{
+    straight_station, Affine, BodyBox, CellClass, ClassCounts, ClassifiedCell, CLEAR_BIN_DEG,
+};
 use crate::error::{within, Result};
 use crate::frames::{Body, Lidar, Point, Roadway, Transform};
 use crate::raster::{
@@ -67,8 +69,8 @@ impl LiveConfig {
         within(
             "live.clear_bin_deg",
             self.clear_bin_deg,
-            0.01,
-            10.0,
+            CLEAR_BIN_DEG.0,
+            CLEAR_BIN_DEG.1,
             "degrees",
         )?;
         within("live.clear_noise_m", self.clear_noise_m, 0.0, 1.0, "m")?;
@@ -77,6 +79,7 @@ impl LiveConfig {
         within("live.min_score", self.min_score as f64, 1.0, 15.0, "score")?;
         within("live.face_setback_m", self.face_setback_m, 0.0, 10.0, "m")?;
         within("live.threads", self.threads as f64, 1.0, 1024.0, "threads")?;
+        BodyBox::validate_all(&self.body_mask)?;
         if self.min_range_m >= self.max_range_m {
             return Err(crate::CoreError::InvalidValue {
                 field: "live.min_range_m".into(),

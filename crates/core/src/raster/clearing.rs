@@ -2,14 +2,19 @@
 //!
 //! A scan's returns are binned by direction from the scanner (a cube map: six faces of
 //! square bins, no trigonometry per point); each bin keeps its ray count and its nearest
-//! return. An occupied cell near the scanner is *seen through* when every ray in the bins
-//! around its centre's direction ends beyond the point where that direction leaves the
-//! cell (plus the range noise): the space the cell holds is empty now. The map's
-//! hysteresis (`RasterMap::miss`) decides when that empties the cell.
+//! return (direction and range). An occupied cell within reach is *seen through* by the
+//! kept rays that pass within its inscribed ball and end beyond it (plus the range
+//! noise), unless a kept ray that may touch it (within its circumscribed ball) ends in
+//! it or before it: [`RangeImage::rays_through`]. The maps' hysteresis
+//! ([`super::Occupancy`], [`super::RasterMap::miss`]) decides when that empties it.
 //!
-//! Chosen over stepping every ray through the grid (Amanatides–Woo) because the work is
-//! per occupied cell near the scanner, not per cell crossed by every ray: `cutmap-bench`
-//! measures both.
+//! Projecting occupied cells into the scan's image, not stepping every ray through the
+//! grid (Amanatides–Woo): the work is per occupied cell within reach (about 150 k per
+//! scan of the shared 1 M-point tunnel at 5 cm, some 40 ns each), where stepping visits
+//! every cell each of the scan's 45 k rays crosses, up to 600 at 30 m. Testing the kept
+//! ray itself rather than the bin's middle direction matters at grazing incidence,
+//! where a bin is wide against a cell: the middle-direction test emptied 36 k cells of
+//! the static tunnel (none should go), this one 1.5 k.
 
 /// A cube-map range image of one scan, in the scan's own frame, around its origin.
 #[derive(Clone, Debug)]
@@ -168,12 +173,43 @@ impl RangeImage {
         // The bins the cell can reach: its angular half-size in bins (a face's bins are
         // up to 2× narrower at its corners), at most 3 either side.
         let a = (2.0 * half_diag * self.inv_bin_rad / r2.sqrt().max(1e-6)).min(3.0);
-        // Truncation is floor here: u, w ≥ 0 and a ≤ 3 (`floor` is a libm call).
-        let fl = |x: f64| (x + 4.0) as isize - 4;
+        let test = Ball {
+            v,
+            r2,
+            hin2: half_min * half_min,
+            hd2: half_diag * half_diag,
+            beyond: half_diag + noise_m,
+        };
+        let Some(mut through) = self.rays_in_window(face, u, w, a, &test) else {
+            return 0;
+        };
+        // A window over the face's edge goes on in the neighbouring faces.
+        let n = self.n as f64;
+        if u - a < 0.0 || w - a < 0.0 || u + a >= n || w + a >= n {
+            for other in (0..6).filter(|f| *f != face) {
+                if let Some((u2, w2)) = self.uv_on(other, v) {
+                    if u2 + a >= 0.0 && w2 + a >= 0.0 && u2 - a < n && w2 - a < n {
+                        match self.rays_in_window(other, u2, w2, a, &test) {
+                            Some(k) => through += k,
+                            None => return 0,
+                        }
+                    }
+                }
+            }
+        }
+        through
+    }
+
+    /// The window of bins `(u, w) ± a` of one face for [`RangeImage::rays_through`]:
+    /// the rays through the ball, or `None` if a ray ends in the cell or before it.
+    #[inline]
+    fn rays_in_window(&self, face: usize, u: f64, w: f64, a: f64, ball: &Ball) -> Option<u32> {
+        // Truncation is floor here: the values are clamped to ≥ −4 first (`floor` is a
+        // libm call).
+        let fl = |x: f64| (x.max(-4.0) + 4.0) as isize - 4;
         let n = self.n as isize;
         let (u0, u1) = (fl(u - a).max(0), fl(u + a).min(n - 1));
         let (w0, w1) = (fl(w - a).max(0), fl(w + a).min(n - 1));
-        let (hin2, hd2) = (half_min * half_min, half_diag * half_diag);
         let base = face * self.n;
         let mut through = 0u32;
         for wb in w0..=w1 {
@@ -183,18 +219,38 @@ impl RangeImage {
                 if d[3] == 0.0 {
                     continue;
                 }
+                let v = ball.v;
                 let t = v[0] * d[0] as f64 + v[1] * d[1] as f64 + v[2] * d[2] as f64;
-                let perp2 = r2 - t * t;
-                if perp2 > hd2 || t <= 0.0 {
+                let perp2 = ball.r2 - t * t;
+                if perp2 > ball.hd2 || t <= 0.0 {
                     continue;
                 }
-                if d[3] as f64 <= t + half_diag + noise_m {
-                    return 0;
+                if d[3] as f64 <= t + ball.beyond {
+                    return None;
                 }
-                through += (perp2 <= hin2) as u32;
+                through += (perp2 <= ball.hin2) as u32;
             }
         }
-        through
+        Some(through)
+    }
+
+    /// Bin coordinates of direction `v` on a given face (possibly beyond its edge), if
+    /// `v` points into that face's half of space.
+    fn uv_on(&self, face: usize, v: [f64; 3]) -> Option<(f64, f64)> {
+        let (m, a, b) = match face {
+            0 => (v[0], v[1], v[2]),
+            1 => (-v[0], v[1], v[2]),
+            2 => (v[1], v[0], v[2]),
+            3 => (-v[1], v[0], v[2]),
+            4 => (v[2], v[0], v[1]),
+            _ => (-v[2], v[0], v[1]),
+        };
+        // Beyond 63° off the face's axis the face holds nothing the window can reach.
+        if !(m > 0.0 && a.abs() < 2.0 * m && b.abs() < 2.0 * m) {
+            return None;
+        }
+        let k = self.inv_bin / m;
+        Some((a * k + self.inv_bin, b * k + self.inv_bin))
     }
 
     /// True if at least one ray passed through the cell ([`RangeImage::rays_through`]).
@@ -226,79 +282,17 @@ impl RangeImage {
         }
         self.max_range = self.max_range.max(other.max_range);
     }
-
-    fn direction(&self, face: usize, u: isize, w: isize) -> [f64; 3] {
-        let a = (u as f64 + 0.5) / self.inv_bin - 1.0;
-        let b = (w as f64 + 0.5) / self.inv_bin - 1.0;
-        let d = match face {
-            0 => [1.0, a, b],
-            1 => [-1.0, a, b],
-            2 => [a, 1.0, b],
-            3 => [a, -1.0, b],
-            4 => [a, b, 1.0],
-            _ => [a, b, -1.0],
-        };
-        let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-        [d[0] / n, d[1] / n, d[2] / n]
-    }
-
-    /// Rays that passed through a cell: over the bins within `half_angle` (rad) of the
-    /// direction `v` (the cell centre, relative to the origin), `exit_of(direction)` says
-    /// where a ray of that bin's direction leaves the cell (`None`: it misses the cell).
-    /// Returns the rays of the bins whose every return lies beyond their exit plus
-    /// `noise_m`, or 0 as soon as one bin holds a return inside or before the cell.
-    pub fn rays_beyond(
-        &self,
-        v: [f64; 3],
-        half_angle: f64,
-        noise_m: f64,
-        exit_of: impl Fn([f64; 3]) -> Option<f64>,
-    ) -> u32 {
-        let Some((face, u, w)) = self.face_uv(v) else {
-            return 0;
-        };
-        let win = ((half_angle / self.bin_rad).ceil() as isize).clamp(0, 8);
-        let (u, w) = (u as isize, w as isize);
-        let mut rays = 0u32;
-        for dw in -win..=win {
-            for du in -win..=win {
-                let Some(b) = self.bin(face, u + du, w + dw) else {
-                    continue;
-                };
-                let c = self.count[b];
-                if c == 0 {
-                    continue;
-                }
-                let Some(exit) = exit_of(self.direction(face, u + du, w + dw)) else {
-                    continue;
-                };
-                if (self.nearest[b] as f64) <= exit + noise_m {
-                    return 0;
-                }
-                rays += c as u32;
-            }
-        }
-        rays
-    }
 }
 
-/// Where a ray from `o` along the unit direction `d` leaves the axis-aligned box of
-/// half-sizes `half` centred at `c` (slab test), or `None` if it misses the box; m.
-pub fn box_exit(o: [f64; 3], d: [f64; 3], c: [f64; 3], half: [f64; 3]) -> Option<f64> {
-    let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
-    for a in 0..3 {
-        let (lo, hi) = (c[a] - half[a] - o[a], c[a] + half[a] - o[a]);
-        if d[a].abs() < 1e-12 {
-            if lo > 0.0 || hi < 0.0 {
-                return None;
-            }
-        } else {
-            let (p, q) = (lo / d[a], hi / d[a]);
-            t0 = t0.max(p.min(q));
-            t1 = t1.min(p.max(q));
-        }
-    }
-    (t0 <= t1 && t1 > 0.0).then_some(t1)
+/// The cell of a clearing test: centre `v` relative to the origin, its squared range,
+/// the squared radii of its inscribed and circumscribed balls, and how far beyond the
+/// centre a ray must end to have passed it.
+struct Ball {
+    v: [f64; 3],
+    r2: f64,
+    hin2: f64,
+    hd2: f64,
+    beyond: f64,
 }
 
 #[cfg(test)]
@@ -306,40 +300,38 @@ mod tests {
     use super::*;
 
     #[test]
-    fn slab_exit_by_hand() {
-        let e = box_exit([0.0; 3], [1.0, 0.0, 0.0], [5.0, 0.0, 0.0], [0.05; 3]).unwrap();
-        assert!((e - 5.05).abs() < 1e-12);
-        let d = [0.5f64.sqrt(), 0.5f64.sqrt(), 0.0];
-        let e = box_exit([0.0; 3], d, [3.0, 3.0, 0.0], [0.05; 3]).unwrap();
-        assert!((e - 3.05 * 2f64.sqrt()).abs() < 1e-9);
-        assert!(box_exit([0.0; 3], [0.0, 1.0, 0.0], [5.0, 0.0, 0.0], [0.05; 3]).is_none());
-    }
-
-    #[test]
-    fn rays_beyond_counts_only_rays_that_passed() {
-        let mut img = RangeImage::new(0.25);
+    fn rays_through_counts_only_rays_that_passed() {
+        let mut img = RangeImage::with_returns(0.25);
+        // Five rays along +x ending at 10 m, 1 mm apart (one bin).
         for k in 0..5 {
             img.add([10.0, 0.001 * k as f64, 0.0]);
         }
-        let cell = |d: [f64; 3]| box_exit([0.0; 3], d, [5.0, 0.0, 0.0], [0.05; 3]);
-        assert_eq!(img.rays_beyond([5.0, 0.0, 0.0], 0.0, 0.01, cell), 5);
-        let far = |d: [f64; 3]| box_exit([0.0; 3], d, [10.2, 0.0, 0.0], [0.5; 3]);
+        let (hmin, hd) = (0.05, 0.05 * 3f64.sqrt());
         assert_eq!(
-            img.rays_beyond([10.2, 0.0, 0.0], 0.0, 0.01, far),
+            img.rays_through([5.0, 0.0, 0.0], hmin, hd, 0.01),
+            1,
+            "one bin"
+        );
+        assert_eq!(
+            img.rays_through([10.0, 0.0, 0.0], hmin, hd, 0.01),
             0,
             "rays ending in the cell"
         );
+        assert_eq!(
+            img.rays_through([0.0, 5.0, 0.0], hmin, hd, 0.01),
+            0,
+            "no rays there"
+        );
         img.add([4.0, 0.0, 0.0]);
         assert_eq!(
-            img.rays_beyond([5.0, 0.0, 0.0], 0.0, 0.01, cell),
+            img.rays_through([5.0, 0.0, 0.0], hmin, hd, 0.01),
             0,
             "an occluded cell is not cleared"
         );
-        let side = |d: [f64; 3]| box_exit([0.0; 3], d, [0.0, 5.0, 0.0], [0.05; 3]);
         assert_eq!(
-            img.rays_beyond([0.0, 5.0, 0.0], 0.01, 0.01, side),
+            RangeImage::new(0.25).rays_through([5.0, 0.0, 0.0], hmin, hd, 0.01),
             0,
-            "no rays there"
+            "an image without its returns clears nothing"
         );
     }
 }

@@ -16,7 +16,7 @@ mod field;
 mod map;
 mod occupancy;
 
-pub use clearing::{box_exit, RangeImage};
+pub use clearing::RangeImage;
 pub use field::DeltaField;
 pub use map::{MapMemory, RasterMap, CHUNK_SLICES, MIN_MISS_RAYS, SCORE_MAX};
 pub use occupancy::{

@@ -1,8 +1,8 @@
 //! The occupancy layer: which cells of the raster hold rock, in half a byte per cell.
 //!
 //! Every cell keeps a 4-bit hysteresis score: +[`OCC_HIT`] per point that falls in it (up
-//! to [`OCC_SCORE_MAX`]), −[`OCC_MISS`] per scan that saw through it; a cell is occupied
-//! while its score is above 0. Scores live in blocks of 16 × 2 × 2 cells (16 slices along the chainage,
+//! to [`OCC_SCORE_MAX`]), −[`OCC_MISS`] per ray of a later scan that passed through it; a
+//! cell is occupied while its score is above 0. Scores live in blocks of 16 × 2 × 2 cells (16 slices along the chainage,
 //! 2 × 2 across and up; 32 bytes), because a roadway's surface runs along the chainage and
 //! crosses few cells of a section: thin blocks across the surface waste the least (on the
 //! shared 1 M-point tunnel file at 5 cm, 14.6 occupied cells per block of 64 against 9.4
@@ -800,6 +800,13 @@ enum Where {
     OutOfRange,
 }
 
+/// ⌊x⌋ for |x| < 2⁶² without a libm call.
+#[inline(always)]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    t - ((x < t as f64) as i64)
+}
+
 /// The per-point arithmetic: frame, range, cell, zone.
 #[inline(always)]
 fn where_of(
@@ -817,16 +824,27 @@ fn where_of(
         }
     }
     let [s, y, z] = station(p);
-    // floor(y / e) − j0 = floor(y / e − j0): offset first, then truncate, which is floor
-    // for the non-negative values kept (`floor` is a libm call on baseline x86-64 and
-    // costs more than the rest of the loop). NaN fails every test.
+    // The detector's cell to the bit: floor(y / e) − j0. `floor` is a libm call on
+    // baseline x86-64 and costs more than the rest of the loop, so it is a truncation
+    // and a correction (exact: the value is range-checked first); y / e − j0 before the
+    // floor is not the same, it can round up onto the next integer. NaN fails every test.
     let fi = s * g.inv[0];
-    let fj = y * g.inv[1] - g.j0;
-    let fk = z * g.inv[2] - g.k0;
-    if !(fi >= 0.0 && fi < g.slices && fj >= 0.0 && fj < g.nj && fk >= 0.0 && fk < g.nk) {
+    let fj = y * g.inv[1];
+    let fk = z * g.inv[2];
+    if !(fi >= 0.0
+        && fi < g.slices
+        && fj >= g.j0
+        && fj < g.j0 + g.nj
+        && fk >= g.k0
+        && fk < g.k0 + g.nk)
+    {
         return Where::Outside;
     }
-    let (i, j, k) = (fi as u32, fj as u32, fk as u32);
+    let (i, j, k) = (
+        fi as u32,
+        (floor_i64(fj) - g.j0 as i64) as u32,
+        (floor_i64(fk) - g.k0 as i64) as u32,
+    );
     let code = ((i / OCC_CHUNK_SLICES) as u64) << 32
         | (((j >> 1) * g.nbk + (k >> 1)) as u64) << 6
         | cell_in_block(i % OCC_CHUNK_SLICES, j, k) as u64;
