@@ -204,9 +204,7 @@ impl RangeImage {
     /// the rays through the ball, or `None` if a ray ends in the cell or before it.
     #[inline]
     fn rays_in_window(&self, face: usize, u: f64, w: f64, a: f64, ball: &Ball) -> Option<u32> {
-        // Truncation is floor here: the values are clamped to ≥ −4 first (`floor` is a
-        // libm call).
-        let fl = |x: f64| (x.max(-4.0) + 4.0) as isize - 4;
+        let fl = |x: f64| x.max(-4.0).floor() as isize;
         let n = self.n as isize;
         let (u0, u1) = (fl(u - a).max(0), fl(u + a).min(n - 1));
         let (w0, w1) = (fl(w - a).max(0), fl(w + a).min(n - 1));

@@ -800,13 +800,6 @@ enum Where {
     OutOfRange,
 }
 
-/// ⌊x⌋ for |x| < 2⁶² without a libm call.
-#[inline(always)]
-fn floor_i64(x: f64) -> i64 {
-    let t = x as i64;
-    t - ((x < t as f64) as i64)
-}
-
 /// The per-point arithmetic: frame, range, cell, zone.
 #[inline(always)]
 fn where_of(
@@ -824,27 +817,16 @@ fn where_of(
         }
     }
     let [s, y, z] = station(p);
-    // The detector's cell to the bit: floor(y / e) − j0. `floor` is a libm call on
-    // baseline x86-64 and costs more than the rest of the loop, so it is a truncation
-    // and a correction (exact: the value is range-checked first); y / e − j0 before the
-    // floor is not the same, it can round up onto the next integer. NaN fails every test.
+    // The detector's cell to the bit: ⌊y / e⌋ − j0 (not ⌊y / e − j0⌋, which can round
+    // up onto the next integer). One instruction on x86-64-v2 (.cargo/config.toml).
+    // NaN fails every test.
     let fi = s * g.inv[0];
-    let fj = y * g.inv[1];
-    let fk = z * g.inv[2];
-    if !(fi >= 0.0
-        && fi < g.slices
-        && fj >= g.j0
-        && fj < g.j0 + g.nj
-        && fk >= g.k0
-        && fk < g.k0 + g.nk)
-    {
+    let fj = (y * g.inv[1]).floor() - g.j0;
+    let fk = (z * g.inv[2]).floor() - g.k0;
+    if !(fi >= 0.0 && fi < g.slices && fj >= 0.0 && fj < g.nj && fk >= 0.0 && fk < g.nk) {
         return Where::Outside;
     }
-    let (i, j, k) = (
-        fi as u32,
-        (floor_i64(fj) - g.j0 as i64) as u32,
-        (floor_i64(fk) - g.k0 as i64) as u32,
-    );
+    let (i, j, k) = (fi as u32, fj as u32, fk as u32);
     let code = ((i / OCC_CHUNK_SLICES) as u64) << 32
         | (((j >> 1) * g.nbk + (k >> 1)) as u64) << 6
         | cell_in_block(i % OCC_CHUNK_SLICES, j, k) as u64;
