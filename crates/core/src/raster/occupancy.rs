@@ -269,9 +269,6 @@ pub struct Occupancy {
     slices: u32,
     zones: Vec<u8>,
     chunks: Vec<Chunk>,
-    /// The cell codes of the parallel path's first pass (per share of the points and
-    /// part of the chunks), kept between calls.
-    scratch: Vec<Vec<u64>>,
 }
 
 impl Occupancy {
@@ -303,7 +300,6 @@ impl Occupancy {
                 .map(|t| grid.section_cell_at(t).zone as u8)
                 .collect(),
             chunks: vec![Chunk::default(); slices.div_ceil(OCC_CHUNK_SLICES) as usize],
-            scratch: Vec::new(),
         }
     }
 
@@ -372,7 +368,6 @@ impl Occupancy {
                 c.blocks.shrink_to_fit();
             }
         }
-        self.scratch = Vec::new();
     }
 
     /// Calls `f(i, j − j0, k − k0, score)` for every occupied cell of slices
@@ -444,11 +439,14 @@ impl Occupancy {
         counts
     }
 
-    /// [`Occupancy::add_points`] on `threads` threads (rayon's pool), in two passes. The
-    /// first, over equal shares of the points, does the arithmetic (frame, cell, zone)
-    /// and writes each point's cell code; the second gives each thread a contiguous
-    /// range of chunks, balanced on a sample of the codes, to apply the hits it owns.
-    /// Same result as one thread.
+    /// [`Occupancy::add_points`] on `threads` threads: the caller's and rayon's. Each
+    /// takes the next run of points (the caller from the front, the others from the
+    /// back), does the arithmetic and applies its hits to the chunks under a lock per
+    /// chunk (uncontended: a scan's points come in sweeps, so the two ends lie in
+    /// different chunks). The caller
+    /// starts at once and a pool thread joins when it wakes, so a short scan costs no
+    /// more than on one thread. Same scores and counts as one thread: saturating sums do
+    /// not depend on the order.
     pub fn add_points_par<P: Xyz>(
         &mut self,
         station: &(impl Fn([f64; 3]) -> [f64; 3] + Sync),
@@ -456,73 +454,87 @@ impl Occupancy {
         pts: &[P],
         threads: usize,
     ) -> HitCounts {
-        let nch = self.chunks.len();
-        if threads <= 1 || nch < 2 || pts.len() < PAR_MIN_POINTS {
+        if threads <= 1 || pts.len() < PAR_MIN_POINTS {
             return self.add_points(station, range, pts);
         }
-        use rayon::prelude::*;
+        use std::sync::{Mutex, PoisonError};
         let (g, zones) = (self.geo, &self.zones);
-        // Cut the chunks where a sample of the points is shared out evenly.
-        let cuts = balanced_cuts(&g, nch, station, pts, threads);
-        let parts_n = cuts.len() + 1;
-        let part_of = |code: u64| cuts.partition_point(|c| (*c as u64) <= code >> 32);
-        // Pass one: each share of the points sorts its codes into one bucket per part.
-        let per = pts.len().div_ceil(threads);
-        let shares = pts.len().div_ceil(per);
-        let mut buckets = std::mem::take(&mut self.scratch);
-        buckets.resize_with(shares * parts_n, Vec::new);
-        for b in &mut buckets {
-            b.clear();
-        }
-        let mut counts = pts
-            .par_chunks(per)
-            .zip(buckets.par_chunks_mut(parts_n))
-            .map(|(ps, out)| {
-                let mut k = HitCounts::default();
-                for p in ps {
-                    match where_of(&g, zones, station, range.as_ref(), p.xyz()) {
-                        Where::Cell { code, zone } => {
-                            if let Some(b) = out.get_mut(part_of(code)) {
-                                b.push(code);
+        let locks: Vec<Mutex<&mut Chunk>> = self.chunks.iter_mut().map(Mutex::new).collect();
+        // The runs not taken yet, [front, back): the caller takes from the front, the
+        // pool threads from the back, so they work far apart in the scan (different
+        // chunks, no lock or cache line handed back and forth).
+        let left = Mutex::new((0usize, pts.len().div_ceil(PAR_RUN)));
+        let work = |from_back: bool| {
+            let mut k = HitCounts::default();
+            let mut codes = [0u64; BATCH];
+            loop {
+                let r = {
+                    let mut l = left.lock().unwrap_or_else(PoisonError::into_inner);
+                    if l.0 >= l.1 {
+                        break;
+                    }
+                    if from_back {
+                        l.1 -= 1;
+                        l.1
+                    } else {
+                        l.0 += 1;
+                        l.0 - 1
+                    }
+                };
+                let run = &pts[r * PAR_RUN..((r + 1) * PAR_RUN).min(pts.len())];
+                for batch in run.chunks(BATCH) {
+                    let mut m = 0;
+                    for p in batch {
+                        match where_of(&g, zones, station, range.as_ref(), p.xyz()) {
+                            Where::Cell { code, zone } => {
+                                codes[m] = code;
+                                m += 1;
+                                k.per_zone[zone as usize & 3] += 1;
                             }
-                            k.in_raster += 1;
-                            k.per_zone[zone as usize & 3] += 1;
+                            Where::Outside => k.outside_raster += 1,
+                            Where::OutOfRange => k.out_of_range += 1,
                         }
-                        Where::Outside => k.outside_raster += 1,
-                        Where::OutOfRange => k.out_of_range += 1,
+                    }
+                    // Runs of one chunk under its lock.
+                    let mut n = 0;
+                    while n < m {
+                        let ci = codes[n] >> 32;
+                        let mut e = n + 1;
+                        while e < m && codes[e] >> 32 == ci {
+                            e += 1;
+                        }
+                        if let Some(l) = locks.get(ci as usize) {
+                            let mut ch = l.lock().unwrap_or_else(PoisonError::into_inner);
+                            k.new_cells += apply_codes(
+                                std::slice::from_mut(&mut **ch),
+                                ci,
+                                &codes[n..e],
+                                g.positions,
+                            );
+                        }
+                        n = e;
                     }
                 }
-                k
-            })
-            .reduce(HitCounts::default, |mut a, b| {
-                a.add(&b);
-                a
-            });
-        // Pass two: each part applies its buckets to the chunks it owns.
-        let mut parts: Vec<(u32, &mut [Chunk])> = Vec::with_capacity(parts_n);
-        let mut rest: &mut [Chunk] = &mut self.chunks;
-        let mut lo = 0usize;
-        for &cut in &cuts {
-            let (a, b) = std::mem::take(&mut rest).split_at_mut(cut as usize - lo);
-            parts.push((lo as u32, a));
-            rest = b;
-            lo = cut as usize;
+            }
+            k
+        };
+        let others = Mutex::new(Vec::new());
+        let mut counts = rayon::in_place_scope(|sc| {
+            for _ in 1..threads.min(rayon::current_num_threads() + 1) {
+                sc.spawn(|_| {
+                    let k = work(true);
+                    others
+                        .lock()
+                        .unwrap_or_else(PoisonError::into_inner)
+                        .push(k);
+                });
+            }
+            work(false)
+        });
+        for k in others.into_inner().unwrap_or_else(PoisonError::into_inner) {
+            counts.add(&k);
         }
-        parts.push((lo as u32, rest));
-        let positions = g.positions;
-        let buckets_ref = &buckets;
-        counts.new_cells += parts
-            .into_par_iter()
-            .enumerate()
-            .map(|(p, (lo, chunks))| {
-                (0..shares)
-                    .filter_map(|sh| buckets_ref.get(sh * parts_n + p))
-                    .flat_map(|b| b.chunks(BATCH))
-                    .map(|batch| apply_codes(chunks, lo as u64, batch, positions))
-                    .sum::<u64>()
-            })
-            .sum::<u64>();
-        self.scratch = buckets;
+        counts.in_raster = counts.per_zone.iter().sum();
         counts
     }
 
@@ -722,44 +734,11 @@ fn clear_chunk(
     freed
 }
 
-/// Fewer points than this map on one thread: two parallel passes cost two thread
-/// wake-ups, about 100 µs each on this project's 2-core VMs, more than the 0.4 ms a
-/// 45 k-point scan takes on one thread (`cutmap-bench`, "scan by scan").
-pub const PAR_MIN_POINTS: usize = 200_000;
+/// Fewer points than this map on one thread (a few runs, not worth a thread).
+pub const PAR_MIN_POINTS: usize = 4 * PAR_RUN;
 
-/// Chunk indices, increasing, that split a sample of `pts` into `threads` parts of
-/// about equal points (fewer cuts if the points bunch up).
-fn balanced_cuts<P: Xyz>(
-    g: &Geo,
-    nch: usize,
-    station: &impl Fn([f64; 3]) -> [f64; 3],
-    pts: &[P],
-    threads: usize,
-) -> Vec<u32> {
-    let mut hist = vec![0u32; nch];
-    let inv = g.inv[0] / OCC_CHUNK_SLICES as f64;
-    let mut total = 0u32;
-    for p in pts.iter().step_by((pts.len() / 4096).max(1)) {
-        let c = station(p.xyz())[0] * inv;
-        if c >= 0.0 && c < nch as f64 {
-            hist[c as usize] += 1;
-            total += 1;
-        }
-    }
-    let mut cuts: Vec<u32> = Vec::with_capacity(threads);
-    let (mut acc, mut next) = (0u32, 1usize);
-    for (c, h) in hist.iter().enumerate() {
-        acc += h;
-        while next < threads && acc as u64 * threads as u64 >= next as u64 * total as u64 {
-            let cut = (c as u32 + 1).min(nch as u32 - 1);
-            if cut > 0 && cuts.last().is_none_or(|l| *l < cut) {
-                cuts.push(cut);
-            }
-            next += 1;
-        }
-    }
-    cuts
-}
+/// Points a thread takes at a time in [`Occupancy::add_points_par`].
+const PAR_RUN: usize = 2048;
 
 /// Points per batch of [`apply_codes`].
 const BATCH: usize = 64;
