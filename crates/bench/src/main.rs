@@ -345,8 +345,13 @@ fn main() -> Result<()> {
 
     if a.profile_map {
         for _ in 0..a.runs {
-            let (dt, _) = run_live_batch(&design, cell, &pts, live_config(false, step_deg, 1))?;
-            println!("map + classify {:.1} M points/s", n / dt / 1e6);
+            // PROFILE_CLEARING=1: the clearing path instead (scan by scan, one thread).
+            let dt = if std::env::var_os("PROFILE_CLEARING").is_some() {
+                run_live(&design, cell, &pts, &scans, live_config(true, step_deg, 1))?.0
+            } else {
+                run_live_batch(&design, cell, &pts, live_config(false, step_deg, 1))?.0
+            };
+            println!("{:.1} M points/s", n / dt / 1e6);
         }
         return Ok(());
     }

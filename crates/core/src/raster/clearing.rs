@@ -202,7 +202,7 @@ impl RangeImage {
 
     /// The window of bins `(u, w) ± a` of one face for [`RangeImage::rays_through`]:
     /// the rays through the ball, or `None` if a ray ends in the cell or before it.
-    #[inline]
+    #[inline(always)]
     fn rays_in_window(&self, face: usize, u: f64, w: f64, a: f64, ball: &Ball) -> Option<u32> {
         let fl = |x: f64| x.max(-4.0).floor() as isize;
         let n = self.n as isize;
