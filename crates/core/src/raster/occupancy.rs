@@ -734,8 +734,11 @@ fn clear_chunk(
     freed
 }
 
-/// Fewer points than this map on one thread (a few runs, not worth a thread).
-pub const PAR_MIN_POINTS: usize = 4 * PAR_RUN;
+/// Fewer points than this map on one thread. Measured with `cutmap-bench` on this
+/// project's 2-core VMs: a 45 k-point scan on two threads took 1.8× as long as on one
+/// (the map's blocks near the scanner go back and forth between the two cores' caches
+/// and each call pays a thread wake-up), the 1 M-point file 0.65×.
+pub const PAR_MIN_POINTS: usize = 200_000;
 
 /// Points a thread takes at a time in [`Occupancy::add_points_par`].
 const PAR_RUN: usize = 2048;
