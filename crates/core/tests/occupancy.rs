@@ -733,3 +733,218 @@ fn rays_through_misses_returns_across_a_cube_face_edge() {
         "a return inside the cell must block it"
     );
 }
+
+/// Segments and rays at random: `any_ray_near_segment` may say true when unsure, but
+/// when it says false no kept ray comes within the radius of the segment (checked by
+/// sampling the segment densely).
+#[test]
+fn any_ray_near_segment_never_misses_a_ray() {
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut rnd = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut img = RangeImage::with_returns(1.0);
+    let mut rays = Vec::new();
+    for _ in 0..3000 {
+        let d = [rnd() - 0.5, rnd() - 0.5, rnd() - 0.5];
+        let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let r = 2.0 + 28.0 * rnd();
+        let q = [d[0] / n * r, d[1] / n * r, d[2] / n * r];
+        img.add(q);
+        rays.push(q);
+    }
+    // Only each bin's nearest return is kept: the truth is over those.
+    let kept: Vec<[f64; 3]> = rays
+        .iter()
+        .filter(|q| {
+            let r = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt() as f32;
+            img.nearest_at(**q) == Some(r)
+        })
+        .copied()
+        .collect();
+    let (mut said_false, mut checked) = (0, 0);
+    for _ in 0..3000 {
+        let c = [
+            40.0 * (rnd() - 0.5),
+            40.0 * (rnd() - 0.5),
+            40.0 * (rnd() - 0.5),
+        ];
+        let dir = [rnd() - 0.5, rnd() - 0.5, rnd() - 0.5];
+        let len = 0.2 + 0.8 * rnd();
+        let a = [
+            c[0] - dir[0] * len,
+            c[1] - dir[1] * len,
+            c[2] - dir[2] * len,
+        ];
+        let b = [
+            c[0] + dir[0] * len,
+            c[1] + dir[1] * len,
+            c[2] + dir[2] * len,
+        ];
+        let radius = 0.05 + 0.1 * rnd();
+        checked += 1;
+        if img.any_ray_near_segment(a, b, radius) {
+            continue;
+        }
+        said_false += 1;
+        for q in &kept {
+            let rq = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt();
+            let d = [q[0] / rq, q[1] / rq, q[2] / rq];
+            for k in 0..=200 {
+                let f = k as f64 / 200.0;
+                let p = [
+                    a[0] + f * (b[0] - a[0]),
+                    a[1] + f * (b[1] - a[1]),
+                    a[2] + f * (b[2] - a[2]),
+                ];
+                let t = p[0] * d[0] + p[1] * d[1] + p[2] * d[2];
+                let perp2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2] - t * t;
+                assert!(
+                    !(t > 0.0 && perp2 < radius * radius * 0.999),
+                    "segment {a:?}–{b:?} r {radius}: ray {q:?} passes {} m from it",
+                    perp2.sqrt()
+                );
+            }
+        }
+    }
+    assert!(
+        said_false > checked / 4,
+        "the test must exercise the false case: {said_false}/{checked}"
+    );
+}
+
+/// The clearing's block-level shortcut changes nothing: on a straight and on curves,
+/// `Occupancy::clear` frees exactly the cells, and takes off exactly the scores, that
+/// `RangeImage::rays_through` gives cell by cell.
+#[test]
+fn clearing_equals_the_cell_by_cell_test_on_straights_and_curves() {
+    use cutmap_core::design::{ElementSpec, Station};
+    for radius in [None, Some(25.0), Some(-12.0)] {
+        let d = Design::new(
+            Alignment::new(
+                "a",
+                &[ElementSpec {
+                    length_m: 40.0,
+                    radius_m: radius,
+                    gradient: 0.02,
+                    azimuth: None,
+                }],
+            )
+            .unwrap(),
+            Section::new(
+                "section",
+                Shape::Rectangle {
+                    width: 4.0,
+                    height: 3.0,
+                },
+            )
+            .unwrap(),
+            Tolerance::default(),
+        )
+        .unwrap();
+        let cell = CellSize::cube(0.05).unwrap();
+        let g = RasterGrid::new(&d, cell, 0.5).unwrap();
+        let station = |p: [f64; 3]| {
+            let st = d
+                .alignment
+                .locate(cutmap_core::frames::Point::from_array(p));
+            [st.chainage, st.y, st.z]
+        };
+        let place = |st: [f64; 3]| {
+            d.alignment
+                .place(Station {
+                    chainage: st[0],
+                    y: st[1],
+                    z: st[2],
+                })
+                .to_array()
+        };
+        // The walls, floor and roof, every 4 cm, 1 cm of pseudo-random roughness.
+        let mut pts = Vec::new();
+        let mut h = 0u64;
+        let mut wobble = || {
+            h = h
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((h >> 40) as f64 / (1u64 << 24) as f64 - 0.5) * 0.02
+        };
+        let mut s = 1.0;
+        while s < 39.0 {
+            let mut z = 0.02;
+            while z < 3.0 {
+                pts.push(place([s, -2.0 + wobble(), z]));
+                pts.push(place([s, 2.0 + wobble(), z]));
+                z += 0.04;
+            }
+            let mut y = -1.98;
+            while y < 2.0 {
+                pts.push(place([s, y, wobble()]));
+                pts.push(place([s, y, 3.0 + wobble()]));
+                y += 0.04;
+            }
+            s += 0.04;
+        }
+        let mut o = Occupancy::new(&g);
+        o.add_points(&station, None, &pts);
+        // A scan from the centreline at chainage 20 m: a coarse fan onto the same
+        // surfaces 0.2 m farther out (cut back), so that many cells are seen through.
+        let origin = place([20.0, 0.3, 1.4]);
+        let mut img = RangeImage::with_returns(0.5);
+        for p in &pts {
+            let v = [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]];
+            let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            let k = (r + 0.2) / r;
+            if r < 30.0 && h % 3 == 0 {
+                img.add([v[0] * k, v[1] * k, v[2] * k]);
+            }
+            h = h.wrapping_mul(6364136223846793005).wrapping_add(1);
+        }
+        // Truth: every occupied cell through rays_through, scores taken off by hand.
+        let half_min = 0.025;
+        let half_diag = 0.025 * 3f64.sqrt();
+        let mut expect = HashMap::new();
+        let (j0, k0) = (g.j_range().0, g.k_range().0);
+        o.for_each_occupied(0, g.slices(), |i, j, k, score| {
+            let c = place([
+                (i as f64 + 0.5) * 0.05,
+                (j as f64 + j0 as f64 + 0.5) * 0.05,
+                (k as f64 + k0 as f64 + 0.5) * 0.05,
+            ]);
+            let v = [c[0] - origin[0], c[1] - origin[1], c[2] - origin[2]];
+            let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+            let rays = if r2 <= img.max_range_m().powi(2) {
+                img.rays_through(v, half_min, half_diag, 0.01)
+            } else {
+                0
+            };
+            let off = (rays.min(OCC_SCORE_MAX as u32) as u8).saturating_mul(OCC_MISS);
+            expect.insert((i, j, k), score.saturating_sub(off));
+        });
+        let s_o = station(origin)[0];
+        let freed = o.clear(
+            &g,
+            &img,
+            origin,
+            s_o,
+            img.max_range_m() + 2.6,
+            0.01,
+            &place,
+            1,
+        );
+        let mut got = HashMap::new();
+        o.for_each_occupied(0, g.slices(), |i, j, k, score| {
+            got.insert((i, j, k), score);
+        });
+        let expect_freed = expect.values().filter(|s| **s == 0).count() as u64;
+        expect.retain(|_, s| *s > 0);
+        assert!(
+            expect_freed > 100,
+            "{radius:?}: the scan must free cells: {expect_freed}"
+        );
+        assert_eq!(freed, expect_freed, "{radius:?}");
+        assert_eq!(got, expect, "{radius:?}");
+    }
+}

@@ -86,6 +86,12 @@ impl RangeImage {
 
     #[inline]
     fn face_uv(&self, v: [f64; 3]) -> Option<(usize, f64, f64)> {
+        self.face_uvm(v).map(|(f, u, w, _)| (f, u, w))
+    }
+
+    /// [`RangeImage::face_uv`] and 1 / the major component of `v`.
+    #[inline]
+    fn face_uvm(&self, v: [f64; 3]) -> Option<(usize, f64, f64, f64)> {
         let (ax, ay, az) = (v[0].abs(), v[1].abs(), v[2].abs());
         let (face, m, a, b) = if ax >= ay && ax >= az {
             (if v[0] > 0.0 { 0 } else { 1 }, ax, v[1], v[2])
@@ -97,10 +103,11 @@ impl RangeImage {
         if m.is_nan() || m <= 0.0 {
             return None;
         }
-        let k = self.inv_bin / m;
+        let inv_m = 1.0 / m;
+        let k = self.inv_bin * inv_m;
         let u = a * k + self.inv_bin;
         let w = b * k + self.inv_bin;
-        Some((face, u, w))
+        Some((face, u, w, inv_m))
     }
 
     #[inline]
@@ -166,13 +173,14 @@ impl RangeImage {
         if self.returns.is_empty() {
             return 0;
         }
-        let Some((face, u, w)) = self.face_uv(v) else {
+        let Some((face, u, w, inv_m)) = self.face_uvm(v) else {
             return 0;
         };
         let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
         // The bins the cell can reach: its angular half-size in bins (a face's bins are
-        // up to 2× narrower at its corners), at most 3 either side.
-        let a = (2.0 * half_diag * self.inv_bin_rad / r2.sqrt().max(1e-6)).min(3.0);
+        // up to 2× narrower at its corners), at most 3 either side. The range is at least
+        // the major component m, so hd / m bounds the half-size without a square root.
+        let a = (2.0 * half_diag * self.inv_bin_rad * inv_m).min(3.0);
         let test = Ball {
             v,
             r2,
@@ -180,6 +188,11 @@ impl RangeImage {
             hd2: half_diag * half_diag,
             beyond: half_diag + noise_m,
         };
+        // The centre's own bin first: on a surface cell (the most tested) its ray ends
+        // in the cell and settles the test at once.
+        if self.rays_in_window(face, u, w, 0.0, &test).is_none() {
+            return 0;
+        }
         let Some(mut through) = self.rays_in_window(face, u, w, a, &test) else {
             return 0;
         };
@@ -249,6 +262,79 @@ impl RangeImage {
         }
         let k = self.inv_bin / m;
         Some((a * k + self.inv_bin, b * k + self.inv_bin))
+    }
+
+    /// False only if no kept ray passes within `radius` of the segment `a`–`b`
+    /// (relative to the origin) — then no cell centred on it within `radius` − its
+    /// half-diagonal can be seen through or blocked. True when unsure (a segment too
+    /// wide in the image, or over a face's edge).
+    pub fn any_ray_near_segment(&self, a: [f64; 3], b: [f64; 3], radius: f64) -> bool {
+        if self.returns.is_empty() {
+            return false;
+        }
+        let m = [
+            0.5 * (a[0] + b[0]),
+            0.5 * (a[1] + b[1]),
+            0.5 * (a[2] + b[2]),
+        ];
+        let Some((face, _, _, _)) = self.face_uvm(m) else {
+            return true;
+        };
+        // The bins of the segment's two ends on that face, widened by the radius.
+        let (Some((ua, wa)), Some((ub, wb))) = (self.uv_on(face, a), self.uv_on(face, b)) else {
+            return true;
+        };
+        let major = |p: [f64; 3]| match face {
+            0 | 1 => p[0].abs(),
+            2 | 3 => p[1].abs(),
+            _ => p[2].abs(),
+        };
+        let rw = 2.0 * radius * self.inv_bin_rad / major(a).min(major(b)).max(1e-6);
+        let n = self.n as f64;
+        let (ul, uh) = (ua.min(ub) - rw, ua.max(ub) + rw);
+        let (wl, wh) = (wa.min(wb) - rw, wa.max(wb) + rw);
+        if ul < 0.0 || wl < 0.0 || uh >= n || wh >= n || (uh - ul + 1.0) * (wh - wl + 1.0) > 64.0 {
+            return true;
+        }
+        let s = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let (u0, u1) = (ul.floor() as usize, uh.floor() as usize);
+        let (w0, w1) = (wl.floor() as usize, wh.floor() as usize);
+        let ss = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
+        let r2 = radius * radius;
+        for wb in w0..=w1 {
+            let row = (face * self.n + wb) * self.n;
+            for ub in u0..=u1 {
+                let q = self.returns[row + ub];
+                if q[3] == 0.0 {
+                    continue;
+                }
+                // Closest approach of the ray's line (through the origin along d) and
+                // the segment a + σ s, σ ∈ [0, 1].
+                let d = [q[0] as f64, q[1] as f64, q[2] as f64];
+                let (ds, da) = (
+                    d[0] * s[0] + d[1] * s[1] + d[2] * s[2],
+                    d[0] * a[0] + d[1] * a[1] + d[2] * a[2],
+                );
+                let sa = s[0] * a[0] + s[1] * a[1] + s[2] * a[2];
+                let den = ss - ds * ds;
+                let sigma = if den > 1e-12 {
+                    ((ds * da - sa) / den).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let p = [
+                    a[0] + sigma * s[0],
+                    a[1] + sigma * s[1],
+                    a[2] + sigma * s[2],
+                ];
+                let t = d[0] * p[0] + d[1] * p[1] + d[2] * p[2];
+                let pp = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+                if t > 0.0 && pp - t * t <= r2 {
+                    return true;
+                }
+            }
+        }
+        false
     }
 
     /// True if at least one ray passed through the cell ([`RangeImage::rays_through`]).

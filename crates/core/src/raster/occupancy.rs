@@ -572,6 +572,7 @@ impl Occupancy {
             half_min: 0.5 * cell.along.min(cell.across).min(cell.up),
             half_diag: 0.5
                 * (cell.along * cell.along + cell.across * cell.across + cell.up * cell.up).sqrt(),
+            block_spread: 0.5 * (cell.across * cell.across + cell.up * cell.up).sqrt(),
             noise_m,
             reach2: image.max_range_m().powi(2),
             origin,
@@ -643,6 +644,8 @@ struct ClearCtx {
     nbk: u32,
     half_min: f64,
     half_diag: f64,
+    /// How far a cell centre of a block lies from the block's axis, m.
+    block_spread: f64,
     noise_m: f64,
     reach2: f64,
     origin: [f64; 3],
@@ -685,6 +688,27 @@ fn clear_chunk(
         ];
         let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() - half_len;
         if r > 0.0 && r * r > x.reach2 {
+            return;
+        }
+        // Far from the scanner most blocks have no ray near any of their cells (the
+        // rays lie farther apart than a cell there): one test of the segment through the
+        // block's cell centres settles all of them.
+        let (yc, zc) = (
+            ((jb * 2) as f64 + x.j0 as f64 + 1.0) * x.cell[1],
+            ((kb * 2) as f64 + x.k0 as f64 + 1.0) * x.cell[2],
+        );
+        let rel = |li: f64| {
+            let p = place([(i0 as f64 + li + 0.5) * x.cell[0], yc, zc]);
+            [p[0] - x.origin[0], p[1] - x.origin[1], p[2] - x.origin[2]]
+        };
+        let last = OCC_CHUNK_SLICES as f64 - 1.0;
+        let (a, b, m) = (rel(0.0), rel(last), rel(0.5 * last));
+        // On a curve the cells bow off the chord a–b by its sagitta (about m's offset).
+        let sag = ((m[0] - 0.5 * (a[0] + b[0])).powi(2)
+            + (m[1] - 0.5 * (a[1] + b[1])).powi(2)
+            + (m[2] - 0.5 * (a[2] + b[2])).powi(2))
+        .sqrt();
+        if !image.any_ray_near_segment(a, b, x.half_diag + x.block_spread + 1.5 * sag) {
             return;
         }
         // Per cell of the block, the score to take off.
