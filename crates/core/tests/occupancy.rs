@@ -897,7 +897,7 @@ fn clearing_equals_the_cell_by_cell_test_on_straights_and_curves() {
             let v = [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]];
             let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
             let k = (r + 0.2) / r;
-            if r < 30.0 && h % 3 == 0 {
+            if r < 30.0 && h.is_multiple_of(3) {
                 img.add([v[0] * k, v[1] * k, v[2] * k]);
             }
             h = h.wrapping_mul(6364136223846793005).wrapping_add(1);
