@@ -177,10 +177,16 @@ impl RangeImage {
             return 0;
         };
         let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-        // The bins the cell can reach: its angular half-size in bins (a face's bins are
-        // up to 2× narrower at its corners), at most 3 either side. The range is at least
-        // the major component m, so hd / m bounds the half-size without a square root.
-        let a = (2.0 * half_diag * self.inv_bin_rad * inv_m).min(3.0);
+        // The bins the cell can reach, per axis: its angular radius hd / r in bins of
+        // tangent, (1 + t_u² + |t_u t_w|) per radian along u on a gnomonic face, with
+        // r = m √(1 + t_u² + t_w²); 1 + ½ t_u² + ½ |t_u t_w| bounds their quotient (checked
+        // numerically over the face, to 0.6 % at 0.02 rad: 10 % is kept for nearer cells).
+        // At most 3 bins either side.
+        let (tu, tw) = (u / self.inv_bin - 1.0, w / self.inv_bin - 1.0);
+        let base = 1.1 * half_diag * inv_m * self.inv_bin;
+        let cross = 0.5 * (tu * tw).abs();
+        let au = (base * (1.0 + 0.5 * tu * tu + cross)).min(3.0);
+        let aw = (base * (1.0 + 0.5 * tw * tw + cross)).min(3.0);
         let test = Ball {
             v,
             r2,
@@ -190,19 +196,21 @@ impl RangeImage {
         };
         // The centre's own bin first: on a surface cell (the most tested) its ray ends
         // in the cell and settles the test at once.
-        if self.rays_in_window(face, u, w, 0.0, &test).is_none() {
+        if self.rays_in_window(face, u, w, 0.0, 0.0, &test).is_none() {
             return 0;
         }
-        let Some(mut through) = self.rays_in_window(face, u, w, a, &test) else {
+        let Some(mut through) = self.rays_in_window(face, u, w, au, aw, &test) else {
             return 0;
         };
         // A window over the face's edge goes on in the neighbouring faces.
         let n = self.n as f64;
-        if u - a < 0.0 || w - a < 0.0 || u + a >= n || w + a >= n {
+        if u - au < 0.0 || w - aw < 0.0 || u + au >= n || w + aw >= n {
+            // Near another face's edge its bins are up to 2× narrower.
+            let a = (2.2 * base / 1.1).min(3.0);
             for other in (0..6).filter(|f| *f != face) {
                 if let Some((u2, w2)) = self.uv_on(other, v) {
                     if u2 + a >= 0.0 && w2 + a >= 0.0 && u2 - a < n && w2 - a < n {
-                        match self.rays_in_window(other, u2, w2, a, &test) {
+                        match self.rays_in_window(other, u2, w2, a, a, &test) {
                             Some(k) => through += k,
                             None => return 0,
                         }
@@ -213,14 +221,23 @@ impl RangeImage {
         through
     }
 
-    /// The window of bins `(u, w) ± a` of one face for [`RangeImage::rays_through`]:
+    /// The window of bins `(u ± au, w ± aw)` of one face for [`RangeImage::rays_through`]:
     /// the rays through the ball, or `None` if a ray ends in the cell or before it.
     #[inline(always)]
-    fn rays_in_window(&self, face: usize, u: f64, w: f64, a: f64, ball: &Ball) -> Option<u32> {
+    #[allow(clippy::too_many_arguments)]
+    fn rays_in_window(
+        &self,
+        face: usize,
+        u: f64,
+        w: f64,
+        au: f64,
+        aw: f64,
+        ball: &Ball,
+    ) -> Option<u32> {
         let fl = |x: f64| x.max(-4.0).floor() as isize;
         let n = self.n as isize;
-        let (u0, u1) = (fl(u - a).max(0), fl(u + a).min(n - 1));
-        let (w0, w1) = (fl(w - a).max(0), fl(w + a).min(n - 1));
+        let (u0, u1) = (fl(u - au).max(0), fl(u + au).min(n - 1));
+        let (w0, w1) = (fl(w - aw).max(0), fl(w + aw).min(n - 1));
         let base = face * self.n;
         let mut through = 0u32;
         for wb in w0..=w1 {
