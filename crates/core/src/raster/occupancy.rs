@@ -674,25 +674,7 @@ fn clear_chunk(
         let Some(block) = blocks.get_mut(id) else {
             return;
         };
-        // The block's middle, to skip blocks out of the image's reach in one test.
-        let mid = place([
-            (i0 as f64 + 0.5 * OCC_CHUNK_SLICES as f64) * x.cell[0],
-            ((jb * 2) as f64 + x.j0 as f64 + 1.0) * x.cell[1],
-            ((kb * 2) as f64 + x.k0 as f64 + 1.0) * x.cell[2],
-        ]);
-        let half_len = 0.5 * OCC_CHUNK_SLICES as f64 * x.cell[0] + x.cell[1] + x.cell[2];
-        let d = [
-            mid[0] - x.origin[0],
-            mid[1] - x.origin[1],
-            mid[2] - x.origin[2],
-        ];
-        let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() - half_len;
-        if r > 0.0 && r * r > x.reach2 {
-            return;
-        }
-        // Far from the scanner most blocks have no ray near any of their cells (the
-        // rays lie farther apart than a cell there): one test of the segment through the
-        // block's cell centres settles all of them.
+        // The segment through the block's cell centres: its ends a, b and middle m.
         let (yc, zc) = (
             ((jb * 2) as f64 + x.j0 as f64 + 1.0) * x.cell[1],
             ((kb * 2) as f64 + x.k0 as f64 + 1.0) * x.cell[2],
@@ -702,8 +684,18 @@ fn clear_chunk(
             [p[0] - x.origin[0], p[1] - x.origin[1], p[2] - x.origin[2]]
         };
         let last = OCC_CHUNK_SLICES as f64 - 1.0;
-        let (a, b, m) = (rel(0.0), rel(last), rel(0.5 * last));
-        // On a curve the cells bow off the chord a–b by its sagitta (about m's offset).
+        let m = rel(0.5 * last);
+        // Out of the image's reach, all at once.
+        let half_len = 0.5 * OCC_CHUNK_SLICES as f64 * x.cell[0] + x.cell[1] + x.cell[2];
+        let r = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt() - half_len;
+        if r > 0.0 && r * r > x.reach2 {
+            return;
+        }
+        // Far from the scanner most blocks have no ray near any of their cells (the
+        // rays lie farther apart than a cell there): one test of the segment settles all
+        // of them. On a curve the cells bow off the chord a–b by its sagitta (about m's
+        // offset from the chord's middle).
+        let (a, b) = (rel(0.0), rel(last));
         let sag = ((m[0] - 0.5 * (a[0] + b[0])).powi(2)
             + (m[1] - 0.5 * (a[1] + b[1])).powi(2)
             + (m[2] - 0.5 * (a[2] + b[2])).powi(2))
