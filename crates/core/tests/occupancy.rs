@@ -736,7 +736,8 @@ fn rays_through_misses_returns_across_a_cube_face_edge() {
 
 /// Segments and rays at random: `any_ray_near_segment` may say true when unsure, but
 /// when it says false no kept ray comes within the radius of the segment (checked by
-/// sampling the segment densely).
+/// sampling the segment densely); `points_near_rays` leaves out only points no kept ray
+/// comes near.
 #[test]
 fn any_ray_near_segment_never_misses_a_ray() {
     let mut seed = 0x9e37_79b9_7f4a_7c15u64;
@@ -786,9 +787,30 @@ fn any_ray_near_segment_never_misses_a_ray() {
         ];
         let radius = 0.05 + 0.1 * rnd();
         checked += 1;
+        // The points version: no kept ray near a point left out of the mask.
+        let mask = img.points_near_rays(a, b, radius, 16);
+        for i in (0..16).filter(|i| mask & (1 << i) == 0) {
+            let f = i as f64 / 15.0;
+            let p = [
+                a[0] + f * (b[0] - a[0]),
+                a[1] + f * (b[1] - a[1]),
+                a[2] + f * (b[2] - a[2]),
+            ];
+            for q in &kept {
+                let rq = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt();
+                let t = (p[0] * q[0] + p[1] * q[1] + p[2] * q[2]) / rq;
+                let perp2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2] - t * t;
+                assert!(
+                    !(t > 0.0 && perp2 < radius * radius * 0.999),
+                    "point {i} of {a:?}–{b:?} (mask {mask:#x}): ray {q:?} passes {} m from it",
+                    perp2.sqrt()
+                );
+            }
+        }
         if img.any_ray_near_segment(a, b, radius) {
             continue;
         }
+        assert_eq!(mask, 0, "no ray near the segment, none near its points");
         said_false += 1;
         for q in &kept {
             let rq = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt();

@@ -700,7 +700,15 @@ fn clear_chunk(
             + (m[1] - 0.5 * (a[1] + b[1])).powi(2)
             + (m[2] - 0.5 * (a[2] + b[2])).powi(2))
         .sqrt();
-        if !image.any_ray_near_segment(a, b, x.half_diag + x.block_spread + 1.5 * sag) {
+        // Which of the block's slices a kept ray comes near (the cells of the others
+        // cannot be seen through or blocked).
+        let slices = image.points_near_rays(
+            a,
+            b,
+            x.half_diag + x.block_spread + 1.5 * sag,
+            OCC_CHUNK_SLICES,
+        );
+        if slices == 0 {
             return;
         }
         // Per cell of the block, the score to take off.
@@ -708,7 +716,7 @@ fn clear_chunk(
         let mut any = false;
         for_nonzero(block, |c, _| {
             let (i, j, k) = (i0 + (c >> 2), jb * 2 + ((c >> 1) & 1), kb * 2 + (c & 1));
-            if j >= x.nj || k >= x.nk {
+            if j >= x.nj || k >= x.nk || slices & (1 << (c >> 2)) == 0 {
                 return;
             }
             let p = place([
