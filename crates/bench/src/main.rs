@@ -156,6 +156,14 @@ struct Out {
     occupied_cells: usize,
     /// Occupancy layer bytes (scores, chunk indexes) per occupied cell.
     bytes_per_occupied_cell: f64,
+    /// The live map with clearing: occupancy and its kept range images, bytes.
+    live_map_bytes_with_images: u64,
+    /// The list of classified cells for the planner, whole map, ms (one thread).
+    classified_cells_whole_map_ms: f64,
+    /// The same for 20 m of chainage around the last scanner, ms.
+    classified_cells_20m_ms: f64,
+    /// Cells per class without the list, whole map, ms.
+    class_counts_ms: f64,
     baseline_points_per_s: f64,
     /// Map + classify one thread over the baseline.
     ratio_to_baseline: f64,
@@ -231,6 +239,8 @@ fn detector_config(clearing: bool, bin_deg: f64) -> DetectConfig {
 
 fn live_config(clearing: bool, bin_deg: f64, threads: usize) -> LiveConfig {
     LiveConfig {
+        // The tunnel files have no face (open ends).
+        face: FaceRule::None,
         clearing,
         clear_bin_deg: bin_deg,
         min_range_m: 0.0,
@@ -417,6 +427,34 @@ fn main() -> Result<()> {
         set
     };
     let ours = collect(&live);
+    // Cell classification for the planner, timed apart from the per-point zones.
+    let time_ms = |f: &dyn Fn() -> usize| {
+        let t = Instant::now();
+        std::hint::black_box(f());
+        t.elapsed().as_secs_f64() * 1e3
+    };
+    let s_last = scans.last().map_or(0.0, |s| s.origin[0]);
+    let classify_all = median(
+        (0..a.runs)
+            .map(|_| time_ms(&|| live.classified_cells().len()))
+            .collect(),
+    );
+    let classify_win = median(
+        (0..a.runs)
+            .map(|_| {
+                time_ms(&|| {
+                    live.classified_cells_between(s_last - 10.0, s_last + 10.0)
+                        .len()
+                })
+            })
+            .collect(),
+    );
+    let counts_ms = median(
+        (0..a.runs)
+            .map(|_| time_ms(&|| live.counts().under as usize))
+            .collect(),
+    );
+    let (_, live_clear, _) = run_live(&design, cell, &pts, &scans, live_config(true, step_deg, 1))?;
     let matches = ours == base_set && collect(&live_par) == ours && collect(&live_scans) == ours;
     let occupied = ours.len();
     let bytes = live.occupancy().bytes();
@@ -439,6 +477,10 @@ fn main() -> Result<()> {
         thread_speedup_clearing: m[2] / m[3],
         occupied_cells: occupied,
         bytes_per_occupied_cell: bytes as f64 / occupied.max(1) as f64,
+        live_map_bytes_with_images: live_clear.bytes(),
+        classified_cells_whole_map_ms: classify_all,
+        classified_cells_20m_ms: classify_win,
+        class_counts_ms: counts_ms,
         baseline_points_per_s: n / m[4],
         ratio_to_baseline: m[4] / m[0],
         matches_baseline: matches,
@@ -477,7 +519,15 @@ fn main() -> Result<()> {
             cleared
         );
         println!("occupied cells        {:>8}", occupied);
-        println!("bytes / occupied cell {:>8.2}", out.bytes_per_occupied_cell);
+        println!(
+            "bytes / occupied cell {:>8.2}  (live map with clearing, its range images too: {:.1} MB)",
+            out.bytes_per_occupied_cell,
+            out.live_map_bytes_with_images as f64 / 1e6
+        );
+        println!(
+            "cells classified for the planner: whole map {:.1} ms, 20 m around the scanner {:.2} ms; counts per class {:.1} ms",
+            out.classified_cells_whole_map_ms, out.classified_cells_20m_ms, out.class_counts_ms
+        );
         println!(
             "same cells as the baseline (1 and {threads} threads, one batch and scan by scan): {}",
             if matches { "yes" } else { "NO" }

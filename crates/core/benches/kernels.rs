@@ -207,7 +207,7 @@ fn rays_through(b: divan::Bencher) {
     let d = straight();
     let pts = surface(&d);
     let o = [25.0, 0.0, 1.5];
-    let mut img = RangeImage::with_returns(0.5);
+    let mut img = RangeImage::new(0.5);
     for p in &pts {
         img.add([p[0] - o[0], p[1] - o[1], p[2] - o[2]]);
     }

@@ -716,7 +716,7 @@ impl Detector {
             buf: Vec::new(),
             removed: FilterCounts::default(),
             near: 0,
-            image: clearing.then(|| RangeImage::with_returns(self.config.clear_bin_deg)),
+            image: clearing.then(|| RangeImage::new(self.config.clear_bin_deg)),
             points: 0,
             in_raster: 0,
             direct,
@@ -801,7 +801,7 @@ impl Detector {
         let face = match self.config.face {
             FaceRule::None => None,
             FaceRule::Given(s) => Some(s),
-            FaceRule::Auto => find_face(&self.grid, &self.config, &buf),
+            FaceRule::Auto => find_face(&self.grid, self.config.face_coverage, &buf),
         };
         let mut cleared = 0;
         if faults.is_empty() || !self.config.faults.reject {
@@ -1356,7 +1356,11 @@ pub(crate) fn straight_station(design: &Design) -> Option<Affine> {
 
 /// The first chainage where a scan's points cover `face_coverage` of the drivable area
 /// of the section within [`FACE_WINDOW_M`].
-fn find_face(grid: &RasterGrid, config: &DetectConfig, located: &[(u32, u32, f32)]) -> Option<f64> {
+pub(crate) fn find_face(
+    grid: &RasterGrid,
+    coverage: f64,
+    located: &[(u32, u32, f32)],
+) -> Option<f64> {
     let drivable = grid.count_zone(Zone::Drivable);
     if drivable == 0 {
         return None;
@@ -1382,7 +1386,7 @@ fn find_face(grid: &RasterGrid, config: &DetectConfig, located: &[(u32, u32, f32
             }
         }
         let covered: u32 = union.iter().map(|u| u.count_ones()).sum();
-        if covered as f64 >= config.face_coverage * drivable as f64 {
+        if covered as f64 >= coverage * drivable as f64 {
             return Some(i as f64 * grid.cell().along);
         }
     }

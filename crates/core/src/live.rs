@@ -9,7 +9,8 @@
 
 use crate::design::Design;
 use crate::detect::{
-    straight_station, Affine, BodyBox, CellClass, ClassCounts, ClassifiedCell, CLEAR_BIN_DEG,
+    find_face, straight_station, Affine, BodyBox, CellClass, ClassCounts, ClassifiedCell, FaceRule,
+    CLEAR_BIN_DEG,
 };
 use crate::error::{within, Result};
 use crate::frames::{Body, Lidar, Point, Roadway, Transform};
@@ -36,6 +37,13 @@ pub struct LiveConfig {
     /// Score a cell needs to be counted and classified ([`OCC_HIT`] per point; 4: two
     /// points, a lone return is noise).
     pub min_score: u8,
+    /// Where the working face is: cells at or beyond it are not yet excavated, never
+    /// under-excavation. `Auto` (the default) finds it in every scan, as the detector
+    /// does; `None` says the scans hold no face (the whole design length is cut).
+    pub face: FaceRule,
+    /// Share of the drivable section a scan's points must cover within 0.5 m for
+    /// `FaceRule::Auto` to take it as the face.
+    pub face_coverage: f64,
     /// Cells within this of the working face are left to the face, m.
     pub face_setback_m: f64,
     /// Threads for mapping and clearing (1: the caller's thread only).
@@ -55,6 +63,8 @@ impl Default for LiveConfig {
             min_range_m: 0.5,
             max_range_m: 60.0,
             min_score: 2 * OCC_HIT,
+            face: FaceRule::Auto,
+            face_coverage: 0.5,
             face_setback_m: 0.2,
             threads: 1,
             body_mask: Vec::new(),
@@ -78,6 +88,16 @@ impl LiveConfig {
         within("live.max_range_m", self.max_range_m, 0.1, 1.0e4, "m")?;
         within("live.min_score", self.min_score as f64, 1.0, 15.0, "score")?;
         within("live.face_setback_m", self.face_setback_m, 0.0, 10.0, "m")?;
+        within(
+            "live.face_coverage",
+            self.face_coverage,
+            0.01,
+            1.0,
+            "(fraction)",
+        )?;
+        if let FaceRule::Given(s) = self.face {
+            within("live.face", s, -1.0e5, 1.0e5, "m of chainage")?;
+        }
         within("live.threads", self.threads as f64, 1.0, 1024.0, "threads")?;
         BodyBox::validate_all(&self.body_mask)?;
         if self.min_range_m >= self.max_range_m {
@@ -141,8 +161,11 @@ impl LiveMap {
             grid,
             design: design.clone(),
             straight: straight_station(design),
+            face_chainage_m: match config.face {
+                FaceRule::Given(s) => Some(s),
+                _ => None,
+            },
             config,
-            face_chainage_m: None,
             images: Vec::new(),
         })
     }
@@ -163,9 +186,19 @@ impl LiveMap {
     pub fn set_threads(&mut self, threads: usize) {
         self.config.threads = threads.max(1);
     }
-    /// The working face, m of chainage: cells at or beyond it are not yet excavated.
+    /// Sets the working face, m of chainage (`FaceRule::Given`; `None`: the scans hold
+    /// no face): cells at or beyond it are not yet excavated.
     pub fn set_face_chainage(&mut self, face_m: Option<f64>) {
         self.face_chainage_m = face_m.filter(|f| f.is_finite());
+        self.config.face = match self.face_chainage_m {
+            Some(s) => FaceRule::Given(s),
+            None => FaceRule::None,
+        };
+    }
+
+    /// The working face in use, m of chainage (`None`: no face).
+    pub fn face_chainage_m(&self) -> Option<f64> {
+        self.face_chainage_m
     }
 
     fn map_for(&self, to_roadway: Affine) -> StationMap {
@@ -295,6 +328,12 @@ impl LiveMap {
             self.images.insert(0, img);
         }
         self.occ.shrink();
+        if self.config.face == FaceRule::Auto {
+            // The face of this scan; a scan that shows none keeps the one before.
+            if let Some(f) = self.scan_face(pts, &map, range) {
+                self.face_chainage_m = Some(f);
+            }
+        }
         LiveScan {
             points: pts.len() as u64,
             masked: 0,
@@ -302,6 +341,39 @@ impl LiveMap {
             cleared_cells: cleared,
             occupied_cells: self.occ.occupied_cells(),
         }
+    }
+
+    /// The face in one scan's points, the detector's rule (`detect::find_face`).
+    fn scan_face<P: Xyz>(
+        &self,
+        pts: &[P],
+        map: &StationMap,
+        range: Option<RangeLimits>,
+    ) -> Option<f64> {
+        let mut located = Vec::new();
+        for p in pts {
+            let p = p.xyz();
+            if let Some(r) = &range {
+                let v = [p[0] - r.origin[0], p[1] - r.origin[1], p[2] - r.origin[2]];
+                let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+                if !(r2 >= r.min_m * r.min_m && r2 <= r.max_m * r.max_m) {
+                    continue;
+                }
+            }
+            let st = self.station_of(map, p);
+            let st = crate::design::Station {
+                chainage: st[0],
+                y: st[1],
+                z: st[2],
+            };
+            if let Some(key) = self.grid.key_of(&st) {
+                let t = self.grid.table_index(key.j, key.k);
+                if self.grid.section_cell_at(t).zone == Zone::Drivable {
+                    located.push((key.i as u32, t, 0.0));
+                }
+            }
+        }
+        find_face(&self.grid, self.config.face_coverage, &located)
     }
 
     fn station_of(&self, map: &StationMap, p: [f64; 3]) -> [f64; 3] {
@@ -325,13 +397,19 @@ impl LiveMap {
             self.config.max_range_m.powi(2),
         );
         let bin = self.config.clear_bin_deg;
-        let parts = if threads <= 1 || pts.len() < 8192 {
-            1
+        // One image per share of the points actually made (a share count, not the
+        // thread count: fewer points than threads² give fewer shares), at most the pool's
+        // threads; every image used is reset and merged, no other.
+        let threads = threads.min(rayon::current_num_threads()).max(1);
+        let per = if threads <= 1 || pts.len() < 8192 {
+            pts.len().max(1)
         } else {
-            threads
+            pts.len().div_ceil(threads)
         };
+        let shares = pts.len().div_ceil(per).max(1);
         let mut images = std::mem::take(&mut self.images);
-        images.resize_with(parts.max(images.len()), || RangeImage::with_returns(bin));
+        images.truncate(shares);
+        images.resize_with(shares, || RangeImage::new(bin));
         let fill = |img: &mut RangeImage, part: &[P]| {
             img.reset();
             for p in part {
@@ -343,17 +421,16 @@ impl LiveMap {
                 }
             }
         };
-        if parts == 1 {
+        if shares == 1 {
             fill(&mut images[0], pts);
         } else {
             use rayon::prelude::*;
-            let per = pts.len().div_ceil(parts);
             images
                 .par_iter_mut()
                 .zip(pts.par_chunks(per))
                 .for_each(|(img, part)| fill(img, part));
             let (first, rest) = images.split_at_mut(1);
-            for img in rest.iter().take(parts - 1) {
+            for img in rest.iter() {
                 first[0].merge(img);
             }
         }
@@ -362,73 +439,109 @@ impl LiveMap {
         first
     }
 
-    /// Every cell with at least [`LiveConfig::min_score`], classified by the centre
-    /// rule, in cell-key order: what [`crate::plan::plan`] takes. Its statistics carry
-    /// the score as hits and the centre's δ (the live map keeps no per-point δ).
-    pub fn classified_cells(&self) -> Vec<ClassifiedCell> {
+    /// The first slice at or beyond the face (the detector's rule: slices whose centre
+    /// lies before face − setback are excavated).
+    fn face_limit(&self) -> u32 {
         let e1 = self.grid.cell().along;
-        // The detector's rule: slices whose centre lies before face − setback.
-        let lim = self.face_chainage_m.map_or(u32::MAX, |f| {
+        self.face_chainage_m.map_or(u32::MAX, |f| {
             ((f - self.config.face_setback_m) / e1 - 0.5)
                 .ceil()
                 .clamp(0.0, u32::MAX as f64) as u32
+        })
+    }
+
+    /// Calls `f(i, j, k, score, class)` for every counted cell (at least
+    /// [`LiveConfig::min_score`]) of slices `[from, to)`, classified by the centre rule.
+    fn for_each_classified(
+        &self,
+        from: u32,
+        to: u32,
+        mut f: impl FnMut(u32, u32, u32, u8, CellClass),
+    ) {
+        let lim = self.face_limit();
+        let nk = self.grid.k_range().1;
+        let min = self.config.min_score;
+        self.occ.for_each_occupied(from, to, |i, j, k, score| {
+            if score < min {
+                return;
+            }
+            let class = if i >= lim {
+                CellClass::NotExcavated
+            } else {
+                match self.grid.section_cell_at(j * nk + k).zone {
+                    Zone::Drivable => CellClass::Under,
+                    Zone::Undrivable => CellClass::Over,
+                    _ => CellClass::Within,
+                }
+            };
+            f(i, j, k, score, class);
         });
+    }
+
+    /// Every counted cell (at least [`LiveConfig::min_score`]), classified by the centre
+    /// rule, in cell-key order: what [`crate::plan::plan`] takes. Its statistics carry
+    /// the score as hits and the centre's δ (the live map keeps no per-point δ). The
+    /// whole map: near the machine, [`LiveMap::classified_cells_between`] costs what the
+    /// window holds.
+    pub fn classified_cells(&self) -> Vec<ClassifiedCell> {
+        self.classified_cells_between(f64::NEG_INFINITY, f64::INFINITY)
+    }
+
+    /// [`LiveMap::classified_cells`] of the slices whose centre lies in
+    /// `[from_m, to_m)` of chainage.
+    pub fn classified_cells_between(&self, from_m: f64, to_m: f64) -> Vec<ClassifiedCell> {
+        let e1 = self.grid.cell().along;
+        let slice = |s: f64| {
+            ((s / e1) - 0.5)
+                .ceil()
+                .clamp(0.0, self.grid.slices() as f64) as u32
+        };
+        let (from, to) = (slice(from_m), slice(to_m));
         let nk = self.grid.k_range().1;
         let mut out = Vec::new();
-        let min = self.config.min_score;
-        self.occ
-            .for_each_occupied(0, self.grid.slices(), |i, j, k, score| {
-                if score < min {
-                    return;
-                }
-                let key = self.occ.key(i, j, k);
-                let sc = self.grid.section_cell_at(j * nk + k);
-                let excavated = i < lim;
-                let class = if !excavated {
-                    CellClass::NotExcavated
-                } else {
-                    match sc.zone {
-                        Zone::Drivable => CellClass::Under,
-                        Zone::Undrivable => CellClass::Over,
-                        _ => CellClass::Within,
-                    }
-                };
-                let centre = self.grid.centre(key);
-                out.push(ClassifiedCell {
-                    key,
-                    centre,
-                    centre_roadway: self.design.alignment.place(centre),
-                    stats: CellStats {
-                        hits: score.div_ceil(OCC_HIT) as u32,
-                        excavated_hits: if excavated {
-                            score.div_ceil(OCC_HIT) as u32
-                        } else {
-                            0
-                        },
-                        delta_min: sc.delta,
-                        delta_max: sc.delta,
-                        delta_sum: sc.delta * score.div_ceil(OCC_HIT) as f32,
+        self.for_each_classified(from, to, |i, j, k, score, class| {
+            let key = self.occ.key(i, j, k);
+            let sc = self.grid.section_cell_at(j * nk + k);
+            let hits = score.div_ceil(OCC_HIT) as u32;
+            let centre = self.grid.centre(key);
+            out.push(ClassifiedCell {
+                key,
+                centre,
+                centre_roadway: self.design.alignment.place(centre),
+                stats: CellStats {
+                    hits,
+                    excavated_hits: if class == CellClass::NotExcavated {
+                        0
+                    } else {
+                        hits
                     },
-                    zone: sc.zone,
-                    class,
-                    other_rule_class: class,
-                });
+                    delta_min: sc.delta,
+                    delta_max: sc.delta,
+                    delta_sum: sc.delta * hits as f32,
+                },
+                zone: sc.zone,
+                class,
+                other_rule_class: class,
             });
+        });
         out.sort_unstable_by_key(|c| c.key);
         out
     }
 
-    /// Counted cells per class (centre rule).
+    /// Counted cells per class (centre rule), without building the cells.
     pub fn counts(&self) -> ClassCounts {
         let mut c = ClassCounts::default();
-        for cell in self.classified_cells() {
-            match cell.class {
-                CellClass::Under => c.under += 1,
-                CellClass::Over => c.over += 1,
-                CellClass::Within => c.within += 1,
-                CellClass::NotExcavated => c.not_excavated += 1,
-            }
-        }
+        self.for_each_classified(0, self.grid.slices(), |_, _, _, _, class| match class {
+            CellClass::Under => c.under += 1,
+            CellClass::Over => c.over += 1,
+            CellClass::Within => c.within += 1,
+            CellClass::NotExcavated => c.not_excavated += 1,
+        });
         c
+    }
+
+    /// Bytes held: the occupancy layer and the kept range images.
+    pub fn bytes(&self) -> u64 {
+        self.occ.bytes() + self.images.iter().map(RangeImage::bytes).sum::<u64>()
     }
 }

@@ -438,7 +438,7 @@ fn a_static_surface_rescanned_from_elsewhere_keeps_its_cells() {
                 }
             }
         }
-        let mut img = RangeImage::with_returns(STEP_DEG);
+        let mut img = RangeImage::new(STEP_DEG);
         let cfg = clearing_config();
         for p in &b {
             let v = [p[0] - ob[0], p[1] - ob[1], p[2] - ob[2]];
@@ -1126,4 +1126,75 @@ fn a_point_a_hair_below_a_cell_boundary_lands_in_the_detectors_cell() {
         key,
         "the live map puts it in j = 3"
     );
+}
+
+/// With the default face rule a scan of the working face finds it: the face rock is not
+/// yet excavated, never under-excavation for the planner (found by review: with no face
+/// every cell counted as excavated).
+#[test]
+fn the_face_is_found_and_its_rock_is_not_under_excavation() {
+    use cutmap_core::detect::{CellClass, FaceRule};
+    let d = Design::new(
+        Alignment::straight(20.0).unwrap(),
+        Section::new(
+            "section",
+            Shape::Rectangle {
+                width: 4.0,
+                height: 3.0,
+            },
+        )
+        .unwrap(),
+        Tolerance::default(),
+    )
+    .unwrap();
+    // The face wall at chainage 10 m, every 2 cm, and the left wall before it.
+    let mut pts = Vec::new();
+    let mut y = -1.99;
+    while y < 2.0 {
+        let mut z = 0.01;
+        while z < 3.0 {
+            pts.push([10.0, y, z]);
+            z += 0.02;
+        }
+        y += 0.02;
+    }
+    let mut s = 5.0;
+    while s < 10.0 {
+        let mut z = 0.01;
+        while z < 3.0 {
+            pts.push([s, 2.0, z]);
+            z += 0.02;
+        }
+        s += 0.02;
+    }
+    let cfg = LiveConfig {
+        clearing: false,
+        ..LiveConfig::default()
+    };
+    assert_eq!(cfg.face, FaceRule::Auto);
+    let mut m = LiveMap::new(&d, CellSize::cube(0.1).unwrap(), cfg).unwrap();
+    m.add_roadway_scan(&pts, Some(Point::<Roadway>::from_array([7.0, 0.0, 1.5])));
+    let face = m.face_chainage_m().expect("the face is found");
+    assert!((face - 10.0).abs() <= 0.1, "face at {face}");
+    let c = m.counts();
+    assert_eq!(c.under, 0, "{c:?}");
+    assert!(c.not_excavated > 500, "{c:?}");
+    assert!(m
+        .classified_cells()
+        .iter()
+        .filter(|c| c.key.i >= 100)
+        .all(|c| c.class == CellClass::NotExcavated));
+    // Said to hold no face, the same scan's face rock is under-excavation.
+    let mut m = LiveMap::new(
+        &d,
+        CellSize::cube(0.1).unwrap(),
+        LiveConfig {
+            clearing: false,
+            face: FaceRule::None,
+            ..LiveConfig::default()
+        },
+    )
+    .unwrap();
+    m.add_roadway_scan(&pts, None);
+    assert!(m.counts().under > 500);
 }

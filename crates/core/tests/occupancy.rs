@@ -462,7 +462,7 @@ fn clear_frees_a_seen_through_cell_in_two_scans() {
         o.hit(i, j, k);
         o.hit(hidden.0, hidden.1, hidden.2);
         let score_hidden = o.score(hidden.0, hidden.1, hidden.2);
-        let mut img = RangeImage::with_returns(0.25);
+        let mut img = RangeImage::new(0.25);
         // A ray through the cell centre ending 5 m beyond it.
         let c = g.centre(key);
         img.add([
@@ -498,7 +498,7 @@ fn clear_frees_a_seen_through_cell_in_two_scans() {
             o.hit(i, j, k);
         }
         assert_eq!(o.score(i, j, k), 4 * OCC_HIT);
-        let mut three = RangeImage::with_returns(0.25);
+        let mut three = RangeImage::new(0.25);
         let v = [c.chainage - origin[0], c.y - origin[1], c.z - origin[2]];
         for dy in [0.0, 0.02, -0.02] {
             three.add([2.0 * v[0], 2.0 * (v[1] + dy), 2.0 * v[2]]);
@@ -546,13 +546,13 @@ fn seen_through_by_hand() {
     let c = [5.0, 0.0, 0.0];
     let half_diag = 0.05 * 3f64.sqrt();
 
-    let empty = RangeImage::with_returns(0.25);
+    let empty = RangeImage::new(0.25);
     assert!(!through(&empty, c), "empty image");
     assert_eq!(empty.max_range_m(), 0.0);
     assert_eq!(empty.nearest_at(c), None);
 
     // A ray through the centre, ending well beyond: seen through.
-    let mut img = RangeImage::with_returns(0.25);
+    let mut img = RangeImage::new(0.25);
     img.add([10.0, 0.0, 0.0]);
     assert!(through(&img, c));
     assert_eq!(img.nearest_at([1.0, 0.0, 0.0]), Some(10.0));
@@ -565,50 +565,50 @@ fn seen_through_by_hand() {
         (5.02, false),
         (4.0, false),
     ] {
-        let mut img = RangeImage::with_returns(0.25);
+        let mut img = RangeImage::new(0.25);
         img.add([end, 0.0, 0.0]);
         assert_eq!(through(&img, c), want, "ray ending at {end}");
     }
     // A ray missing the cell: along another axis, or passing 20 cm off the centre.
-    let mut img = RangeImage::with_returns(0.25);
+    let mut img = RangeImage::new(0.25);
     img.add([0.0, 10.0, 0.0]);
     assert!(!through(&img, c));
-    let mut img = RangeImage::with_returns(0.25);
+    let mut img = RangeImage::new(0.25);
     img.add([10.0, 0.4, 0.0]);
     assert!(!through(&img, c), "passes 0.2 m from the centre");
     // Within the half-diagonal but not the half-edge: may have touched the cell, so it
     // neither proves it empty nor (ending beyond) blocks.
-    let mut img = RangeImage::with_returns(0.25);
+    let mut img = RangeImage::new(0.25);
     img.add([10.0, 0.14, 0.0]); // 7 cm off at 5 m
     assert!(!through(&img, c));
     // ... and 3 cm off is through.
-    let mut img = RangeImage::with_returns(0.25);
+    let mut img = RangeImage::new(0.25);
     img.add([10.0, 0.06, 0.0]);
     assert!(through(&img, c));
     // Every bin's ray that crossed counts once: three bins, three rays; two returns in
     // one bin, only its nearest.
-    let mut img = RangeImage::with_returns(0.25);
+    let mut img = RangeImage::new(0.25);
     img.add([10.0, 0.0, 0.0]);
     img.add([10.0, 0.06, 0.0]);
     img.add([10.0, -0.06, 0.0]);
     assert_eq!(img.rays_through(c, 0.05, half_diag, 0.01), 3);
-    let mut img = RangeImage::with_returns(0.25);
+    let mut img = RangeImage::new(0.25);
     img.add([10.0, 0.0, 0.0]);
     img.add([11.0, 0.001, 0.0]);
     assert_eq!(img.nearest_at(c), Some(10.0));
     assert_eq!(img.rays_through(c, 0.05, half_diag, 0.01), 1);
     // The opposite direction does not count.
-    let mut img = RangeImage::with_returns(0.25);
+    let mut img = RangeImage::new(0.25);
     img.add([-10.0, 0.0, 0.0]);
     assert!(!through(&img, c));
     // One ray through and one ending in the cell: the return in the cell wins.
-    let mut img = RangeImage::with_returns(0.25);
+    let mut img = RangeImage::new(0.25);
     img.add([10.0, 0.0, 0.0]);
     img.add([5.01, 0.03, 0.0]);
     assert!(!through(&img, c));
     // Not-a-number or zero directions: false, no panic.
     let img = {
-        let mut i = RangeImage::with_returns(0.25);
+        let mut i = RangeImage::new(0.25);
         i.add([10.0, 0.0, 0.0]);
         i.add([f64::NAN, 1.0, 0.0]);
         i.add([0.0, 0.0, 0.0]);
@@ -617,13 +617,19 @@ fn seen_through_by_hand() {
     assert!(!through(&img, [f64::NAN, 0.0, 0.0]));
     assert!(!through(&img, [0.0, 0.0, 0.0]));
     assert!(through(&img, c));
-    // An image without kept returns cannot say.
+    // Every image keeps its bins' nearest returns.
     let mut plain = RangeImage::new(0.25);
     plain.add([10.0, 0.0, 0.0]);
-    assert!(!through(&plain, c));
+    assert!(through(&plain, c));
     assert_eq!(plain.nearest_at(c), Some(10.0));
+    // A return on a face's diagonal edge is kept, not dropped; NaN is ignored.
+    let mut edge = RangeImage::new(1.0);
+    edge.add([5.0, 5.0, 0.0]);
+    edge.add([f64::NAN, f64::NAN, f64::NAN]);
+    assert_eq!(edge.nearest_at([5.0, 5.0, 0.0]), Some(50f32.sqrt()));
+    assert_eq!(edge.max_range_m() as f32, 50f32.sqrt());
     // The nearest return of a bin is the one kept.
-    let mut img = RangeImage::with_returns(0.25);
+    let mut img = RangeImage::new(0.25);
     img.add([10.0, 0.0, 0.0]);
     img.add([4.0, 0.0, 0.0]);
     img.add([12.0, 0.0, 0.0]);
@@ -635,7 +641,7 @@ fn seen_through_by_hand() {
         for sign in [1.0, -1.0] {
             let mut v = [0.0; 3];
             v[axis] = 5.0 * sign;
-            let mut img = RangeImage::with_returns(0.25);
+            let mut img = RangeImage::new(0.25);
             img.add(v.map(|x| 2.0 * x));
             assert!(through(&img, v), "axis {axis} sign {sign}");
             img.add(v.map(|x| 0.5 * x));
@@ -647,7 +653,7 @@ fn seen_through_by_hand() {
 #[test]
 fn reset_and_merge() {
     let c = [5.0, 0.0, 0.0];
-    let mut img = RangeImage::with_returns(0.25);
+    let mut img = RangeImage::new(0.25);
     img.add([10.0, 0.0, 0.0]);
     img.add([0.0, -3.0, 1.0]);
     img.reset();
@@ -660,10 +666,10 @@ fn reset_and_merge() {
     assert_eq!(img.nearest_at(c), Some(10.0));
 
     // Merge keeps the nearer return of each bin, and the farther maximum.
-    let mut a = RangeImage::with_returns(0.25);
+    let mut a = RangeImage::new(0.25);
     a.add([10.0, 0.0, 0.0]);
     a.add([0.0, 7.0, 0.0]);
-    let mut b = RangeImage::with_returns(0.25);
+    let mut b = RangeImage::new(0.25);
     b.add([6.0, 0.0, 0.0]);
     b.add([0.0, 9.0, 0.0]);
     b.add([0.0, 0.0, -20.0]);
@@ -680,7 +686,7 @@ fn reset_and_merge() {
         "the 6 m return now blocks the cell at 8 m"
     );
     // The merge equals one image of all the returns.
-    let mut all = RangeImage::with_returns(0.25);
+    let mut all = RangeImage::new(0.25);
     for v in [
         [10.0, 0.0, 0.0],
         [0.0, 7.0, 0.0],
@@ -699,9 +705,9 @@ fn reset_and_merge() {
     a.merge(&b);
     assert_eq!(a.nearest_at([0.0, 1.0, 0.0]), Some(9.0));
     // Images of other bins do not merge.
-    let mut coarse = RangeImage::with_returns(2.0);
+    let mut coarse = RangeImage::new(2.0);
     coarse.add([3.0, 0.0, 0.0]);
-    let mut fine = RangeImage::with_returns(0.25);
+    let mut fine = RangeImage::new(0.25);
     fine.add([10.0, 0.0, 0.0]);
     fine.merge(&coarse);
     assert_eq!(fine.nearest_at(c), Some(10.0));
@@ -718,7 +724,7 @@ fn reset_and_merge() {
 fn rays_through_misses_returns_across_a_cube_face_edge() {
     let hd = 0.05 * 3f64.sqrt();
     let c = [5.0, 4.99, 0.0]; // on the +x face, 0.06° from its edge with +y
-    let mut img = RangeImage::with_returns(0.25);
+    let mut img = RangeImage::new(0.25);
     img.add([10.0, 9.98, 0.0]); // through the centre, ending far beyond (+x face)
     assert_eq!(img.rays_through(c, 0.05, hd, 0.01), 1);
     // The same return 2 cm from the centre on the +x side blocks it ...
@@ -747,7 +753,7 @@ fn any_ray_near_segment_never_misses_a_ray() {
         seed ^= seed << 17;
         (seed >> 11) as f64 / (1u64 << 53) as f64
     };
-    let mut img = RangeImage::with_returns(1.0);
+    let mut img = RangeImage::new(1.0);
     let mut rays = Vec::new();
     for _ in 0..3000 {
         let d = [rnd() - 0.5, rnd() - 0.5, rnd() - 0.5];
@@ -914,7 +920,7 @@ fn clearing_equals_the_cell_by_cell_test_on_straights_and_curves() {
         // A scan from the centreline at chainage 20 m: a coarse fan onto the same
         // surfaces 0.2 m farther out (cut back), so that many cells are seen through.
         let origin = place([20.0, 0.3, 1.4]);
-        let mut img = RangeImage::with_returns(0.5);
+        let mut img = RangeImage::new(0.5);
         for p in &pts {
             let v = [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]];
             let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
@@ -969,4 +975,24 @@ fn clearing_equals_the_cell_by_cell_test_on_straights_and_curves() {
         assert_eq!(freed, expect_freed, "{radius:?}");
         assert_eq!(got, expect, "{radius:?}");
     }
+}
+
+/// A return inside a cell near the scanner blocks it even when it lies many bins off
+/// the cell's direction (the window once stopped at 3 bins; found by review).
+#[test]
+fn a_return_inside_a_near_cell_blocks_it() {
+    let mut img = RangeImage::new(0.25);
+    img.add([6.0, 0.0, 0.0]);
+    assert_eq!(img.rays_through([3.0, 0.0, 0.0], 0.05, 0.0866, 0.01), 1);
+    img.add([2.96, 0.048, 0.0]);
+    assert_eq!(img.rays_through([3.0, 0.0, 0.0], 0.05, 0.0866, 0.01), 0);
+    let mut img = RangeImage::new(0.25);
+    img.add([3.0, 0.0, 0.0]);
+    assert_eq!(img.rays_through([1.0, 0.0, 0.0], 0.025, 0.0433, 0.01), 1);
+    img.add([1.0, 0.02, 0.02]);
+    assert_eq!(img.rays_through([1.0, 0.0, 0.0], 0.025, 0.0433, 0.01), 0);
+    // Nearer than the widest window: not judged.
+    let mut img = RangeImage::new(0.25);
+    img.add([3.0, 0.0, 0.0]);
+    assert_eq!(img.rays_through([0.2, 0.0, 0.0], 0.05, 0.0866, 0.01), 0);
 }

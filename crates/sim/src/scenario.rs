@@ -157,12 +157,21 @@ impl Scenario {
     }
 
     /// Detection settings that fit the scenario: default, but the face given (the
-    /// as-built face chainage) and the machine's body boxes grown by
-    /// [`MASK_MARGIN_M`] as the mask.
+    /// as-built face chainage), the machine's body boxes grown by [`MASK_MARGIN_M`] as
+    /// the mask, and the clearing's range-image bin set to the scanner's finest angular
+    /// step (a finer bin only leaves bins empty).
     pub fn detect_config(&self) -> DetectConfig {
+        let bin = match &self.scanner {
+            Scanner::TwoAxis(s) => s.alpha_step_deg.min(s.beta_step_deg),
+            Scanner::MultiBeam(l) => l.horizontal_resolution_deg,
+        };
         DetectConfig {
             face: FaceRule::Given(self.as_built.face_chainage_m),
             body_mask: self.machine.mask(MASK_MARGIN_M),
+            clear_bin_deg: bin.clamp(
+                cutmap_core::detect::CLEAR_BIN_DEG.0,
+                cutmap_core::detect::CLEAR_BIN_DEG.1,
+            ),
             ..DetectConfig::default()
         }
     }

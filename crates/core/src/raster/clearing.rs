@@ -23,20 +23,27 @@ pub struct RangeImage {
     inv_bin: f64,
     bin_rad: f64,
     inv_bin_rad: f64,
-    /// Per bin: rays, and the nearest return's range (m).
-    count: Vec<u16>,
-    nearest: Vec<f32>,
     /// Farthest return added, m.
     max_range: f32,
-    /// Per bin, the unit direction of the nearest return and its range (0: empty), if
-    /// kept ([`RangeImage::with_returns`]); one load per bin on the clearing path.
+    /// Per bin, the unit direction of its nearest return and that return's range, m
+    /// (range 0: the bin is empty); one 16-byte load per bin on the clearing path.
     returns: Vec<[f32; 4]>,
     /// Bins that hold returns, so that [`RangeImage::reset`] costs what the scan used.
     touched: Vec<u32>,
+    /// The nearest range in each tile of TILE × TILE bins (∞: empty), so that a wide
+    /// window (a cell near the scanner) skips the tiles that can neither block it nor
+    /// hold a ray through it.
+    tiles: Vec<f32>,
+    /// Tiles per face edge.
+    nt: usize,
 }
 
+/// Bins per tile edge.
+const TILE: usize = 4;
+
 impl RangeImage {
-    /// An empty image with square bins of about `bin_deg` degrees at the face centres.
+    /// An empty image with square bins of about `bin_deg` degrees at the face centres
+    /// (clamped to 1 mrad … 0.2 rad), 16 bytes a bin: 1.1 MB at 1°, 20 MB at 0.25°.
     pub fn new(bin_deg: f64) -> RangeImage {
         let bin_rad = bin_deg.to_radians().clamp(1e-3, 0.2);
         // A face spans ±45°, i.e. tan ∈ [−1, 1].
@@ -46,37 +53,41 @@ impl RangeImage {
             inv_bin: n as f64 / 2.0,
             bin_rad,
             inv_bin_rad: 1.0 / bin_rad,
-            count: vec![0; 6 * n * n],
-            nearest: vec![f32::INFINITY; 6 * n * n],
             max_range: 0.0,
-            returns: Vec::new(),
+            returns: vec![[0.0; 4]; 6 * n * n],
             touched: Vec::new(),
+            tiles: vec![f32::INFINITY; 6 * n.div_ceil(TILE) * n.div_ceil(TILE)],
+            nt: n.div_ceil(TILE),
         }
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> u64 {
+        (self.returns.capacity() * 16 + self.touched.capacity() * 4 + self.tiles.capacity() * 4)
+            as u64
     }
 
     /// Empties the image for the next scan, keeping its memory.
     pub fn reset(&mut self) {
-        let keep = !self.returns.is_empty();
         for &b in &self.touched {
-            let b = b as usize;
-            self.count[b] = 0;
-            self.nearest[b] = f32::INFINITY;
-            if keep {
-                self.returns[b] = [0.0; 4];
+            if let Some(q) = self.returns.get_mut(b as usize) {
+                *q = [0.0; 4];
+            }
+            let t = self.tile_of(b as usize);
+            if let Some(m) = self.tiles.get_mut(t) {
+                *m = f32::INFINITY;
             }
         }
         self.touched.clear();
         self.max_range = 0.0;
     }
 
-    /// An empty image that also keeps each bin's nearest return, so that
-    /// [`RangeImage::rays_through`] tests the ray itself rather than the bin's middle
-    /// direction: a bin is wide against a far cell at grazing incidence, and its middle
-    /// can pass through a cell its ray missed.
-    pub fn with_returns(bin_deg: f64) -> RangeImage {
-        let mut img = RangeImage::new(bin_deg);
-        img.returns = vec![[0.0; 4]; img.count.len()];
-        img
+    /// The tile of bin `b`.
+    #[inline]
+    fn tile_of(&self, b: usize) -> usize {
+        let (face, rest) = (b / (self.n * self.n), b % (self.n * self.n));
+        let (w, u) = (rest / self.n, rest % self.n);
+        (face * self.nt + w / TILE) * self.nt + u / TILE
     }
 
     /// Bin angle, rad.
@@ -100,7 +111,8 @@ impl RangeImage {
         } else {
             (if v[2] > 0.0 { 4 } else { 5 }, az, v[0], v[1])
         };
-        if m.is_nan() || m <= 0.0 {
+        // NaN anywhere fails here (`a`, `b` through `m`'s comparisons or `is_finite`).
+        if !(m > 0.0 && m.is_finite() && a.is_finite() && b.is_finite()) {
             return None;
         }
         let inv_m = 1.0 / m;
@@ -117,32 +129,38 @@ impl RangeImage {
             .then(|| (face * self.n + w as usize) * self.n + u as usize)
     }
 
-    /// Adds one return at `v` (relative to the scan origin, m).
+    /// Adds one return at `v` (relative to the scan origin, m). Returns that are not
+    /// finite are ignored.
     #[inline]
     pub fn add(&mut self, v: [f64; 3]) {
-        if let Some((face, u, w)) = self.face_uv(v) {
-            if let Some(b) = self.bin(face, u as isize, w as isize) {
-                let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() as f32;
-                if self.count[b] == 0 {
-                    self.touched.push(b as u32);
-                }
-                self.count[b] = self.count[b].saturating_add(1);
-                if r < self.nearest[b] {
-                    self.nearest[b] = r;
-                    if let Some(q) = self.returns.get_mut(b) {
-                        let inv = 1.0 / r as f64;
-                        *q = [
-                            (v[0] * inv) as f32,
-                            (v[1] * inv) as f32,
-                            (v[2] * inv) as f32,
-                            r,
-                        ];
-                    }
-                }
-                if r > self.max_range {
-                    self.max_range = r;
-                }
-            }
+        let Some((face, u, w)) = self.face_uv(v) else {
+            return;
+        };
+        // On a face's diagonal edge (|a| = m) u is n exactly: the last bin holds it.
+        let last = self.n as isize - 1;
+        let Some(b) = self.bin(face, (u as isize).min(last), (w as isize).min(last)) else {
+            return;
+        };
+        let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let q = &mut self.returns[b];
+        if q[3] == 0.0 {
+            self.touched.push(b as u32);
+        }
+        if q[3] == 0.0 || (r as f32) < q[3] {
+            let inv = 1.0 / r;
+            *q = [
+                (v[0] * inv) as f32,
+                (v[1] * inv) as f32,
+                (v[2] * inv) as f32,
+                r as f32,
+            ];
+        }
+        if r as f32 > self.max_range {
+            self.max_range = r as f32;
+        }
+        let t = self.tile_of(b);
+        if let Some(m) = self.tiles.get_mut(t) {
+            *m = m.min(r as f32);
         }
     }
 
@@ -156,8 +174,10 @@ impl RangeImage {
     #[inline]
     pub fn nearest_at(&self, v: [f64; 3]) -> Option<f32> {
         let (face, u, w) = self.face_uv(v)?;
-        let b = self.bin(face, u as isize, w as isize)?;
-        (self.count[b] > 0).then(|| self.nearest[b])
+        let last = self.n as isize - 1;
+        let b = self.bin(face, (u as isize).min(last), (w as isize).min(last))?;
+        let r = self.returns[b][3];
+        (r > 0.0).then_some(r)
     }
 
     /// The rays of this scan that passed through the cell centred at `v` (relative to
@@ -166,13 +186,9 @@ impl RangeImage {
     /// within `half_min` of its centre (so through the cell) and ends beyond its far side
     /// by more than `noise_m` — or 0 as soon as a ray that passes within `half_diag` (it
     /// may touch the cell) ends inside it or before it. Balls instead of the box: a ray
-    /// counts as through only if it surely crossed, as blocking if it may have. Needs
-    /// [`RangeImage::with_returns`].
+    /// counts as through only if it surely crossed, as blocking if it may have.
     #[inline]
     pub fn rays_through(&self, v: [f64; 3], half_min: f64, half_diag: f64, noise_m: f64) -> u32 {
-        if self.returns.is_empty() {
-            return 0;
-        }
         let Some((face, u, w, inv_m)) = self.face_uvm(v) else {
             return 0;
         };
@@ -180,19 +196,25 @@ impl RangeImage {
         // The bins the cell can reach, per axis: its angular radius hd / r in bins of
         // tangent, (1 + t_u² + |t_u t_w|) per radian along u on a gnomonic face, with
         // r = m √(1 + t_u² + t_w²); 1 + ½ t_u² + ½ |t_u t_w| bounds their quotient (checked
-        // numerically over the face, to 0.6 % at 0.02 rad: 10 % is kept for nearer cells).
-        // At most 3 bins either side.
+        // numerically over the face, to 0.6 % at 0.02 rad; 25 % is kept for near cells
+        // and coarse bins). A cell so near that it spans more than WINDOW_MAX bins either
+        // side is not judged (0): returns in it could lie outside any window searched.
         let (tu, tw) = (u / self.inv_bin - 1.0, w / self.inv_bin - 1.0);
-        let base = 1.1 * half_diag * inv_m * self.inv_bin;
+        let base = 1.25 * half_diag * inv_m * self.inv_bin;
         let cross = 0.5 * (tu * tw).abs();
-        let au = (base * (1.0 + 0.5 * tu * tu + cross)).min(3.0);
-        let aw = (base * (1.0 + 0.5 * tw * tw + cross)).min(3.0);
+        let au = base * (1.0 + 0.5 * tu * tu + cross);
+        let aw = base * (1.0 + 0.5 * tw * tw + cross);
+        if !(au <= WINDOW_MAX && aw <= WINDOW_MAX) {
+            return 0;
+        }
         let test = Ball {
             v,
             r2,
             hin2: half_min * half_min,
             hd2: half_diag * half_diag,
             beyond: half_diag + noise_m,
+            r: r2.sqrt(),
+            inner: (half_min / half_diag).min(1.0),
         };
         // The centre's own bin first: on a surface cell (the most tested) its ray ends
         // in the cell and settles the test at once.
@@ -206,7 +228,10 @@ impl RangeImage {
         let n = self.n as f64;
         if u - au < 0.0 || w - aw < 0.0 || u + au >= n || w + aw >= n {
             // Near another face's edge its bins are up to 2× narrower.
-            let a = (2.2 * base / 1.1).min(3.0);
+            let a = 2.0 * base;
+            if a > WINDOW_MAX {
+                return 0;
+            }
             for other in (0..6).filter(|f| *f != face) {
                 if let Some((u2, w2)) = self.uv_on(other, v) {
                     if u2 + a >= 0.0 && w2 + a >= 0.0 && u2 - a < n && w2 - a < n {
@@ -238,8 +263,57 @@ impl RangeImage {
         let n = self.n as isize;
         let (u0, u1) = (fl(u - au).max(0), fl(u + au).min(n - 1));
         let (w0, w1) = (fl(w - aw).max(0), fl(w + aw).min(n - 1));
-        let base = face * self.n;
+        if u0 > u1 || w0 > w1 {
+            return Some(0);
+        }
         let mut through = 0u32;
+        if (u1 - u0 + 1) * (w1 - w0 + 1) <= 64 {
+            self.bins_in(face, (u0, u1), (w0, w1), ball, &mut through)?;
+            return Some(through);
+        }
+        // A wide window, by tiles: a tile whose nearest return lies beyond the cell
+        // (range > r + beyond ≥ t + beyond) cannot block it, and holds a ray through it
+        // only if it meets the inscribed ball's window.
+        let (iu, iw) = (au * ball.inner, aw * ball.inner);
+        let (iu0, iu1) = (fl(u - iu), fl(u + iu));
+        let (iw0, iw1) = (fl(w - iw), fl(w + iw));
+        let far = ((ball.r + ball.beyond) * (1.0 + 1e-6)) as f32;
+        let t = TILE as isize;
+        for tw in w0 / t..=w1 / t {
+            for tu in u0 / t..=u1 / t {
+                let Some(&min) = self
+                    .tiles
+                    .get((face * self.nt + tw as usize) * self.nt + tu as usize)
+                else {
+                    continue;
+                };
+                if min == f32::INFINITY {
+                    continue;
+                }
+                let (bu0, bu1) = ((tu * t).max(u0), (tu * t + t - 1).min(u1));
+                let (bw0, bw1) = ((tw * t).max(w0), (tw * t + t - 1).min(w1));
+                let meets_inner = bu0 <= iu1 && bu1 >= iu0 && bw0 <= iw1 && bw1 >= iw0;
+                if min > far && !meets_inner {
+                    continue;
+                }
+                self.bins_in(face, (bu0, bu1), (bw0, bw1), ball, &mut through)?;
+            }
+        }
+        Some(through)
+    }
+
+    /// The exact test over bins `u0..=u1` × `w0..=w1` of one face: adds the rays
+    /// through the cell, `None` if one ends in it or before it.
+    #[inline(always)]
+    fn bins_in(
+        &self,
+        face: usize,
+        (u0, u1): (isize, isize),
+        (w0, w1): (isize, isize),
+        ball: &Ball,
+        through: &mut u32,
+    ) -> Option<()> {
+        let base = face * self.n;
         for wb in w0..=w1 {
             let row = (base + wb as usize) * self.n;
             for ub in u0..=u1 {
@@ -256,10 +330,10 @@ impl RangeImage {
                 if d[3] as f64 <= t + ball.beyond {
                     return None;
                 }
-                through += (perp2 <= ball.hin2) as u32;
+                *through += (perp2 <= ball.hin2) as u32;
             }
         }
-        Some(through)
+        Some(())
     }
 
     /// Bin coordinates of direction `v` on a given face (possibly beyond its edge), if
@@ -303,9 +377,6 @@ impl RangeImage {
     fn near_rays(&self, a: [f64; 3], b: [f64; 3], radius: f64, k: u32) -> (bool, u32) {
         let k = k.clamp(2, 32);
         let all = if k == 32 { u32::MAX } else { (1u32 << k) - 1 };
-        if self.returns.is_empty() {
-            return (false, 0);
-        }
         let m = [
             0.5 * (a[0] + b[0]),
             0.5 * (a[1] + b[1]),
@@ -410,30 +481,36 @@ impl RangeImage {
         self.rays_through(v, half_min, half_diag, noise_m) > 0
     }
 
-    /// Adds another image of the same bins (the same scan's other points).
+    /// Adds another image of the same bins (the same scan's other points): each bin
+    /// keeps the nearer return.
     pub fn merge(&mut self, other: &RangeImage) {
         if other.n != self.n {
             return;
         }
-        let keep =
-            self.returns.len() == self.count.len() && other.returns.len() == self.count.len();
         for &b in &other.touched {
             let b = b as usize;
-            let (c, r) = (&other.count[b], &other.nearest[b]);
-            if self.count[b] == 0 {
+            let (Some(q), Some(mine)) = (other.returns.get(b), self.returns.get_mut(b)) else {
+                continue;
+            };
+            if mine[3] == 0.0 {
                 self.touched.push(b as u32);
             }
-            self.count[b] = self.count[b].saturating_add(*c);
-            if *r < self.nearest[b] {
-                self.nearest[b] = *r;
-                if keep {
-                    self.returns[b] = other.returns[b];
-                }
+            if mine[3] == 0.0 || q[3] < mine[3] {
+                *mine = *q;
+            }
+            let t = self.tile_of(b);
+            if let Some(m) = self.tiles.get_mut(t) {
+                *m = m.min(q[3]);
             }
         }
         self.max_range = self.max_range.max(other.max_range);
     }
 }
+
+/// The widest bin window a clearing test searches either side of a cell's direction
+/// (81 × 81 bins, through the tiles): at 0.5° bins a 10 cm cell nearer than about 0.3 m
+/// spans more and is not judged.
+const WINDOW_MAX: f64 = 40.0;
 
 /// The cell of a clearing test: centre `v` relative to the origin, its squared range,
 /// the squared radii of its inscribed and circumscribed balls, and how far beyond the
@@ -444,6 +521,9 @@ struct Ball {
     hin2: f64,
     hd2: f64,
     beyond: f64,
+    /// |v| and the inscribed ball's share of the window (half_min / half_diag).
+    r: f64,
+    inner: f64,
 }
 
 #[cfg(test)]
@@ -452,7 +532,7 @@ mod tests {
 
     #[test]
     fn rays_through_counts_only_rays_that_passed() {
-        let mut img = RangeImage::with_returns(0.25);
+        let mut img = RangeImage::new(0.25);
         // Five rays along +x ending at 10 m, 1 mm apart (one bin).
         for k in 0..5 {
             img.add([10.0, 0.001 * k as f64, 0.0]);
@@ -482,7 +562,7 @@ mod tests {
         assert_eq!(
             RangeImage::new(0.25).rays_through([5.0, 0.0, 0.0], hmin, hd, 0.01),
             0,
-            "an image without its returns clears nothing"
+            "an empty image clears nothing"
         );
     }
 }

@@ -263,9 +263,10 @@ impl RasterGrid {
     /// The cell holding a station, or `None` outside the raster.
     #[inline]
     pub fn key_of(&self, st: &Station) -> Option<CellKey> {
-        let fi = (st.chainage / self.cell.along).floor();
-        let fj = (st.y / self.cell.across).floor();
-        let fk = (st.z / self.cell.up).floor();
+        // Times the reciprocal, as every hot loop does, so that all agree to the bit.
+        let fi = (st.chainage * (1.0 / self.cell.along)).floor();
+        let fj = (st.y * (1.0 / self.cell.across)).floor();
+        let fk = (st.z * (1.0 / self.cell.up)).floor();
         if !(fi >= 0.0 && fi < self.slices as f64) {
             return None;
         }
