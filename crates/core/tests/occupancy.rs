@@ -713,14 +713,10 @@ fn reset_and_merge() {
     assert_eq!(fine.nearest_at(c), Some(10.0));
 }
 
-/// Library bug (found writing these tests): `RangeImage::rays_through` searches the
-/// bins about a cell's direction on the cube-map face of its centre only (the window
-/// is clamped to the face), so a return on the neighbouring face that ends inside the
-/// cell does not block it: a cell whose direction lies near a face edge (|x| ≈ |y|,
-/// |y| ≈ |z|, ...) can be "seen through" while a ray ends in it, and gets fewer rays
-/// through than elsewhere (slower clearing there).
+/// Found writing these tests, fixed since: `RangeImage::rays_through` once searched
+/// the bins about a cell's direction on the cube-map face of its centre only, so a
+/// return on the neighbouring face that ended inside the cell did not block it.
 #[test]
-
 fn rays_through_misses_returns_across_a_cube_face_edge() {
     let hd = 0.05 * 3f64.sqrt();
     let c = [5.0, 4.99, 0.0]; // on the +x face, 0.06° from its edge with +y

@@ -10,9 +10,9 @@
 //!
 //! One *chunk* per block length of chainage owns its blocks and a 16-bit index over the
 //! section's 2 × 2 block positions, made when the chunk is first touched. Chunks are
-//! independent, so threads can map disjoint chainage ranges with no locking
-//! ([`Occupancy::add_points_par`]), and a chunk far behind the machine can be dropped or
-//! spilled whole.
+//! independent: threads map under one uncontended lock per chunk
+//! ([`Occupancy::add_points_par`]) and clear disjoint chunks, and a chunk far behind the
+//! machine can be dropped or spilled whole.
 //!
 //! Written by hand rather than taken from a voxel crate: no crate keys its voxels by the
 //! roadway's own (chainage, section) raster, and a general hashed or tree map is what the
@@ -94,23 +94,35 @@ impl Chunk {
             self.index = vec![0; positions as usize];
         }
         let id = match self.index.get(pos as usize).copied().unwrap_or(0) {
-            OVERFLOW => self.overflow.get(&pos).map_or(0, |v| *v as usize),
-            0 => {
+            OVERFLOW if self.overflow.contains_key(&pos) => {
+                self.overflow.get(&pos).map_or(0, |v| *v as usize)
+            }
+            // (An OVERFLOW entry without its table entry cannot happen; should it, the
+            // position gets a block of its own rather than another's.)
+            _ if self
+                .index
+                .get(pos as usize)
+                .is_some_and(|e| *e != 0 && *e != OVERFLOW) =>
+            {
+                self.index[pos as usize] as usize - 1
+            }
+            _ => {
                 let id = self.blocks.len();
                 if id == self.blocks.capacity() {
                     // Grow by an eighth, not double: the pool is most of the memory.
                     self.blocks.reserve_exact((id / 8).max(16));
                 }
                 self.blocks.push([0; 32]);
-                if id < OVERFLOW as usize - 1 {
-                    self.index[pos as usize] = id as u16 + 1;
-                } else {
-                    self.index[pos as usize] = OVERFLOW;
-                    self.overflow.insert(pos, id as u32);
+                if let Some(e) = self.index.get_mut(pos as usize) {
+                    if id < OVERFLOW as usize - 1 {
+                        *e = id as u16 + 1;
+                    } else {
+                        *e = OVERFLOW;
+                        self.overflow.insert(pos, id as u32);
+                    }
                 }
                 id
             }
-            e => e as usize - 1,
         };
         id
     }
@@ -558,6 +570,16 @@ impl Occupancy {
         threads: usize,
     ) -> u64 {
         let cell = grid.cell();
+        // A grid other than this layer's, or a noise margin that is not a distance,
+        // would clear the wrong cells: clear none.
+        let (j0, nj) = grid.j_range();
+        let (k0, nk) = grid.k_range();
+        if (j0, nj, k0, nk, grid.slices()) != (self.j0, self.nj, self.k0, self.nk, self.slices)
+            || 1.0 / cell.along != self.geo.inv[0]
+            || !(noise_m >= 0.0 && noise_m.is_finite())
+        {
+            return 0;
+        }
         let (lo, hi) = self.chunk_span(origin_chainage, reach_m, cell.along);
         if lo >= hi {
             return 0;
