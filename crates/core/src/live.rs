@@ -266,7 +266,29 @@ impl LiveMap {
         });
         let mut cleared = 0;
         let mut image_back = None;
-        if let (true, Some(o)) = (self.config.clearing, origin) {
+        let clearing = self.config.clearing && origin.is_some();
+        // With clearing the scan's own cells are found first: clearing leaves them alone
+        // (a cell the scan hits it has not seen through), then they are hit.
+        let mut staged = None;
+        if clearing {
+            let design = &self.design;
+            staged = Some(match map {
+                StationMap::Straight { to, .. } => {
+                    self.occ.stage_points(&|p| to.apply(p), range, pts)
+                }
+                StationMap::Curved { to_roadway, .. } => self.occ.stage_points(
+                    &|p| {
+                        let st = design
+                            .alignment
+                            .locate(Point::from_array(to_roadway.apply(p)));
+                        [st.chainage, st.y, st.z]
+                    },
+                    range,
+                    pts,
+                ),
+            });
+        }
+        if let (true, Some(o)) = (clearing, origin) {
             let image = self.range_image(pts, o, threads);
             let s_o = self.station_of(&map, o)[0];
             // On a curve a cell within the image's reach can lie farther along the
@@ -307,12 +329,16 @@ impl LiveMap {
             image_back = Some(image);
         }
         let design = &self.design;
-        let hits = match map {
-            StationMap::Straight { to, .. } => {
+        let hits = match (staged, map) {
+            (Some(mut counts), _) => {
+                counts.new_cells = self.occ.commit_staged();
+                counts
+            }
+            (None, StationMap::Straight { to, .. }) => {
                 self.occ
                     .add_points_par(&|p| to.apply(p), range, pts, threads)
             }
-            StationMap::Curved { to_roadway, .. } => self.occ.add_points_par(
+            (None, StationMap::Curved { to_roadway, .. }) => self.occ.add_points_par(
                 &|p| {
                     let st = design
                         .alignment

@@ -992,3 +992,49 @@ fn a_return_inside_a_near_cell_blocks_it() {
     img.add([3.0, 0.0, 0.0]);
     assert_eq!(img.rays_through([0.2, 0.0, 0.0], 0.05, 0.0866, 0.01), 0);
 }
+
+/// Cells the scan hits itself are left alone by its clearing (as in the detector):
+/// staged, cleared, committed, a cell crossed by the scan's rays and hit by one of its
+/// points keeps its score and gains the hit; without staging it loses a ray's worth.
+#[test]
+fn the_scans_own_cells_are_not_cleared_by_it() {
+    let g = grid(20.0, 4.0, 3.0, CellSize::cube(0.1).unwrap(), 0.5);
+    let cell = [5.05, 0.05, 1.55];
+    let origin = [2.0, 0.05, 1.55];
+    // A ray along +x through the cell, ending 3 m beyond it.
+    let mut img = RangeImage::new(0.5);
+    img.add([6.0, 0.0, 0.0]);
+    let place = |st: [f64; 3]| st;
+    let run = |staged: bool| {
+        let mut o = Occupancy::new(&g);
+        o.add_points(&ident, None, &[cell]);
+        if staged {
+            o.stage_points(&ident, None, &[cell]);
+        }
+        o.clear(&g, &img, origin, origin[0], 10.0, 0.01, &place, 1);
+        if staged {
+            o.commit_staged();
+        } else {
+            o.add_points(&ident, None, &[cell]);
+        }
+        let k = key_of(&g, cell);
+        o.score(k.0, k.1, k.2)
+    };
+    assert_eq!(run(true), 2 * OCC_HIT);
+    assert_eq!(run(false), 2 * OCC_HIT - OCC_MISS);
+}
+
+fn key_of(g: &RasterGrid, p: [f64; 3]) -> (u32, u32, u32) {
+    let k = g
+        .key_of(&cutmap_core::design::Station {
+            chainage: p[0],
+            y: p[1],
+            z: p[2],
+        })
+        .unwrap();
+    (
+        k.i as u32,
+        (k.j - g.j_range().0) as u32,
+        (k.k - g.k_range().0) as u32,
+    )
+}

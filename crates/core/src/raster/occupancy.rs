@@ -127,6 +127,16 @@ impl Chunk {
         id
     }
 
+    /// The id of the block at `pos`, if there is one.
+    #[inline]
+    fn block_id(&self, pos: u32) -> Option<usize> {
+        match *self.index.get(pos as usize)? {
+            0 => None,
+            OVERFLOW => self.overflow.get(&pos).map(|v| *v as usize),
+            e => Some(e as usize - 1),
+        }
+    }
+
     #[inline]
     fn block_mut(&mut self, pos: u32) -> Option<&mut Block> {
         let id = match *self.index.get(pos as usize)? {
@@ -281,6 +291,13 @@ pub struct Occupancy {
     slices: u32,
     zones: Vec<u8>,
     chunks: Vec<Chunk>,
+    /// A scan's cell codes between [`Occupancy::stage_points`] and
+    /// [`Occupancy::commit_staged`].
+    staged: Vec<u64>,
+    /// Per chunk, per block: the cells of the staged points (empty: none), which
+    /// clearing leaves alone; and the chunks marked.
+    marks: Vec<Vec<u64>>,
+    marked: Vec<u32>,
 }
 
 impl Occupancy {
@@ -312,6 +329,9 @@ impl Occupancy {
                 .map(|t| grid.section_cell_at(t).zone as u8)
                 .collect(),
             chunks: vec![Chunk::default(); slices.div_ceil(OCC_CHUNK_SLICES) as usize],
+            staged: Vec::new(),
+            marks: vec![Vec::new(); slices.div_ceil(OCC_CHUNK_SLICES) as usize],
+            marked: Vec::new(),
         }
     }
 
@@ -550,13 +570,84 @@ impl Occupancy {
         counts
     }
 
-    /// Free-space clearing of one scan (run it before the scan's own hits): every
-    /// occupied cell within the image's reach that the scan saw through
-    /// ([`RangeImage::seen_through`]: a kept ray crosses the cell and ends beyond it by
-    /// more than `noise_m`, none ends in it) loses [`OCC_MISS`]. On a straight the cell is
-    /// a box; on a curve its box is the tangent approximation of the wedge. `place` carries a (chainage, y, z) to the scan's frame, where
-    /// the image's `origin` is; `reach_m` bounds the chainage searched either side of
-    /// `origin_chainage`. Returns the cells freed.
+    /// Maps a scan's points as [`Occupancy::add_points`] does, but holds their hits
+    /// back: [`Occupancy::clear`] then leaves the cells they fall in alone (a cell the
+    /// scan hits is not seen through by it, as in the detector), and
+    /// [`Occupancy::commit_staged`] applies them. Returns the counts but `new_cells`.
+    pub fn stage_points<P: Xyz>(
+        &mut self,
+        station: &(impl Fn([f64; 3]) -> [f64; 3] + Sync),
+        range: Option<RangeLimits>,
+        pts: &[P],
+    ) -> HitCounts {
+        self.unmark();
+        let (g, zones) = (self.geo, &self.zones);
+        let mut counts = HitCounts::default();
+        let staged = &mut self.staged;
+        staged.clear();
+        for p in pts {
+            match where_of(&g, zones, station, range.as_ref(), p.xyz()) {
+                Where::Cell { code, zone } => {
+                    staged.push(code);
+                    counts.per_zone[zone as usize & 3] += 1;
+                }
+                Where::Outside => counts.outside_raster += 1,
+                Where::OutOfRange => counts.out_of_range += 1,
+            }
+        }
+        counts.in_raster = counts.per_zone.iter().sum();
+        for &code in staged.iter() {
+            let ci = (code >> 32) as usize;
+            let (Some(ch), Some(m)) = (self.chunks.get(ci), self.marks.get_mut(ci)) else {
+                continue;
+            };
+            // Only cells already occupied can be cleared: blocks that exist.
+            let Some(id) = ch.block_id(((code >> 6) & 0x3ff_ffff) as u32) else {
+                continue;
+            };
+            if m.is_empty() {
+                m.resize(ch.blocks.len(), 0);
+                self.marked.push(ci as u32);
+            }
+            if let Some(w) = m.get_mut(id) {
+                *w |= 1 << (code & 63);
+            }
+        }
+        counts
+    }
+
+    /// Applies the hits of [`Occupancy::stage_points`]; returns the cells that were free.
+    pub fn commit_staged(&mut self) -> u64 {
+        let positions = self.geo.positions;
+        let staged = std::mem::take(&mut self.staged);
+        let new = staged
+            .chunks(BATCH)
+            .map(|b| apply_codes(&mut self.chunks, 0, b, positions))
+            .sum();
+        self.staged = staged;
+        self.staged.clear();
+        self.unmark();
+        new
+    }
+
+    fn unmark(&mut self) {
+        for &ci in &self.marked {
+            if let Some(m) = self.marks.get_mut(ci as usize) {
+                m.clear();
+            }
+        }
+        self.marked.clear();
+    }
+
+    /// Free-space clearing of one scan (run it before the scan's own hits; cells of
+    /// [`Occupancy::stage_points`] are left alone): every occupied cell within the
+    /// image's reach that the scan saw through ([`RangeImage::rays_through`]: kept rays
+    /// cross the cell and end beyond it by more than `noise_m`, none ends in it) loses
+    /// [`OCC_MISS`] per ray, at most [`OCC_SCORE_MAX`] a scan. The cell is tested as balls
+    /// around its centre, which suit a curve's wedges as well as a straight's boxes.
+    /// `place` carries a (chainage, y, z) to the scan's frame, where the image's `origin`
+    /// is; `reach_m` bounds the chainage searched either side of `origin_chainage`.
+    /// Returns the cells freed.
     #[allow(clippy::too_many_arguments)]
     pub fn clear(
         &mut self,
@@ -599,12 +690,16 @@ impl Occupancy {
             reach2: image.max_range_m().powi(2),
             origin,
         };
+        let marks = &self.marks;
         let chunks = &mut self.chunks[lo as usize..hi as usize];
         if threads <= 1 || chunks.len() < 2 {
             return chunks
                 .iter_mut()
                 .enumerate()
-                .map(|(n, ch)| clear_chunk(ch, lo + n as u32, &ctx, image, place))
+                .map(|(n, ch)| {
+                    let ci = lo + n as u32;
+                    clear_chunk(ch, ci, mark_of(marks, ci), &ctx, image, place)
+                })
                 .sum();
         }
         use rayon::prelude::*;
@@ -617,7 +712,10 @@ impl Occupancy {
             .map(|(p, part)| {
                 part.iter_mut()
                     .enumerate()
-                    .map(|(n, ch)| clear_chunk(ch, lo + (p * PIECE + n) as u32, &ctx, image, place))
+                    .map(|(n, ch)| {
+                        let ci = lo + (p * PIECE + n) as u32;
+                        clear_chunk(ch, ci, mark_of(marks, ci), &ctx, image, place)
+                    })
                     .sum::<u64>()
             })
             .sum()
@@ -673,9 +771,15 @@ struct ClearCtx {
     origin: [f64; 3],
 }
 
+/// The staged cells of chunk `ci` (see [`Occupancy::stage_points`]).
+fn mark_of(marks: &[Vec<u64>], ci: u32) -> &[u64] {
+    marks.get(ci as usize).map_or(&[], |m| m.as_slice())
+}
+
 fn clear_chunk(
     ch: &mut Chunk,
     ci: u32,
+    hit: &[u64],
     x: &ClearCtx,
     image: &RangeImage,
     place: &impl Fn([f64; 3]) -> [f64; 3],
@@ -736,9 +840,10 @@ fn clear_chunk(
         // Per cell of the block, the score to take off.
         let mut gone = [0u8; 64];
         let mut any = false;
+        let staged = hit.get(id).copied().unwrap_or(0);
         for_nonzero(block, |c, _| {
             let (i, j, k) = (i0 + (c >> 2), jb * 2 + ((c >> 1) & 1), kb * 2 + (c & 1));
-            if j >= x.nj || k >= x.nk || slices & (1 << (c >> 2)) == 0 {
+            if j >= x.nj || k >= x.nk || slices & (1 << (c >> 2)) == 0 || staged & (1 << c) != 0 {
                 return;
             }
             let p = place([
