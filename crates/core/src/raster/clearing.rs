@@ -73,21 +73,13 @@ impl RangeImage {
             if let Some(q) = self.returns.get_mut(b as usize) {
                 *q = [0.0; 4];
             }
-            let t = self.tile_of(b as usize);
-            if let Some(m) = self.tiles.get_mut(t) {
-                *m = f32::INFINITY;
-            }
+        }
+        if !self.touched.is_empty() {
+            // A few thousand tiles: filling them beats finding each one's index.
+            self.tiles.fill(f32::INFINITY);
         }
         self.touched.clear();
         self.max_range = 0.0;
-    }
-
-    /// The tile of bin `b`.
-    #[inline]
-    fn tile_of(&self, b: usize) -> usize {
-        let (face, rest) = (b / (self.n * self.n), b % (self.n * self.n));
-        let (w, u) = (rest / self.n, rest % self.n);
-        (face * self.nt + w / TILE) * self.nt + u / TILE
     }
 
     /// Bin angle, rad.
@@ -138,7 +130,8 @@ impl RangeImage {
         };
         // On a face's diagonal edge (|a| = m) u is n exactly: the last bin holds it.
         let last = self.n as isize - 1;
-        let Some(b) = self.bin(face, (u as isize).min(last), (w as isize).min(last)) else {
+        let (ui, wi) = ((u as isize).min(last), (w as isize).min(last));
+        let Some(b) = self.bin(face, ui, wi) else {
             return;
         };
         let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
@@ -158,7 +151,7 @@ impl RangeImage {
         if r as f32 > self.max_range {
             self.max_range = r as f32;
         }
-        let t = self.tile_of(b);
+        let t = (face * self.nt + wi as usize / TILE) * self.nt + ui as usize / TILE;
         if let Some(m) = self.tiles.get_mut(t) {
             *m = m.min(r as f32);
         }
@@ -498,10 +491,9 @@ impl RangeImage {
             if mine[3] == 0.0 || q[3] < mine[3] {
                 *mine = *q;
             }
-            let t = self.tile_of(b);
-            if let Some(m) = self.tiles.get_mut(t) {
-                *m = m.min(q[3]);
-            }
+        }
+        for (m, o) in self.tiles.iter_mut().zip(&other.tiles) {
+            *m = m.min(*o);
         }
         self.max_range = self.max_range.max(other.max_range);
     }
