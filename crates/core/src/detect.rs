@@ -966,9 +966,7 @@ impl Detector {
     /// scan saw through loses score. Returns the cells emptied.
     fn clear(&mut self, chain: &Chain, origin: [f64; 3], img: &RangeImage) -> u64 {
         let cell = self.grid.cell();
-        let half_min = 0.5 * cell.along.min(cell.across).min(cell.up);
-        let half_diag =
-            0.5 * (cell.along * cell.along + cell.across * cell.across + cell.up * cell.up).sqrt();
+        let (half_min, half_diag) = (cell.half_min(), cell.half_diagonal());
         let reach = img.max_range_m().min(self.config.max_range_m);
         let o_road = Point::<Roadway>::from_array(chain.to_roadway.apply(origin));
         let o_st = self.design.alignment.locate(o_road);
@@ -977,8 +975,7 @@ impl Detector {
         }
         // On a curve a cell within reach can lie farther along the chainage than the
         // reach: give it the section's half-size on top.
-        let b = self.design.section.outline().bbox();
-        let along = reach + 0.5 * ((b[2] - b[0]).powi(2) + (b[3] - b[1]).powi(2)).sqrt();
+        let along = reach + self.design.section.outline().half_diagonal();
         let from = ((o_st.chainage - along) / cell.along).floor().max(0.0) as u32;
         let to = (((o_st.chainage + along) / cell.along).ceil().max(0.0) as u32).saturating_add(1);
         let back = chain.to_roadway.inverse();

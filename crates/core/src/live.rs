@@ -293,9 +293,7 @@ impl LiveMap {
             let s_o = self.station_of(&map, o)[0];
             // On a curve a cell within the image's reach can lie farther along the
             // chainage than the reach: give it the section's half-size on top.
-            let b = self.design.section.outline().bbox();
-            let reach =
-                image.max_range_m() + 0.5 * ((b[2] - b[0]).powi(2) + (b[3] - b[1]).powi(2)).sqrt();
+            let reach = image.max_range_m() + self.design.section.outline().half_diagonal();
             let design = &self.design;
             cleared = match map {
                 StationMap::Straight { from, .. } => self.occ.clear(

@@ -421,6 +421,12 @@ impl Outline {
     pub fn bbox(&self) -> [f64; 4] {
         self.bbox
     }
+    /// Half the diagonal of the bounding box, m: how far any point of the section lies
+    /// from its middle at most.
+    pub fn half_diagonal(&self) -> f64 {
+        let b = self.bbox;
+        0.5 * (b[2] - b[0]).hypot(b[3] - b[1])
+    }
     /// Point of the outline at length coordinate `u` (m, wrapped into the outline length).
     pub fn point_at(&self, u: f64) -> SectionXy {
         let (i, t) = self.locate_u(u);

@@ -51,6 +51,14 @@ impl CellSize {
     pub fn volume(&self) -> f64 {
         self.along * self.across * self.up
     }
+    /// Radius of the ball inside the cell (half its smallest edge), m.
+    pub fn half_min(&self) -> f64 {
+        0.5 * self.along.min(self.across).min(self.up)
+    }
+    /// Radius of the ball around the cell (half its diagonal), m.
+    pub fn half_diagonal(&self) -> f64 {
+        0.5 * (self.along * self.along + self.across * self.across + self.up * self.up).sqrt()
+    }
 }
 
 /// The four functional zones of SPEC §4, judged at a cell's centre.

@@ -682,9 +682,8 @@ impl Occupancy {
             nj: self.nj,
             nk: self.nk,
             nbk: self.geo.nbk,
-            half_min: 0.5 * cell.along.min(cell.across).min(cell.up),
-            half_diag: 0.5
-                * (cell.along * cell.along + cell.across * cell.across + cell.up * cell.up).sqrt(),
+            half_min: cell.half_min(),
+            half_diag: cell.half_diagonal(),
             block_spread: 0.5 * (cell.across * cell.across + cell.up * cell.up).sqrt(),
             noise_m,
             reach2: image.max_range_m().powi(2),
