@@ -46,8 +46,6 @@ struct Chunk {
     index: Vec<u16>,
     blocks: Vec<Block>,
     overflow: HashMap<u32, u32, foldhash::fast::FixedState>,
-    /// Cells with a score above 0.
-    occupied: u64,
 }
 
 impl Chunk {
@@ -187,8 +185,10 @@ fn bump(b: &mut Block, c: u32) -> bool {
     let byte = &mut b[(c >> 1) as usize];
     let sh = (c & 1) * 4;
     let v = (*byte >> sh) & 0xf;
+    // The new score is not below the old: adding the difference cannot carry out of
+    // the nibble.
     let n = (v + OCC_HIT).min(OCC_SCORE_MAX);
-    *byte = (*byte & !(0xf << sh)) | (n << sh);
+    *byte = byte.wrapping_add((n - v) << sh);
     v == 0
 }
 
@@ -218,7 +218,7 @@ struct Geo {
     nj: f64,
     nk: f64,
     slices: f64,
-    nk_u: u32,
+
     nbk: u32,
     positions: u32,
 }
@@ -291,6 +291,8 @@ pub struct Occupancy {
     slices: u32,
     zones: Vec<u8>,
     chunks: Vec<Chunk>,
+    /// Cells with a score above 0.
+    occupied: u64,
     /// A scan's cell codes between [`Occupancy::stage_points`] and
     /// [`Occupancy::commit_staged`].
     staged: Vec<u64>,
@@ -316,7 +318,7 @@ impl Occupancy {
                 nj: nj as f64,
                 nk: nk as f64,
                 slices: slices as f64,
-                nk_u: nk,
+
                 nbk,
                 positions: nbj * nbk,
             },
@@ -329,6 +331,7 @@ impl Occupancy {
                 .map(|t| grid.section_cell_at(t).zone as u8)
                 .collect(),
             chunks: vec![Chunk::default(); slices.div_ceil(OCC_CHUNK_SLICES) as usize],
+            occupied: 0,
             staged: Vec::new(),
             marks: vec![Vec::new(); slices.div_ceil(OCC_CHUNK_SLICES) as usize],
             marked: Vec::new(),
@@ -359,7 +362,7 @@ impl Occupancy {
         let positions = self.geo.positions;
         let ch = &mut self.chunks[ci];
         let new = bump(ch.block_mut_or_new(pos, positions), c);
-        ch.occupied += new as u64;
+        self.occupied += new as u64;
         new
     }
 
@@ -370,7 +373,7 @@ impl Occupancy {
         };
         let ch = &mut self.chunks[ci];
         let freed = ch.block_mut(pos).is_some_and(|b| drop_one(b, c));
-        ch.occupied -= freed as u64;
+        self.occupied -= freed as u64;
         freed
     }
 
@@ -383,7 +386,7 @@ impl Occupancy {
 
     /// Cells with a score above 0.
     pub fn occupied_cells(&self) -> u64 {
-        self.chunks.iter().map(|c| c.occupied).sum()
+        self.occupied
     }
 
     /// Bytes held: blocks, chunk indexes and chunk headers (the zone table is the
@@ -444,30 +447,16 @@ impl Occupancy {
         let mut counts = HitCounts::default();
         let (g, zones) = (self.geo, &self.zones);
         let chunks = &mut self.chunks;
-        let mut per_zone = [0u64; 4];
         // In batches: first the arithmetic of a batch, then its block lookups, then its
         // scores, so that the lookups of many points are in flight at once instead of
         // each waiting on the one before (the map is a few MB, beyond the L2 cache).
-        let mut codes = [0u64; BATCH];
-        let mut m = 0;
-        for p in pts {
-            match where_of(&g, zones, station, range.as_ref(), p.xyz()) {
-                Where::Cell { code, zone } => {
-                    codes[m] = code;
-                    m += 1;
-                    per_zone[zone as usize & 3] += 1;
-                    if m == BATCH {
-                        counts.new_cells += apply_codes(chunks, 0, &codes, g.positions);
-                        m = 0;
-                    }
-                }
-                Where::Outside => counts.outside_raster += 1,
-                Where::OutOfRange => counts.out_of_range += 1,
-            }
+        let mut codes = [NO_CELL; BATCH];
+        for batch in pts.chunks(BATCH) {
+            codes_of(&g, zones, station, range.as_ref(), batch, &mut codes).into(&mut counts);
+            counts.new_cells += apply_codes(chunks, 0, &codes[..batch.len()], g.positions);
         }
-        counts.new_cells += apply_codes(chunks, 0, &codes[..m], g.positions);
-        counts.in_raster = per_zone.iter().sum();
-        counts.per_zone = per_zone;
+        counts.in_raster = counts.per_zone.iter().sum();
+        self.occupied += counts.new_cells;
         counts
     }
 
@@ -498,7 +487,7 @@ impl Occupancy {
         let left = Mutex::new((0usize, pts.len().div_ceil(PAR_RUN)));
         let work = |from_back: bool| {
             let mut k = HitCounts::default();
-            let mut codes = [0u64; BATCH];
+            let mut codes = [NO_CELL; BATCH];
             loop {
                 let r = {
                     let mut l = left.lock().unwrap_or_else(PoisonError::into_inner);
@@ -515,18 +504,8 @@ impl Occupancy {
                 };
                 let run = &pts[r * PAR_RUN..((r + 1) * PAR_RUN).min(pts.len())];
                 for batch in run.chunks(BATCH) {
-                    let mut m = 0;
-                    for p in batch {
-                        match where_of(&g, zones, station, range.as_ref(), p.xyz()) {
-                            Where::Cell { code, zone } => {
-                                codes[m] = code;
-                                m += 1;
-                                k.per_zone[zone as usize & 3] += 1;
-                            }
-                            Where::Outside => k.outside_raster += 1,
-                            Where::OutOfRange => k.out_of_range += 1,
-                        }
-                    }
+                    let m = batch.len();
+                    codes_of(&g, zones, station, range.as_ref(), batch, &mut codes).into(&mut k);
                     // Runs of one chunk under its lock.
                     let mut n = 0;
                     while n < m {
@@ -567,6 +546,7 @@ impl Occupancy {
             counts.add(&k);
         }
         counts.in_raster = counts.per_zone.iter().sum();
+        self.occupied += counts.new_cells;
         counts
     }
 
@@ -585,15 +565,10 @@ impl Occupancy {
         let mut counts = HitCounts::default();
         let staged = &mut self.staged;
         staged.clear();
-        for p in pts {
-            match where_of(&g, zones, station, range.as_ref(), p.xyz()) {
-                Where::Cell { code, zone } => {
-                    staged.push(code);
-                    counts.per_zone[zone as usize & 3] += 1;
-                }
-                Where::Outside => counts.outside_raster += 1,
-                Where::OutOfRange => counts.out_of_range += 1,
-            }
+        let mut codes = [NO_CELL; BATCH];
+        for batch in pts.chunks(BATCH) {
+            codes_of(&g, zones, station, range.as_ref(), batch, &mut codes).into(&mut counts);
+            staged.extend(codes[..batch.len()].iter().filter(|&&c| c != NO_CELL));
         }
         counts.in_raster = counts.per_zone.iter().sum();
         for &code in staged.iter() {
@@ -627,6 +602,7 @@ impl Occupancy {
         self.staged = staged;
         self.staged.clear();
         self.unmark();
+        self.occupied += new;
         new
     }
 
@@ -691,33 +667,36 @@ impl Occupancy {
         };
         let marks = &self.marks;
         let chunks = &mut self.chunks[lo as usize..hi as usize];
-        if threads <= 1 || chunks.len() < 2 {
-            return chunks
+        let freed = if threads <= 1 || chunks.len() < 2 {
+            chunks
                 .iter_mut()
                 .enumerate()
                 .map(|(n, ch)| {
                     let ci = lo + n as u32;
                     clear_chunk(ch, ci, mark_of(marks, ci), &ctx, image, place)
                 })
-                .sum();
-        }
-        use rayon::prelude::*;
-        // Small pieces that rayon shares out as threads free up: the work per chunk is
-        // far from even (cells near the scanner test many bins).
-        const PIECE: usize = 2;
-        chunks
-            .par_chunks_mut(PIECE)
-            .enumerate()
-            .map(|(p, part)| {
-                part.iter_mut()
-                    .enumerate()
-                    .map(|(n, ch)| {
-                        let ci = lo + (p * PIECE + n) as u32;
-                        clear_chunk(ch, ci, mark_of(marks, ci), &ctx, image, place)
-                    })
-                    .sum::<u64>()
-            })
-            .sum()
+                .sum()
+        } else {
+            use rayon::prelude::*;
+            // Small pieces that rayon shares out as threads free up: the work per chunk
+            // is far from even (cells near the scanner test many bins).
+            const PIECE: usize = 2;
+            chunks
+                .par_chunks_mut(PIECE)
+                .enumerate()
+                .map(|(p, part)| {
+                    part.iter_mut()
+                        .enumerate()
+                        .map(|(n, ch)| {
+                            let ci = lo + (p * PIECE + n) as u32;
+                            clear_chunk(ch, ci, mark_of(marks, ci), &ctx, image, place)
+                        })
+                        .sum::<u64>()
+                })
+                .sum()
+        };
+        self.occupied -= freed;
+        freed
     }
 
     fn chunk_span(&self, s: f64, reach: f64, e1: f64) -> (u32, u32) {
@@ -783,7 +762,7 @@ fn clear_chunk(
     image: &RangeImage,
     place: &impl Fn([f64; 3]) -> [f64; 3],
 ) -> u64 {
-    if ch.occupied == 0 {
+    if ch.blocks.is_empty() {
         return 0;
     }
     let i0 = ci * OCC_CHUNK_SLICES;
@@ -792,7 +771,6 @@ fn clear_chunk(
         index,
         blocks,
         overflow,
-        occupied,
     } = ch;
     let mut visit = |pos: u32, id: usize| {
         let (jb, kb) = (pos / x.nbk, pos % x.nbk);
@@ -880,7 +858,6 @@ fn clear_chunk(
             e => visit(pos as u32, e as usize - 1),
         }
     }
-    *occupied -= freed;
     freed
 }
 
@@ -900,70 +877,123 @@ const BATCH: usize = 64;
 /// `lo`); returns the cells that were free.
 #[inline]
 fn apply_codes(chunks: &mut [Chunk], lo: u64, codes: &[u64], positions: u32) -> u64 {
-    let mut ids = [u32::MAX; BATCH];
-    for (id, &code) in ids.iter_mut().zip(codes) {
+    let mut new_cells = 0;
+    for &code in codes {
         let ci = (code >> 32).wrapping_sub(lo) as usize;
         if let Some(ch) = chunks.get_mut(ci) {
-            *id = ch.block_id_or_new(((code >> 6) & 0x3ff_ffff) as u32, positions);
-        }
-    }
-    let mut new_cells = 0;
-    for (&id, &code) in ids.iter().zip(codes) {
-        let ci = (code >> 32).wrapping_sub(lo) as usize;
-        if let Some(b) = chunks
-            .get_mut(ci)
-            .and_then(|ch| ch.blocks.get_mut(id as usize))
-        {
-            let new = bump(b, (code & 63) as u32);
-            new_cells += new as u64;
-            chunks[ci].occupied += new as u64;
+            let b = ch.block_mut_or_new(((code >> 6) & 0x3ff_ffff) as u32, positions);
+            let new = bump(b, (code & 63) as u32) as u64;
+            new_cells += new;
         }
     }
     new_cells
 }
 
-/// Where a point goes.
-enum Where {
-    /// Into the cell of `code` (chunk « 32 | block position « 6 | cell), in the zone `zone`.
-    Cell { code: u64, zone: u8 },
-    /// Outside the raster, or not a number.
-    Outside,
-    /// Beyond the range limits.
-    OutOfRange,
+/// Cell code of a point outside the raster or beyond the range limits: its chunk
+/// (`u32::MAX`) is no chunk, so [`apply_codes`] skips it. (A real code has a zero
+/// bit: positions are below 2²⁶.)
+const NO_CELL: u64 = u64::MAX;
+
+/// What [`codes_of`] counted in a batch.
+#[derive(Clone, Copy, Debug, Default)]
+struct BatchCounts {
+    /// Points per zone, 16 bits a zone (a batch is at most [`BATCH`] points).
+    zones: u64,
+    out_of_range: u64,
+    outside: u64,
 }
 
-/// The per-point arithmetic: frame, range, cell, zone.
+impl BatchCounts {
+    #[inline]
+    fn into(self, counts: &mut HitCounts) {
+        for (z, n) in counts.per_zone.iter_mut().enumerate() {
+            *n += (self.zones >> (16 * z)) & 0xffff;
+        }
+        counts.out_of_range += self.out_of_range;
+        counts.outside_raster += self.outside;
+    }
+}
+
+/// 2⁵²: an integral f64 in [0, 2⁵²) plus this has the integer in its low mantissa bits.
+/// This is how [`codes_of`] turns its cell indices into integers lane by lane: x86-64-v2
+/// has no vector conversion of f64 to unsigned integers, and Rust's saturating `as`
+/// casts keep the loop scalar.
+const MAGIC: f64 = 4_503_599_627_370_496.0;
+
+/// The low 32 bits of `v`, an integral f64 in [0, 2³²); garbage otherwise (callers mask).
 #[inline(always)]
-fn where_of(
+fn low_u32(v: f64) -> u64 {
+    (v + MAGIC).to_bits() & 0xffff_ffff
+}
+
+/// The per-point arithmetic of up to [`BATCH`] points: frame, range, cell, zone.
+/// `codes[n]` gets the cell code of point n (chunk « 32 | block position « 6 | cell),
+/// or [`NO_CELL`].
+///
+/// In three passes over the batch: the frame (the `station` closure, per point), then
+/// the cell of every lane in plain f64 arithmetic without branches, which the compiler
+/// vectorises, then the zone table. The cell is the detector's to the bit:
+/// ⌊y / e⌋ − j0 (not ⌊y / e − j0⌋, which can round up onto the next integer); all the
+/// index arithmetic is on integral f64 well below 2⁵², so exact. NaN fails every test.
+#[inline(always)]
+fn codes_of<P: Xyz>(
     g: &Geo,
     zones: &[u8],
     station: &impl Fn([f64; 3]) -> [f64; 3],
     range: Option<&RangeLimits>,
-    p: [f64; 3],
-) -> Where {
-    if let Some(r) = range {
-        let v = [p[0] - r.origin[0], p[1] - r.origin[1], p[2] - r.origin[2]];
-        let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-        if !(r2 >= r.min_m * r.min_m && r2 <= r.max_m * r.max_m) {
-            return Where::OutOfRange;
+    pts: &[P],
+    codes: &mut [u64; BATCH],
+) -> BatchCounts {
+    let mut c = BatchCounts::default();
+    // Lanes past the batch's points stay NaN: no cell.
+    let mut st = [[f64::NAN; BATCH]; 3];
+    let mut in_range = [true; BATCH];
+    for (q, p) in pts.iter().enumerate().take(BATCH) {
+        let p = p.xyz();
+        if let Some(r) = range {
+            let v = [p[0] - r.origin[0], p[1] - r.origin[1], p[2] - r.origin[2]];
+            let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+            let ok = r2 >= r.min_m * r.min_m && r2 <= r.max_m * r.max_m;
+            in_range[q] = ok;
+            c.out_of_range += !ok as u64;
         }
+        let [s, y, z] = station(p);
+        st[0][q] = s;
+        st[1][q] = y;
+        st[2][q] = z;
     }
-    let [s, y, z] = station(p);
-    // The detector's cell to the bit: ⌊y / e⌋ − j0 (not ⌊y / e − j0⌋, which can round
-    // up onto the next integer). One instruction on x86-64-v2 (.cargo/config.toml).
-    // NaN fails every test.
-    let fi = s * g.inv[0];
-    let fj = (y * g.inv[1]).floor() - g.j0;
-    let fk = (z * g.inv[2]).floor() - g.k0;
-    if !(fi >= 0.0 && fi < g.slices && fj >= 0.0 && fj < g.nj && fk >= 0.0 && fk < g.nk) {
-        return Where::Outside;
+    let mut table = [0u32; BATCH];
+    let chunk_slices = OCC_CHUNK_SLICES as f64;
+    let nbk = g.nbk as f64;
+    for q in 0..BATCH {
+        let fi = (st[0][q] * g.inv[0]).floor();
+        let fj = (st[1][q] * g.inv[1]).floor() - g.j0;
+        let fk = (st[2][q] * g.inv[2]).floor() - g.k0;
+        let ok = in_range[q]
+            & (fi >= 0.0)
+            & (fi < g.slices)
+            & (fj >= 0.0)
+            & (fj < g.nj)
+            & (fk >= 0.0)
+            & (fk < g.nk);
+        let chunk = (fi * (1.0 / chunk_slices)).floor();
+        let (jb, kb) = ((fj * 0.5).floor(), (fk * 0.5).floor());
+        // Block position « 6 | slice in chunk « 2 | j odd « 1 | k odd (cell_in_block).
+        let low = (jb * nbk + kb) * 64.0
+            + (fi - chunk * chunk_slices) * 4.0
+            + (fj - jb * 2.0) * 2.0
+            + (fk - kb * 2.0);
+        let keep = (ok as u64).wrapping_neg();
+        codes[q] = ((low_u32(chunk) << 32) | low_u32(low)) | !keep;
+        table[q] = (low_u32(fj * g.nk + fk) & keep) as u32;
     }
-    let (i, j, k) = (fi as u32, fj as u32, fk as u32);
-    let code = ((i / OCC_CHUNK_SLICES) as u64) << 32
-        | (((j >> 1) * g.nbk + (k >> 1)) as u64) << 6
-        | cell_in_block(i % OCC_CHUNK_SLICES, j, k) as u64;
-    let zone = zones.get((j * g.nk_u + k) as usize).copied().unwrap_or(0);
-    Where::Cell { code, zone }
+    for q in 0..pts.len().min(BATCH) {
+        let ok = codes[q] != NO_CELL;
+        let zone = zones.get(table[q] as usize).copied().unwrap_or(0) & 3;
+        c.zones += (ok as u64) << (16 * zone as u64);
+        c.outside += (in_range[q] & !ok) as u64;
+    }
+    c
 }
 
 #[cfg(test)]
