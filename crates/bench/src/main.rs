@@ -19,7 +19,7 @@ use cutmap_core::design::{Alignment, Design, Section, Shape, Tolerance};
 use cutmap_core::detect::{DetectConfig, Detector, FaceRule};
 use cutmap_core::frames::{Cloud, Point, Roadway};
 use cutmap_core::live::{LiveConfig, LiveMap};
-use cutmap_core::raster::{CellSize, RasterGrid, Zone};
+use cutmap_core::raster::{CellSize, Isa, RasterGrid, Zone};
 
 /// Throughput of cutmap's raster map on the shared tunnel files.
 #[derive(Parser, Debug)]
@@ -40,6 +40,18 @@ struct Args {
     /// Only time map + classify, `runs` times (for profiling).
     #[arg(long)]
     profile_map: bool,
+    /// Vector instructions of the mapping loops: the CPU's best (auto), or at most
+    /// the build's baseline (x86-64-v2), AVX2 or AVX-512.
+    #[arg(long, value_enum, default_value_t = IsaArg::Auto)]
+    isa: IsaArg,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum IsaArg {
+    Auto,
+    Baseline,
+    Avx2,
+    Avx512,
 }
 
 struct Scan {
@@ -137,6 +149,8 @@ struct Out {
     cell_size_m: f64,
     /// Threads of the "all threads" figures.
     threads: usize,
+    /// Vector instructions the mapping loops ran with.
+    isa: Isa,
     /// Map + classify (frame transform, cell index, zone, hit count) of the whole file
     /// as one batch, one thread.
     map_classify_points_per_s: f64,
@@ -329,6 +343,11 @@ fn baseline(design: &Design, grid: &RasterGrid, pts: &[[f32; 3]]) -> (f64, HashS
 
 fn main() -> Result<()> {
     let a = Args::parse();
+    Isa::limit(match a.isa {
+        IsaArg::Auto | IsaArg::Avx512 => Isa::Avx512,
+        IsaArg::Baseline => Isa::Baseline,
+        IsaArg::Avx2 => Isa::Avx2,
+    });
     let Bench {
         pts,
         scans,
@@ -464,6 +483,7 @@ fn main() -> Result<()> {
     let out = Out {
         points: pts.len(),
         scans: scans.len(),
+        isa: Isa::current(),
         cell_size_m: a.cell,
         threads,
         map_classify_points_per_s: n / m[0],
@@ -494,8 +514,8 @@ fn main() -> Result<()> {
         println!("{}", serde_json::to_string(&out)?);
     } else {
         println!(
-            "{} points in {} scans, {:.3} m cells, median of {} runs; 1 thread | {} threads",
-            out.points, out.scans, a.cell, a.runs, threads
+            "{} points in {} scans, {:.3} m cells, median of {} runs, {:?} instructions; 1 thread | {} threads",
+            out.points, out.scans, a.cell, a.runs, out.isa, threads
         );
         println!(
             "map + classify        {:>8.1} | {:>6.1} M points/s ({:.2}×)  {:.1}× the naive baseline at {:.2} M/s",

@@ -273,9 +273,7 @@ impl LiveMap {
         if clearing {
             let design = &self.design;
             staged = Some(match map {
-                StationMap::Straight { to, .. } => {
-                    self.occ.stage_points(&|p| to.apply(p), range, pts)
-                }
+                StationMap::Straight { to, .. } => self.occ.stage_points(&to, range, pts),
                 StationMap::Curved { to_roadway, .. } => self.occ.stage_points(
                     &|p| {
                         let st = design
@@ -333,8 +331,7 @@ impl LiveMap {
                 counts
             }
             (None, StationMap::Straight { to, .. }) => {
-                self.occ
-                    .add_points_par(&|p| to.apply(p), range, pts, threads)
+                self.occ.add_points_par(&to, range, pts, threads)
             }
             (None, StationMap::Curved { to_roadway, .. }) => self.occ.add_points_par(
                 &|p| {

@@ -13,15 +13,17 @@ use crate::error::{within, CoreError, Result};
 
 mod clearing;
 mod field;
+mod isa;
 mod map;
 mod occupancy;
 
 pub use clearing::RangeImage;
 pub use field::DeltaField;
+pub use isa::Isa;
 pub use map::{MapMemory, RasterMap, CHUNK_SLICES, MIN_MISS_RAYS, SCORE_MAX};
 pub use occupancy::{
-    HitCounts, Occupancy, RangeLimits, Xyz, OCC_CHUNK_SLICES, OCC_HIT, OCC_MISS, OCC_SCORE_MAX,
-    PAR_MIN_POINTS,
+    HitCounts, Occupancy, RangeLimits, ToStation, Xyz, OCC_CHUNK_SLICES, OCC_HIT, OCC_MISS,
+    OCC_SCORE_MAX, PAR_MIN_POINTS,
 };
 
 /// Cell edges, metres.

@@ -67,16 +67,6 @@ impl Chunk {
         self.block_slow(pos, positions)
     }
 
-    /// The id of the block at `pos`, made if new.
-    #[inline(always)]
-    fn block_id_or_new(&mut self, pos: u32, positions: u32) -> u32 {
-        let e = self.index.get(pos as usize).copied().unwrap_or(0);
-        if e != 0 && e != OVERFLOW {
-            return e as u32 - 1;
-        }
-        self.block_slow_id(pos, positions) as u32
-    }
-
     /// A block not in the index yet, in the overflow table, or a first touch of the chunk.
     #[cold]
     #[inline(never)]
@@ -280,6 +270,46 @@ impl Xyz for [f32; 3] {
     }
 }
 
+/// How the points of a call reach the raster's section coordinates (chainage, y, z),
+/// m. Any `Fn([f64; 3]) -> [f64; 3]` is one; a rigid map carries a batch lane by lane,
+/// which the compiler vectorises.
+pub trait ToStation: Sync {
+    /// (chainage, y, z) of a point of the input frame, m.
+    fn to_station(&self, p: [f64; 3]) -> [f64; 3];
+
+    /// The same for a batch in place: x, y, z in, chainage, y, z out (equal lengths).
+    #[inline(always)]
+    fn to_stations(&self, x: &mut [f64], y: &mut [f64], z: &mut [f64]) {
+        for ((x, y), z) in x.iter_mut().zip(y.iter_mut()).zip(z.iter_mut()) {
+            [*x, *y, *z] = self.to_station([*x, *y, *z]);
+        }
+    }
+}
+
+impl<F: Fn([f64; 3]) -> [f64; 3] + Sync> ToStation for F {
+    #[inline(always)]
+    fn to_station(&self, p: [f64; 3]) -> [f64; 3] {
+        self(p)
+    }
+}
+
+impl ToStation for crate::detect::Affine {
+    #[inline(always)]
+    fn to_station(&self, p: [f64; 3]) -> [f64; 3] {
+        self.apply(p)
+    }
+
+    #[inline(always)]
+    fn to_stations(&self, x: &mut [f64], y: &mut [f64], z: &mut [f64]) {
+        // A copy in registers: the compiler cannot tell that the lanes' stores leave
+        // `self` alone.
+        let a = *self;
+        for ((x, y), z) in x.iter_mut().zip(y.iter_mut()).zip(z.iter_mut()) {
+            [*x, *y, *z] = a.apply([*x, *y, *z]);
+        }
+    }
+}
+
 /// The occupancy scores of a [`RasterGrid`].
 #[derive(Clone, Debug)]
 pub struct Occupancy {
@@ -440,7 +470,7 @@ impl Occupancy {
     /// `range` drops returns outside the limits. Zone of every point, hit of every cell.
     pub fn add_points<P: Xyz>(
         &mut self,
-        station: &(impl Fn([f64; 3]) -> [f64; 3] + Sync),
+        station: &impl ToStation,
         range: Option<RangeLimits>,
         pts: &[P],
     ) -> HitCounts {
@@ -470,7 +500,7 @@ impl Occupancy {
     /// not depend on the order.
     pub fn add_points_par<P: Xyz>(
         &mut self,
-        station: &(impl Fn([f64; 3]) -> [f64; 3] + Sync),
+        station: &impl ToStation,
         range: Option<RangeLimits>,
         pts: &[P],
         threads: usize,
@@ -556,7 +586,7 @@ impl Occupancy {
     /// [`Occupancy::commit_staged`] applies them. Returns the counts but `new_cells`.
     pub fn stage_points<P: Xyz>(
         &mut self,
-        station: &(impl Fn([f64; 3]) -> [f64; 3] + Sync),
+        station: &impl ToStation,
         range: Option<RangeLimits>,
         pts: &[P],
     ) -> HitCounts {
@@ -935,33 +965,50 @@ fn low_u32(v: f64) -> u64 {
 /// vectorises, then the zone table. The cell is the detector's to the bit:
 /// ⌊y / e⌋ − j0 (not ⌊y / e − j0⌋, which can round up onto the next integer); all the
 /// index arithmetic is on integral f64 well below 2⁵², so exact. NaN fails every test.
-#[inline(always)]
+#[inline]
 fn codes_of<P: Xyz>(
     g: &Geo,
     zones: &[u8],
-    station: &impl Fn([f64; 3]) -> [f64; 3],
+    station: &impl ToStation,
+    range: Option<&RangeLimits>,
+    pts: &[P],
+    codes: &mut [u64; BATCH],
+) -> BatchCounts {
+    super::isa::run(
+        #[inline(always)]
+        || codes_lanes(g, zones, station, range, pts, codes),
+    )
+}
+
+/// [`codes_of`] for the level of vector instructions it is compiled in.
+#[inline(always)]
+fn codes_lanes<P: Xyz>(
+    g: &Geo,
+    zones: &[u8],
+    station: &impl ToStation,
     range: Option<&RangeLimits>,
     pts: &[P],
     codes: &mut [u64; BATCH],
 ) -> BatchCounts {
     let mut c = BatchCounts::default();
+    let n = pts.len().min(BATCH);
     // Lanes past the batch's points stay NaN: no cell.
     let mut st = [[f64::NAN; BATCH]; 3];
-    let mut in_range = [true; BATCH];
     for (q, p) in pts.iter().enumerate().take(BATCH) {
-        let p = p.xyz();
-        if let Some(r) = range {
-            let v = [p[0] - r.origin[0], p[1] - r.origin[1], p[2] - r.origin[2]];
-            let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-            let ok = r2 >= r.min_m * r.min_m && r2 <= r.max_m * r.max_m;
-            in_range[q] = ok;
-            c.out_of_range += !ok as u64;
-        }
-        let [s, y, z] = station(p);
-        st[0][q] = s;
-        st[1][q] = y;
-        st[2][q] = z;
+        [st[0][q], st[1][q], st[2][q]] = p.xyz();
     }
+    let mut in_range = [true; BATCH];
+    if let Some(r) = range {
+        let (o, min2, max2) = (r.origin, r.min_m * r.min_m, r.max_m * r.max_m);
+        for (q, ok) in in_range.iter_mut().enumerate() {
+            let v = [st[0][q] - o[0], st[1][q] - o[1], st[2][q] - o[2]];
+            let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+            *ok = (r2 >= min2) & (r2 <= max2);
+        }
+        c.out_of_range = in_range[..n].iter().filter(|ok| !**ok).count() as u64;
+    }
+    let [xs, ys, zs] = &mut st;
+    station.to_stations(xs, ys, zs);
     let mut table = [0u32; BATCH];
     let chunk_slices = OCC_CHUNK_SLICES as f64;
     let nbk = g.nbk as f64;
@@ -987,7 +1034,7 @@ fn codes_of<P: Xyz>(
         codes[q] = ((low_u32(chunk) << 32) | low_u32(low)) | !keep;
         table[q] = (low_u32(fj * g.nk + fk) & keep) as u32;
     }
-    for q in 0..pts.len().min(BATCH) {
+    for q in 0..n {
         let ok = codes[q] != NO_CELL;
         let zone = zones.get(table[q] as usize).copied().unwrap_or(0) & 3;
         c.zones += (ok as u64) << (16 * zone as u64);
