@@ -40,6 +40,9 @@ struct Args {
     /// Only time map + classify, `runs` times (for profiling).
     #[arg(long)]
     profile_map: bool,
+    /// Threads of `--profile-map`.
+    #[arg(long, default_value_t = 1)]
+    profile_threads: usize,
     /// Vector instructions of the mapping loops: the CPU's best (auto), or at most
     /// the build's baseline (x86-64-v2), AVX2 or AVX-512.
     #[arg(long, value_enum, default_value_t = IsaArg::Auto)]
@@ -374,11 +377,13 @@ fn main() -> Result<()> {
 
     if a.profile_map {
         for _ in 0..a.runs {
-            // PROFILE_CLEARING=1: the clearing path instead (scan by scan, one thread).
+            // PROFILE_CLEARING=1: the clearing path instead (scan by scan).
             let dt = if std::env::var_os("PROFILE_CLEARING").is_some() {
-                run_live(&design, cell, &pts, &scans, live_config(true, step_deg, 1))?.0
+                let cfg = live_config(true, step_deg, a.profile_threads);
+                run_live(&design, cell, &pts, &scans, cfg)?.0
             } else {
-                run_live_batch(&design, cell, &pts, live_config(false, step_deg, 1))?.0
+                let cfg = live_config(false, step_deg, a.profile_threads);
+                run_live_batch(&design, cell, &pts, cfg)?.0
             };
             println!("{:.1} M points/s", n / dt / 1e6);
         }

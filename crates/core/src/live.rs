@@ -156,8 +156,11 @@ impl LiveMap {
     pub fn new(design: &Design, cell: CellSize, config: LiveConfig) -> Result<LiveMap> {
         config.validate()?;
         let grid = RasterGrid::new(design, cell, config.margin_m)?;
+        let mut occ = Occupancy::new(&grid);
+        // The helper threads now, not in the first scan.
+        occ.team(config.threads);
         Ok(LiveMap {
-            occ: Occupancy::new(&grid),
+            occ,
             grid,
             design: design.clone(),
             straight: straight_station(design),
@@ -185,6 +188,7 @@ impl LiveMap {
     /// Sets the threads used from now on (at least 1).
     pub fn set_threads(&mut self, threads: usize) {
         self.config.threads = threads.max(1);
+        self.occ.team(self.config.threads);
     }
     /// Sets the working face, m of chainage (`FaceRule::Given`; `None`: the scans hold
     /// no face): cells at or beyond it are not yet excavated.
@@ -419,14 +423,13 @@ impl LiveMap {
         );
         let bin = self.config.clear_bin_deg;
         // One image per share of the points actually made (a share count, not the
-        // thread count: fewer points than threads² give fewer shares), at most the pool's
-        // threads; every image used is reset and merged, no other.
-        let threads = threads.min(rayon::current_num_threads()).max(1);
-        let per = if threads <= 1 || pts.len() < 8192 {
-            pts.len().max(1)
-        } else {
-            pts.len().div_ceil(threads)
+        // thread count: fewer points than threads² give fewer shares); every image used
+        // is reset and merged, no other.
+        let (workers, team) = match threads > 1 && pts.len() >= 8192 {
+            true => self.occ.team(threads),
+            false => (1, Default::default()),
         };
+        let per = pts.len().div_ceil(workers).max(1);
         let shares = pts.len().div_ceil(per).max(1);
         let mut images = std::mem::take(&mut self.images);
         images.truncate(shares);
@@ -445,11 +448,13 @@ impl LiveMap {
         if shares == 1 {
             fill(&mut images[0], pts);
         } else {
-            use rayon::prelude::*;
-            images
-                .par_iter_mut()
-                .zip(pts.par_chunks(per))
-                .for_each(|(img, part)| fill(img, part));
+            use std::sync::{Mutex, PoisonError};
+            let slots: Vec<Mutex<&mut RangeImage>> = images.iter_mut().map(Mutex::new).collect();
+            team.run(shares, |w| {
+                let mut img = slots[w].lock().unwrap_or_else(PoisonError::into_inner);
+                fill(&mut img, &pts[w * per..((w + 1) * per).min(pts.len())]);
+            });
+            drop(slots);
             let (first, rest) = images.split_at_mut(1);
             for img in rest.iter() {
                 first[0].merge(img);

@@ -16,6 +16,7 @@ mod field;
 mod isa;
 mod map;
 mod occupancy;
+mod team;
 
 pub use clearing::RangeImage;
 pub use field::DeltaField;

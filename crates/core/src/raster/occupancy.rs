@@ -20,6 +20,7 @@
 
 use std::collections::HashMap;
 
+use super::team::Team;
 use super::{RangeImage, RasterGrid};
 
 /// Highest score a cell can hold (4 bits).
@@ -97,8 +98,12 @@ impl Chunk {
             _ => {
                 let id = self.blocks.len();
                 if id == self.blocks.capacity() {
-                    // Grow by an eighth, not double: the pool is most of the memory.
-                    self.blocks.reserve_exact((id / 8).max(16));
+                    // Grow by an eighth, not double: the pool is most of the memory
+                    // (and `shrink` gives back the spare after a scan). At least 128
+                    // blocks (4 kB): a chunk holds some 250 on the shared file at 5 cm,
+                    // and growing a new chunk 16 blocks at a time copied it 14 times
+                    // (measured: 5 % of map + classify on one thread, 10 % on two).
+                    self.blocks.reserve_exact((id / 8).max(128));
                 }
                 self.blocks.push([0; 32]);
                 if let Some(e) = self.index.get_mut(pos as usize) {
@@ -330,6 +335,8 @@ pub struct Occupancy {
     /// clearing leaves alone; and the chunks marked.
     marks: Vec<Vec<u64>>,
     marked: Vec<u32>,
+    /// The threads of the parallel paths.
+    team: Team,
 }
 
 impl Occupancy {
@@ -365,7 +372,15 @@ impl Occupancy {
             staged: Vec::new(),
             marks: vec![Vec::new(); slices.div_ceil(OCC_CHUNK_SLICES) as usize],
             marked: Vec::new(),
+            team: Team::default(),
         }
+    }
+
+    /// The workers for `threads` threads and the team that runs them (for the live
+    /// map's range images).
+    pub(crate) fn team(&mut self, threads: usize) -> (usize, Team) {
+        let n = self.team.workers(threads);
+        (n, self.team.clone())
     }
 
     /// Number of chunks along the chainage.
@@ -490,14 +505,16 @@ impl Occupancy {
         counts
     }
 
-    /// [`Occupancy::add_points`] on `threads` threads: the caller's and rayon's. Each
-    /// takes the next run of points (the caller from the front, the others from the
-    /// back), does the arithmetic and applies its hits to the chunks under a lock per
-    /// chunk (uncontended: a scan's points come in sweeps, so the two ends lie in
-    /// different chunks). The caller
-    /// starts at once and a pool thread joins when it wakes, so a short scan costs no
-    /// more than on one thread. Same scores and counts as one thread: saturating sums do
-    /// not depend on the order.
+    /// [`Occupancy::add_points`] on `threads` threads: the caller and the layer's own
+    /// helpers ([`Team`]). The
+    /// points are cut in runs and the runs in one share per thread; each thread maps
+    /// the runs of its share in order, and when its share is done takes runs from the
+    /// back of the largest share left. A thread holds the chunks a run hits for the
+    /// whole run (try-lock, one lock per chunk and run), and the hits in a chunk that
+    /// another thread holds it applies after letting go of its own. The caller starts
+    /// at once and a helper joins when it wakes, so a short call costs no more than on
+    /// one thread. Same scores and counts as one thread: saturating sums do not
+    /// depend on the order.
     pub fn add_points_par<P: Xyz>(
         &mut self,
         station: &impl ToStation,
@@ -505,74 +522,101 @@ impl Occupancy {
         pts: &[P],
         threads: usize,
     ) -> HitCounts {
-        if threads <= 1 || pts.len() < PAR_MIN_POINTS {
+        let workers = match threads > 1 && pts.len() >= PAR_MIN_POINTS {
+            true => self.team.workers(threads),
+            false => 1,
+        };
+        if workers <= 1 {
             return self.add_points(station, range, pts);
         }
-        use std::sync::{Mutex, PoisonError};
+        let team = self.team.clone();
+        use std::sync::{Mutex, MutexGuard, PoisonError, TryLockError};
         let (g, zones) = (self.geo, &self.zones);
         let locks: Vec<Mutex<&mut Chunk>> = self.chunks.iter_mut().map(Mutex::new).collect();
-        // The runs not taken yet, [front, back): the caller takes from the front, the
-        // pool threads from the back, so they work far apart in the scan (different
-        // chunks, no lock or cache line handed back and forth).
-        let left = Mutex::new((0usize, pts.len().div_ceil(PAR_RUN)));
-        let work = |from_back: bool| {
+        // Consecutive shares, not interleaved runs: two threads in the same stretch of
+        // the scan hit the same chunks and blocks (measured: front and back ends that
+        // meet in the middle gave 1.3× on two threads, halves 1.6×).
+        let runs = pts.len().div_ceil(PAR_RUN);
+        let shares = Mutex::new(
+            (0..workers)
+                .map(|w| (runs * w / workers, runs * (w + 1) / workers))
+                .collect::<Vec<_>>(),
+        );
+        let next_run = |w: usize| {
+            let mut s = shares.lock().unwrap_or_else(PoisonError::into_inner);
+            if let Some(own) = s.get_mut(w).filter(|r| r.0 < r.1) {
+                own.0 += 1;
+                return Some(own.0 - 1);
+            }
+            let other = s.iter_mut().max_by_key(|r| r.1 - r.0)?;
+            (other.0 < other.1).then(|| {
+                other.1 -= 1;
+                other.1
+            })
+        };
+        /// A thread's hold on a chunk during a run.
+        enum Slot<'a, 'b> {
+            Free,
+            Held(MutexGuard<'a, &'b mut Chunk>),
+            /// Another thread holds it.
+            Busy,
+        }
+        let work = |w: usize| {
             let mut k = HitCounts::default();
             let mut codes = [NO_CELL; BATCH];
-            loop {
-                let r = {
-                    let mut l = left.lock().unwrap_or_else(PoisonError::into_inner);
-                    if l.0 >= l.1 {
-                        break;
-                    }
-                    if from_back {
-                        l.1 -= 1;
-                        l.1
-                    } else {
-                        l.0 += 1;
-                        l.0 - 1
-                    }
-                };
+            // One lock per chunk and run (a run of 2,048 points touches a few dozen
+            // chunks), not per change of chunk in the sweep (every dozen points on the
+            // shared file), which cost a fifth of the time.
+            let mut slots: Vec<Slot> = (0..locks.len()).map(|_| Slot::Free).collect();
+            let mut touched = Vec::new();
+            let mut busy = Vec::new();
+            while let Some(r) = next_run(w) {
                 let run = &pts[r * PAR_RUN..((r + 1) * PAR_RUN).min(pts.len())];
                 for batch in run.chunks(BATCH) {
-                    let m = batch.len();
                     codes_of(&g, zones, station, range.as_ref(), batch, &mut codes).into(&mut k);
-                    // Runs of one chunk under its lock.
-                    let mut n = 0;
-                    while n < m {
-                        let ci = codes[n] >> 32;
-                        let mut e = n + 1;
-                        while e < m && codes[e] >> 32 == ci {
-                            e += 1;
+                    for &code in &codes[..batch.len()] {
+                        let ci = (code >> 32) as usize;
+                        let (Some(slot), Some(lock)) = (slots.get_mut(ci), locks.get(ci)) else {
+                            continue;
+                        };
+                        if let Slot::Free = slot {
+                            *slot = match lock.try_lock() {
+                                Ok(guard) => Slot::Held(guard),
+                                Err(TryLockError::Poisoned(p)) => Slot::Held(p.into_inner()),
+                                Err(TryLockError::WouldBlock) => Slot::Busy,
+                            };
+                            touched.push(ci);
                         }
-                        if let Some(l) = locks.get(ci as usize) {
-                            let mut ch = l.lock().unwrap_or_else(PoisonError::into_inner);
-                            k.new_cells += apply_codes(
-                                std::slice::from_mut(&mut **ch),
-                                ci,
-                                &codes[n..e],
-                                g.positions,
-                            );
+                        match slot {
+                            Slot::Held(ch) => {
+                                let pos = ((code >> 6) & 0x3ff_ffff) as u32;
+                                let b = ch.block_mut_or_new(pos, g.positions);
+                                k.new_cells += bump(b, (code & 63) as u32) as u64;
+                            }
+                            _ => busy.push(code),
                         }
-                        n = e;
                     }
                 }
+                // Let go of the run's chunks, then wait for the ones another thread
+                // held, one at a time (never waiting while holding: no deadlock).
+                for &ci in &touched {
+                    slots[ci] = Slot::Free;
+                }
+                touched.clear();
+                for &code in &busy {
+                    let ci = code >> 32;
+                    if let Some(lock) = locks.get(ci as usize) {
+                        let mut ch = lock.lock().unwrap_or_else(PoisonError::into_inner);
+                        let one = std::slice::from_mut(&mut **ch);
+                        k.new_cells += apply_codes(one, ci, &[code], g.positions);
+                    }
+                }
+                busy.clear();
             }
             k
         };
-        let others = Mutex::new(Vec::new());
-        let mut counts = rayon::in_place_scope(|sc| {
-            for _ in 1..threads.min(rayon::current_num_threads() + 1) {
-                sc.spawn(|_| {
-                    let k = work(true);
-                    others
-                        .lock()
-                        .unwrap_or_else(PoisonError::into_inner)
-                        .push(k);
-                });
-            }
-            work(false)
-        });
-        for k in others.into_inner().unwrap_or_else(PoisonError::into_inner) {
+        let mut counts = HitCounts::default();
+        for k in team.run(workers, work) {
             counts.add(&k);
         }
         counts.in_raster = counts.per_zone.iter().sum();
@@ -695,9 +739,14 @@ impl Occupancy {
             reach2: image.max_range_m().powi(2),
             origin,
         };
+        let workers = match threads > 1 && hi - lo >= 2 {
+            true => self.team.workers(threads),
+            false => 1,
+        };
+        let team = self.team.clone();
         let marks = &self.marks;
         let chunks = &mut self.chunks[lo as usize..hi as usize];
-        let freed = if threads <= 1 || chunks.len() < 2 {
+        let freed = if workers <= 1 {
             chunks
                 .iter_mut()
                 .enumerate()
@@ -707,23 +756,31 @@ impl Occupancy {
                 })
                 .sum()
         } else {
-            use rayon::prelude::*;
-            // Small pieces that rayon shares out as threads free up: the work per chunk
-            // is far from even (cells near the scanner test many bins).
+            use std::sync::atomic::{AtomicUsize, Ordering};
+            use std::sync::{Mutex, PoisonError};
+            // Small pieces that the workers take as they free up: the work per chunk is
+            // far from even (cells near the scanner test many bins).
             const PIECE: usize = 2;
-            chunks
-                .par_chunks_mut(PIECE)
-                .enumerate()
-                .map(|(p, part)| {
-                    part.iter_mut()
-                        .enumerate()
-                        .map(|(n, ch)| {
-                            let ci = lo + (p * PIECE + n) as u32;
-                            clear_chunk(ch, ci, mark_of(marks, ci), &ctx, image, place)
-                        })
-                        .sum::<u64>()
-                })
-                .sum()
+            let pieces: Vec<Mutex<&mut [Chunk]>> =
+                chunks.chunks_mut(PIECE).map(Mutex::new).collect();
+            let next = AtomicUsize::new(0);
+            team.run(workers, |_| {
+                let mut freed = 0;
+                loop {
+                    let p = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(piece) = pieces.get(p) else {
+                        break;
+                    };
+                    let mut part = piece.lock().unwrap_or_else(PoisonError::into_inner);
+                    for (n, ch) in part.iter_mut().enumerate() {
+                        let ci = lo + (p * PIECE + n) as u32;
+                        freed += clear_chunk(ch, ci, mark_of(marks, ci), &ctx, image, place);
+                    }
+                }
+                freed
+            })
+            .into_iter()
+            .sum()
         };
         self.occupied -= freed;
         freed
