@@ -93,7 +93,7 @@ impl RangeImage {
     }
 
     /// [`RangeImage::face_uv`] and 1 / the major component of `v`.
-    #[inline]
+    #[inline(always)]
     fn face_uvm(&self, v: [f64; 3]) -> Option<(usize, f64, f64, f64)> {
         let (ax, ay, az) = (v[0].abs(), v[1].abs(), v[2].abs());
         let (face, m, a, b) = if ax >= ay && ax >= az {
@@ -180,7 +180,7 @@ impl RangeImage {
     /// by more than `noise_m` — or 0 as soon as a ray that passes within `half_diag` (it
     /// may touch the cell) ends inside it or before it. Balls instead of the box: a ray
     /// counts as through only if it surely crossed, as blocking if it may have.
-    #[inline]
+    #[inline(always)]
     pub fn rays_through(&self, v: [f64; 3], half_min: f64, half_diag: f64, noise_m: f64) -> u32 {
         let Some((face, u, w, inv_m)) = self.face_uvm(v) else {
             return 0;
@@ -361,12 +361,14 @@ impl RangeImage {
     /// pass within `radius` of. Points outside the mask have no kept ray within
     /// `radius`; all bits are set when unsure (a segment too wide in the image, or over
     /// a face's edge).
+    #[inline(always)]
     pub fn points_near_rays(&self, a: [f64; 3], b: [f64; 3], radius: f64, k: u32) -> u32 {
         self.near_rays(a, b, radius, k).1
     }
 
     /// Whether any kept ray passes within `radius` of the segment, and the mask of
     /// [`RangeImage::points_near_rays`].
+    #[inline(always)]
     fn near_rays(&self, a: [f64; 3], b: [f64; 3], radius: f64, k: u32) -> (bool, u32) {
         let k = k.clamp(2, 32);
         let all = if k == 32 { u32::MAX } else { (1u32 << k) - 1 };

@@ -5,6 +5,8 @@
 //! [`super::Occupancy`] is written lane by lane so that the compiler vectorises it; on a
 //! machine with AVX2 or AVX-512 the same source is compiled a second and third time with
 //! those enabled and picked when the CPU has them: 2, 4 or 8 points per instruction.
+//! The occupancy layer's clearing runs the same way (scalar code, a few per cent from
+//! the wider encodings).
 //! The results are the same to the bit: the loops use only IEEE adds, multiplies,
 //! compares and floors, which round the same at every width (Rust never fuses a
 //! multiply and an add on its own).

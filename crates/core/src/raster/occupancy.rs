@@ -752,7 +752,10 @@ impl Occupancy {
                 .enumerate()
                 .map(|(n, ch)| {
                     let ci = lo + n as u32;
-                    clear_chunk(ch, ci, mark_of(marks, ci), &ctx, image, place)
+                    super::isa::run(
+                        #[inline(always)]
+                        || clear_chunk(ch, ci, mark_of(marks, ci), &ctx, image, place),
+                    )
                 })
                 .sum()
         } else {
@@ -774,7 +777,10 @@ impl Occupancy {
                     let mut part = piece.lock().unwrap_or_else(PoisonError::into_inner);
                     for (n, ch) in part.iter_mut().enumerate() {
                         let ci = lo + (p * PIECE + n) as u32;
-                        freed += clear_chunk(ch, ci, mark_of(marks, ci), &ctx, image, place);
+                        freed += super::isa::run(
+                            #[inline(always)]
+                            || clear_chunk(ch, ci, mark_of(marks, ci), &ctx, image, place),
+                        );
                     }
                 }
                 freed
@@ -841,6 +847,7 @@ fn mark_of(marks: &[Vec<u64>], ci: u32) -> &[u64] {
     marks.get(ci as usize).map_or(&[], |m| m.as_slice())
 }
 
+#[inline(always)]
 fn clear_chunk(
     ch: &mut Chunk,
     ci: u32,
@@ -949,9 +956,10 @@ fn clear_chunk(
 }
 
 /// Fewer points than this map on one thread. Measured with `cutmap-bench` on this
-/// project's 2-core VMs: a 45 k-point scan on two threads took 1.8× as long as on one
-/// (the map's blocks near the scanner go back and forth between the two cores' caches
-/// and each call pays a thread wake-up), the 1 M-point file 0.65×.
+/// project's 2-core VMs, scan by scan (45 k points, 0.26 ms on one thread): on two
+/// threads the shares of one scan hit the same chunks near the scanner and wait on
+/// each other (0.6× one thread), and a two-pass split by chunk owner paid two
+/// wake-ups per scan (0.66–1.09×). The whole 1 M-point file in one call: 1.65–1.7×.
 pub const PAR_MIN_POINTS: usize = 200_000;
 
 /// Points a thread takes at a time in [`Occupancy::add_points_par`].
