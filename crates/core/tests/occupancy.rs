@@ -1038,3 +1038,77 @@ fn key_of(g: &RasterGrid, p: [f64; 3]) -> (u32, u32, u32) {
         (k.k - g.k_range().0) as u32,
     )
 }
+
+/// Points beyond the range limits, NaN and the empty lanes of a batch never reach the
+/// station closure (on a curve it is a Newton solve a point; found by review: 50 k NaN
+/// points took 65 ms).
+#[test]
+fn the_station_closure_sees_only_points_in_range() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let g = grid(10.0, 4.0, 3.0, CellSize::cube(0.1).unwrap(), 0.5);
+    let calls = AtomicUsize::new(0);
+    let counted = |p: [f64; 3]| {
+        calls.fetch_add(1, Ordering::Relaxed);
+        p
+    };
+    let range = Some(RangeLimits {
+        origin: [5.0, 0.0, 1.5],
+        min_m: 0.5,
+        max_m: 3.0,
+    });
+    // 70 points in range (a batch and a bit), 30 beyond, 20 NaN, 10 inside min range.
+    let mut pts = Vec::new();
+    for n in 0..70 {
+        pts.push([4.0 + 0.02 * n as f64, 1.0, 1.5]);
+    }
+    for n in 0..30 {
+        pts.push([9.0, -1.5 + 0.01 * n as f64, 0.5]);
+    }
+    for _ in 0..20 {
+        pts.push([f64::NAN, 0.0, 1.0]);
+    }
+    for n in 0..10 {
+        pts.push([5.0 + 0.01 * n as f64, 0.0, 1.6]);
+    }
+    let mut o = Occupancy::new(&g);
+    let got = o.add_points(&counted, range, &pts);
+    assert_eq!(calls.load(Ordering::Relaxed), 70);
+    assert_eq!(got.out_of_range, 60);
+    assert_eq!(got.in_raster, 70);
+}
+
+/// A station closure that panics part way leaves the layer usable: the occupied count
+/// is counted again from the blocks (found by review: it said 0, then overflowed).
+#[test]
+fn a_panicking_station_closure_leaves_a_true_count() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let g = grid(20.0, 4.0, 3.0, CellSize::cube(0.1).unwrap(), 0.5);
+    let pts = many_points(&g, 300_000, 11, "spread");
+    for threads in [1, 2] {
+        let mut o = Occupancy::new(&g);
+        let calls = AtomicUsize::new(0);
+        let bomb = |p: [f64; 3]| {
+            if calls.fetch_add(1, Ordering::Relaxed) == 150_000 {
+                panic!("station closure failed");
+            }
+            p
+        };
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            o.add_points_par(&bomb, None, &pts, threads)
+        }));
+        assert!(r.is_err(), "{threads} threads: the closure panicked");
+        let held = occupied(&o, 0, g.slices()).len() as u64;
+        assert!(held > 0);
+        assert_eq!(o.occupied_cells(), held, "{threads} threads: after the panic");
+        // And the layer goes on: the same points again, then every cell missed away.
+        o.add_points_par(&ident, None, &pts, threads);
+        assert_eq!(o.occupied_cells(), occupied(&o, 0, g.slices()).len() as u64);
+        let cells: Vec<Cell3> = occupied(&o, 0, g.slices()).into_keys().collect();
+        for _ in 0..OCC_SCORE_MAX {
+            for &(i, j, k) in &cells {
+                o.miss(i, j, k);
+            }
+        }
+        assert_eq!(o.occupied_cells(), 0, "{threads} threads: all missed away");
+    }
+}

@@ -33,11 +33,15 @@ impl Isa {
     pub fn detected() -> Isa {
         #[cfg(target_arch = "x86_64")]
         {
+            // Every feature the functions below enable, and those they imply
+            // (avx512f brings fma and f16c along).
             if std::arch::is_x86_feature_detected!("avx512f")
                 && std::arch::is_x86_feature_detected!("avx512dq")
                 && std::arch::is_x86_feature_detected!("avx512vl")
                 && std::arch::is_x86_feature_detected!("avx512bw")
                 && std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+                && std::arch::is_x86_feature_detected!("f16c")
             {
                 return Isa::Avx512;
             }
@@ -57,9 +61,13 @@ impl Isa {
             1 => Isa::Avx2,
             2 => Isa::Avx512,
             _ => {
+                // First use: the detected level, unless `limit` got there first.
                 let l = Isa::detected();
-                LEVEL.store(l as u8, Ordering::Relaxed);
-                l
+                match LEVEL.compare_exchange(u8::MAX, l as u8, Ordering::Relaxed, Ordering::Relaxed)
+                {
+                    Ok(_) => l,
+                    Err(_) => Isa::current(),
+                }
             }
         }
     }

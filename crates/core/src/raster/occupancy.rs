@@ -10,9 +10,12 @@
 //!
 //! One *chunk* per block length of chainage owns its blocks and a 16-bit index over the
 //! section's 2 × 2 block positions, made when the chunk is first touched. Chunks are
-//! independent: threads map under one uncontended lock per chunk
-//! ([`Occupancy::add_points_par`]) and clear disjoint chunks, and a chunk far behind the
-//! machine can be dropped or spilled whole.
+//! independent: threads map into chunks they own ([`Occupancy::add_points_par`]) and
+//! clear disjoint chunks. (A kilometre at 5 cm is 24 MB, so nothing is frozen or
+//! spilled; a chunk far behind the machine could be, whole.)
+//!
+//! The per-point arithmetic runs on batches of 64 points, lane by lane, at the CPU's
+//! vector level ([`super::Isa`]).
 //!
 //! Written by hand rather than taken from a voxel crate: no crate keys its voxels by the
 //! roadway's own (chainage, section) raster, and a general hashed or tree map is what the
@@ -283,9 +286,18 @@ pub trait ToStation: Sync {
     fn to_station(&self, p: [f64; 3]) -> [f64; 3];
 
     /// The same for a batch in place: x, y, z in, chainage, y, z out (equal lengths).
+    /// Lanes whose `live` is false are not mapped (may be left as they are): their
+    /// points are out of range or past the batch's end. A curve's projection costs a
+    /// Newton solve a point, worse on NaN, so the closure form skips them.
     #[inline(always)]
-    fn to_stations(&self, x: &mut [f64], y: &mut [f64], z: &mut [f64]) {
-        for ((x, y), z) in x.iter_mut().zip(y.iter_mut()).zip(z.iter_mut()) {
+    fn to_stations(&self, x: &mut [f64], y: &mut [f64], z: &mut [f64], live: &[bool]) {
+        for (((x, y), z), _) in x
+            .iter_mut()
+            .zip(y.iter_mut())
+            .zip(z.iter_mut())
+            .zip(live)
+            .filter(|(_, l)| **l)
+        {
             [*x, *y, *z] = self.to_station([*x, *y, *z]);
         }
     }
@@ -304,8 +316,9 @@ impl ToStation for crate::detect::Affine {
         self.apply(p)
     }
 
+    /// Every lane, live or not: without branches the batch vectorises.
     #[inline(always)]
-    fn to_stations(&self, x: &mut [f64], y: &mut [f64], z: &mut [f64]) {
+    fn to_stations(&self, x: &mut [f64], y: &mut [f64], z: &mut [f64], _live: &[bool]) {
         // A copy in registers: the compiler cannot tell that the lanes' stores leave
         // `self` alone.
         let a = *self;
@@ -326,8 +339,11 @@ pub struct Occupancy {
     slices: u32,
     zones: Vec<u8>,
     chunks: Vec<Chunk>,
-    /// Cells with a score above 0.
+    /// Cells with a score above 0, while `counted`.
     occupied: u64,
+    /// False while a bulk update runs, and after one that panicked (a station closure,
+    /// or a thread): `occupied` is then counted again from the blocks.
+    counted: bool,
     /// A scan's cell codes between [`Occupancy::stage_points`] and
     /// [`Occupancy::commit_staged`].
     staged: Vec<u64>,
@@ -346,6 +362,9 @@ impl Occupancy {
         let (k0, nk) = grid.k_range();
         let cell = grid.cell();
         let (nbj, nbk) = (nj.div_ceil(2), nk.div_ceil(2));
+        // The cell code keeps 26 bits of block position and 32 of chunk: the grid's
+        // limits (2²⁴ cells a section, u32 slices) keep them inside.
+        debug_assert!((nbj as u64) * (nbk as u64) < 1 << 26);
         let slices = grid.slices();
         Occupancy {
             geo: Geo {
@@ -369,6 +388,7 @@ impl Occupancy {
                 .collect(),
             chunks: vec![Chunk::default(); slices.div_ceil(OCC_CHUNK_SLICES) as usize],
             occupied: 0,
+            counted: true,
             staged: Vec::new(),
             marks: vec![Vec::new(); slices.div_ceil(OCC_CHUNK_SLICES) as usize],
             marked: Vec::new(),
@@ -401,6 +421,7 @@ impl Occupancy {
 
     /// One point in cell (i, j − j0, k − k0). Returns true if the cell was free.
     pub fn hit(&mut self, i: u32, j: u32, k: u32) -> bool {
+        self.settle();
         let Some((ci, pos, c)) = self.locate(i, j, k) else {
             return false;
         };
@@ -413,6 +434,7 @@ impl Occupancy {
 
     /// One scan saw through cell (i, j − j0, k − k0). Returns true if that freed it.
     pub fn miss(&mut self, i: u32, j: u32, k: u32) -> bool {
+        self.settle();
         let Some((ci, pos, c)) = self.locate(i, j, k) else {
             return false;
         };
@@ -431,7 +453,44 @@ impl Occupancy {
 
     /// Cells with a score above 0.
     pub fn occupied_cells(&self) -> u64 {
-        self.occupied
+        if self.counted {
+            self.occupied
+        } else {
+            self.recount()
+        }
+    }
+
+    /// The occupied cells, counted from the blocks.
+    fn recount(&self) -> u64 {
+        let nonzero = |b: &Block| {
+            b.iter()
+                .map(|&v| (v & 0x0f != 0) as u64 + (v & 0xf0 != 0) as u64)
+                .sum::<u64>()
+        };
+        self.chunks
+            .iter()
+            .flat_map(|c| c.blocks.iter())
+            .map(nonzero)
+            .sum()
+    }
+
+    /// Counts the occupied cells again if a bulk update did not finish; then starts
+    /// one (call [`Occupancy::end_bulk`] when it has).
+    fn begin_bulk(&mut self) {
+        self.settle();
+        self.counted = false;
+    }
+
+    fn end_bulk(&mut self, new: u64, freed: u64) {
+        self.occupied = self.occupied + new - freed;
+        self.counted = true;
+    }
+
+    fn settle(&mut self) {
+        if !self.counted {
+            self.occupied = self.recount();
+            self.counted = true;
+        }
     }
 
     /// Bytes held: blocks, chunk indexes and chunk headers (the zone table is the
@@ -489,6 +548,7 @@ impl Occupancy {
         range: Option<RangeLimits>,
         pts: &[P],
     ) -> HitCounts {
+        self.begin_bulk();
         let mut counts = HitCounts::default();
         let (g, zones) = (self.geo, &self.zones);
         let chunks = &mut self.chunks;
@@ -501,19 +561,25 @@ impl Occupancy {
             counts.new_cells += apply_codes(chunks, 0, &codes[..batch.len()], g.positions);
         }
         counts.in_raster = counts.per_zone.iter().sum();
-        self.occupied += counts.new_cells;
+        self.end_bulk(counts.new_cells, 0);
         counts
     }
 
-    /// [`Occupancy::add_points`] on `threads` threads: the caller and the layer's own
-    /// helpers ([`Team`]). The
-    /// points are cut in runs and the runs in one share per thread; each thread maps
-    /// the runs of its share in order, and when its share is done takes runs from the
-    /// back of the largest share left. A thread holds the chunks a run hits for the
-    /// whole run (try-lock, one lock per chunk and run), and the hits in a chunk that
-    /// another thread holds it applies after letting go of its own. The caller starts
-    /// at once and a helper joins when it wakes, so a short call costs no more than on
-    /// one thread. Same scores and counts as one thread: saturating sums do not
+    /// [`Occupancy::add_points`] on `threads` threads (at most one per core): the
+    /// caller and helper threads the layer keeps, without a lock per hit.
+    ///
+    /// The chunks are dealt out to the threads in turn (chunk n to thread n mod
+    /// threads): every thread owns its share of any stretch of roadway, applies the hits
+    /// in its own chunks and keeps their blocks in its own core's cache. The points are
+    /// cut in runs and the runs in one consecutive share per thread; each thread maps
+    /// the runs of its share in order, then takes runs from the back of the largest
+    /// share left. Hits in another thread's chunks go to that thread's inbox in bundles,
+    /// which it empties between runs; what is left at the end the caller applies.
+    ///
+    /// Measured with `cutmap-bench` on a 2-core VM: one 260 k-point scan 1.6× one
+    /// thread, where locks on the chunks a run hits gave 0.7× (the two halves of a scan
+    /// both hit the chunks around the scanner). The caller starts at once and a helper
+    /// joins when it wakes. Same scores and counts as one thread: saturating sums do not
     /// depend on the order.
     pub fn add_points_par<P: Xyz>(
         &mut self,
@@ -530,12 +596,19 @@ impl Occupancy {
             return self.add_points(station, range, pts);
         }
         let team = self.team.clone();
-        use std::sync::{Mutex, MutexGuard, PoisonError, TryLockError};
+        self.begin_bulk();
+        use std::sync::{Mutex, PoisonError};
         let (g, zones) = (self.geo, &self.zones);
-        let locks: Vec<Mutex<&mut Chunk>> = self.chunks.iter_mut().map(Mutex::new).collect();
-        // Consecutive shares, not interleaved runs: two threads in the same stretch of
-        // the scan hit the same chunks and blocks (measured: front and back ends that
-        // meet in the middle gave 1.3× on two threads, halves 1.6×).
+        let positions = g.positions;
+        // Chunk n belongs to owner n mod workers, at place n / workers among its own.
+        let owners = workers;
+        let mut sets: Vec<Vec<&mut Chunk>> = (0..owners).map(|_| Vec::new()).collect();
+        for (ci, ch) in self.chunks.iter_mut().enumerate() {
+            sets[ci % owners].push(ch);
+        }
+        let sets: Vec<Mutex<Vec<&mut Chunk>>> = sets.into_iter().map(Mutex::new).collect();
+        // Codes for an owner's chunks from the other workers (chunk field: the place).
+        let inboxes: Vec<Mutex<Vec<u64>>> = (0..owners).map(|_| Mutex::new(Vec::new())).collect();
         let runs = pts.len().div_ceil(PAR_RUN);
         let shares = Mutex::new(
             (0..workers)
@@ -554,73 +627,79 @@ impl Occupancy {
                 other.1
             })
         };
-        /// A thread's hold on a chunk during a run.
-        enum Slot<'a, 'b> {
-            Free,
-            Held(MutexGuard<'a, &'b mut Chunk>),
-            /// Another thread holds it.
-            Busy,
+        fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+            m.lock().unwrap_or_else(PoisonError::into_inner)
         }
         let work = |w: usize| {
             let mut k = HitCounts::default();
             let mut codes = [NO_CELL; BATCH];
-            // One lock per chunk and run (a run of 2,048 points touches a few dozen
-            // chunks), not per change of chunk in the sweep (every dozen points on the
-            // shared file), which cost a fifth of the time.
-            let mut slots: Vec<Slot> = (0..locks.len()).map(|_| Slot::Free).collect();
-            let mut touched = Vec::new();
-            let mut busy = Vec::new();
+            let mut set = sets[w].lock().unwrap_or_else(PoisonError::into_inner);
+            let mut outboxes: Vec<Vec<u64>> = (0..owners).map(|_| Vec::new()).collect();
+            let mut mail = Vec::new();
             while let Some(r) = next_run(w) {
                 let run = &pts[r * PAR_RUN..((r + 1) * PAR_RUN).min(pts.len())];
                 for batch in run.chunks(BATCH) {
                     codes_of(&g, zones, station, range.as_ref(), batch, &mut codes).into(&mut k);
-                    for &code in &codes[..batch.len()] {
-                        let ci = (code >> 32) as usize;
-                        let (Some(slot), Some(lock)) = (slots.get_mut(ci), locks.get(ci)) else {
+                    // By runs of one chunk (a dozen codes on the shared file): one
+                    // division per run, not per code.
+                    let (mut n, m) = (0, batch.len());
+                    while n < m {
+                        let ci = codes[n] >> 32;
+                        let start = n;
+                        n += 1;
+                        while n < m && codes[n] >> 32 == ci {
+                            n += 1;
+                        }
+                        if codes[start] == NO_CELL {
                             continue;
-                        };
-                        if let Slot::Free = slot {
-                            *slot = match lock.try_lock() {
-                                Ok(guard) => Slot::Held(guard),
-                                Err(TryLockError::Poisoned(p)) => Slot::Held(p.into_inner()),
-                                Err(TryLockError::WouldBlock) => Slot::Busy,
-                            };
-                            touched.push(ci);
                         }
-                        match slot {
-                            Slot::Held(ch) => {
-                                let pos = ((code >> 6) & 0x3ff_ffff) as u32;
-                                let b = ch.block_mut_or_new(pos, g.positions);
-                                k.new_cells += bump(b, (code & 63) as u32) as u64;
+                        let (owner, place) = ((ci % owners as u64) as usize, ci / owners as u64);
+                        let same = codes[start..n]
+                            .iter()
+                            .map(|c| place << 32 | (c & 0xffff_ffff));
+                        if owner == w {
+                            if let Some(ch) = set.get_mut(place as usize) {
+                                for c in same {
+                                    let b = ch.block_mut_or_new(
+                                        ((c >> 6) & 0x3ff_ffff) as u32,
+                                        positions,
+                                    );
+                                    k.new_cells += bump(b, (c & 63) as u32) as u64;
+                                }
                             }
-                            _ => busy.push(code),
+                        } else if let Some(out) = outboxes.get_mut(owner) {
+                            out.extend(same);
+                            if out.len() >= PAR_BUNDLE {
+                                lock(&inboxes[owner]).append(out);
+                            }
                         }
                     }
                 }
-                // Let go of the run's chunks, then wait for the ones another thread
-                // held, one at a time (never waiting while holding: no deadlock).
-                for &ci in &touched {
-                    slots[ci] = Slot::Free;
-                }
-                touched.clear();
-                for &code in &busy {
-                    let ci = code >> 32;
-                    if let Some(lock) = locks.get(ci as usize) {
-                        let mut ch = lock.lock().unwrap_or_else(PoisonError::into_inner);
-                        let one = std::slice::from_mut(&mut **ch);
-                        k.new_cells += apply_codes(one, ci, &[code], g.positions);
-                    }
-                }
-                busy.clear();
+                // The other workers' codes for this one's chunks, between runs.
+                std::mem::swap(&mut *lock(&inboxes[w]), &mut mail);
+                k.new_cells += apply_codes(&mut set, 0, &mail, positions);
+                mail.clear();
             }
+            for (o, out) in outboxes.iter_mut().enumerate() {
+                if !out.is_empty() {
+                    lock(&inboxes[o]).append(out);
+                }
+            }
+            std::mem::swap(&mut *lock(&inboxes[w]), &mut mail);
+            k.new_cells += apply_codes(&mut set, 0, &mail, positions);
             k
         };
         let mut counts = HitCounts::default();
         for k in team.run(workers, work) {
             counts.add(&k);
         }
+        // Codes handed over after their owner had finished.
+        for (set, inbox) in sets.iter().zip(&inboxes) {
+            let mut set = set.lock().unwrap_or_else(PoisonError::into_inner);
+            counts.new_cells += apply_codes(&mut set, 0, &lock(inbox), positions);
+        }
         counts.in_raster = counts.per_zone.iter().sum();
-        self.occupied += counts.new_cells;
+        self.end_bulk(counts.new_cells, 0);
         counts
     }
 
@@ -667,6 +746,7 @@ impl Occupancy {
 
     /// Applies the hits of [`Occupancy::stage_points`]; returns the cells that were free.
     pub fn commit_staged(&mut self) -> u64 {
+        self.begin_bulk();
         let positions = self.geo.positions;
         let staged = std::mem::take(&mut self.staged);
         let new = staged
@@ -676,7 +756,7 @@ impl Occupancy {
         self.staged = staged;
         self.staged.clear();
         self.unmark();
-        self.occupied += new;
+        self.end_bulk(new, 0);
         new
     }
 
@@ -744,6 +824,7 @@ impl Occupancy {
             false => 1,
         };
         let team = self.team.clone();
+        self.begin_bulk();
         let marks = &self.marks;
         let chunks = &mut self.chunks[lo as usize..hi as usize];
         let freed = if workers <= 1 {
@@ -788,7 +869,7 @@ impl Occupancy {
             .into_iter()
             .sum()
         };
-        self.occupied -= freed;
+        self.end_bulk(0, freed);
         freed
     }
 
@@ -871,6 +952,10 @@ fn clear_chunk(
         let Some(block) = blocks.get_mut(id) else {
             return;
         };
+        // A block emptied by earlier clearing: nothing to test.
+        if block.iter().all(|&b| b == 0) {
+            return;
+        }
         // The segment through the block's cell centres: its ends a, b and middle m.
         let (yc, zc) = (
             ((jb * 2) as f64 + x.j0 as f64 + 1.0) * x.cell[1],
@@ -965,18 +1050,29 @@ pub const PAR_MIN_POINTS: usize = 200_000;
 /// Points a thread takes at a time in [`Occupancy::add_points_par`].
 const PAR_RUN: usize = 2048;
 
+/// Codes a worker of [`Occupancy::add_points_par`] gathers for another owner before it
+/// hands them over (one lock per bundle).
+const PAR_BUNDLE: usize = 1024;
+
 /// Points per batch of [`apply_codes`].
 const BATCH: usize = 64;
 
 /// Applies the hits of `codes` whose chunk lies in `chunks` (which start at chunk
 /// `lo`); returns the cells that were free.
 #[inline]
-fn apply_codes(chunks: &mut [Chunk], lo: u64, codes: &[u64], positions: u32) -> u64 {
+fn apply_codes<C: std::borrow::BorrowMut<Chunk>>(
+    chunks: &mut [C],
+    lo: u64,
+    codes: &[u64],
+    positions: u32,
+) -> u64 {
     let mut new_cells = 0;
     for &code in codes {
         let ci = (code >> 32).wrapping_sub(lo) as usize;
         if let Some(ch) = chunks.get_mut(ci) {
-            let b = ch.block_mut_or_new(((code >> 6) & 0x3ff_ffff) as u32, positions);
+            let b = ch
+                .borrow_mut()
+                .block_mut_or_new(((code >> 6) & 0x3ff_ffff) as u32, positions);
             let new = bump(b, (code & 63) as u32) as u64;
             new_cells += new;
         }
@@ -985,8 +1081,8 @@ fn apply_codes(chunks: &mut [Chunk], lo: u64, codes: &[u64], positions: u32) -> 
 }
 
 /// Cell code of a point outside the raster or beyond the range limits: its chunk
-/// (`u32::MAX`) is no chunk, so [`apply_codes`] skips it. (A real code has a zero
-/// bit: positions are below 2²⁶.)
+/// (`u32::MAX`) is no chunk, so [`apply_codes`] skips it. No real code is all ones:
+/// block positions are below 2²⁶ (checked in [`Occupancy::new`]).
 const NO_CELL: u64 = u64::MAX;
 
 /// What [`codes_of`] counted in a batch.
@@ -1025,11 +1121,13 @@ fn low_u32(v: f64) -> u64 {
 /// `codes[n]` gets the cell code of point n (chunk « 32 | block position « 6 | cell),
 /// or [`NO_CELL`].
 ///
-/// In three passes over the batch: the frame (the `station` closure, per point), then
-/// the cell of every lane in plain f64 arithmetic without branches, which the compiler
-/// vectorises, then the zone table. The cell is the detector's to the bit:
-/// ⌊y / e⌋ − j0 (not ⌊y / e − j0⌋, which can round up onto the next integer); all the
-/// index arithmetic is on integral f64 well below 2⁵², so exact. NaN fails every test.
+/// In passes over the batch's lanes: the points loaded, the range limits, the frame
+/// ([`ToStation::to_stations`]), then the cell of every lane in plain f64 arithmetic
+/// without branches, which the compiler vectorises, then the zone table and counts.
+/// The cell is the detector's to the bit: ⌊y / e⌋ − j0 (not ⌊y / e − j0⌋, which can
+/// round up onto the next integer); all the index arithmetic is on integral f64 below
+/// 2³² (a grid has at most 2²⁴ cells a section and fewer than 2³⁰ slices), so exact.
+/// NaN fails every test. Runs at the CPU's vector level ([`super::Isa`]).
 #[inline]
 fn codes_of<P: Xyz>(
     g: &Geo,
@@ -1072,8 +1170,12 @@ fn codes_lanes<P: Xyz>(
         }
         c.out_of_range = in_range[..n].iter().filter(|ok| !**ok).count() as u64;
     }
+    let mut live = [false; BATCH];
+    for (l, ok) in live.iter_mut().zip(&in_range).take(n) {
+        *l = *ok;
+    }
     let [xs, ys, zs] = &mut st;
-    station.to_stations(xs, ys, zs);
+    station.to_stations(xs, ys, zs, &live);
     let mut table = [0u32; BATCH];
     let chunk_slices = OCC_CHUNK_SLICES as f64;
     let nbk = g.nbk as f64;

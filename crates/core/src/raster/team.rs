@@ -1,5 +1,5 @@
 //! The threads of a map's parallel work: the caller and `threads − 1` helpers of the
-//! map's own.
+//! map's own (at most one thread per core).
 //!
 //! Not rayon's global pool: it has a thread per core besides the caller, so on a
 //! 2-core controller a call on two threads (the caller and one pool thread) had a
@@ -9,21 +9,28 @@
 
 use std::sync::{Arc, Mutex, PoisonError};
 
-/// The caller plus `helpers` threads, made on first use and kept.
+/// The caller plus helper threads, made on first use and kept (a clone of a map shares
+/// them).
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Team {
     pool: Option<Arc<rayon::ThreadPool>>,
+    /// The helper count last asked for (made or not: a failed build is not retried
+    /// for the same count).
+    helpers: usize,
 }
 
 impl Team {
-    /// Workers for `threads` threads: `threads − 1` helpers are made (or remade) if
-    /// needed. If the system gives no threads, the caller works alone (1).
+    /// Workers for `threads` threads, at most one per core: that many − 1 helpers are
+    /// made (or remade) if needed. If the system gives no threads, the caller works
+    /// alone (1).
     pub(crate) fn workers(&mut self, threads: usize) -> usize {
-        let helpers = threads.max(1) - 1;
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let helpers = threads.clamp(1, cores) - 1;
         if helpers == 0 {
             return 1;
         }
-        if self.pool.as_ref().map(|p| p.current_num_threads()) != Some(helpers) {
+        if helpers != self.helpers {
+            self.helpers = helpers;
             self.pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(helpers)
                 .thread_name(|n| format!("cutmap-map-{n}"))
@@ -57,5 +64,34 @@ impl Team {
         let mut out = out.into_inner().unwrap_or_else(PoisonError::into_inner);
         out[0] = Some(first);
         out.into_iter().flatten().collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    #[test]
+    fn runs_every_worker_once_in_order() {
+        let mut team = Team::default();
+        assert_eq!(team.workers(1), 1);
+        assert_eq!(team.run(1, |w| w * 10), vec![0]);
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let n = team.workers(3);
+        assert_eq!(n, 3.min(cores));
+        let calls = AtomicUsize::new(0);
+        let out = team.run(3, |w| {
+            calls.fetch_add(1, Ordering::Relaxed);
+            w * 10
+        });
+        assert_eq!(out, vec![0, 10, 20]);
+        assert_eq!(calls.load(Ordering::Relaxed), 3);
+        // More workers than threads: the helpers take the rest in turn.
+        assert_eq!(team.run(5, |w| w), vec![0, 1, 2, 3, 4]);
+        // Another count: the pool is remade (if the machine has the cores).
+        assert_eq!(team.workers(2), 2.min(cores));
+        assert_eq!(team.run(2, |w| w + 1), vec![1, 2]);
+        assert_eq!(team.workers(1), 1);
     }
 }
