@@ -952,10 +952,6 @@ fn clear_chunk(
         let Some(block) = blocks.get_mut(id) else {
             return;
         };
-        // A block emptied by earlier clearing: nothing to test.
-        if block.iter().all(|&b| b == 0) {
-            return;
-        }
         // The segment through the block's cell centres: its ends a, b and middle m.
         let (yc, zc) = (
             ((jb * 2) as f64 + x.j0 as f64 + 1.0) * x.cell[1],
