@@ -1099,7 +1099,11 @@ fn a_panicking_station_closure_leaves_a_true_count() {
         assert!(r.is_err(), "{threads} threads: the closure panicked");
         let held = occupied(&o, 0, g.slices()).len() as u64;
         assert!(held > 0);
-        assert_eq!(o.occupied_cells(), held, "{threads} threads: after the panic");
+        assert_eq!(
+            o.occupied_cells(),
+            held,
+            "{threads} threads: after the panic"
+        );
         // And the layer goes on: the same points again, then every cell missed away.
         o.add_points_par(&ident, None, &pts, threads);
         assert_eq!(o.occupied_cells(), occupied(&o, 0, g.slices()).len() as u64);

@@ -608,7 +608,9 @@ impl Occupancy {
         }
         let sets: Vec<Mutex<Vec<&mut Chunk>>> = sets.into_iter().map(Mutex::new).collect();
         // Codes for an owner's chunks from the other workers (chunk field: the place).
-        let inboxes: Vec<Mutex<Vec<u64>>> = (0..owners).map(|_| Mutex::new(Vec::new())).collect();
+        // Bundles of them, handed over whole (no copy).
+        let inboxes: Vec<Mutex<Vec<Vec<u64>>>> =
+            (0..owners).map(|_| Mutex::new(Vec::new())).collect();
         let runs = pts.len().div_ceil(PAR_RUN);
         let shares = Mutex::new(
             (0..workers)
@@ -635,7 +637,9 @@ impl Occupancy {
             let mut codes = [NO_CELL; BATCH];
             let mut set = sets[w].lock().unwrap_or_else(PoisonError::into_inner);
             let mut outboxes: Vec<Vec<u64>> = (0..owners).map(|_| Vec::new()).collect();
-            let mut mail = Vec::new();
+            let mut mail: Vec<Vec<u64>> = Vec::new();
+            // Emptied bundles, to fill again.
+            let mut spare: Vec<Vec<u64>> = Vec::new();
             while let Some(r) = next_run(w) {
                 let run = &pts[r * PAR_RUN..((r + 1) * PAR_RUN).min(pts.len())];
                 for batch in run.chunks(BATCH) {
@@ -670,23 +674,29 @@ impl Occupancy {
                         } else if let Some(out) = outboxes.get_mut(owner) {
                             out.extend(same);
                             if out.len() >= PAR_BUNDLE {
-                                lock(&inboxes[owner]).append(out);
+                                let fresh = spare.pop().unwrap_or_default();
+                                lock(&inboxes[owner]).push(std::mem::replace(out, fresh));
                             }
                         }
                     }
                 }
                 // The other workers' codes for this one's chunks, between runs.
                 std::mem::swap(&mut *lock(&inboxes[w]), &mut mail);
-                k.new_cells += apply_codes(&mut set, 0, &mail, positions);
-                mail.clear();
+                for mut bundle in mail.drain(..) {
+                    k.new_cells += apply_codes(&mut set, 0, &bundle, positions);
+                    bundle.clear();
+                    spare.push(bundle);
+                }
             }
             for (o, out) in outboxes.iter_mut().enumerate() {
                 if !out.is_empty() {
-                    lock(&inboxes[o]).append(out);
+                    lock(&inboxes[o]).push(std::mem::take(out));
                 }
             }
             std::mem::swap(&mut *lock(&inboxes[w]), &mut mail);
-            k.new_cells += apply_codes(&mut set, 0, &mail, positions);
+            for bundle in &mail {
+                k.new_cells += apply_codes(&mut set, 0, bundle, positions);
+            }
             k
         };
         let mut counts = HitCounts::default();
@@ -696,7 +706,9 @@ impl Occupancy {
         // Codes handed over after their owner had finished.
         for (set, inbox) in sets.iter().zip(&inboxes) {
             let mut set = set.lock().unwrap_or_else(PoisonError::into_inner);
-            counts.new_cells += apply_codes(&mut set, 0, &lock(inbox), positions);
+            for bundle in lock(inbox).iter() {
+                counts.new_cells += apply_codes(&mut set, 0, bundle, positions);
+            }
         }
         counts.in_raster = counts.per_zone.iter().sum();
         self.end_bulk(counts.new_cells, 0);
@@ -1044,11 +1056,11 @@ fn clear_chunk(
 pub const PAR_MIN_POINTS: usize = 200_000;
 
 /// Points a thread takes at a time in [`Occupancy::add_points_par`].
-const PAR_RUN: usize = 2048;
+const PAR_RUN: usize = 8192;
 
 /// Codes a worker of [`Occupancy::add_points_par`] gathers for another owner before it
 /// hands them over (one lock per bundle).
-const PAR_BUNDLE: usize = 1024;
+const PAR_BUNDLE: usize = 4096;
 
 /// Points per batch of [`apply_codes`].
 const BATCH: usize = 64;
