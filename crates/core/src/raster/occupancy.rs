@@ -1052,7 +1052,8 @@ fn clear_chunk(
 /// project's 2-core VMs, scan by scan (45 k points, 0.26 ms on one thread): on two
 /// threads the shares of one scan hit the same chunks near the scanner and wait on
 /// each other (0.6× one thread), and a two-pass split by chunk owner paid two
-/// wake-ups per scan (0.66–1.09×). The whole 1 M-point file in one call: 1.65–1.7×.
+/// wake-ups per scan (0.66–1.09×). One 260 k-point scan: 1.6×; the whole 1 M-point
+/// file in one call: 1.46–1.61×.
 pub const PAR_MIN_POINTS: usize = 200_000;
 
 /// Points a thread takes at a time in [`Occupancy::add_points_par`].
