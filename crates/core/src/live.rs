@@ -375,29 +375,27 @@ impl LiveMap {
         map: &StationMap,
         range: Option<RangeLimits>,
     ) -> Option<f64> {
-        let mut located = Vec::new();
-        for p in pts {
-            let p = p.xyz();
-            if let Some(r) = &range {
-                let v = [p[0] - r.origin[0], p[1] - r.origin[1], p[2] - r.origin[2]];
-                let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-                if !(r2 >= r.min_m * r.min_m && r2 <= r.max_m * r.max_m) {
-                    continue;
-                }
+        let mut cells = Vec::new();
+        match map {
+            StationMap::Straight { to, .. } => {
+                self.occ
+                    .cells_in_zone(to, range, pts, Zone::Drivable, &mut cells)
             }
-            let st = self.station_of(map, p);
-            let st = crate::design::Station {
-                chainage: st[0],
-                y: st[1],
-                z: st[2],
-            };
-            if let Some(key) = self.grid.key_of(&st) {
-                let t = self.grid.table_index(key.j, key.k);
-                if self.grid.section_cell_at(t).zone == Zone::Drivable {
-                    located.push((key.i as u32, t, 0.0));
-                }
-            }
+            StationMap::Curved { to_roadway, .. } => self.occ.cells_in_zone(
+                &|p| {
+                    let st = self
+                        .design
+                        .alignment
+                        .locate(Point::from_array(to_roadway.apply(p)));
+                    [st.chainage, st.y, st.z]
+                },
+                range,
+                pts,
+                Zone::Drivable,
+                &mut cells,
+            ),
         }
+        let located: Vec<(u32, u32, f32)> = cells.into_iter().map(|(i, t)| (i, t, 0.0)).collect();
         find_face(&self.grid, self.config.face_coverage, &located)
     }
 

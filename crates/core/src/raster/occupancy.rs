@@ -556,8 +556,18 @@ impl Occupancy {
         // scores, so that the lookups of many points are in flight at once instead of
         // each waiting on the one before (the map is a few MB, beyond the L2 cache).
         let mut codes = [NO_CELL; BATCH];
+        let mut table = [0u32; BATCH];
         for batch in pts.chunks(BATCH) {
-            codes_of(&g, zones, station, range.as_ref(), batch, &mut codes).into(&mut counts);
+            codes_of(
+                &g,
+                zones,
+                station,
+                range.as_ref(),
+                batch,
+                &mut codes,
+                &mut table,
+            )
+            .into(&mut counts);
             counts.new_cells += apply_codes(chunks, 0, &codes[..batch.len()], g.positions);
         }
         counts.in_raster = counts.per_zone.iter().sum();
@@ -635,6 +645,7 @@ impl Occupancy {
         let work = |w: usize| {
             let mut k = HitCounts::default();
             let mut codes = [NO_CELL; BATCH];
+            let mut table = [0u32; BATCH];
             let mut set = sets[w].lock().unwrap_or_else(PoisonError::into_inner);
             let mut outboxes: Vec<Vec<u64>> = (0..owners).map(|_| Vec::new()).collect();
             let mut mail: Vec<Vec<u64>> = Vec::new();
@@ -643,7 +654,16 @@ impl Occupancy {
             while let Some(r) = next_run(w) {
                 let run = &pts[r * PAR_RUN..((r + 1) * PAR_RUN).min(pts.len())];
                 for batch in run.chunks(BATCH) {
-                    codes_of(&g, zones, station, range.as_ref(), batch, &mut codes).into(&mut k);
+                    codes_of(
+                        &g,
+                        zones,
+                        station,
+                        range.as_ref(),
+                        batch,
+                        &mut codes,
+                        &mut table,
+                    )
+                    .into(&mut k);
                     // By runs of one chunk (a dozen codes on the shared file): one
                     // division per run, not per code.
                     let (mut n, m) = (0, batch.len());
@@ -715,6 +735,40 @@ impl Occupancy {
         counts
     }
 
+    /// The (slice, section-table index) of every point of `pts` whose cell lies in
+    /// `zone`, the points mapped as [`Occupancy::add_points`] maps them; no score
+    /// changes. (The live map finds the working face by the drivable cells a scan
+    /// hits: this is that pass, vectorised like the mapping.)
+    pub fn cells_in_zone<P: Xyz>(
+        &self,
+        station: &impl ToStation,
+        range: Option<RangeLimits>,
+        pts: &[P],
+        zone: super::Zone,
+        out: &mut Vec<(u32, u32)>,
+    ) {
+        let (g, zones) = (self.geo, &self.zones);
+        let mut codes = [NO_CELL; BATCH];
+        let mut table = [0u32; BATCH];
+        for batch in pts.chunks(BATCH) {
+            codes_of(
+                &g,
+                zones,
+                station,
+                range.as_ref(),
+                batch,
+                &mut codes,
+                &mut table,
+            );
+            for (&code, &t) in codes.iter().zip(&table).take(batch.len()) {
+                if code != NO_CELL && zones.get(t as usize) == Some(&(zone as u8)) {
+                    let i = (code >> 32) as u32 * OCC_CHUNK_SLICES + ((code >> 2) & 15) as u32;
+                    out.push((i, t));
+                }
+            }
+        }
+    }
+
     /// Maps a scan's points as [`Occupancy::add_points`] does, but holds their hits
     /// back: [`Occupancy::clear`] then leaves the cells they fall in alone (a cell the
     /// scan hits is not seen through by it, as in the detector), and
@@ -731,8 +785,18 @@ impl Occupancy {
         let staged = &mut self.staged;
         staged.clear();
         let mut codes = [NO_CELL; BATCH];
+        let mut table = [0u32; BATCH];
         for batch in pts.chunks(BATCH) {
-            codes_of(&g, zones, station, range.as_ref(), batch, &mut codes).into(&mut counts);
+            codes_of(
+                &g,
+                zones,
+                station,
+                range.as_ref(),
+                batch,
+                &mut codes,
+                &mut table,
+            )
+            .into(&mut counts);
             staged.extend(codes[..batch.len()].iter().filter(|&&c| c != NO_CELL));
         }
         counts.in_raster = counts.per_zone.iter().sum();
@@ -1145,10 +1209,11 @@ fn codes_of<P: Xyz>(
     range: Option<&RangeLimits>,
     pts: &[P],
     codes: &mut [u64; BATCH],
+    table: &mut [u32; BATCH],
 ) -> BatchCounts {
     super::isa::run(
         #[inline(always)]
-        || codes_lanes(g, zones, station, range, pts, codes),
+        || codes_lanes(g, zones, station, range, pts, codes, table),
     )
 }
 
@@ -1161,6 +1226,7 @@ fn codes_lanes<P: Xyz>(
     range: Option<&RangeLimits>,
     pts: &[P],
     codes: &mut [u64; BATCH],
+    table: &mut [u32; BATCH],
 ) -> BatchCounts {
     let mut c = BatchCounts::default();
     let n = pts.len().min(BATCH);
@@ -1185,7 +1251,6 @@ fn codes_lanes<P: Xyz>(
     }
     let [xs, ys, zs] = &mut st;
     station.to_stations(xs, ys, zs, &live);
-    let mut table = [0u32; BATCH];
     let chunk_slices = OCC_CHUNK_SLICES as f64;
     let nbk = g.nbk as f64;
     for q in 0..BATCH {
