@@ -1113,12 +1113,12 @@ fn clear_chunk(
 }
 
 /// Fewer points than this map on one thread. Measured with `cutmap-bench` on this
-/// project's 2-core VMs, scan by scan (45 k points, 0.26 ms on one thread): on two
-/// threads the shares of one scan hit the same chunks near the scanner and wait on
-/// each other (0.6× one thread), and a two-pass split by chunk owner paid two
-/// wake-ups per scan (0.66–1.09×). One 260 k-point scan: 1.6×; the whole 1 M-point
-/// file in one call: 1.46–1.61×.
-pub const PAR_MIN_POINTS: usize = 200_000;
+/// project's 2-core VM (`--profile-map`, single scans from `gen_tunnel.py`): on two
+/// threads a 45 k-point scan (0.26 ms) ran at 0.97–1.0× one thread — the helper wakes
+/// 10–90 µs into the call — a 100 k-point scan at 1.28×, a 260 k-point scan at 1.6×.
+/// (Locked shares of one scan had run at 0.6×, a two-pass split by chunk owner at
+/// 0.66–1.09×.)
+pub const PAR_MIN_POINTS: usize = 100_000;
 
 /// Points a thread takes at a time in [`Occupancy::add_points_par`].
 const PAR_RUN: usize = 8192;
