@@ -628,7 +628,7 @@ impl Occupancy {
                 .collect::<Vec<_>>(),
         );
         let next_run = |w: usize| {
-            let mut s = shares.lock().unwrap_or_else(PoisonError::into_inner);
+            let mut s = lock(&shares);
             if let Some(own) = s.get_mut(w).filter(|r| r.0 < r.1) {
                 own.0 += 1;
                 return Some(own.0 - 1);
@@ -639,6 +639,7 @@ impl Occupancy {
                 other.1
             })
         };
+        /// A lock, poisoned or not (a panicking worker leaves whole scores behind).
         fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
             m.lock().unwrap_or_else(PoisonError::into_inner)
         }
@@ -646,7 +647,7 @@ impl Occupancy {
             let mut k = HitCounts::default();
             let mut codes = [NO_CELL; BATCH];
             let mut table = [0u32; BATCH];
-            let mut set = sets[w].lock().unwrap_or_else(PoisonError::into_inner);
+            let mut set = lock(&sets[w]);
             let mut outboxes: Vec<Vec<u64>> = (0..owners).map(|_| Vec::new()).collect();
             let mut mail: Vec<Vec<u64>> = Vec::new();
             // Emptied bundles, to fill again.
@@ -725,7 +726,7 @@ impl Occupancy {
         }
         // Codes handed over after their owner had finished.
         for (set, inbox) in sets.iter().zip(&inboxes) {
-            let mut set = set.lock().unwrap_or_else(PoisonError::into_inner);
+            let mut set = lock(set);
             for bundle in lock(inbox).iter() {
                 counts.new_cells += apply_codes(&mut set, 0, bundle, positions);
             }
