@@ -138,6 +138,16 @@ enum StationMap {
     },
 }
 
+/// (chainage, y, z) of a point of a scan's frame on a design with curves: into the
+/// roadway frame, then the alignment's projection.
+#[inline]
+fn curve_station(design: &Design, to_roadway: &Affine, p: [f64; 3]) -> [f64; 3] {
+    let st = design
+        .alignment
+        .locate(Point::from_array(to_roadway.apply(p)));
+    [st.chainage, st.y, st.z]
+}
+
 /// The occupancy of a designed roadway, scan by scan.
 #[derive(Clone, Debug)]
 pub struct LiveMap {
@@ -278,16 +288,10 @@ impl LiveMap {
             let design = &self.design;
             staged = Some(match map {
                 StationMap::Straight { to, .. } => self.occ.stage_points(&to, range, pts),
-                StationMap::Curved { to_roadway, .. } => self.occ.stage_points(
-                    &|p| {
-                        let st = design
-                            .alignment
-                            .locate(Point::from_array(to_roadway.apply(p)));
-                        [st.chainage, st.y, st.z]
-                    },
-                    range,
-                    pts,
-                ),
+                StationMap::Curved { to_roadway, .. } => {
+                    self.occ
+                        .stage_points(&|p| curve_station(design, &to_roadway, p), range, pts)
+                }
             });
         }
         if let (true, Some(o)) = (clearing, origin) {
@@ -338,12 +342,7 @@ impl LiveMap {
                 self.occ.add_points_par(&to, range, pts, threads)
             }
             (None, StationMap::Curved { to_roadway, .. }) => self.occ.add_points_par(
-                &|p| {
-                    let st = design
-                        .alignment
-                        .locate(Point::from_array(to_roadway.apply(p)));
-                    [st.chainage, st.y, st.z]
-                },
+                &|p| curve_station(design, &to_roadway, p),
                 range,
                 pts,
                 threads,
@@ -382,13 +381,7 @@ impl LiveMap {
                     .cells_in_zone(to, range, pts, Zone::Drivable, &mut cells)
             }
             StationMap::Curved { to_roadway, .. } => self.occ.cells_in_zone(
-                &|p| {
-                    let st = self
-                        .design
-                        .alignment
-                        .locate(Point::from_array(to_roadway.apply(p)));
-                    [st.chainage, st.y, st.z]
-                },
+                &|p| curve_station(&self.design, to_roadway, p),
                 range,
                 pts,
                 Zone::Drivable,
@@ -402,13 +395,7 @@ impl LiveMap {
     fn station_of(&self, map: &StationMap, p: [f64; 3]) -> [f64; 3] {
         match map {
             StationMap::Straight { to, .. } => to.apply(p),
-            StationMap::Curved { to_roadway, .. } => {
-                let st = self
-                    .design
-                    .alignment
-                    .locate(Point::from_array(to_roadway.apply(p)));
-                [st.chainage, st.y, st.z]
-            }
+            StationMap::Curved { to_roadway, .. } => curve_station(&self.design, to_roadway, p),
         }
     }
 
