@@ -552,24 +552,19 @@ impl Occupancy {
         let mut counts = HitCounts::default();
         let (g, zones) = (self.geo, &self.zones);
         let chunks = &mut self.chunks;
-        // In batches: first the arithmetic of a batch, then its block lookups, then its
-        // scores, so that the lookups of many points are in flight at once instead of
-        // each waiting on the one before (the map is a few MB, beyond the L2 cache).
-        let mut codes = [NO_CELL; BATCH];
-        let mut table = [0u32; BATCH];
-        for batch in pts.chunks(BATCH) {
-            codes_of(
-                &g,
-                zones,
-                station,
-                range.as_ref(),
-                batch,
-                &mut codes,
-                &mut table,
-            )
-            .into(&mut counts);
-            counts.new_cells += apply_codes(chunks, 0, &codes[..batch.len()], g.positions);
-        }
+        let mut new = 0;
+        map_batches(
+            &g,
+            zones,
+            station,
+            range.as_ref(),
+            pts,
+            &mut counts,
+            |codes, _| {
+                new += apply_codes(chunks, 0, codes, g.positions);
+            },
+        );
+        counts.new_cells = new;
         counts.in_raster = counts.per_zone.iter().sum();
         self.end_bulk(counts.new_cells, 0);
         counts
@@ -645,8 +640,6 @@ impl Occupancy {
         }
         let work = |w: usize| {
             let mut k = HitCounts::default();
-            let mut codes = [NO_CELL; BATCH];
-            let mut table = [0u32; BATCH];
             let mut set = lock(&sets[w]);
             let mut outboxes: Vec<Vec<u64>> = (0..owners).map(|_| Vec::new()).collect();
             let mut mail: Vec<Vec<u64>> = Vec::new();
@@ -654,53 +647,54 @@ impl Occupancy {
             let mut spare: Vec<Vec<u64>> = Vec::new();
             while let Some(r) = next_run(w) {
                 let run = &pts[r * PAR_RUN..((r + 1) * PAR_RUN).min(pts.len())];
-                for batch in run.chunks(BATCH) {
-                    codes_of(
-                        &g,
-                        zones,
-                        station,
-                        range.as_ref(),
-                        batch,
-                        &mut codes,
-                        &mut table,
-                    )
-                    .into(&mut k);
-                    // By runs of one chunk (a dozen codes on the shared file): one
-                    // division per run, not per code.
-                    let (mut n, m) = (0, batch.len());
-                    while n < m {
-                        let ci = codes[n] >> 32;
-                        let start = n;
-                        n += 1;
-                        while n < m && codes[n] >> 32 == ci {
+                let mut new = 0;
+                map_batches(
+                    &g,
+                    zones,
+                    station,
+                    range.as_ref(),
+                    run,
+                    &mut k,
+                    |codes, _| {
+                        // By runs of one chunk (a dozen codes on the shared file): one
+                        // division per run, not per code.
+                        let (mut n, m) = (0, codes.len());
+                        while n < m {
+                            let ci = codes[n] >> 32;
+                            let start = n;
                             n += 1;
-                        }
-                        if codes[start] == NO_CELL {
-                            continue;
-                        }
-                        let (owner, place) = ((ci % owners as u64) as usize, ci / owners as u64);
-                        let same = codes[start..n]
-                            .iter()
-                            .map(|c| place << 32 | (c & 0xffff_ffff));
-                        if owner == w {
-                            if let Some(ch) = set.get_mut(place as usize) {
-                                for c in same {
-                                    let b = ch.block_mut_or_new(
-                                        ((c >> 6) & 0x3ff_ffff) as u32,
-                                        positions,
-                                    );
-                                    k.new_cells += bump(b, (c & 63) as u32) as u64;
+                            while n < m && codes[n] >> 32 == ci {
+                                n += 1;
+                            }
+                            if codes[start] == NO_CELL {
+                                continue;
+                            }
+                            let (owner, place) =
+                                ((ci % owners as u64) as usize, ci / owners as u64);
+                            let same = codes[start..n]
+                                .iter()
+                                .map(|c| place << 32 | (c & 0xffff_ffff));
+                            if owner == w {
+                                if let Some(ch) = set.get_mut(place as usize) {
+                                    for c in same {
+                                        let b = ch.block_mut_or_new(
+                                            ((c >> 6) & 0x3ff_ffff) as u32,
+                                            positions,
+                                        );
+                                        new += bump(b, (c & 63) as u32) as u64;
+                                    }
+                                }
+                            } else if let Some(out) = outboxes.get_mut(owner) {
+                                out.extend(same);
+                                if out.len() >= PAR_BUNDLE {
+                                    let fresh = spare.pop().unwrap_or_default();
+                                    lock(&inboxes[owner]).push(std::mem::replace(out, fresh));
                                 }
                             }
-                        } else if let Some(out) = outboxes.get_mut(owner) {
-                            out.extend(same);
-                            if out.len() >= PAR_BUNDLE {
-                                let fresh = spare.pop().unwrap_or_default();
-                                lock(&inboxes[owner]).push(std::mem::replace(out, fresh));
-                            }
                         }
-                    }
-                }
+                    },
+                );
+                k.new_cells += new;
                 // The other workers' codes for this one's chunks, between runs.
                 std::mem::swap(&mut *lock(&inboxes[w]), &mut mail);
                 for mut bundle in mail.drain(..) {
@@ -749,25 +743,23 @@ impl Occupancy {
         out: &mut Vec<(u32, u32)>,
     ) {
         let (g, zones) = (self.geo, &self.zones);
-        let mut codes = [NO_CELL; BATCH];
-        let mut table = [0u32; BATCH];
-        for batch in pts.chunks(BATCH) {
-            codes_of(
-                &g,
-                zones,
-                station,
-                range.as_ref(),
-                batch,
-                &mut codes,
-                &mut table,
-            );
-            for (&code, &t) in codes.iter().zip(&table).take(batch.len()) {
-                if code != NO_CELL && zones.get(t as usize) == Some(&(zone as u8)) {
-                    let i = (code >> 32) as u32 * OCC_CHUNK_SLICES + ((code >> 2) & 15) as u32;
-                    out.push((i, t));
+        let mut counts = HitCounts::default();
+        map_batches(
+            &g,
+            zones,
+            station,
+            range.as_ref(),
+            pts,
+            &mut counts,
+            |codes, table| {
+                for (&code, &t) in codes.iter().zip(table) {
+                    if code != NO_CELL && zones.get(t as usize) == Some(&(zone as u8)) {
+                        let i = (code >> 32) as u32 * OCC_CHUNK_SLICES + ((code >> 2) & 15) as u32;
+                        out.push((i, t));
+                    }
                 }
-            }
-        }
+            },
+        );
     }
 
     /// Maps a scan's points as [`Occupancy::add_points`] does, but holds their hits
@@ -785,21 +777,17 @@ impl Occupancy {
         let mut counts = HitCounts::default();
         let staged = &mut self.staged;
         staged.clear();
-        let mut codes = [NO_CELL; BATCH];
-        let mut table = [0u32; BATCH];
-        for batch in pts.chunks(BATCH) {
-            codes_of(
-                &g,
-                zones,
-                station,
-                range.as_ref(),
-                batch,
-                &mut codes,
-                &mut table,
-            )
-            .into(&mut counts);
-            staged.extend(codes[..batch.len()].iter().filter(|&&c| c != NO_CELL));
-        }
+        map_batches(
+            &g,
+            zones,
+            station,
+            range.as_ref(),
+            pts,
+            &mut counts,
+            |codes, _| {
+                staged.extend(codes.iter().filter(|&&c| c != NO_CELL));
+            },
+        );
         counts.in_raster = counts.per_zone.iter().sum();
         for &code in staged.iter() {
             let ci = (code >> 32) as usize;
@@ -1216,6 +1204,27 @@ fn codes_of<P: Xyz>(
         #[inline(always)]
         || codes_lanes(g, zones, station, range, pts, codes, table),
     )
+}
+
+/// `pts` in batches of [`BATCH`]: each batch's cell codes and section-table indices
+/// ([`codes_of`]) go to `f`, its counts into `counts` (all but `new_cells` and
+/// `in_raster`).
+#[inline(always)]
+fn map_batches<P: Xyz>(
+    g: &Geo,
+    zones: &[u8],
+    station: &impl ToStation,
+    range: Option<&RangeLimits>,
+    pts: &[P],
+    counts: &mut HitCounts,
+    mut f: impl FnMut(&[u64], &[u32]),
+) {
+    let mut codes = [NO_CELL; BATCH];
+    let mut table = [0u32; BATCH];
+    for batch in pts.chunks(BATCH) {
+        codes_of(g, zones, station, range, batch, &mut codes, &mut table).into(counts);
+        f(&codes[..batch.len()], &table[..batch.len()]);
+    }
 }
 
 /// [`codes_of`] for the level of vector instructions it is compiled in.
