@@ -573,19 +573,18 @@ impl Occupancy {
     /// [`Occupancy::add_points`] on `threads` threads (at most one per core): the
     /// caller and helper threads the layer keeps, without a lock per hit.
     ///
-    /// The chunks are dealt out to the threads in turn (chunk n to thread n mod
-    /// threads): every thread owns its share of any stretch of roadway, applies the hits
-    /// in its own chunks and keeps their blocks in its own core's cache. The points are
-    /// cut in runs and the runs in one consecutive share per thread; each thread maps
-    /// the runs of its share in order, then takes runs from the back of the largest
-    /// share left. Hits in another thread's chunks go to that thread's inbox in bundles,
-    /// which it empties between runs; what is left at the end the caller applies.
+    /// Every thread owns one stretch of consecutive chunks and applies the hits in
+    /// them; the stretches are cut where a sample of the points' cells (a few points of
+    /// every run of [`PAR_RUN`]) splits the hits evenly. The points are cut in runs, and
+    /// every run goes to the thread that owns most of its sampled cells: on a file of
+    /// scans along the roadway a thread's runs then fall almost all in its own chunks
+    /// (1.5 % elsewhere on the shared 1 M-point file, against half when chunks were
+    /// dealt out in turn). A thread maps its runs in order, then takes runs from the
+    /// back of the longest list left. Hits in another thread's chunks go to that
+    /// thread's inbox in bundles, which it empties between runs and at the end.
     ///
-    /// Measured with `cutmap-bench` on a 2-core VM: one 260 k-point scan 1.6× one
-    /// thread, where locks on the chunks a run hits gave 0.7× (the two halves of a scan
-    /// both hit the chunks around the scanner). The caller starts at once and a helper
-    /// joins when it wakes. Same scores and counts as one thread: saturating sums do not
-    /// depend on the order.
+    /// Same scores and counts as one thread: saturating sums do not depend on the
+    /// order.
     pub fn add_points_par<P: Xyz>(
         &mut self,
         station: &impl ToStation,
@@ -600,51 +599,94 @@ impl Occupancy {
         if workers <= 1 {
             return self.add_points(station, range, pts);
         }
+        self.map_owned(station, range, pts, workers)
+    }
+
+    /// The work of [`Occupancy::add_points_par`] on `workers` (≥ 2) workers; the team
+    /// runs those beyond its threads in turn.
+    fn map_owned<P: Xyz>(
+        &mut self,
+        station: &impl ToStation,
+        range: Option<RangeLimits>,
+        pts: &[P],
+        workers: usize,
+    ) -> HitCounts {
         let team = self.team.clone();
         self.begin_bulk();
+        use std::sync::atomic::{AtomicUsize, Ordering};
         use std::sync::{Mutex, PoisonError};
         let (g, zones) = (self.geo, &self.zones);
         let positions = g.positions;
-        // Chunk n belongs to owner n mod workers, at place n / workers among its own.
-        let owners = workers;
-        let mut sets: Vec<Vec<&mut Chunk>> = (0..owners).map(|_| Vec::new()).collect();
-        for (ci, ch) in self.chunks.iter_mut().enumerate() {
-            sets[ci % owners].push(ch);
+        let plan = OwnerPlan::sample(
+            &g,
+            zones,
+            station,
+            range.as_ref(),
+            pts,
+            workers,
+            self.chunks.len(),
+        );
+        // Owner w's chunks: first[w]..first[w + 1].
+        let first = &plan.first;
+        let mut sets: Vec<Mutex<&mut [Chunk]>> = Vec::with_capacity(workers);
+        let mut rest: &mut [Chunk] = &mut self.chunks;
+        for w in 0..workers {
+            let (own, more) = std::mem::take(&mut rest).split_at_mut(first[w + 1] - first[w]);
+            sets.push(Mutex::new(own));
+            rest = more;
         }
-        let sets: Vec<Mutex<Vec<&mut Chunk>>> = sets.into_iter().map(Mutex::new).collect();
+        // Per chunk: its place among its owner's « 32 | the owner.
+        let route: Vec<u64> = (0..workers)
+            .flat_map(|w| (0..(first[w + 1] - first[w]) as u64).map(move |p| p << 32 | w as u64))
+            .collect();
         // Codes for an owner's chunks from the other workers (chunk field: the place).
         // Bundles of them, handed over whole (no copy).
         let inboxes: Vec<Mutex<Vec<Vec<u64>>>> =
-            (0..owners).map(|_| Mutex::new(Vec::new())).collect();
-        let runs = pts.len().div_ceil(PAR_RUN);
-        let shares = Mutex::new(
-            (0..workers)
-                .map(|w| (runs * w / workers, runs * (w + 1) / workers))
+            (0..workers).map(|_| Mutex::new(Vec::new())).collect();
+        // Per worker: its runs, and the next and end of those not taken yet.
+        let queues = Mutex::new(
+            plan.runs
+                .into_iter()
+                .map(|r| {
+                    let n = r.len();
+                    (r, 0, n)
+                })
                 .collect::<Vec<_>>(),
         );
         let next_run = |w: usize| {
-            let mut s = lock(&shares);
-            if let Some(own) = s.get_mut(w).filter(|r| r.0 < r.1) {
-                own.0 += 1;
-                return Some(own.0 - 1);
+            let mut q = lock(&queues);
+            if let Some(own) = q.get_mut(w).filter(|r| r.1 < r.2) {
+                own.1 += 1;
+                return Some(own.0[own.1 - 1]);
             }
-            let other = s.iter_mut().max_by_key(|r| r.1 - r.0)?;
-            (other.0 < other.1).then(|| {
-                other.1 -= 1;
-                other.1
+            let other = q.iter_mut().max_by_key(|r| r.2 - r.1)?;
+            (other.1 < other.2).then(|| {
+                other.2 -= 1;
+                other.0[other.2]
             })
         };
         /// A lock, poisoned or not (a panicking worker leaves whole scores behind).
         fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
             m.lock().unwrap_or_else(PoisonError::into_inner)
         }
+        // Workers that have handed over their last codes.
+        let flushed = AtomicUsize::new(0);
         let work = |w: usize| {
             let mut k = HitCounts::default();
             let mut set = lock(&sets[w]);
-            let mut outboxes: Vec<Vec<u64>> = (0..owners).map(|_| Vec::new()).collect();
+            let mut outboxes: Vec<Vec<u64>> = (0..workers).map(|_| Vec::new()).collect();
             let mut mail: Vec<Vec<u64>> = Vec::new();
             // Emptied bundles, to fill again.
             let mut spare: Vec<Vec<u64>> = Vec::new();
+            let hand_over = |o: usize, out: &mut Vec<u64>, spare: &mut Vec<Vec<u64>>| {
+                if out.len() >= PAR_BUNDLE {
+                    let fresh = spare.pop().unwrap_or_default();
+                    lock(&inboxes[o]).push(std::mem::replace(out, fresh));
+                }
+            };
+            let mut mine = [0u64; BATCH + 8];
+            let mut theirs = [0u64; BATCH + 8];
+            let (two, split) = (workers == 2, first[1] as u64);
             while let Some(r) = next_run(w) {
                 let run = &pts[r * PAR_RUN..((r + 1) * PAR_RUN).min(pts.len())];
                 let mut new = 0;
@@ -656,8 +698,18 @@ impl Occupancy {
                     run,
                     &mut k,
                     |codes, _| {
+                        if two {
+                            // Two owners: split branch-free (vector compress with
+                            // AVX-512), then hits of one owner in one pass.
+                            let (nm, nt) = split_two(codes, split, w == 1, &mut mine, &mut theirs);
+                            new += apply_codes(&mut set, 0, &mine[..nm], positions);
+                            let o = 1 - w;
+                            outboxes[o].extend_from_slice(&theirs[..nt]);
+                            hand_over(o, &mut outboxes[o], &mut spare);
+                            return;
+                        }
                         // By runs of one chunk (a dozen codes on the shared file): one
-                        // division per run, not per code.
+                        // route lookup per run, not per code.
                         let (mut n, m) = (0, codes.len());
                         while n < m {
                             let ci = codes[n] >> 32;
@@ -666,11 +718,10 @@ impl Occupancy {
                             while n < m && codes[n] >> 32 == ci {
                                 n += 1;
                             }
-                            if codes[start] == NO_CELL {
-                                continue;
-                            }
-                            let (owner, place) =
-                                ((ci % owners as u64) as usize, ci / owners as u64);
+                            let Some(&r) = route.get(ci as usize) else {
+                                continue; // NO_CELL
+                            };
+                            let (owner, place) = (r as u32 as usize, r >> 32);
                             let same = codes[start..n]
                                 .iter()
                                 .map(|c| place << 32 | (c & 0xffff_ffff));
@@ -686,10 +737,7 @@ impl Occupancy {
                                 }
                             } else if let Some(out) = outboxes.get_mut(owner) {
                                 out.extend(same);
-                                if out.len() >= PAR_BUNDLE {
-                                    let fresh = spare.pop().unwrap_or_default();
-                                    lock(&inboxes[owner]).push(std::mem::replace(out, fresh));
-                                }
+                                hand_over(owner, out, &mut spare);
                             }
                         }
                     },
@@ -708,9 +756,22 @@ impl Occupancy {
                     lock(&inboxes[o]).push(std::mem::take(out));
                 }
             }
-            std::mem::swap(&mut *lock(&inboxes[w]), &mut mail);
-            for bundle in &mail {
-                k.new_cells += apply_codes(&mut set, 0, bundle, positions);
+            flushed.fetch_add(1, Ordering::Release);
+            // The others' last bundles: the runs are shared out to the end, so the
+            // others finish within about a run of this one. Waiting for them a little
+            // beats leaving them to the caller after the join; a helper that has not
+            // started yet is not waited for.
+            let waited = std::time::Instant::now();
+            loop {
+                let all = flushed.load(Ordering::Acquire) == workers;
+                std::mem::swap(&mut *lock(&inboxes[w]), &mut mail);
+                for bundle in mail.drain(..) {
+                    k.new_cells += apply_codes(&mut set, 0, &bundle, positions);
+                }
+                if all || waited.elapsed() > PAR_DRAIN_WAIT {
+                    break;
+                }
+                std::hint::spin_loop();
             }
             k
         };
@@ -1109,6 +1170,199 @@ fn clear_chunk(
 /// 0.66–1.09×.)
 pub const PAR_MIN_POINTS: usize = 100_000;
 
+/// Which thread of [`Occupancy::add_points_par`] owns which chunks, and maps which
+/// runs of points.
+struct OwnerPlan {
+    /// Owner w's chunks are `first[w]..first[w + 1]` (`workers + 1` entries).
+    first: Vec<usize>,
+    /// Per owner, the runs of [`PAR_RUN`] points most of whose sampled cells it owns,
+    /// in order.
+    runs: Vec<Vec<usize>>,
+}
+
+impl OwnerPlan {
+    /// The plan from [`PAR_SAMPLE`] points spread over every run (0.8 % of the
+    /// arithmetic).
+    fn sample<P: Xyz>(
+        g: &Geo,
+        zones: &[u8],
+        station: &impl ToStation,
+        range: Option<&RangeLimits>,
+        pts: &[P],
+        workers: usize,
+        chunks: usize,
+    ) -> OwnerPlan {
+        let runs = pts.len().div_ceil(PAR_RUN);
+        // Sampled chunk of every run (or none), run after run.
+        let mut sampled = vec![u32::MAX; runs * PAR_SAMPLE];
+        let mut hist = vec![0u32; chunks];
+        let mut codes = [NO_CELL; BATCH];
+        let mut table = [0u32; BATCH];
+        let mut batch = [[0f64; 3]; PAR_SAMPLE];
+        for (r, out) in sampled.chunks_mut(PAR_SAMPLE).enumerate() {
+            let run = &pts[r * PAR_RUN..((r + 1) * PAR_RUN).min(pts.len())];
+            let step = (run.len() / PAR_SAMPLE).max(1);
+            let n = run.len().min(PAR_SAMPLE);
+            for (q, b) in batch.iter_mut().enumerate().take(n) {
+                *b = run[q * step].xyz();
+            }
+            codes_of(
+                g,
+                zones,
+                station,
+                range,
+                &batch[..n],
+                &mut codes,
+                &mut table,
+            );
+            for (o, &c) in out.iter_mut().zip(&codes[..n]) {
+                if let Some(h) = hist.get_mut((c >> 32) as usize) {
+                    *h += 1;
+                    *o = (c >> 32) as u32;
+                }
+            }
+        }
+        // Stretches of even sampled hits.
+        let total: u64 = hist.iter().map(|&h| h as u64).sum();
+        let mut first = vec![0; workers + 1];
+        let (mut cum, mut w) = (0u64, 1);
+        for (ci, &h) in hist.iter().enumerate() {
+            while w < workers && cum * workers as u64 >= total * w as u64 && total > 0 {
+                first[w] = ci;
+                w += 1;
+            }
+            cum += h as u64;
+        }
+        // No sample in the raster: even stretches.
+        for (v, f) in first.iter_mut().enumerate().skip(w) {
+            *f = if total == 0 {
+                chunks * v / workers
+            } else {
+                chunks
+            };
+        }
+        first[workers] = chunks;
+        let owner_of = |ci: u32| first.partition_point(|&f| f <= ci as usize) - 1;
+        let mut per_owner = vec![Vec::new(); workers];
+        let mut votes = vec![0u32; workers];
+        for (r, s) in sampled.chunks(PAR_SAMPLE).enumerate() {
+            votes.fill(0);
+            for &ci in s.iter().filter(|&&c| c != u32::MAX) {
+                votes[owner_of(ci)] += 1;
+            }
+            // (A run with no point in the raster: dealt out in turn.)
+            let best = match votes.iter().all(|&v| v == 0) {
+                true => r % workers,
+                false => (0..workers)
+                    .max_by_key(|&o| (votes[o], std::cmp::Reverse(o)))
+                    .unwrap_or(0),
+            };
+            per_owner[best].push(r);
+        }
+        OwnerPlan {
+            first,
+            runs: per_owner,
+        }
+    }
+}
+
+/// Points sampled per run of [`PAR_RUN`] to plan [`Occupancy::add_points_par`]: one
+/// batch, spread over the run.
+const PAR_SAMPLE: usize = BATCH;
+
+/// How long a worker of [`Occupancy::add_points_par`] that has run out of points waits
+/// for the others' last codes for its chunks.
+const PAR_DRAIN_WAIT: std::time::Duration = std::time::Duration::from_micros(100);
+
+/// Splits a batch's cell codes between two owners, the second owning the chunks from
+/// `split` on: the codes of the owner `second` says go to `mine`, the other's to
+/// `theirs`, both in owner form (place « 32 | block position « 6 | cell); points in
+/// no cell go nowhere. Returns how many went to each.
+#[inline]
+fn split_two(
+    codes: &[u64],
+    split: u64,
+    second: bool,
+    mine: &mut [u64; BATCH + 8],
+    theirs: &mut [u64; BATCH + 8],
+) -> (usize, usize) {
+    #[cfg(target_arch = "x86_64")]
+    if super::Isa::current() == super::Isa::Avx512 && codes.len() <= BATCH {
+        // SAFETY: the CPU has AVX-512 F (`Isa::current` is at most what it detected).
+        return unsafe { split_two_avx512(codes, split, second, mine, theirs) };
+    }
+    split_two_scalar(codes, split, second, mine, theirs)
+}
+
+/// [`split_two`] a code at a time, without branches.
+#[inline]
+fn split_two_scalar(
+    codes: &[u64],
+    split: u64,
+    second: bool,
+    mine: &mut [u64; BATCH + 8],
+    theirs: &mut [u64; BATCH + 8],
+) -> (usize, usize) {
+    let (mut nm, mut nt) = (0, 0);
+    for &c in codes.iter().take(BATCH) {
+        let ci = c >> 32;
+        let hi = ci >= split;
+        let v = c - ((hi as u64 * split) << 32);
+        let valid = c != NO_CELL;
+        let m = hi == second;
+        mine[nm] = v;
+        nm += (valid & m) as usize;
+        theirs[nt] = v;
+        nt += (valid & !m) as usize;
+    }
+    (nm, nt)
+}
+
+/// [`split_two`] eight codes at a time: compares and a compress per owner. Written
+/// with intrinsics because compilers do not vectorise a compaction.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn split_two_avx512(
+    codes: &[u64],
+    split: u64,
+    second: bool,
+    mine: &mut [u64; BATCH + 8],
+    theirs: &mut [u64; BATCH + 8],
+) -> (usize, usize) {
+    use std::arch::x86_64::*;
+    let (mut nm, mut nt) = (0usize, 0usize);
+    let none = _mm512_set1_epi64(NO_CELL as i64);
+    let split_hi = _mm512_set1_epi64((split << 32) as i64);
+    let mut q = 0;
+    while q < codes.len() {
+        let n = (codes.len() - q).min(8);
+        let lanes: __mmask8 = ((1u16 << n) - 1) as u8;
+        // SAFETY: lanes past the slice's end are masked off (not read).
+        let c = unsafe { _mm512_maskz_loadu_epi64(lanes, codes.as_ptr().add(q) as *const i64) };
+        let valid = _mm512_mask_cmpneq_epu64_mask(lanes, c, none);
+        let hi = _mm512_cmpge_epu64_mask(c, split_hi);
+        let v = _mm512_mask_sub_epi64(c, hi, c, split_hi);
+        let m = valid & if second { hi } else { !hi };
+        let t = valid & !m;
+        // SAFETY: at most BATCH codes in (checked by the caller), so nm, nt ≤ BATCH − 8
+        // + 8 before a store of 8 lanes: inside BATCH + 8.
+        unsafe {
+            _mm512_storeu_epi64(
+                mine.as_mut_ptr().add(nm) as *mut i64,
+                _mm512_maskz_compress_epi64(m, v),
+            );
+            _mm512_storeu_epi64(
+                theirs.as_mut_ptr().add(nt) as *mut i64,
+                _mm512_maskz_compress_epi64(t, v),
+            );
+        }
+        nm += m.count_ones() as usize;
+        nt += t.count_ones() as usize;
+        q += 8;
+    }
+    (nm, nt)
+}
+
 /// Points a thread takes at a time in [`Occupancy::add_points_par`].
 const PAR_RUN: usize = 8192;
 
@@ -1336,5 +1590,181 @@ mod tests {
         assert_eq!(o.occupied_cells(), 0);
         assert!(!o.miss(17, 3, 5), "a free cell stays free");
         assert!(!o.hit(10_000, 0, 0), "outside the raster");
+    }
+
+    /// `n` points over the grid's roadway (chainage from `s0` to `s1` as t runs over
+    /// the points when `sorted`, else at random), some outside it, some NaN.
+    fn points(
+        g: &RasterGrid,
+        n: usize,
+        seed: u64,
+        s0: f64,
+        s1: f64,
+        sorted: bool,
+    ) -> Vec<[f64; 3]> {
+        let mut x = seed;
+        let mut u = move || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (j0, nj) = g.j_range();
+        let (k0, nk) = g.k_range();
+        let (e2, e3) = (g.cell().across, g.cell().up);
+        (0..n)
+            .map(|t| {
+                let f = if sorted { t as f64 / n as f64 } else { u() };
+                let s = s0 + (s1 - s0) * f;
+                let y = (j0 as f64 - 1.0 + (nj as f64 + 2.0) * u()) * e2;
+                let z = (k0 as f64 - 1.0 + (nk as f64 + 2.0) * u()) * e3;
+                if t % 991 == 0 {
+                    [f64::NAN, y, z]
+                } else {
+                    [s, y, z]
+                }
+            })
+            .collect()
+    }
+
+    fn scores(o: &Occupancy, g: &RasterGrid) -> Vec<(u32, u32, u32, u8)> {
+        let mut v = Vec::new();
+        o.for_each_occupied(0, g.slices(), |i, j, k, sc| v.push((i, j, k, sc)));
+        v
+    }
+
+    #[test]
+    fn owned_mapping_on_any_number_of_workers_equals_one_thread() {
+        // More workers than this machine may have cores: the team runs the rest in
+        // turn, which also takes the paths where a worker finds no run left and the
+        // caller applies codes handed over late.
+        let g = grid();
+        let id = |p: [f64; 3]| p;
+        let len = g.slices() as f64 * g.cell().along;
+        let cases = [
+            (
+                "along the roadway",
+                points(&g, 60_000, 1, -0.3, len + 0.3, true),
+            ),
+            (
+                "back along it",
+                points(&g, 60_000, 2, len + 0.3, -0.3, true),
+            ),
+            ("at random", points(&g, 60_000, 3, -0.3, len + 0.3, false)),
+            ("in one chunk", points(&g, 30_000, 4, 2.0, 2.5, false)),
+            (
+                "outside",
+                points(&g, 20_000, 5, len + 5.0, len + 9.0, false),
+            ),
+        ];
+        let range = Some(RangeLimits {
+            origin: [10.0, 0.0, 1.5],
+            min_m: 0.3,
+            max_m: 8.0,
+        });
+        for (what, pts) in &cases {
+            for workers in [2, 3, 4] {
+                for r in [None, range] {
+                    let mut one = Occupancy::new(&g);
+                    let mut par = Occupancy::new(&g);
+                    par.team.workers(workers);
+                    // Twice: the second pass hits blocks that exist.
+                    for pass in 0..2 {
+                        let a = one.add_points(&id, r, pts);
+                        let b = par.map_owned(&id, r, pts, workers);
+                        assert_eq!(b, a, "{what}, {workers} workers, pass {pass}");
+                        assert_eq!(scores(&par, &g), scores(&one, &g), "{what}, {workers}");
+                        assert_eq!(par.occupied_cells(), one.occupied_cells());
+                        assert_eq!(par.recount(), one.occupied_cells());
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_owner_plan_splits_the_sampled_hits_evenly() {
+        let g = grid();
+        let o = Occupancy::new(&g);
+        let id = |p: [f64; 3]| p;
+        let len = g.slices() as f64 * g.cell().along;
+        let chunks = o.chunks();
+        // Points along the roadway, in order: the first half of the runs owns (and
+        // falls in) the first half of the chunks.
+        let pts = points(&g, PAR_RUN * 16, 7, 0.0, len, true);
+        for workers in [2, 3, 5] {
+            let plan = OwnerPlan::sample(&o.geo, &o.zones, &id, None, &pts, workers, chunks);
+            assert_eq!(plan.first.len(), workers + 1);
+            assert_eq!((plan.first[0], plan.first[workers]), (0, chunks));
+            assert!(
+                plan.first.windows(2).all(|f| f[0] <= f[1]),
+                "{:?}",
+                plan.first
+            );
+            let mut runs: Vec<usize> = plan.runs.concat();
+            runs.sort_unstable();
+            assert_eq!(runs, (0..16).collect::<Vec<_>>(), "every run once");
+            for (w, own) in plan.runs.iter().enumerate() {
+                // Even shares of the sampled hits: 16 runs in about equal lists.
+                let even = 16 / workers;
+                assert!(own.len().abs_diff(even) <= 2, "{workers}: {:?}", plan.runs);
+                // A run's points fall where its owner's chunks are.
+                for &r in own {
+                    let s = len * (r as f64 + 0.5) / 16.0;
+                    let ci = (s / g.cell().along) as usize / OCC_CHUNK_SLICES as usize;
+                    assert!(
+                        (plan.first[w].saturating_sub(1)..=plan.first[w + 1]).contains(&ci),
+                        "{workers}: run {r} at chunk {ci}, owner {w} has {:?}",
+                        plan.first
+                    );
+                }
+            }
+        }
+        // No point in the raster: even stretches, runs dealt out in turn.
+        let out = points(&g, PAR_RUN * 4, 8, len + 5.0, len + 9.0, false);
+        let plan = OwnerPlan::sample(&o.geo, &o.zones, &id, None, &out, 2, chunks);
+        assert_eq!(plan.first, vec![0, chunks / 2, chunks]);
+        assert_eq!(plan.runs, vec![vec![0, 2], vec![1, 3]]);
+    }
+
+    #[test]
+    fn splitting_codes_between_two_owners_keeps_every_code_once() {
+        // Codes of both owners, a few in no cell, at every batch length.
+        let mut x = 99u64;
+        let codes: Vec<u64> = (0..BATCH)
+            .map(|q| {
+                x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+                match q % 7 {
+                    3 => NO_CELL,
+                    _ => ((x >> 40) % 20) << 32 | (x & 0x3fff_ffff),
+                }
+            })
+            .collect();
+        for n in 0..=BATCH {
+            for split in [0, 1, 9, 20, 21] {
+                for second in [false, true] {
+                    let want = |mine: bool| -> Vec<u64> {
+                        codes[..n]
+                            .iter()
+                            .filter(|&&c| c != NO_CELL && ((c >> 32 >= split) == second) == mine)
+                            .map(|&c| {
+                                if c >> 32 >= split {
+                                    c - (split << 32)
+                                } else {
+                                    c
+                                }
+                            })
+                            .collect()
+                    };
+                    // The scalar form, and the one of this CPU's level.
+                    for f in [split_two_scalar, split_two] {
+                        let (mut m, mut t) = ([0; BATCH + 8], [0; BATCH + 8]);
+                        let (nm, nt) = f(&codes[..n], split, second, &mut m, &mut t);
+                        assert_eq!(m[..nm].to_vec(), want(true), "{n} {split} {second}");
+                        assert_eq!(t[..nt].to_vec(), want(false), "{n} {split} {second}");
+                    }
+                }
+            }
+        }
     }
 }

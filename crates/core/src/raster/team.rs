@@ -7,7 +7,11 @@
 //! project's 2-core VM: map + classify on two threads 1.25–1.28× one thread through the
 //! global pool, 1.57–1.64× with a pool of one helper made per call, more with it kept.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
+
+/// How long the caller spins for the helpers after its own part, before it sleeps.
+const JOIN_SPIN: std::time::Duration = std::time::Duration::from_micros(200);
 
 /// The caller plus helper threads, made on first use and kept (a clone of a map shares
 /// them).
@@ -51,15 +55,25 @@ impl Team {
             return (0..n.max(1)).map(&f).collect();
         };
         let out: Mutex<Vec<Option<R>>> = Mutex::new((0..n).map(|_| None).collect());
+        let done = AtomicUsize::new(0);
         let first = pool.in_place_scope(|s| {
             for w in 1..n {
-                let (f, out) = (&f, &out);
+                let (f, out, done) = (&f, &out, &done);
                 s.spawn(move |_| {
                     let r = f(w);
                     out.lock().unwrap_or_else(PoisonError::into_inner)[w] = Some(r);
+                    done.fetch_add(1, Ordering::Release);
                 });
             }
-            f(0)
+            let r = f(0);
+            // The helpers finish within microseconds of the caller: spin for them
+            // rather than sleep in the scope's wait, which the helper's end then has to
+            // wake (10–90 µs on the project's VM).
+            let t = std::time::Instant::now();
+            while done.load(Ordering::Acquire) < n - 1 && t.elapsed() < JOIN_SPIN {
+                std::hint::spin_loop();
+            }
+            r
         });
         let mut out = out.into_inner().unwrap_or_else(PoisonError::into_inner);
         out[0] = Some(first);
@@ -70,7 +84,6 @@ impl Team {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::sync::atomic::{AtomicUsize, Ordering};
 
     #[test]
     fn runs_every_worker_once_in_order() {
