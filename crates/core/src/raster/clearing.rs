@@ -82,6 +82,11 @@ impl RangeImage {
         self.max_range = 0.0;
     }
 
+    /// Bins that hold a return.
+    pub fn bins_held(&self) -> usize {
+        self.touched.len()
+    }
+
     /// Bin angle, rad.
     pub fn bin_rad(&self) -> f64 {
         self.bin_rad
@@ -139,14 +144,17 @@ impl RangeImage {
         if q[3] == 0.0 {
             self.touched.push(b as u32);
         }
-        if q[3] == 0.0 || (r as f32) < q[3] {
+        if q[3] == 0.0 || (r as f32) <= q[3] {
             let inv = 1.0 / r;
-            *q = [
+            let new = [
                 (v[0] * inv) as f32,
                 (v[1] * inv) as f32,
                 (v[2] * inv) as f32,
                 r as f32,
             ];
+            if q[3] == 0.0 || nearer(&new, q) {
+                *q = new;
+            }
         }
         if r as f32 > self.max_range {
             self.max_range = r as f32;
@@ -477,7 +485,7 @@ impl RangeImage {
     }
 
     /// Adds another image of the same bins (the same scan's other points): each bin
-    /// keeps the nearer return.
+    /// keeps the nearer return. Costs a lookup per bin of `other` that holds a return.
     pub fn merge(&mut self, other: &RangeImage) {
         if other.n != self.n {
             return;
@@ -490,7 +498,7 @@ impl RangeImage {
             if mine[3] == 0.0 {
                 self.touched.push(b as u32);
             }
-            if mine[3] == 0.0 || q[3] < mine[3] {
+            if mine[3] == 0.0 || nearer(q, mine) {
                 *mine = *q;
             }
         }
@@ -499,6 +507,16 @@ impl RangeImage {
         }
         self.max_range = self.max_range.max(other.max_range);
     }
+}
+
+/// True if return `a` (unit direction, range) is kept over `b` in a bin: the nearer,
+/// and between equal ranges the first by direction. So an image is the same whatever
+/// order its returns come in, and however its points were shared out and merged
+/// (the threads of the live map take them in runs as they free up).
+#[inline]
+fn nearer(a: &[f32; 4], b: &[f32; 4]) -> bool {
+    let key = |q: &[f32; 4]| [q[3], q[0], q[1], q[2]];
+    key(a).partial_cmp(&key(b)) == Some(std::cmp::Ordering::Less)
 }
 
 /// The widest bin window a clearing test searches either side of a cell's direction
@@ -558,5 +576,52 @@ mod tests {
             0,
             "an empty image clears nothing"
         );
+    }
+
+    #[test]
+    fn an_image_is_the_same_whatever_order_and_split_its_returns_come_in() {
+        let mut x = 5u64;
+        let mut u = move || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        // Returns all round, and in one bin ties: equal ranges, other directions.
+        let mut pts: Vec<[f64; 3]> = (0..5000)
+            .map(|_| [20.0 * u(), 20.0 * u(), 20.0 * u()])
+            .collect();
+        for k in 0..40 {
+            let a = 1e-3 * (k % 7) as f64;
+            let (c, s) = (a.cos(), a.sin());
+            pts.push([8.0 * c, 8.0 * s, 0.0]);
+            pts.push([8.0 * c, 0.0, 8.0 * s]);
+        }
+        let image = |pts: &[[f64; 3]]| {
+            let mut img = RangeImage::new(1.0);
+            for &p in pts {
+                img.add(p);
+            }
+            img
+        };
+        let same = |a: &RangeImage, b: &RangeImage, what: &str| {
+            assert!(a.returns == b.returns, "{what}: returns");
+            assert!(a.tiles == b.tiles, "{what}: tiles");
+            assert_eq!(a.max_range, b.max_range, "{what}");
+            assert_eq!(a.bins_held(), b.bins_held(), "{what}");
+        };
+        let want = image(&pts);
+        let mut back = pts.clone();
+        back.reverse();
+        same(&image(&back), &want, "reversed");
+        for cut in [1, 1234, 2500, 5079] {
+            let (a, b) = pts.split_at(cut);
+            let mut ab = image(a);
+            ab.merge(&image(b));
+            same(&ab, &want, "first part, then the second merged");
+            let mut ba = image(b);
+            ba.merge(&image(a));
+            same(&ba, &want, "second part, then the first merged");
+        }
     }
 }
