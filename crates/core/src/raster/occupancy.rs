@@ -1181,8 +1181,8 @@ struct OwnerPlan {
 }
 
 impl OwnerPlan {
-    /// The plan from [`PAR_SAMPLE`] points spread over every run (0.8 % of the
-    /// arithmetic).
+    /// The plan from [`PAR_SAMPLE`] points spread over every run (0.2 % of the
+    /// points).
     fn sample<P: Xyz>(
         g: &Geo,
         zones: &[u8],
@@ -1266,9 +1266,10 @@ impl OwnerPlan {
     }
 }
 
-/// Points sampled per run of [`PAR_RUN`] to plan [`Occupancy::add_points_par`]: one
-/// batch, spread over the run.
-const PAR_SAMPLE: usize = BATCH;
+/// Points sampled per run of [`PAR_RUN`] to plan [`Occupancy::add_points_par`], spread
+/// over the run. Each is a cache miss when the points are not in the cache: 64 took
+/// 0.1 ms of a 3.3 ms call on the shared 1 M-point file in the bench, 16 take 0.03.
+const PAR_SAMPLE: usize = 16;
 
 /// How long a worker of [`Occupancy::add_points_par`] that has run out of points waits
 /// for the others' last codes for its chunks.
