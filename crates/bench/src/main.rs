@@ -164,11 +164,12 @@ struct Out {
     /// The same with free-space clearing before every scan's hits, one thread.
     clearing_points_per_s: f64,
     clearing_points_per_s_all_threads: f64,
-    /// All threads over one thread, map + classify (whole file).
+    /// All threads over one thread, map + classify (whole file): the median of the
+    /// runs' ratios, each run timing one thread and then all threads.
     thread_speedup: f64,
-    /// All threads over one thread, map + classify scan by scan.
+    /// The same, map + classify scan by scan.
     thread_speedup_per_scan: f64,
-    /// All threads over one thread, with clearing.
+    /// The same, with clearing.
     thread_speedup_clearing: f64,
     occupied_cells: usize,
     /// Occupancy layer bytes (scores, chunk indexes) per occupied cell.
@@ -485,6 +486,10 @@ fn main() -> Result<()> {
 
     let lat = paper_scan_latency(a.runs)?;
     let m: Vec<f64> = t.iter().map(|v| median(v.clone())).collect();
+    // Speed-ups from the runs in pairs: one thread, then all threads straight after,
+    // so that a slow spell of this shared machine falls on both sides of a ratio.
+    let paired =
+        |one: usize, all: usize| median(t[one].iter().zip(&t[all]).map(|(a, b)| a / b).collect());
     let out = Out {
         points: pts.len(),
         scans: scans.len(),
@@ -497,9 +502,9 @@ fn main() -> Result<()> {
         clearing_points_per_s_all_threads: n / m[3],
         map_classify_per_scan_points_per_s: n / m[7],
         map_classify_per_scan_points_per_s_all_threads: n / m[8],
-        thread_speedup: m[0] / m[1],
-        thread_speedup_per_scan: m[7] / m[8],
-        thread_speedup_clearing: m[2] / m[3],
+        thread_speedup: paired(0, 1),
+        thread_speedup_per_scan: paired(7, 8),
+        thread_speedup_clearing: paired(2, 3),
         occupied_cells: occupied,
         bytes_per_occupied_cell: bytes as f64 / occupied.max(1) as f64,
         live_map_bytes_with_images: live_clear.bytes(),
@@ -519,7 +524,7 @@ fn main() -> Result<()> {
         println!("{}", serde_json::to_string(&out)?);
     } else {
         println!(
-            "{} points in {} scans, {:.3} m cells, median of {} runs, {:?} instructions; 1 thread | {} threads",
+            "{} points in {} scans, {:.3} m cells, median of {} runs, {:?} instructions; 1 thread | {} threads (×: median of the runs' ratios)",
             out.points, out.scans, a.cell, a.runs, out.isa, threads
         );
         println!(
