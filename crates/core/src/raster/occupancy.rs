@@ -575,7 +575,7 @@ impl Occupancy {
     ///
     /// Every thread owns one stretch of consecutive chunks and applies the hits in
     /// them; the stretches are cut where a sample of the points' cells (a few points of
-    /// every run of [`PAR_RUN`]) splits the hits evenly. The points are cut in runs, and
+    /// every run of 8,192) splits the hits evenly. The points are cut in runs, and
     /// every run goes to the thread that owns most of its sampled cells: on a file of
     /// scans along the roadway a thread's runs then fall almost all in its own chunks
     /// (1.5 % elsewhere on the shared 1 M-point file, against half when chunks were
@@ -1163,11 +1163,12 @@ fn clear_chunk(
 }
 
 /// Fewer points than this map on one thread. Measured with `cutmap-bench` on this
-/// project's 2-core VM (`--profile-map`, single scans from `gen_tunnel.py`): on two
-/// threads a 45 k-point scan (0.26 ms) ran at 0.97–1.0× one thread — the helper wakes
-/// 10–90 µs into the call — a 100 k-point scan at 1.28×, a 260 k-point scan at 1.6×.
-/// (Locked shares of one scan had run at 0.6×, a two-pass split by chunk owner at
-/// 0.66–1.09×.)
+/// project's 2-core VM (`--profile-map`, single scans from `gen_tunnel.py`, medians of
+/// 9): on two threads a 100 k-point scan runs at 1.56–1.64× one thread, a 260 k-point
+/// scan at 1.7–1.8×. Scan by scan on the shared file (45 k points a call, 0.26 ms)
+/// two threads ran at 0.9–1.2×: the helper wakes 10–50 µs into the call, and the
+/// stretches a scan's hits are split into move with the scanner, so the blocks change
+/// cores' caches.
 pub const PAR_MIN_POINTS: usize = 100_000;
 
 /// Which thread of [`Occupancy::add_points_par`] owns which chunks, and maps which
