@@ -513,10 +513,14 @@ impl RangeImage {
 /// and between equal ranges the first by direction. So an image is the same whatever
 /// order its returns come in, and however its points were shared out and merged
 /// (the threads of the live map take them in runs as they free up).
+/// IEEE total order on each field, so −0 and +0 are told apart too.
 #[inline]
 fn nearer(a: &[f32; 4], b: &[f32; 4]) -> bool {
-    let key = |q: &[f32; 4]| [q[3], q[0], q[1], q[2]];
-    key(a).partial_cmp(&key(b)) == Some(std::cmp::Ordering::Less)
+    a[3].total_cmp(&b[3])
+        .then(a[0].total_cmp(&b[0]))
+        .then(a[1].total_cmp(&b[1]))
+        .then(a[2].total_cmp(&b[2]))
+        .is_lt()
 }
 
 /// The widest bin window a clearing test searches either side of a cell's direction
@@ -597,6 +601,11 @@ mod tests {
             pts.push([8.0 * c, 8.0 * s, 0.0]);
             pts.push([8.0 * c, 0.0, 8.0 * s]);
         }
+        // Directions that differ only in the sign of a zero (after rounding to f32).
+        pts.push([8.0, 1e-60, 0.0]);
+        pts.push([8.0, -1e-60, 0.0]);
+        pts.push([0.0, -7.0, 0.0]);
+        pts.push([-0.0, -7.0, 0.0]);
         let image = |pts: &[[f64; 3]]| {
             let mut img = RangeImage::new(1.0);
             for &p in pts {
@@ -604,8 +613,12 @@ mod tests {
             }
             img
         };
+        // To the bit (== would not tell −0 from +0).
+        let bits = |img: &RangeImage| -> Vec<[u32; 4]> {
+            img.returns.iter().map(|q| q.map(f32::to_bits)).collect()
+        };
         let same = |a: &RangeImage, b: &RangeImage, what: &str| {
-            assert!(a.returns == b.returns, "{what}: returns");
+            assert!(bits(a) == bits(b), "{what}: returns");
             assert!(a.tiles == b.tiles, "{what}: tiles");
             assert_eq!(a.max_range, b.max_range, "{what}");
             assert_eq!(a.bins_held(), b.bins_held(), "{what}");

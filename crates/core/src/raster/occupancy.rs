@@ -561,7 +561,7 @@ impl Occupancy {
             pts,
             &mut counts,
             |codes, _| {
-                new += apply_codes(chunks, 0, codes, g.positions);
+                new += apply_codes(chunks, codes, g.positions);
             },
         );
         counts.new_cells = new;
@@ -581,7 +581,8 @@ impl Occupancy {
     /// (1.5 % elsewhere on the shared 1 M-point file, against half when chunks were
     /// dealt out in turn). A thread maps its runs in order, then takes runs from the
     /// back of the longest list left. Hits in another thread's chunks go to that
-    /// thread's inbox in bundles, which it empties between runs and at the end.
+    /// thread's inbox in bundles, which it empties between runs and at the end; a
+    /// bundle handed over after its owner has finished the caller applies.
     ///
     /// Same scores and counts as one thread: saturating sums do not depend on the
     /// order.
@@ -687,6 +688,7 @@ impl Occupancy {
             let mut mine = [0u64; BATCH + 8];
             let mut theirs = [0u64; BATCH + 8];
             let (two, split) = (workers == 2, first[1] as u64);
+            let wide = Avx512::new();
             while let Some(r) = next_run(w) {
                 let run = &pts[r * PAR_RUN..((r + 1) * PAR_RUN).min(pts.len())];
                 let mut new = 0;
@@ -701,8 +703,9 @@ impl Occupancy {
                         if two {
                             // Two owners: split branch-free (vector compress with
                             // AVX-512), then hits of one owner in one pass.
-                            let (nm, nt) = split_two(codes, split, w == 1, &mut mine, &mut theirs);
-                            new += apply_codes(&mut set, 0, &mine[..nm], positions);
+                            let (nm, nt) =
+                                split_two(codes, split, w == 1, wide, &mut mine, &mut theirs);
+                            new += apply_codes(&mut set, &mine[..nm], positions);
                             let o = 1 - w;
                             outboxes[o].extend_from_slice(&theirs[..nt]);
                             hand_over(o, &mut outboxes[o], &mut spare);
@@ -746,7 +749,7 @@ impl Occupancy {
                 // The other workers' codes for this one's chunks, between runs.
                 std::mem::swap(&mut *lock(&inboxes[w]), &mut mail);
                 for mut bundle in mail.drain(..) {
-                    k.new_cells += apply_codes(&mut set, 0, &bundle, positions);
+                    k.new_cells += apply_codes(&mut set, &bundle, positions);
                     bundle.clear();
                     spare.push(bundle);
                 }
@@ -766,7 +769,7 @@ impl Occupancy {
                 let all = flushed.load(Ordering::Acquire) == workers;
                 std::mem::swap(&mut *lock(&inboxes[w]), &mut mail);
                 for bundle in mail.drain(..) {
-                    k.new_cells += apply_codes(&mut set, 0, &bundle, positions);
+                    k.new_cells += apply_codes(&mut set, &bundle, positions);
                 }
                 if all || waited.elapsed() > PAR_DRAIN_WAIT {
                     break;
@@ -783,7 +786,7 @@ impl Occupancy {
         for (set, inbox) in sets.iter().zip(&inboxes) {
             let mut set = lock(set);
             for bundle in lock(inbox).iter() {
-                counts.new_cells += apply_codes(&mut set, 0, bundle, positions);
+                counts.new_cells += apply_codes(&mut set, bundle, positions);
             }
         }
         counts.in_raster = counts.per_zone.iter().sum();
@@ -877,7 +880,7 @@ impl Occupancy {
         let staged = std::mem::take(&mut self.staged);
         let new = staged
             .chunks(BATCH)
-            .map(|b| apply_codes(&mut self.chunks, 0, b, positions))
+            .map(|b| apply_codes(&mut self.chunks, b, positions))
             .sum();
         self.staged = staged;
         self.staged.clear();
@@ -1205,7 +1208,10 @@ impl OwnerPlan {
             let step = (run.len() / PAR_SAMPLE).max(1);
             let n = run.len().min(PAR_SAMPLE);
             for (q, b) in batch.iter_mut().enumerate().take(n) {
-                *b = run[q * step].xyz();
+                // A point at a scrambled place in each step: a fixed stride could keep
+                // to one column of a lidar's rings (512, 1024, 2048 points a ring).
+                let jitter = (q * 7919 + r * 104_729) % step;
+                *b = run[q * step + jitter].xyz();
             }
             codes_of(
                 g,
@@ -1228,11 +1234,17 @@ impl OwnerPlan {
         let mut first = vec![0; workers + 1];
         let (mut cum, mut w) = (0u64, 1);
         for (ci, &h) in hist.iter().enumerate() {
-            while w < workers && cum * workers as u64 >= total * w as u64 && total > 0 {
-                first[w] = ci;
+            let after = cum + h as u64;
+            // Owner w starts before chunk ci or after it, whichever leaves the shares
+            // before it nearer w / workers of the hits (in units of 1 / workers).
+            while w < workers && total > 0 && after * workers as u64 >= total * w as u64 {
+                let target = total * w as u64;
+                let short = target.saturating_sub(cum * workers as u64);
+                let over = after * workers as u64 - target;
+                first[w] = if over < short { ci + 1 } else { ci };
                 w += 1;
             }
-            cum += h as u64;
+            cum = after;
         }
         // No sample in the raster: even stretches.
         for (v, f) in first.iter_mut().enumerate().skip(w) {
@@ -1281,22 +1293,39 @@ const PAR_DRAIN_WAIT: std::time::Duration = std::time::Duration::from_micros(100
 /// `theirs`, both in owner form (place « 32 | block position « 6 | cell); points in
 /// no cell go nowhere. Returns how many went to each.
 #[inline]
+/// With `wide` (the level is AVX-512, found once per call) eight codes at a time.
 fn split_two(
     codes: &[u64],
     split: u64,
     second: bool,
+    wide: Option<Avx512>,
     mine: &mut [u64; BATCH + 8],
     theirs: &mut [u64; BATCH + 8],
 ) -> (usize, usize) {
+    debug_assert!(codes.len() <= BATCH);
     #[cfg(target_arch = "x86_64")]
-    if super::Isa::current() == super::Isa::Avx512 && codes.len() <= BATCH {
-        // SAFETY: the CPU has AVX-512 F (`Isa::current` is at most what it detected).
+    if wide.is_some() && codes.len() <= BATCH {
+        // SAFETY: an `Avx512` says the CPU has AVX-512 F, and at most BATCH codes come in.
         return unsafe { split_two_avx512(codes, split, second, mine, theirs) };
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = wide;
     split_two_scalar(codes, split, second, mine, theirs)
 }
 
-/// [`split_two`] a code at a time, without branches.
+/// Proof that the mapping loops run at AVX-512, so the CPU has it: made only by
+/// [`Avx512::new`].
+#[derive(Clone, Copy, Debug)]
+struct Avx512(());
+
+impl Avx512 {
+    /// Some if [`super::Isa::current`] is AVX-512 (it never exceeds what the CPU has).
+    fn new() -> Option<Avx512> {
+        (super::Isa::current() == super::Isa::Avx512).then_some(Avx512(()))
+    }
+}
+
+/// [`split_two`] a code at a time, without branches (at most [`BATCH`] codes).
 #[inline]
 fn split_two_scalar(
     codes: &[u64],
@@ -1305,6 +1334,7 @@ fn split_two_scalar(
     mine: &mut [u64; BATCH + 8],
     theirs: &mut [u64; BATCH + 8],
 ) -> (usize, usize) {
+    debug_assert!(codes.len() <= BATCH);
     let (mut nm, mut nt) = (0, 0);
     for &c in codes.iter().take(BATCH) {
         let ci = c >> 32;
@@ -1322,6 +1352,11 @@ fn split_two_scalar(
 
 /// [`split_two`] eight codes at a time: compares and a compress per owner. Written
 /// with intrinsics because compilers do not vectorise a compaction.
+///
+/// # Safety
+///
+/// The CPU must have AVX-512 F, and `codes` must hold at most [`BATCH`] codes: the
+/// stores of eight lanes rely on it to stay inside `mine` and `theirs`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn split_two_avx512(
@@ -1346,8 +1381,8 @@ unsafe fn split_two_avx512(
         let v = _mm512_mask_sub_epi64(c, hi, c, split_hi);
         let m = valid & if second { hi } else { !hi };
         let t = valid & !m;
-        // SAFETY: at most BATCH codes in (checked by the caller), so nm, nt ≤ BATCH − 8
-        // + 8 before a store of 8 lanes: inside BATCH + 8.
+        // SAFETY: nm, nt ≤ q ≤ BATCH − 8 here (at most BATCH codes, the caller's
+        // contract), so a store of 8 lanes ends by BATCH, inside BATCH + 8.
         unsafe {
             _mm512_storeu_epi64(
                 mine.as_mut_ptr().add(nm) as *mut i64,
@@ -1375,24 +1410,15 @@ const PAR_BUNDLE: usize = 4096;
 /// Points per batch of [`apply_codes`].
 const BATCH: usize = 64;
 
-/// Applies the hits of `codes` whose chunk lies in `chunks` (which start at chunk
-/// `lo`); returns the cells that were free.
+/// Applies the hits of `codes` whose chunk lies in `chunks`; returns the cells that
+/// were free.
 #[inline]
-fn apply_codes<C: std::borrow::BorrowMut<Chunk>>(
-    chunks: &mut [C],
-    lo: u64,
-    codes: &[u64],
-    positions: u32,
-) -> u64 {
+fn apply_codes(chunks: &mut [Chunk], codes: &[u64], positions: u32) -> u64 {
     let mut new_cells = 0;
     for &code in codes {
-        let ci = (code >> 32).wrapping_sub(lo) as usize;
-        if let Some(ch) = chunks.get_mut(ci) {
-            let b = ch
-                .borrow_mut()
-                .block_mut_or_new(((code >> 6) & 0x3ff_ffff) as u32, positions);
-            let new = bump(b, (code & 63) as u32) as u64;
-            new_cells += new;
+        if let Some(ch) = chunks.get_mut((code >> 32) as usize) {
+            let b = ch.block_mut_or_new(((code >> 6) & 0x3ff_ffff) as u32, positions);
+            new_cells += bump(b, (code & 63) as u32) as u64;
         }
     }
     new_cells
@@ -1638,8 +1664,10 @@ mod tests {
     #[test]
     fn owned_mapping_on_any_number_of_workers_equals_one_thread() {
         // More workers than this machine may have cores: the team runs the rest in
-        // turn, which also takes the paths where a worker finds no run left and the
-        // caller applies codes handed over late.
+        // turn, which also takes the path where a worker finds no run left. (The
+        // caller's share of codes handed over late is reached only as the timing
+        // falls: a review's stress run under load saw 3–29 k such codes a call, all
+        // applied right.)
         let g = grid();
         let id = |p: [f64; 3]| p;
         let len = g.slices() as f64 * g.cell().along;
@@ -1722,6 +1750,14 @@ mod tests {
                 }
             }
         }
+        // 40 % of the hits in chunk 0, 60 % in chunk 1: the cut between them leaves the
+        // shares nearest half each (not all on the first owner).
+        let e = OCC_CHUNK_SLICES as f64 * g.cell().along;
+        let mut two = points(&g, PAR_RUN * 4, 9, 0.1 * e, 0.9 * e, false);
+        two.extend(points(&g, PAR_RUN * 6, 10, 1.1 * e, 1.9 * e, false));
+        let plan = OwnerPlan::sample(&o.geo, &o.zones, &id, None, &two, 2, chunks);
+        assert_eq!(plan.first, vec![0, 1, chunks]);
+        assert_eq!(plan.runs, vec![vec![0, 1, 2, 3], vec![4, 5, 6, 7, 8, 9]]);
         // No point in the raster: even stretches, runs dealt out in turn.
         let out = points(&g, PAR_RUN * 4, 8, len + 5.0, len + 9.0, false);
         let plan = OwnerPlan::sample(&o.geo, &o.zones, &id, None, &out, 2, chunks);
@@ -1759,9 +1795,12 @@ mod tests {
                             .collect()
                     };
                     // The scalar form, and the one of this CPU's level.
-                    for f in [split_two_scalar, split_two] {
+                    for wide in [None, Avx512::new()] {
                         let (mut m, mut t) = ([0; BATCH + 8], [0; BATCH + 8]);
-                        let (nm, nt) = f(&codes[..n], split, second, &mut m, &mut t);
+                        let (nm, nt) = match wide {
+                            None => split_two_scalar(&codes[..n], split, second, &mut m, &mut t),
+                            w => split_two(&codes[..n], split, second, w, &mut m, &mut t),
+                        };
                         assert_eq!(m[..nm].to_vec(), want(true), "{n} {split} {second}");
                         assert_eq!(t[..nt].to_vec(), want(false), "{n} {split} {second}");
                     }
