@@ -1453,11 +1453,11 @@ impl BatchCounts {
 /// This is how [`codes_of`] turns its cell indices into integers lane by lane: x86-64-v2
 /// has no vector conversion of f64 to unsigned integers, and Rust's saturating `as`
 /// casts keep the loop scalar.
-const MAGIC: f64 = 4_503_599_627_370_496.0;
+pub(super) const MAGIC: f64 = 4_503_599_627_370_496.0;
 
 /// The low 32 bits of `v`, an integral f64 in [0, 2³²); garbage otherwise (callers mask).
 #[inline(always)]
-fn low_u32(v: f64) -> u64 {
+pub(super) fn low_u32(v: f64) -> u64 {
     (v + MAGIC).to_bits() & 0xffff_ffff
 }
 
