@@ -378,9 +378,13 @@ fn main() -> Result<()> {
 
     if a.profile_map {
         for _ in 0..a.runs {
-            // PROFILE_CLEARING=1: the clearing path instead (scan by scan).
+            // PROFILE_CLEARING=1: the clearing path instead (scan by scan);
+            // PROFILE_SCANS=1: map + classify scan by scan.
             let dt = if std::env::var_os("PROFILE_CLEARING").is_some() {
                 let cfg = live_config(true, step_deg, a.profile_threads);
+                run_live(&design, cell, &pts, &scans, cfg)?.0
+            } else if std::env::var_os("PROFILE_SCANS").is_some() {
+                let cfg = live_config(false, step_deg, a.profile_threads);
                 run_live(&design, cell, &pts, &scans, cfg)?.0
             } else {
                 let cfg = live_config(false, step_deg, a.profile_threads);
