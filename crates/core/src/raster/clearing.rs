@@ -640,6 +640,22 @@ struct Ball {
 mod tests {
     use super::*;
 
+    /// An image's bins to the bit (== would not tell −0 from +0).
+    fn bits(img: &RangeImage) -> Vec<[u32; 4]> {
+        img.returns.iter().map(|q| q.map(f32::to_bits)).collect()
+    }
+
+    /// Numbers in [−0.5, 0.5) from a seed (a linear congruential generator).
+    fn uniform(seed: u64) -> impl FnMut() -> f64 {
+        let mut x = seed;
+        move || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        }
+    }
+
     #[test]
     fn rays_through_counts_only_rays_that_passed() {
         let mut img = RangeImage::new(0.25);
@@ -678,13 +694,7 @@ mod tests {
 
     #[test]
     fn an_image_is_the_same_whatever_order_and_split_its_returns_come_in() {
-        let mut x = 5u64;
-        let mut u = move || {
-            x = x
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut u = uniform(5);
         // Returns all round, and in one bin ties: equal ranges, other directions.
         let mut pts: Vec<[f64; 3]> = (0..5000)
             .map(|_| [20.0 * u(), 20.0 * u(), 20.0 * u()])
@@ -706,10 +716,6 @@ mod tests {
                 img.add(p);
             }
             img
-        };
-        // To the bit (== would not tell −0 from +0).
-        let bits = |img: &RangeImage| -> Vec<[u32; 4]> {
-            img.returns.iter().map(|q| q.map(f32::to_bits)).collect()
         };
         let same = |a: &RangeImage, b: &RangeImage, what: &str| {
             assert!(bits(a) == bits(b), "{what}: returns");
@@ -734,13 +740,7 @@ mod tests {
 
     #[test]
     fn adding_a_batch_is_adding_each_return_to_the_bit() {
-        let mut x = 11u64;
-        let mut u = move || {
-            x = x
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut u = uniform(11);
         let mut vs: Vec<[f64; 3]> = (0..3000)
             .map(|_| [30.0 * u(), 30.0 * u(), 30.0 * u()])
             .collect();
@@ -775,9 +775,6 @@ mod tests {
             for part in vs.chunks(37) {
                 all.add_all(part);
             }
-            let bits = |img: &RangeImage| -> Vec<[u32; 4]> {
-                img.returns.iter().map(|q| q.map(f32::to_bits)).collect()
-            };
             assert!(bits(&all) == bits(&one), "{bin_deg}: returns");
             assert!(all.tiles == one.tiles, "{bin_deg}: tiles");
             assert_eq!(all.touched, one.touched, "{bin_deg}");
