@@ -14,7 +14,8 @@
 //! - LAS / LAZ through the `las` crate: [`read_las`], [`write_las`], [`write_classified_las`];
 //! - E57 through the `e57` crate: [`read_e57`];
 //! - ROS 2 bags in MCAP holding `sensor_msgs/msg/PointCloud2`: [`read_mcap`],
-//!   [`read_mcap_scans`].
+//!   [`read_mcap_scans`]; ROS 2 messages (CDR), rmw_zenoh keys and MCAP logs for
+//!   `cutmap live`: [`ros2`].
 //!
 //! Large files are streamed with [`read_points_chunked`] (bounded memory for PLY, PCD
 //! ascii/binary, XYZ, polar and LAS/LAZ). Fuzzing and in-memory use go through
@@ -47,6 +48,7 @@ mod pcd;
 mod ply;
 mod polar;
 pub mod report;
+pub mod ros2;
 mod sink;
 mod text;
 

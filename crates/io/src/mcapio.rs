@@ -1,6 +1,7 @@
-//! ROS 2 bags in MCAP holding `sensor_msgs/msg/PointCloud2`: a hand-written, bounds-checked
-//! MCAP record walker (zstd or uncompressed chunks; lz4 chunks are reported as an error) and a
-//! hand-written CDR decoder. The `mcap` crate is used only by the tests, to write bags.
+//! ROS 2 bags in MCAP: a hand-written, bounds-checked MCAP record walker (zstd or
+//! uncompressed chunks; lz4 chunks are reported as an error) that hands on every message, and
+//! the point-cloud reader on top of it (`sensor_msgs/msg/PointCloud2`, decoded by
+//! [`crate::ros2`]). The `mcap` crate is used for writing only ([`crate::ros2`]'s recorder).
 
 use std::borrow::Cow;
 use std::collections::HashMap;
@@ -8,6 +9,8 @@ use std::io::Read;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
 
+use crate::ros2::pointcloud2::CloudLayout;
+use crate::ros2::MsgType;
 use crate::{sink, IoError, PointTable, Sink};
 
 /// One PointCloud2 message of a bag: one scan.
@@ -53,7 +56,7 @@ pub fn read_mcap_scans(path: &Path) -> Result<Vec<McapScan>, IoError> {
             Ok(())
         };
         let mut s = Sink::new(usize::MAX, &mut f, &|_| {});
-        cloud.emit(path, &meta, &mut s)?;
+        emit(path, &cloud, &mut s)?;
         s.finish()?;
         scans.push(McapScan {
             topic: meta.topic,
@@ -76,16 +79,30 @@ pub(crate) fn read_mcap_file(path: &Path, sink: &mut Sink) -> Result<(), IoError
 
 /// Reads an in-memory MCAP into `sink`; a chunk never spans two messages.
 pub(crate) fn read_mcap_bytes(path: &Path, bytes: &[u8], sink: &mut Sink) -> Result<(), IoError> {
-    for_each_cloud(path, bytes, &mut |meta, cloud| {
-        cloud.emit(path, &meta, sink)?;
+    for_each_cloud(path, bytes, &mut |_, cloud| {
+        emit(path, &cloud, sink)?;
         sink.flush()
     })
 }
 
+/// Where a point cloud came from: its topic and log time.
 struct Meta {
-    index: usize,
     topic: String,
     log_time: u64,
+}
+
+/// One message as the walker finds it, borrowed from the file (or its decompressed chunk).
+pub(crate) struct RawMessage<'a> {
+    /// 0-based index of the message in the file.
+    pub(crate) index: usize,
+    pub(crate) topic: &'a str,
+    /// The channel's schema name (`""` for a channel without a schema).
+    pub(crate) schema_name: &'a str,
+    pub(crate) encoding: &'a str,
+    pub(crate) sequence: u32,
+    pub(crate) log_time: u64,
+    pub(crate) publish_time: u64,
+    pub(crate) data: &'a [u8],
 }
 
 /// A bounds-checked little-endian reader over one record body.
@@ -104,6 +121,11 @@ impl<'a> Rec<'a> {
 
     fn u16(&mut self) -> Option<u16> {
         self.take(2).map(|s| u16::from_le_bytes([s[0], s[1]]))
+    }
+
+    fn u32(&mut self) -> Option<u32> {
+        self.take(4)
+            .map(|s| u32::from_le_bytes([s[0], s[1], s[2], s[3]]))
     }
 
     fn u64(&mut self) -> Option<u64> {
@@ -127,7 +149,7 @@ impl<'a> Rec<'a> {
     }
 }
 
-/// Schemas and channels seen so far, and the running message index.
+/// Schemas and channels seen so far, the running message index, and how the walk ends.
 #[derive(Default)]
 struct State {
     /// Schema id → name.
@@ -135,13 +157,29 @@ struct State {
     /// Channel id → (topic, schema id, message encoding).
     channels: HashMap<u16, (String, u16, String)>,
     messages: usize,
+    /// A file cut short is not an error ([`crate::ros2::read_log`]): the walk stops at the
+    /// last whole record.
+    tolerant: bool,
+    /// Where the data ended without a footer (the end of the last whole record).
+    cut: Option<u64>,
 }
 
-fn for_each_cloud(
+/// Calls `f` with every message of an in-memory MCAP file, in file order. Returns where the
+/// file was cut short: `Some(offset)` if it ends without a footer (after its last whole
+/// record at `offset`), `None` if it ends with a footer and the closing magic.
+///
+/// `tolerant`: a partial last record (a recorder killed mid-write) ends the walk there
+/// instead of being an error; so does a missing or partial closing magic. Either way, a
+/// whole record that is malformed is an error naming the file and its byte offset.
+pub(crate) fn walk_messages(
     path: &Path,
     bytes: &[u8],
-    f: &mut dyn FnMut(Meta, Cloud<'_>) -> Result<(), IoError>,
-) -> Result<(), IoError> {
+    tolerant: bool,
+    f: &mut dyn FnMut(RawMessage<'_>) -> Result<(), IoError>,
+) -> Result<Option<u64>, IoError> {
+    if tolerant && bytes.len() < crate::MCAP_MAGIC.len() && crate::MCAP_MAGIC.starts_with(bytes) {
+        return Ok(Some(0));
+    }
     if bytes.is_empty() {
         return Err(IoError::empty(path));
     }
@@ -153,19 +191,75 @@ fn for_each_cloud(
             format!("{:02x?}", &bytes[..bytes.len().min(8)]),
         ));
     }
+    let mut st = State {
+        tolerant,
+        ..State::default()
+    };
     // Guard against a panic in the record parser on corrupt input (as for LAZ).
-    let run = || walk(path, bytes, 8, None, &mut State::default(), f);
+    let run = || walk(path, bytes, 8, None, &mut st, f);
     match catch_unwind(AssertUnwindSafe(run)) {
-        Ok(r) => r,
+        Ok(r) => r?,
         Err(panic) => {
             let found = panic
                 .downcast_ref::<&str>()
                 .map(|s| s.to_string())
                 .or_else(|| panic.downcast_ref::<String>().cloned())
                 .unwrap_or_else(|| "a decoder panic".to_string());
-            Err(merr(path, "data".into(), "a well-formed MCAP file", found))
+            return Err(merr(path, "data".into(), "a well-formed MCAP file", found));
         }
     }
+    Ok(st.cut)
+}
+
+/// Calls `f` with every PointCloud2 message, parsed (messages on other schemas skipped).
+fn for_each_cloud(
+    path: &Path,
+    bytes: &[u8],
+    f: &mut dyn FnMut(Meta, CloudLayout<'_>) -> Result<(), IoError>,
+) -> Result<(), IoError> {
+    walk_messages(path, bytes, false, &mut |m| {
+        if MsgType::from_ros_name(m.schema_name) != Some(MsgType::PointCloud2) {
+            return Ok(());
+        }
+        let at = format!("message {} (topic {})", m.index, m.topic);
+        if m.encoding != "cdr" {
+            return Err(merr(
+                path,
+                at,
+                "message encoding \"cdr\"",
+                format!("{:?}", m.encoding),
+            ));
+        }
+        // Every point must lie in the message's data, so the data length bounds the count.
+        let cloud = CloudLayout::parse(m.data, u64::MAX).map_err(|e| {
+            merr(
+                path,
+                format!("{at}, CDR byte offset {}", e.offset),
+                format!(
+                    "{} (field {}) in a sensor_msgs/msg/PointCloud2",
+                    e.expected, e.field
+                ),
+                e.found,
+            )
+        })?;
+        let meta = Meta {
+            topic: m.topic.to_string(),
+            log_time: m.log_time,
+        };
+        f(meta, cloud)
+    })
+    .map(|_| ())
+}
+
+/// Puts a cloud's points into `sink`: NaN points (no return) skipped, ±∞ an error.
+fn emit(path: &Path, cloud: &CloudLayout<'_>, sink: &mut Sink) -> Result<(), IoError> {
+    sink.begin(cloud.has_intensity(), cloud.points())?;
+    cloud.try_for_each(|p, i| {
+        if p.iter().any(|v| v.is_nan()) {
+            return Ok(());
+        }
+        sink.push(path, p, i)
+    })
 }
 
 /// Walks the records of `b` from `start` (the file, or one decompressed chunk whose file
@@ -180,11 +274,20 @@ fn walk(
     start: usize,
     chunk: Option<usize>,
     st: &mut State,
-    f: &mut dyn FnMut(Meta, Cloud<'_>) -> Result<(), IoError>,
+    f: &mut dyn FnMut(RawMessage<'_>) -> Result<(), IoError>,
 ) -> Result<(), IoError> {
     let at = |pos: usize| match chunk {
         None => format!("record at byte offset {pos}"),
         Some(c) => format!("record at byte {pos} of the chunk at byte offset {c}"),
+    };
+    // In the file itself (not a chunk), a tolerant walk ends at a partial record.
+    let cut_here = |st: &mut State, pos: usize| {
+        if st.tolerant && chunk.is_none() {
+            st.cut = Some(pos as u64);
+            true
+        } else {
+            false
+        }
     };
     let mut pos = start;
     while pos < b.len() {
@@ -192,6 +295,9 @@ fn walk(
             return Ok(()); // closing magic
         }
         let Some(h) = b.get(pos..pos + 9) else {
+            if cut_here(st, pos) {
+                return Ok(());
+            }
             return Err(merr(
                 path,
                 at(pos),
@@ -204,6 +310,9 @@ fn walk(
         let body = pos + 9;
         let left = (b.len() - body) as u64;
         if len > left {
+            if cut_here(st, pos) {
+                return Ok(());
+            }
             return Err(merr(
                 path,
                 at(pos),
@@ -225,7 +334,13 @@ fn walk(
             )
         };
         match op {
-            0x02 if chunk.is_none() => return Ok(()), // footer
+            0x02 if chunk.is_none() => {
+                // Footer: the closing magic must follow (a tolerant walk notes its absence).
+                if b.get(end..) != Some(crate::MCAP_MAGIC) {
+                    cut_here(st, end);
+                }
+                return Ok(());
+            }
             0x03 => {
                 // Schema: id u16, name, encoding, data.
                 let id = r.u16().ok_or_else(|| bad("a schema id"))?;
@@ -243,12 +358,29 @@ fn walk(
             0x05 => {
                 // Message: channel id u16, sequence u32, log time u64, publish time u64, data.
                 let channel_id = r.u16().ok_or_else(|| bad("a channel id"))?;
-                r.take(4).ok_or_else(|| bad("a sequence number"))?;
+                let sequence = r.u32().ok_or_else(|| bad("a sequence number"))?;
                 let log_time = r.u64().ok_or_else(|| bad("a log time"))?;
-                r.take(8).ok_or_else(|| bad("a publish time"))?;
+                let publish_time = r.u64().ok_or_else(|| bad("a publish time"))?;
                 let index = st.messages;
                 st.messages += 1;
-                message(path, st, index, channel_id, log_time, r.rest(), f)?;
+                let Some((topic, schema, encoding)) = st.channels.get(&channel_id) else {
+                    return Err(merr(
+                        path,
+                        format!("message {index}"),
+                        "a channel record before its messages",
+                        format!("unknown channel id {channel_id}"),
+                    ));
+                };
+                f(RawMessage {
+                    index,
+                    topic,
+                    schema_name: st.schemas.get(schema).map_or("", |s| s.as_str()),
+                    encoding,
+                    sequence,
+                    log_time,
+                    publish_time,
+                    data: r.rest(),
+                })?;
             }
             0x06 if chunk.is_none() => {
                 // Chunk: start u64, end u64, uncompressed size u64, crc u32, compression,
@@ -268,6 +400,9 @@ fn walk(
             _ => {}
         }
         pos = end;
+    }
+    if chunk.is_none() {
+        st.cut = Some(pos as u64);
     }
     Ok(())
 }
@@ -321,288 +456,4 @@ fn decompress<'a>(
         ));
     }
     Ok(plain)
-}
-
-fn message(
-    path: &Path,
-    st: &State,
-    index: usize,
-    channel_id: u16,
-    log_time: u64,
-    data: &[u8],
-    f: &mut dyn FnMut(Meta, Cloud<'_>) -> Result<(), IoError>,
-) -> Result<(), IoError> {
-    let Some((topic, schema, encoding)) = st.channels.get(&channel_id) else {
-        return Err(merr(
-            path,
-            format!("message {index}"),
-            "a channel record before its messages",
-            format!("unknown channel id {channel_id}"),
-        ));
-    };
-    let is_pc2 = st.schemas.get(schema).is_some_and(|s| {
-        matches!(
-            s.as_str(),
-            "sensor_msgs/msg/PointCloud2" | "sensor_msgs/PointCloud2"
-        )
-    });
-    if !is_pc2 {
-        return Ok(());
-    }
-    let meta = Meta {
-        index,
-        topic: topic.clone(),
-        log_time,
-    };
-    if encoding != "cdr" {
-        return Err(merr(
-            path,
-            format!("message {index} (topic {topic})"),
-            "message encoding \"cdr\"",
-            format!("{encoding:?}"),
-        ));
-    }
-    let cloud = Cloud::parse(path, &meta, data)?;
-    f(meta, cloud)
-}
-
-/// A CDR cursor (XCDR1 and XCDR2 give PointCloud2 the same layout: it has no 8-byte member).
-struct Cdr<'a> {
-    b: &'a [u8],
-    pos: usize,
-    le: bool,
-}
-
-impl<'a> Cdr<'a> {
-    fn err(&self, path: &Path, meta: &Meta, expected: &str) -> IoError {
-        merr(
-            path,
-            format!(
-                "message {} (topic {}), CDR byte offset {}",
-                meta.index, meta.topic, self.pos
-            ),
-            format!("{expected} in a sensor_msgs/msg/PointCloud2"),
-            format!("{} bytes left", self.b.len().saturating_sub(self.pos)),
-        )
-    }
-
-    fn take(
-        &mut self,
-        n: usize,
-        path: &Path,
-        meta: &Meta,
-        what: &str,
-    ) -> Result<&'a [u8], IoError> {
-        let end = self.pos.checked_add(n).filter(|&e| e <= self.b.len());
-        let Some(end) = end else {
-            return Err(self.err(path, meta, &format!("{n} bytes of {what}")));
-        };
-        let s = &self.b[self.pos..end];
-        self.pos = end;
-        Ok(s)
-    }
-
-    fn u8(&mut self, path: &Path, meta: &Meta, what: &str) -> Result<u8, IoError> {
-        Ok(self.take(1, path, meta, what)?[0])
-    }
-
-    fn u32(&mut self, path: &Path, meta: &Meta, what: &str) -> Result<u32, IoError> {
-        // Alignment is relative to the end of the 4-byte encapsulation header.
-        let pad = (4 - (self.pos - 4) % 4) % 4;
-        self.take(pad, path, meta, what)?;
-        let b = self.take(4, path, meta, what)?;
-        let a = [b[0], b[1], b[2], b[3]];
-        Ok(if self.le {
-            u32::from_le_bytes(a)
-        } else {
-            u32::from_be_bytes(a)
-        })
-    }
-
-    fn string(&mut self, path: &Path, meta: &Meta, what: &str) -> Result<String, IoError> {
-        let n = self.u32(path, meta, what)? as usize;
-        let b = self.take(n, path, meta, what)?;
-        let b = b.strip_suffix(&[0]).unwrap_or(b);
-        Ok(String::from_utf8_lossy(b).into_owned())
-    }
-}
-
-#[derive(Debug, Clone, Copy)]
-struct PcField {
-    offset: usize,
-    datatype: u8,
-}
-
-impl PcField {
-    fn size(self) -> usize {
-        match self.datatype {
-            1 | 2 => 1,
-            3 | 4 => 2,
-            5..=7 => 4,
-            _ => 8,
-        }
-    }
-
-    fn decode(self, b: &[u8], big: bool) -> f64 {
-        let mut a = [0u8; 8];
-        let n = self.size().min(b.len());
-        a[..n].copy_from_slice(&b[..n]);
-        if big {
-            a[..n].reverse();
-        }
-        match self.datatype {
-            1 => f64::from(a[0] as i8),
-            2 => f64::from(a[0]),
-            3 => f64::from(i16::from_le_bytes([a[0], a[1]])),
-            4 => f64::from(u16::from_le_bytes([a[0], a[1]])),
-            5 => f64::from(i32::from_le_bytes([a[0], a[1], a[2], a[3]])),
-            6 => f64::from(u32::from_le_bytes([a[0], a[1], a[2], a[3]])),
-            7 => f64::from(f32::from_le_bytes([a[0], a[1], a[2], a[3]])),
-            _ => f64::from_le_bytes(a),
-        }
-    }
-}
-
-/// A decoded PointCloud2, its point data borrowed from the message.
-struct Cloud<'a> {
-    frame_id: String,
-    height: usize,
-    width: usize,
-    big: bool,
-    point_step: usize,
-    row_step: usize,
-    data: &'a [u8],
-    xyz: [PcField; 3],
-    intensity: Option<PcField>,
-}
-
-impl<'a> Cloud<'a> {
-    fn parse(path: &Path, meta: &Meta, b: &'a [u8]) -> Result<Self, IoError> {
-        let mut c = Cdr {
-            b,
-            pos: 0,
-            le: true,
-        };
-        let enc = c.take(4, path, meta, "the CDR encapsulation header")?;
-        c.le = match (enc[0], enc[1]) {
-            (0, 0) | (0, 6) => false,
-            (0, 1) | (0, 7) => true,
-            _ => {
-                return Err(merr(
-                    path,
-                    format!(
-                        "message {} (topic {}), CDR byte offset 0",
-                        meta.index, meta.topic
-                    ),
-                    "a plain CDR encapsulation (00 00, 00 01, 00 06 or 00 07)",
-                    format!("{:02x} {:02x}", enc[0], enc[1]),
-                ))
-            }
-        };
-        c.u32(path, meta, "header.stamp.sec")?;
-        c.u32(path, meta, "header.stamp.nanosec")?;
-        let frame_id = c.string(path, meta, "header.frame_id")?;
-        let height = c.u32(path, meta, "height")? as usize;
-        let width = c.u32(path, meta, "width")? as usize;
-        let nfields = c.u32(path, meta, "the fields count")?;
-        let mut xyz = [None; 3];
-        let mut intensity = None;
-        for _ in 0..nfields {
-            let name = c.string(path, meta, "a PointField name")?;
-            let offset = c.u32(path, meta, "a PointField offset")? as usize;
-            let at = c.pos;
-            let datatype = c.u8(path, meta, "a PointField datatype")?;
-            let count = c.u32(path, meta, "a PointField count")?;
-            if !(1..=8).contains(&datatype) {
-                c.pos = at;
-                return Err(c.err(
-                    path,
-                    meta,
-                    &format!("a PointField datatype 1..8 for {name:?} (found {datatype})"),
-                ));
-            }
-            let f = Some(PcField { offset, datatype });
-            match name.as_str() {
-                "x" if count >= 1 => xyz[0] = f,
-                "y" if count >= 1 => xyz[1] = f,
-                "z" if count >= 1 => xyz[2] = f,
-                "intensity" if count >= 1 => intensity = f,
-                _ => {}
-            }
-        }
-        let big = c.u8(path, meta, "is_bigendian")? != 0;
-        let point_step = c.u32(path, meta, "point_step")? as usize;
-        let row_step = c.u32(path, meta, "row_step")? as usize;
-        let n = c.u32(path, meta, "the data length")? as usize;
-        let data = c.take(n, path, meta, "point data")?;
-        let [Some(x), Some(y), Some(z)] = xyz else {
-            return Err(c.err(path, meta, "fields x, y and z"));
-        };
-        let cloud = Cloud {
-            frame_id,
-            height,
-            width,
-            big,
-            point_step,
-            row_step,
-            data,
-            xyz: [x, y, z],
-            intensity,
-        };
-        // Every field inside a point, every point inside the data.
-        for f in cloud.xyz.iter().chain(cloud.intensity.iter()) {
-            if f.offset.saturating_add(f.size()) > point_step {
-                return Err(c.err(
-                    path,
-                    meta,
-                    &format!(
-                        "a field at offset {} of {} bytes within point_step {point_step}",
-                        f.offset,
-                        f.size()
-                    ),
-                ));
-            }
-        }
-        if height > 0 && width > 0 {
-            let need = (height - 1)
-                .checked_mul(row_step)
-                .and_then(|r| width.checked_mul(point_step).and_then(|w| r.checked_add(w)));
-            if need.is_none_or(|need| need > data.len()) {
-                return Err(c.err(
-                    path,
-                    meta,
-                    &format!(
-                        "{height} rows of {width} points (row_step {row_step}, point_step \
-                         {point_step}) within the {} data bytes",
-                        data.len()
-                    ),
-                ));
-            }
-        }
-        Ok(cloud)
-    }
-
-    fn emit(&self, path: &Path, _meta: &Meta, sink: &mut Sink) -> Result<(), IoError> {
-        sink.begin(
-            self.intensity.is_some(),
-            (self.width as u64).saturating_mul(self.height as u64),
-        )?;
-        let dec = |rec: &[u8], f: PcField| {
-            rec.get(f.offset..f.offset + f.size())
-                .map_or(f64::NAN, |b| f.decode(b, self.big))
-        };
-        for r in 0..self.height {
-            for col in 0..self.width {
-                let o = r * self.row_step + col * self.point_step;
-                let rec = &self.data[o..o + self.point_step];
-                let p = self.xyz.map(|f| dec(rec, f));
-                if p.iter().any(|v| v.is_nan()) {
-                    continue;
-                }
-                let i = self.intensity.map(|f| dec(rec, f) as f32);
-                sink.push(path, p, i)?;
-            }
-        }
-        Ok(())
-    }
 }
