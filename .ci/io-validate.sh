@@ -6,4 +6,4 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 echo "== io validation (plyfile, laspy, lazrs, pypcd4)"
 python3 -m pip install -q --disable-pip-version-check plyfile laspy lazrs numpy pypcd4
-CUTMAP_PY_VALIDATE=1 cargo test -p cutmap-io --test python_validate -- --nocapture
+cargo test --workspace --test python_validate -- --ignored --nocapture

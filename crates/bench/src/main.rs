@@ -5,9 +5,12 @@
 //! ```sh
 //! python3 ../shared/bench/gen_tunnel.py --out target/bench/t1m --points 1000000 --scans 22 --spacing 5 --margin 10
 //! cargo run --release -p cutmap-bench -- --prefix target/bench/t1m --cell 0.05
+//! cargo run --release -p cutmap-bench -- live --lidar paper     # the live loop (live.rs)
 //! ```
 
 #![forbid(unsafe_code)]
+
+mod live;
 
 use std::collections::{HashMap, HashSet};
 use std::path::PathBuf;
@@ -331,6 +334,10 @@ fn baseline(design: &Design, grid: &RasterGrid, pts: &[[f32; 3]]) -> (f64, HashS
 }
 
 fn main() -> Result<()> {
+    let argv: Vec<String> = std::env::args().collect();
+    if argv.get(1).map(String::as_str) == Some("live") {
+        return live::main(argv[2..].to_vec());
+    }
     let a = Args::parse();
     Isa::limit(match a.isa {
         IsaArg::Auto | IsaArg::Avx512 => Isa::Avx512,

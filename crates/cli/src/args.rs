@@ -47,6 +47,20 @@ pub enum Command {
     /// Write one self-contained HTML report (DIR/report.html) from an output folder of
     /// detect, plan or demo: the summary, the per-section table and the pictures inlined.
     Report(ReportArgs),
+    /// The on-machine process: scans from a ROS 2 lidar over Zenoh (or a recording, or the
+    /// twin with --twin) into one map, scan by scan, crash-proof; `cutmap live --help` for
+    /// its flags. Runs the `cutmap-live` program installed beside `cutmap` (built with
+    /// `cargo build --release -p cutmap-live`; it carries the Zenoh transport).
+    #[command(disable_help_flag = true)]
+    Live(LiveArgs),
+}
+
+/// `cutmap live`'s arguments, passed on to `cutmap-live` as they are.
+#[derive(Args, Debug)]
+pub struct LiveArgs {
+    /// Everything after `live`.
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    pub args: Vec<std::ffi::OsString>,
 }
 
 /// Flags of `cutmap report`.
@@ -67,6 +81,10 @@ pub struct SimulateArgs {
     /// Seed of the scanner noise and the pose errors (the built-in scenario's by default).
     #[arg(long, value_name = "N")]
     pub seed: Option<u64>,
+    /// Also write the scans and their measured poses as a ROS 2 recording (MCAP: topics
+    /// /lidar/points and /machine/pose, one scan a second) for `cutmap live --replay`.
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
 }
 
 /// Flags of `cutmap demo`.

@@ -156,18 +156,7 @@ pub fn build(a: &DetectArgs, od: &OutDir) -> Result<Mapped> {
             od.refuse_inside(&e.file, "a scan")
                 .with_context(|| format!("{}:{}", list.display(), e.line))?;
         }
-        let mut cfg2 = det.config().clone();
-        if let Some(v) = machine.range_m.0 {
-            if a.min_range.is_none() {
-                cfg2.filter.min_range_m = v;
-            }
-        }
-        if let Some(v) = machine.range_m.1 {
-            if a.max_range.is_none() {
-                cfg2.filter.max_range_m = v;
-            }
-        }
-        cfg2.filter.body_mask = machine.body_mask.clone();
+        let cfg2 = machine.map_config(det.config(), a.min_range.is_some(), a.max_range.is_some());
         if &cfg2 != det.config() {
             if !a.scans.is_empty() {
                 bail!("give either positional scans or --scan-list, not both");
@@ -377,22 +366,14 @@ impl MapSaver {
         let design_bytes = std::fs::read(&a.design)
             .with_context(|| format!("cannot read {}", a.design.display()))?;
         let machine_hash = match (&a.scan_list, &a.machine) {
-            (Some(_), Some(m)) => {
-                let (_, h) = mapfile::file_fingerprint(m)?;
-                serde_json::Value::String(format!("{h:016x}"))
-            }
-            _ => serde_json::Value::Null,
+            (Some(_), Some(m)) => Some(mapfile::file_fingerprint(m)?.1),
+            _ => None,
         };
-        let settings = serde_json::json!({
-            "cell_m": det.grid().cell(),
-            "detect": det.config(),
-            "frame": match a.frame {
-                ScanFrame::Roadway => "roadway",
-                ScanFrame::Mine => "mine",
-            },
-            "machine_file_hash": machine_hash,
-        })
-        .to_string();
+        let frame = match a.frame {
+            ScanFrame::Roadway => "roadway",
+            ScanFrame::Mine => "mine",
+        };
+        let settings = mapfile::run_settings(det, frame, machine_hash);
         Ok(MapSaver {
             path: dir.join(mapfile::MAP_FILE_NAME),
             design_file: a.design.clone(),

@@ -7,6 +7,7 @@ mod args;
 mod demo;
 mod demo_summary;
 mod detect;
+mod live;
 mod outputs;
 mod paper_basis;
 mod plan;
@@ -28,6 +29,7 @@ fn main() -> ExitCode {
         args::Command::Demo(a) => demo::run(&a),
         args::Command::Simulate(a) => simulate::run(&a),
         args::Command::Report(a) => report::run(&a),
+        args::Command::Live(a) => live::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,86 +2,15 @@
 
 use std::fmt::Write as _;
 
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 
-use cutmap_core::design::Shape;
-use cutmap_core::kinematics::KinematicsConfig;
 use cutmap_core::plan::MachineModel;
+use cutmap_sim::files::{design_toml, machine_toml};
 use cutmap_sim::{yaw_pitch_roll, Scanner, Scenario};
 
 use cutmap_io::manifest::RunIdHasher;
 
 use crate::args::SimulateArgs;
-
-/// The design as a design file (the built-in scenario: one straight, a standard shape).
-fn design_toml(s: &Scenario) -> Result<String> {
-    let d = &s.design;
-    let mut t = String::from(
-        "# Written by cutmap simulate: the built-in scenario's design.\nname = \"paper-rig\"\n\n",
-    );
-    for e in d.alignment.specs() {
-        if e.radius_m.is_some() {
-            bail!("simulate writes straight alignments only");
-        }
-        writeln!(
-            t,
-            "[[alignment.element]]\nkind = \"straight\"\nlength_m = {}\ngradient_deg = {}\n",
-            e.length_m,
-            e.gradient.to_degrees()
-        )?;
-    }
-    match d.section.shape() {
-        Shape::Rectangle { width, height } => writeln!(t, "[section]\nshape = \"rectangle\"\nwidth_m = {width}\nheight_m = {height}\n")?,
-        Shape::SemicircularArch { width, wall_height } => writeln!(t, "[section]\nshape = \"semicircular_arch\"\nwidth_m = {width}\nwall_height_m = {wall_height}\n")?,
-        other => bail!("simulate cannot write a {other:?} section"),
-    }
-    let tol = &d.tolerance;
-    writeln!(
-        t,
-        "[tolerance]\nover_m = {}\nunder_m = {}\nfloor_over_m = {}\nfloor_under_m = {}\n",
-        tol.over_m, tol.under_m, tol.floor_over_m, tol.floor_under_m
-    )?;
-    writeln!(
-        t,
-        "[raster]\ncell_m = 0.10\n\n[detect]\nface_chainage_m = {}",
-        s.as_built.face_chainage_m
-    )?;
-    Ok(t)
-}
-
-/// The machine as a machine file: mount, body mask (with the twin's margin), boom.
-fn machine_toml(s: &Scenario, machine: &MachineModel) -> Result<String> {
-    let mount = &s.machine.mount;
-    let ypr = yaw_pitch_roll(&mount.rotation()).map(f64::to_degrees);
-    let p = mount.translation();
-    let mut t = String::from(
-        "# Written by cutmap simulate: the twin's roadheader.\nname = \"paper-rig-roadheader\"\n\n",
-    );
-    writeln!(t, "[lidar]\nrotation = \"yaw_pitch_roll\"\nangles_deg = [{:.9}, {:.9}, {:.9}]\nposition_m = [{}, {}, {}]\n", ypr[0], ypr[1], ypr[2], p[0], p[1], p[2])?;
-    // The twin's pose error: each coordinate and angle off by a normal error of σ = half
-    // its limit (clipped at the limit).
-    writeln!(
-        t,
-        "[navigation]\nrotation = \"yaw_pitch_roll\"\nposition_sigma_m = {}\nangle_sigma_deg = {}\n",
-        0.5 * s.advance.pose_noise_m,
-        0.5 * s.advance.pose_noise_deg
-    )?;
-    if let Some(v) = machine.tram_speed_m_per_s {
-        writeln!(t, "[tramming]\nspeed_m_per_s = {v}\n")?;
-    }
-    for b in s.machine.mask(cutmap_sim::MASK_MARGIN_M) {
-        writeln!(
-            t,
-            "[[body_mask]]\nname = \"{}\"\nmin_m = [{}, {}, {}]\nmax_m = [{}, {}, {}]\n",
-            b.name, b.min[0], b.min[1], b.min[2], b.max[0], b.max[1], b.max[2]
-        )?;
-    }
-    let mut k =
-        KinematicsConfig::from_model(&machine.geometry, &machine.limits, &machine.cylinders);
-    k.boom.body_radius_m = Some(machine.boom_radius_m);
-    t.push_str(&toml::to_string(&k).context("machine kinematics")?);
-    Ok(t)
-}
 
 /// Runs `cutmap simulate`.
 pub fn run(a: &SimulateArgs) -> Result<()> {
@@ -131,15 +60,34 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
     cutmap_io::report::write_atomic(&out.join("scans.txt"), list.as_bytes())?;
     cutmap_io::report::write_atomic(
         &out.join("design.toml"),
-        (stamp.clone() + &design_toml(&scenario)?).as_bytes(),
+        (stamp.clone() + &design_toml(&scenario).map_err(anyhow::Error::msg)?).as_bytes(),
     )?;
     let machine = MachineModel::ebz_class_example();
     cutmap_io::report::write_atomic(
         &out.join("machine.toml"),
-        (stamp + &machine_toml(&scenario, &machine)?).as_bytes(),
+        (stamp + &machine_toml(&scenario, &machine).map_err(anyhow::Error::msg)?).as_bytes(),
     )?;
     cutmap_io::report::write_json(&out.join("truth.json"), &truth)?;
     crate::outputs::commit(od, &run_id, "simulate")?;
+    if let Some(path) = &a.mcap {
+        let msgs = cutmap_sim::ros2::twin_messages(
+            &run,
+            std::time::Duration::from_secs(1),
+            "/lidar/points",
+            "/machine/pose",
+        );
+        let msgs: Vec<_> = msgs
+            .into_iter()
+            .map(|(topic, ty, ns, bytes)| (topic, ty, ns as u64, bytes))
+            .collect();
+        cutmap_io::ros2::write_mcap(path, &msgs)?;
+        println!(
+            "wrote {0}: {1} scans and poses (/lidar/points, /machine/pose); next: cutmap live --replay {0} --design {2}/design.toml --machine {2}/machine.toml --state STATE",
+            path.display(),
+            run.scans.len(),
+            a.out.display()
+        );
+    }
     let out = &a.out;
     println!(
         "wrote {}: scans (PLY, LAS), scans.txt, design.toml, machine.toml, truth.json",

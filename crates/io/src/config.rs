@@ -113,6 +113,43 @@ fn parse<T: for<'de> Deserialize<'de>>(path: &Path, text: &str) -> Result<T, Con
     })
 }
 
+/// A TOML settings file read and typed, with where each key is written: for files of
+/// other crates (the live service's `live.toml`) with the same size limit, syntax errors
+/// (`file:line: message`) and field errors ([`TomlFile::invalid`]) as the design file.
+pub struct TomlFile<T> {
+    /// The typed content.
+    pub value: T,
+    /// The file.
+    pub path: PathBuf,
+    lines: HashMap<String, usize>,
+}
+
+impl<T: for<'de> Deserialize<'de>> TomlFile<T> {
+    /// Reads and parses `path` (at most [`MAX_TOML_BYTES`]).
+    pub fn load(path: &Path) -> Result<TomlFile<T>, ConfigError> {
+        let text = read(path, MAX_TOML_BYTES)?;
+        let value = parse(path, &text)?;
+        Ok(TomlFile {
+            value,
+            path: path.to_path_buf(),
+            lines: key_lines(&text),
+        })
+    }
+}
+
+impl<T> TomlFile<T> {
+    /// An error about `field` (dotted, e.g. `ros.pose_type`) at the line it is written on
+    /// (its table's line if the key is absent).
+    pub fn invalid(&self, field: &str, message: impl Into<String>) -> ConfigError {
+        ConfigError::Invalid {
+            path: self.path.clone(),
+            line: line_of(&self.lines, field),
+            field: field.to_string(),
+            message: message.into(),
+        }
+    }
+}
+
 /// Where each dotted key of a TOML file is written (1-based lines). Arrays of tables get
 /// an index: the second `[[alignment.element]]`'s `length_m` is
 /// `alignment.element[1].length_m`.
@@ -835,6 +872,27 @@ impl MachineConfig {
             m.tram_speed_m_per_s = self.tram_speed_m_per_s;
             m
         })
+    }
+
+    /// The map settings for scans of this machine: `base` (the design file's, with any
+    /// command-line overrides) with the lidar's range limits (unless `keep_min_range` /
+    /// `keep_max_range`: given on the command line) and the machine's body mask. Every
+    /// command that maps this machine's scans (`detect --scan-list`, `live`) uses it.
+    pub fn map_config(
+        &self,
+        base: &MapConfig,
+        keep_min_range: bool,
+        keep_max_range: bool,
+    ) -> MapConfig {
+        let mut c = base.clone();
+        if let (Some(v), false) = (self.range_m.0, keep_min_range) {
+            c.filter.min_range_m = v;
+        }
+        if let (Some(v), false) = (self.range_m.1, keep_max_range) {
+            c.filter.max_range_m = v;
+        }
+        c.filter.body_mask = self.body_mask.clone();
+        c
     }
 
     /// The crawler speed, m/s, for `purpose` (e.g. "--stations auto times the tramming

@@ -81,6 +81,19 @@ impl MapIdentity {
     }
 }
 
+/// The settings text of a map's identity: cell size, map settings, the frame its scans
+/// come in (`roadway`, `mine`) and the machine file's [`content_hash`] (for scans in the
+/// lidar frame). One definition for every command that saves a map (`detect`, `live`).
+pub fn run_settings(det: &RoadwayMap, frame: &str, machine_hash: Option<u64>) -> String {
+    serde_json::json!({
+        "cell_m": det.grid().cell(),
+        "detect": det.config(),
+        "frame": frame,
+        "machine_file_hash": machine_hash.map(|h| format!("{h:016x}")),
+    })
+    .to_string()
+}
+
 /// One scan file already in the map.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScanRecord {

@@ -535,14 +535,14 @@ fn from_bytes_never_panics_on_empty_or_tiny_inputs() {
     }
 }
 
-/// Writes the fuzz seed corpus when `CUTMAP_FUZZ_SEEDS=<fuzz/corpus dir>` is set (otherwise
-/// does nothing): `CUTMAP_FUZZ_SEEDS=$PWD/fuzz/corpus cargo test -p cutmap-io --test formats
-/// write_fuzz_seeds`.
+/// Writes the fuzz seed corpus into `CUTMAP_FUZZ_SEEDS=<fuzz/corpus dir>`:
+/// `CUTMAP_FUZZ_SEEDS=$PWD/fuzz/corpus cargo test -p cutmap-io --test formats
+/// write_fuzz_seeds -- --ignored`.
 #[test]
+#[ignore = "a generator of the fuzz seed corpus, not a check: run with CUTMAP_FUZZ_SEEDS=<dir> and --ignored"]
 fn write_fuzz_seeds() {
-    let Ok(dir) = std::env::var("CUTMAP_FUZZ_SEEDS") else {
-        return;
-    };
+    let dir = std::env::var("CUTMAP_FUZZ_SEEDS")
+        .expect("set CUTMAP_FUZZ_SEEDS to the fuzz/corpus folder to write the seeds into");
     let dir = Path::new(&dir);
     let put = |target: &str, name: &str, bytes: &[u8]| {
         let d = dir.join(target);

@@ -1,6 +1,6 @@
 //! Round trips through readers and writers nobody here wrote (Python's plyfile, laspy +
-//! lazrs, pypcd4). Runs only with `CUTMAP_PY_VALIDATE=1` (see `.ci/io-validate.sh`), so
-//! `cargo test` alone needs no Python.
+//! lazrs, pypcd4). Ignored by default (they need those Python packages from PyPI):
+//! `.ci/io-validate.sh` installs them and runs these with `--ignored`.
 
 mod common;
 
@@ -15,10 +15,6 @@ use cutmap_io::{
 use serde_json::{json, Value};
 
 const SCRIPT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/validate.py");
-
-fn enabled() -> bool {
-    std::env::var("CUTMAP_PY_VALIDATE").is_ok_and(|v| v == "1")
-}
 
 fn python(cmd: &str, dir: &Path) {
     let py = std::env::var("PYTHON").unwrap_or_else(|_| "python3".to_string());
@@ -45,11 +41,8 @@ fn scratch(name: &str) -> std::path::PathBuf {
 }
 
 #[test]
+#[ignore = "needs Python plyfile, laspy, lazrs, pypcd4: .ci/io-validate.sh installs them and runs this with --ignored"]
 fn python_reads_what_cutmap_writes() {
-    if !enabled() {
-        eprintln!("skipped: set CUTMAP_PY_VALIDATE=1");
-        return;
-    }
     let d = scratch("py-check");
     let n = 2000;
     let xyz: Vec<[f64; 3]> = (0..n)
@@ -131,11 +124,8 @@ fn arr3(v: &Value) -> Vec<[f64; 3]> {
 }
 
 #[test]
+#[ignore = "needs Python plyfile, laspy, lazrs, pypcd4: .ci/io-validate.sh installs them and runs this with --ignored"]
 fn cutmap_reads_what_python_writes() {
-    if !enabled() {
-        eprintln!("skipped: set CUTMAP_PY_VALIDATE=1");
-        return;
-    }
     let d = scratch("py-write");
     python("write", &d);
     let m: Value =

@@ -3,7 +3,7 @@
 //! report is a well-formed HTML page whose images are PNG data URIs.
 //!
 //! Set `CUTMAP_RENDER_KEEP=DIR` to keep the pictures (to look at them).
-//! Set `CUTMAP_CHROMIUM_TEST=1` to also load the report in headless Chromium
+//! `html_report_loads_in_headless_chromium` (ignored: `--ignored`) loads the report in headless Chromium
 //! (`.ci/chromium-check.sh`, which installs Debian's `chromium` if missing).
 
 use std::path::{Path, PathBuf};
@@ -494,19 +494,26 @@ fn html_report_is_self_contained_and_well_formed() {
     for bad in ["src=\"http", "href=\"http", "src=\"file", "url("] {
         assert!(!html.contains(bad), "external reference {bad}");
     }
-    if std::env::var("CUTMAP_CHROMIUM_TEST").as_deref() == Ok("1") {
-        let out = std::process::Command::new("bash")
-            .arg(chromium_script())
-            .arg(&path)
-            .output()
-            .expect("run .ci/chromium-check.sh");
-        assert!(
-            out.status.success(),
-            "headless Chromium: {}\n{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
+}
+
+#[test]
+#[ignore = "needs headless Chromium (Debian's chromium): .ci/run installs it and runs this with --ignored"]
+fn html_report_loads_in_headless_chromium() {
+    let dir = tempfile::tempdir().unwrap();
+    write_folder(dir.path());
+    let path = dir.path().join("report.html");
+    std::fs::write(&path, render_html(&collect_dir(dir.path()).unwrap())).unwrap();
+    let out = std::process::Command::new("bash")
+        .arg(chromium_script())
+        .arg(&path)
+        .output()
+        .expect("run .ci/chromium-check.sh");
+    assert!(
+        out.status.success(),
+        "headless Chromium: {}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]

@@ -651,8 +651,17 @@ impl RoadwayMap {
 
     /// Classifies the map and measures it.
     pub fn report(&self) -> Report {
-        let cells = self.classified_cells();
-        let columns = self.columns();
+        self.report_between(f64::NEG_INFINITY, f64::INFINITY)
+    }
+
+    /// [`RoadwayMap::report`] of the slices whose centre lies in `[from_m, to_m)`: the
+    /// region around the machine that the live mode reports after every scan, at the cost
+    /// of what the window holds. Counts, volumes and sections are of the window; the scan
+    /// summaries and the face are the map's.
+    pub fn report_between(&self, from_m: f64, to_m: f64) -> Report {
+        let cells = self.classified_cells_between(from_m, to_m);
+        let (from, to) = self.slices_between(from_m, to_m);
+        let columns = self.columns_between(from, to);
         report::build(&report::Parts {
             cell: self.grid.cell(),
             u_bins: self.grid.u_bins(),

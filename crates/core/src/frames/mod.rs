@@ -151,6 +151,37 @@ impl RotationConvention {
             RotationConvention::YawPitchRoll => rz(angles[0]) * ry(angles[1]) * rx(angles[2]),
         }
     }
+    /// The three angles (radians) of a rotation matrix in this convention's order: the
+    /// inverse of [`RotationConvention::matrix`], the middle angle in [−π/2, π/2] (at ±π/2
+    /// the first and last angles share one degree of freedom; the first is returned 0).
+    /// For a pose that arrives as a quaternion (ROS 2): the map records poses as angles.
+    pub fn angles(self, r: &Matrix3<f64>) -> [f64; 3] {
+        match self {
+            RotationConvention::PaperXyz => {
+                // R = Rx(a)·Ry(b)·Rz(c): row 0 is (cb·cc, −cb·sc, sb), column 2 is
+                // (sb, −sa·cb, ca·cb).
+                let b = r[(0, 2)].clamp(-1.0, 1.0).asin();
+                if r[(0, 2)].abs() >= 1.0 - 1e-15 {
+                    return [0.0, b, r[(1, 0)].atan2(r[(1, 1)])];
+                }
+                [
+                    (-r[(1, 2)]).atan2(r[(2, 2)]),
+                    b,
+                    (-r[(0, 1)]).atan2(r[(0, 0)]),
+                ]
+            }
+            RotationConvention::YawPitchRoll => {
+                // R = Rz(y)·Ry(p)·Rx(r): column 0 is (cy·cp, sy·cp, −sp), row 2 is
+                // (−sp, cp·sr, cp·cr).
+                let p = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
+                if r[(2, 0)].abs() >= 1.0 - 1e-15 {
+                    return [0.0, p, (-r[(1, 2)]).atan2(r[(1, 1)])];
+                }
+                [r[(1, 0)].atan2(r[(0, 0)]), p, r[(2, 1)].atan2(r[(2, 2)])]
+            }
+        }
+    }
+
     /// The name used in configuration files.
     pub fn name(self) -> &'static str {
         match self {

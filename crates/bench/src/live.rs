@@ -1,0 +1,303 @@
+//! `cutmap-bench live`: the live loop's latency over the real Zenoh transport on
+//! loopback. The twin's scans (the paper's rig, 46,104 points, or a 128-beam lidar, about
+//! 230 k) are published at a fixed rate, each with a pose of the same stamp, to a
+//! `cutmap live` run (the library's `run`, mapping on one thread) in this process; every
+//! scan's latency — received → state written (classification, window report and plan),
+//! and published → state written — comes from the run's own events. Reports p50/p99,
+//! scans skipped (back-pressure) and the slope of the resident memory after the first
+//! minute.
+//!
+//! ```sh
+//! cargo run --release -p cutmap-bench -- live --lidar paper --seconds 60
+//! cargo run --release -p cutmap-bench -- live --lidar 128 --seconds 600   # the 10-minute floor
+//! ```
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::Parser;
+use zenoh::Wait;
+
+use cutmap_io::ros2::{
+    data_key, encode_point_cloud2, encode_pose_stamped, MsgType, PoseMsg, Stamp,
+};
+use cutmap_live::config::LiveConfig;
+use cutmap_live::run::{run, RunOptions, Source};
+use cutmap_live::twin::{self, TwinLidar};
+
+/// `cutmap-bench live` flags.
+#[derive(Parser, Debug)]
+#[command(name = "cutmap-bench live")]
+struct LiveArgs {
+    /// The twin's lidar: paper (46 k points a scan) or 16, 32, 64, 128 beams.
+    #[arg(long, default_value = "paper")]
+    lidar: String,
+    /// Seconds of publishing.
+    #[arg(long, default_value_t = 60.0)]
+    seconds: f64,
+    /// Scans a second.
+    #[arg(long, default_value_t = 10.0)]
+    rate_hz: f64,
+    /// Leave the re-plan out of the loop (map, classify and report only).
+    #[arg(long)]
+    no_plan: bool,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+fn pct(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+fn now_ns() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as i64)
+        .unwrap_or(0)
+}
+
+/// Runs the live benchmark with `args` (everything after `live`).
+pub fn main(args: Vec<String>) -> Result<()> {
+    let a = LiveArgs::parse_from(std::iter::once("cutmap-bench live".to_string()).chain(args));
+    let lidar = match a.lidar.as_str() {
+        "paper" => TwinLidar::PaperRig,
+        n => TwinLidar::Beams(
+            n.parse()
+                .map_err(|_| anyhow!("--lidar {n}: expected paper, 16, 32, 64 or 128"))?,
+        ),
+    };
+    if !(a.rate_hz > 0.0 && a.seconds > 0.0) {
+        bail!("--rate-hz and --seconds must be positive");
+    }
+    let dir = PathBuf::from("target/bench").join(format!("live-{}", a.lidar));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir)?;
+    let sc = twin::scenario(lidar, 3)?;
+    let (design, machine) = twin::write_files(&sc, &dir)?;
+    let sim = sc.run()?;
+    let clouds: Vec<Vec<[f32; 3]>> = sim
+        .scans
+        .iter()
+        .map(|s| {
+            s.cloud
+                .as_slice()
+                .iter()
+                .map(|p| p.map(|c| c as f32))
+                .collect()
+        })
+        .collect();
+    let points = clouds.iter().map(Vec::len).sum::<usize>() / clouds.len();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let cfg_path = dir.join("live.toml");
+    std::fs::write(
+        &cfg_path,
+        format!(
+            "[zenoh]\nlisten = [\"{endpoint}\"]\n[state]\nsnapshot_every_scans = 100\nsnapshot_every_s = 60\n[plan]\nenabled = {}\n",
+            !a.no_plan
+        ),
+    )?;
+    let config = LiveConfig::load(&cfg_path)?;
+    let state = dir.join("state");
+    let stop = Arc::new(AtomicBool::new(false));
+    let opts = RunOptions {
+        design: Some(design),
+        machine: Some(machine),
+        state: state.clone(),
+        config: config.clone(),
+        source: Source::Zenoh,
+        exit_when_idle: None,
+        exit_after_scans: None,
+    };
+    let live_stop = stop.clone();
+    let live = std::thread::spawn(move || run(opts, live_stop));
+    // Wait for the subscriber, then publish at the rate.
+    std::thread::sleep(Duration::from_millis(1500));
+    let session = zenoh::open({
+        let mut c = zenoh::Config::default();
+        let set = |c: &mut zenoh::Config, k: &str, v: &str| {
+            c.insert_json5(k, v).map_err(|e| anyhow!("{k}: {e}"))
+        };
+        set(&mut c, "mode", "\"peer\"")?;
+        set(&mut c, "connect/endpoints", &format!("[\"{endpoint}\"]"))?;
+        set(&mut c, "listen/endpoints", "[]")?;
+        set(&mut c, "scouting/multicast/enabled", "false")?;
+        c
+    })
+    .wait()
+    .map_err(|e| anyhow!("publisher session: {e}"))?;
+    std::thread::sleep(Duration::from_millis(500));
+    let cloud_key = data_key(0, &config.ros.cloud_topic, MsgType::PointCloud2);
+    let pose_key = data_key(0, "/machine/pose", MsgType::PoseStamped);
+    let period = Duration::from_secs_f64(1.0 / a.rate_hz);
+    let start = Instant::now();
+    let mut rss = Vec::new();
+    let mut published = 0usize;
+    let mut next = Instant::now();
+    while start.elapsed().as_secs_f64() < a.seconds {
+        let k = published % clouds.len();
+        let ns = now_ns();
+        let stamp = Stamp::from_ns(ns);
+        let m = sim.scans[k].measured_pose;
+        let q = nalgebra::UnitQuaternion::from_matrix(&m.rotation());
+        let pose = PoseMsg {
+            stamp,
+            frame_id: "roadway".into(),
+            child_frame_id: String::new(),
+            position_m: m.translation(),
+            orientation_xyzw: [q.i, q.j, q.k, q.w],
+            covariance: None,
+        };
+        session
+            .put(&pose_key, encode_pose_stamped(&pose))
+            .wait()
+            .map_err(|e| anyhow!("{e}"))?;
+        session
+            .put(
+                &cloud_key,
+                encode_point_cloud2(stamp, "lidar", &clouds[k], None),
+            )
+            .wait()
+            .map_err(|e| anyhow!("{e}"))?;
+        published += 1;
+        if published % (a.rate_hz.ceil() as usize).max(1) == 0 {
+            if let Ok(text) = std::fs::read_to_string(state.join("state.json")) {
+                if let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) {
+                    if let Some(r) = v["rss_kib"].as_u64() {
+                        rss.push((start.elapsed().as_secs_f64(), r as f64));
+                    }
+                }
+            }
+        }
+        next += period;
+        if let Some(w) = next.checked_duration_since(Instant::now()) {
+            std::thread::sleep(w);
+        }
+    }
+    std::thread::sleep(Duration::from_millis(1000));
+    stop.store(true, Ordering::Relaxed);
+    let _ = session.close().wait();
+    live.join()
+        .map_err(|_| anyhow!("the live thread panicked"))??;
+
+    // The run's events.
+    let text = std::fs::read_to_string(state.join("events.jsonl")).context("events.jsonl")?;
+    let ev: Vec<serde_json::Value> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let mapped: Vec<&serde_json::Value> = ev.iter().filter(|e| e["outcome"] == "mapped").collect();
+    let mut lat: Vec<f64> = mapped
+        .iter()
+        .filter_map(|e| e["latency_ms"].as_f64())
+        .collect();
+    let mut map_ms: Vec<f64> = mapped.iter().filter_map(|e| e["map_ms"].as_f64()).collect();
+    let mut rp_ms: Vec<f64> = mapped
+        .iter()
+        .filter_map(|e| e["report_plan_ms"].as_f64())
+        .collect();
+    let mut e2e: Vec<f64> = mapped
+        .iter()
+        .filter_map(|e| {
+            Some((e["done_unix_s"].as_f64()? * 1e9 - e["stamp_ns"].as_i64()? as f64) * 1e-6)
+        })
+        .collect();
+    let st: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(state.join("state.json"))?)?;
+    let skipped = st["counters"]["scans_skipped"].as_u64().unwrap_or(0);
+    let received = st["counters"]["scans_received"].as_u64().unwrap_or(0);
+    // RSS slope after the first minute (or the first third of a shorter run), KiB/min.
+    let from = if a.seconds > 90.0 {
+        60.0
+    } else {
+        a.seconds / 3.0
+    };
+    let tail: Vec<(f64, f64)> = rss.iter().copied().filter(|(t, _)| *t >= from).collect();
+    let slope = if tail.len() >= 2 {
+        let n = tail.len() as f64;
+        let (mt, mr) = (
+            tail.iter().map(|p| p.0).sum::<f64>() / n,
+            tail.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let cov: f64 = tail.iter().map(|p| (p.0 - mt) * (p.1 - mr)).sum();
+        let var: f64 = tail.iter().map(|p| (p.0 - mt).powi(2)).sum();
+        cov / var * 60.0
+    } else {
+        f64::NAN
+    };
+    let out = serde_json::json!({
+        "lidar": a.lidar,
+        "points_per_scan": points,
+        "rate_hz": a.rate_hz,
+        "seconds": a.seconds,
+        "plan": !a.no_plan,
+        "published": published,
+        "received": received,
+        "mapped": mapped.len(),
+        "skipped": skipped,
+        "latency_ms_p50": pct(&mut lat, 0.5),
+        "latency_ms_p99": pct(&mut lat, 0.99),
+        "map_ms_p50": pct(&mut map_ms, 0.5),
+        "map_ms_p99": pct(&mut map_ms, 0.99),
+        "report_plan_ms_p50": pct(&mut rp_ms, 0.5),
+        "report_plan_ms_p99": pct(&mut rp_ms, 0.99),
+        "published_to_state_ms_p50": pct(&mut e2e, 0.5),
+        "published_to_state_ms_p99": pct(&mut e2e, 0.99),
+        "rss_kib_last": rss.last().map(|r| r.1),
+        "rss_slope_kib_per_min": slope,
+    });
+    if a.json {
+        println!("{out}");
+    } else {
+        println!(
+            "live loop, {} ({points} points a scan) at {} Hz for {} s, plan {}",
+            a.lidar,
+            a.rate_hz,
+            a.seconds,
+            if a.no_plan { "off" } else { "on" }
+        );
+        println!(
+            "  published {published}, received {received}, mapped {}, skipped {skipped}",
+            mapped.len()
+        );
+        println!(
+            "  received → state      p50 {:.1} ms  p99 {:.1} ms",
+            out["latency_ms_p50"].as_f64().unwrap_or(f64::NAN),
+            out["latency_ms_p99"].as_f64().unwrap_or(f64::NAN)
+        );
+        println!(
+            "    of which map        p50 {:.1} ms  p99 {:.1} ms",
+            out["map_ms_p50"].as_f64().unwrap_or(f64::NAN),
+            out["map_ms_p99"].as_f64().unwrap_or(f64::NAN)
+        );
+        println!(
+            "    report + plan       p50 {:.1} ms  p99 {:.1} ms",
+            out["report_plan_ms_p50"].as_f64().unwrap_or(f64::NAN),
+            out["report_plan_ms_p99"].as_f64().unwrap_or(f64::NAN)
+        );
+        println!(
+            "  published → state     p50 {:.1} ms  p99 {:.1} ms",
+            out["published_to_state_ms_p50"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+            out["published_to_state_ms_p99"]
+                .as_f64()
+                .unwrap_or(f64::NAN)
+        );
+        println!(
+            "  RSS {:.0} MiB at the end, slope {slope:.1} KiB/min after {from:.0} s",
+            rss.last().map_or(f64::NAN, |r| r.1 / 1024.0)
+        );
+    }
+    Ok(())
+}

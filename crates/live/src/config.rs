@@ -1,0 +1,483 @@
+//! `live.toml`: where scans and poses come from (the Zenoh endpoint, the ROS 2 domain and
+//! topics), how a scan finds its pose, how often the map is snapshotted and the recording
+//! rotated. Every key has a default (`cutmap live` runs without the file); an unknown key
+//! or a wrong value stops the process at start with `file:line`.
+//!
+//! ```toml
+//! [zenoh]
+//! mode = "peer"                      # or "client" (to a zenohd router)
+//! listen = ["tcp/127.0.0.1:7447"]    # where publishers (rmw_zenoh nodes) connect
+//! connect = []                       # routers or peers to connect to
+//!
+//! [ros]
+//! domain = 0
+//! cloud_topic = "/lidar/points"      # sensor_msgs/msg/PointCloud2, lidar frame
+//! pose_topic = "/machine/pose"       # body pose in the roadway frame; "" = fixed_pose
+//! pose_type = "PoseStamped"          # or "Odometry"
+//! max_pose_gap_ms = 50               # a scan's pose must lie this close to its stamp
+//! pose_wait_ms = 200                 # how long a scan waits for the pose after it
+//! # fixed_pose = { position_m = [5, 0, 0], angles_deg = [0, 0, 0] }
+//!
+//! [state]
+//! snapshot_every_scans = 20
+//! snapshot_every_s = 30
+//! log_rotate_mb = 512
+//! max_points_per_scan = 4000000
+//!
+//! [plan]
+//! enabled = true                     # re-plan the re-cut after every scan
+//! behind_m = 2.0                     # the region around the machine that is reported
+//! ahead_m = 12.0                     # and planned
+//! ```
+
+use std::path::Path;
+use std::time::Duration;
+
+use serde::Deserialize;
+
+use cutmap_io::config::{ConfigError, TomlFile};
+use cutmap_io::ros2::MsgType;
+
+#[derive(Deserialize, Default, Clone)]
+#[serde(deny_unknown_fields)]
+struct Raw {
+    #[serde(default)]
+    zenoh: RawZenoh,
+    #[serde(default)]
+    ros: RawRos,
+    #[serde(default)]
+    state: RawState,
+    #[serde(default)]
+    plan: RawPlan,
+}
+
+#[derive(Deserialize, Clone)]
+#[serde(deny_unknown_fields, default)]
+struct RawZenoh {
+    mode: String,
+    listen: Vec<String>,
+    connect: Vec<String>,
+    multicast_scouting: bool,
+}
+
+impl Default for RawZenoh {
+    fn default() -> Self {
+        RawZenoh {
+            mode: "peer".into(),
+            listen: vec![DEFAULT_ENDPOINT.into()],
+            connect: Vec::new(),
+            multicast_scouting: false,
+        }
+    }
+}
+
+#[derive(Deserialize, Clone)]
+#[serde(deny_unknown_fields, default)]
+struct RawRos {
+    domain: u32,
+    cloud_topic: String,
+    pose_topic: String,
+    pose_type: String,
+    max_pose_gap_ms: f64,
+    pose_wait_ms: f64,
+    fixed_pose: Option<RawFixedPose>,
+}
+
+impl Default for RawRos {
+    fn default() -> Self {
+        RawRos {
+            domain: 0,
+            cloud_topic: "/lidar/points".into(),
+            pose_topic: "/machine/pose".into(),
+            pose_type: "PoseStamped".into(),
+            max_pose_gap_ms: 50.0,
+            pose_wait_ms: 200.0,
+            fixed_pose: None,
+        }
+    }
+}
+
+#[derive(Deserialize, Clone, Copy)]
+#[serde(deny_unknown_fields)]
+struct RawFixedPose {
+    position_m: [f64; 3],
+    angles_deg: [f64; 3],
+}
+
+#[derive(Deserialize, Clone)]
+#[serde(deny_unknown_fields, default)]
+struct RawState {
+    snapshot_every_scans: u32,
+    snapshot_every_s: f64,
+    log_rotate_mb: f64,
+    max_points_per_scan: u64,
+}
+
+impl Default for RawState {
+    fn default() -> Self {
+        RawState {
+            snapshot_every_scans: 20,
+            snapshot_every_s: 30.0,
+            log_rotate_mb: 512.0,
+            max_points_per_scan: 4_000_000,
+        }
+    }
+}
+
+#[derive(Deserialize, Clone)]
+#[serde(deny_unknown_fields, default)]
+struct RawPlan {
+    enabled: bool,
+    behind_m: f64,
+    ahead_m: f64,
+}
+
+impl Default for RawPlan {
+    fn default() -> Self {
+        RawPlan {
+            enabled: true,
+            behind_m: 2.0,
+            ahead_m: 12.0,
+        }
+    }
+}
+
+/// The default endpoint: loopback only (nothing listens beyond the machine unless asked).
+pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+/// How the Zenoh session is opened.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ZenohSettings {
+    /// "peer" or "client".
+    pub mode: String,
+    /// Endpoints to listen on.
+    pub listen: Vec<String>,
+    /// Endpoints to connect to.
+    pub connect: Vec<String>,
+    /// Multicast scouting (off by default: a mine network is configured, not discovered).
+    pub multicast_scouting: bool,
+}
+
+/// Where a scan's pose comes from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PoseSource {
+    /// A ROS 2 topic of PoseStamped or Odometry messages.
+    Topic {
+        /// The topic, e.g. `/machine/pose`.
+        topic: String,
+        /// Its type.
+        ty: MsgType,
+    },
+    /// One pose for every scan: position (m) and angles (degrees, the machine file's
+    /// `[navigation] rotation` order).
+    Fixed {
+        /// Body origin in the roadway frame, m.
+        position_m: [f64; 3],
+        /// Angles, degrees.
+        angles_deg: [f64; 3],
+    },
+}
+
+/// The ROS 2 side.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RosSettings {
+    /// ROS_DOMAIN_ID.
+    pub domain: u32,
+    /// The PointCloud2 topic.
+    pub cloud_topic: String,
+    /// The poses.
+    pub pose: PoseSource,
+    /// Largest distance between a scan's stamp and the pose used, ns.
+    pub max_pose_gap_ns: i64,
+    /// How long a scan waits for the pose after its stamp.
+    pub pose_wait: Duration,
+}
+
+/// Snapshots, recording, limits.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StateSettings {
+    /// Snapshot the map after this many mapped scans…
+    pub snapshot_every_scans: u32,
+    /// …or this long after the last snapshot, whichever comes first.
+    pub snapshot_every: Duration,
+    /// Start a new recording file past this size, bytes.
+    pub log_rotate_bytes: u64,
+    /// A scan with more points is refused (a header cannot make us allocate more).
+    pub max_points_per_scan: u64,
+}
+
+/// The region around the machine that is reported and re-planned after every scan.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanSettings {
+    /// Re-plan after every scan.
+    pub enabled: bool,
+    /// From this far behind the machine's chainage, m…
+    pub behind_m: f64,
+    /// …to this far ahead.
+    pub ahead_m: f64,
+}
+
+/// The whole `live.toml`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LiveConfig {
+    /// The Zenoh session.
+    pub zenoh: ZenohSettings,
+    /// Domain, topics, pose matching.
+    pub ros: RosSettings,
+    /// Snapshots and recording.
+    pub state: StateSettings,
+    /// Reporting and planning window.
+    pub plan: PlanSettings,
+}
+
+impl Default for LiveConfig {
+    fn default() -> Self {
+        // The defaults of the raw file are valid by construction.
+        check(Raw::default(), &|field, msg| ConfigError::Invalid {
+            path: "(defaults)".into(),
+            line: 0,
+            field: field.into(),
+            message: msg,
+        })
+        .unwrap_or_else(|e| unreachable!("the built-in live settings are valid: {e}"))
+    }
+}
+
+impl LiveConfig {
+    /// Reads and checks a `live.toml`.
+    pub fn load(path: &Path) -> Result<LiveConfig, ConfigError> {
+        let f = TomlFile::<Raw>::load(path)?;
+        let raw = f.value.clone();
+        check(raw, &|field, msg| f.invalid(field, msg))
+    }
+}
+
+fn topic_ok(t: &str) -> bool {
+    // ROS 2 names: '/'-separated tokens of letters, digits and '_', not starting with a digit.
+    let t = t.strip_prefix('/').unwrap_or(t);
+    !t.is_empty()
+        && t.split('/').all(|tok| {
+            !tok.is_empty()
+                && tok.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+                && !tok.starts_with(|c: char| c.is_ascii_digit())
+        })
+}
+
+fn endpoint_ok(e: &str) -> Result<(), String> {
+    e.parse::<zenoh::config::EndPoint>()
+        .map(|_| ())
+        .map_err(|err| {
+            format!("{e:?} is not a Zenoh endpoint (expected e.g. \"tcp/127.0.0.1:7447\"): {err}")
+        })
+}
+
+fn check(raw: Raw, bad: &dyn Fn(&str, String) -> ConfigError) -> Result<LiveConfig, ConfigError> {
+    let z = raw.zenoh;
+    if z.mode != "peer" && z.mode != "client" {
+        return Err(bad(
+            "zenoh.mode",
+            format!("{:?}: expected \"peer\" or \"client\"", z.mode),
+        ));
+    }
+    for (k, list) in [("zenoh.listen", &z.listen), ("zenoh.connect", &z.connect)] {
+        for e in list {
+            endpoint_ok(e).map_err(|m| bad(k, m))?;
+        }
+    }
+    if z.mode == "client" && z.connect.is_empty() {
+        return Err(bad(
+            "zenoh.connect",
+            "mode \"client\" needs at least one endpoint to connect to (a zenohd router)".into(),
+        ));
+    }
+    if z.listen.is_empty() && z.connect.is_empty() {
+        return Err(bad(
+            "zenoh.listen",
+            "no endpoint: give listen or connect endpoints".into(),
+        ));
+    }
+    let r = raw.ros;
+    if !topic_ok(&r.cloud_topic) {
+        return Err(bad(
+            "ros.cloud_topic",
+            format!(
+                "{:?}: expected a ROS 2 topic name such as \"/lidar/points\"",
+                r.cloud_topic
+            ),
+        ));
+    }
+    let pose = if r.pose_topic.is_empty() {
+        let Some(f) = r.fixed_pose else {
+            return Err(bad(
+                "ros.fixed_pose",
+                "no pose_topic and no fixed_pose: expected one of them".into(),
+            ));
+        };
+        if f.position_m
+            .iter()
+            .chain(&f.angles_deg)
+            .any(|v| !v.is_finite())
+        {
+            return Err(bad("ros.fixed_pose", "expected finite numbers".into()));
+        }
+        PoseSource::Fixed {
+            position_m: f.position_m,
+            angles_deg: f.angles_deg,
+        }
+    } else {
+        if r.fixed_pose.is_some() {
+            return Err(bad(
+                "ros.fixed_pose",
+                "give pose_topic or fixed_pose, not both (set pose_topic = \"\" for a fixed pose)"
+                    .into(),
+            ));
+        }
+        if !topic_ok(&r.pose_topic) {
+            return Err(bad(
+                "ros.pose_topic",
+                format!(
+                    "{:?}: expected a ROS 2 topic name such as \"/machine/pose\"",
+                    r.pose_topic
+                ),
+            ));
+        }
+        let ty = match r.pose_type.as_str() {
+            "PoseStamped" | "geometry_msgs/msg/PoseStamped" => MsgType::PoseStamped,
+            "Odometry" | "nav_msgs/msg/Odometry" => MsgType::Odometry,
+            other => {
+                return Err(bad(
+                    "ros.pose_type",
+                    format!("{other:?}: expected \"PoseStamped\" or \"Odometry\""),
+                ))
+            }
+        };
+        PoseSource::Topic {
+            topic: r.pose_topic,
+            ty,
+        }
+    };
+    let ms = |field: &str, v: f64, max: f64| -> Result<f64, ConfigError> {
+        if v.is_finite() && v >= 0.0 && v <= max {
+            Ok(v)
+        } else {
+            Err(bad(field, format!("{v}: expected 0 to {max}")))
+        }
+    };
+    let gap = ms("ros.max_pose_gap_ms", r.max_pose_gap_ms, 10_000.0)?;
+    let wait = ms("ros.pose_wait_ms", r.pose_wait_ms, 10_000.0)?;
+    let s = raw.state;
+    if s.snapshot_every_scans == 0 {
+        return Err(bad(
+            "state.snapshot_every_scans",
+            "0: expected at least 1".into(),
+        ));
+    }
+    let every = ms("state.snapshot_every_s", s.snapshot_every_s, 86_400.0)?;
+    let mb = ms("state.log_rotate_mb", s.log_rotate_mb, 1e6)?;
+    if mb < 1.0 {
+        return Err(bad(
+            "state.log_rotate_mb",
+            format!("{mb}: expected at least 1"),
+        ));
+    }
+    if s.max_points_per_scan == 0 {
+        return Err(bad(
+            "state.max_points_per_scan",
+            "0: expected at least 1".into(),
+        ));
+    }
+    let p = raw.plan;
+    let behind = ms("plan.behind_m", p.behind_m, 1000.0)?;
+    let ahead = ms("plan.ahead_m", p.ahead_m, 1000.0)?;
+    if behind + ahead <= 0.0 {
+        return Err(bad(
+            "plan.ahead_m",
+            "the window is empty: expected behind_m + ahead_m > 0".into(),
+        ));
+    }
+    Ok(LiveConfig {
+        zenoh: ZenohSettings {
+            mode: z.mode,
+            listen: z.listen,
+            connect: z.connect,
+            multicast_scouting: z.multicast_scouting,
+        },
+        ros: RosSettings {
+            domain: r.domain,
+            cloud_topic: r.cloud_topic,
+            pose,
+            max_pose_gap_ns: (gap * 1e6) as i64,
+            pose_wait: Duration::from_secs_f64(wait * 1e-3),
+        },
+        state: StateSettings {
+            snapshot_every_scans: s.snapshot_every_scans,
+            snapshot_every: Duration::from_secs_f64(every),
+            log_rotate_bytes: (mb * 1024.0 * 1024.0) as u64,
+            max_points_per_scan: s.max_points_per_scan,
+        },
+        plan: PlanSettings {
+            enabled: p.enabled,
+            behind_m: behind,
+            ahead_m: ahead,
+        },
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(text: &str) -> Result<LiveConfig, String> {
+        let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
+        let p = dir.path().join("live.toml");
+        std::fs::write(&p, text).map_err(|e| e.to_string())?;
+        LiveConfig::load(&p).map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn the_defaults_listen_on_loopback_for_pose_stamped() {
+        let c = LiveConfig::default();
+        assert_eq!(c.zenoh.listen, vec![DEFAULT_ENDPOINT.to_string()]);
+        assert!(matches!(
+            c.ros.pose,
+            PoseSource::Topic {
+                ty: MsgType::PoseStamped,
+                ..
+            }
+        ));
+        assert_eq!(load("").ok(), Some(c));
+    }
+
+    #[test]
+    fn errors_name_the_line() {
+        let e = load("[ros]\ndomain = 3\npose_type = \"Twist\"\n")
+            .err()
+            .unwrap_or_default();
+        assert!(e.contains("live.toml:3") && e.contains("Twist"), "{e}");
+        let e = load("[zenoh]\n\nlisten = [\"udp:nothing\"]\n")
+            .err()
+            .unwrap_or_default();
+        assert!(e.contains("live.toml:3") && e.contains("endpoint"), "{e}");
+        let e = load("[ros]\nunknown_key = 1\n").err().unwrap_or_default();
+        assert!(e.contains("live.toml:2"), "{e}");
+        let e = load("[ros]\npose_topic = \"\"\n").err().unwrap_or_default();
+        assert!(e.contains("fixed_pose"), "{e}");
+        let e = load("[ros]\ncloud_topic = \"/9lidar\"\n")
+            .err()
+            .unwrap_or_default();
+        assert!(e.contains("live.toml:2"), "{e}");
+    }
+
+    #[test]
+    fn a_fixed_pose_replaces_the_topic() {
+        let c = load("[ros]\npose_topic = \"\"\nfixed_pose = { position_m = [5, 0, 0], angles_deg = [0, 1, 0] }\n")
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert!(matches!(
+            c.ros.pose,
+            PoseSource::Fixed {
+                position_m: [5.0, 0.0, 0.0],
+                ..
+            }
+        ));
+    }
+}

@@ -1,0 +1,27 @@
+//! # cutmap-live
+//!
+//! The on-machine process (`cutmap live`): one map of the roadway kept across scans, fed
+//! scan by scan from a ROS 2 lidar over Zenoh (or a recording, or the twin), every scan
+//! checked, merged with free-space clearing by the engine every command uses, the region
+//! around the machine re-reported and the re-cut re-planned; every message recorded to
+//! MCAP before it is mapped, the map snapshotted atomically, so a crash loses nothing.
+//!
+//! Followed as data, a scan goes: a source (`zenoh_source`, `replay`, `twin`) →
+//! [`intake::Intake`] (record, route) → the one-scan [`mailbox::Mailbox`] → the worker in
+//! [`run::run`] → [`service::LiveMap`] (decode, pose from [`poses`], engine, window report,
+//! plan, state) → `state.json`, `events.jsonl`, `plan.json`, `map.cutmap`. At start
+//! [`recover::recover`] maps what the recording holds beyond the snapshot.
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+pub mod config;
+pub mod intake;
+pub mod mailbox;
+pub mod poses;
+pub mod recover;
+pub mod replay;
+pub mod run;
+pub mod service;
+pub mod state;
+pub mod twin;
+pub mod zenoh_source;

@@ -1,0 +1,150 @@
+//! `cutmap-live` (run as `cutmap live`): see the crate's documentation and docs/live.md.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+
+use cutmap_live::config::LiveConfig;
+use cutmap_live::replay::Pace;
+use cutmap_live::run::{run, RunOptions, Source};
+use cutmap_live::twin::TwinLidar;
+
+/// The on-machine process: scans from a ROS 2 lidar over Zenoh (or a recording, or the
+/// twin) into one map, scan by scan; the latest state in --state DIR.
+#[derive(Parser, Debug)]
+#[command(name = "cutmap live", version)]
+struct Args {
+    /// The roadway design (TOML).
+    #[arg(long)]
+    design: Option<PathBuf>,
+    /// The machine: lidar mounting, navigation convention, body mask, boom.
+    #[arg(long)]
+    machine: Option<PathBuf>,
+    /// The state folder: map snapshot, recording (log/), state.json, events.jsonl, plan.json.
+    #[arg(long)]
+    state: Option<PathBuf>,
+    /// Zenoh endpoint, ROS 2 domain and topics, snapshot and recording settings.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Play a recording (MCAP) instead of subscribing.
+    #[arg(long, conflicts_with = "twin")]
+    replay: Option<PathBuf>,
+    /// Replay at N times the recorded rate.
+    #[arg(long, requires = "replay", conflicts_with = "fast")]
+    speed: Option<f64>,
+    /// Replay as fast as the map takes the scans (no scan skipped).
+    #[arg(long, requires = "replay")]
+    fast: bool,
+    /// Run the digital twin as the publisher, over Zenoh on loopback.
+    #[arg(long)]
+    twin: bool,
+    /// The twin's lidar: paper (the two-axis rig), 16, 32, 64 or 128 (beams).
+    #[arg(long, default_value = "paper", requires = "twin")]
+    twin_lidar: String,
+    /// The twin's scans (stops one metre apart from chainage 5 m).
+    #[arg(long, default_value_t = 3, requires = "twin")]
+    twin_scans: usize,
+    /// Seconds between the twin's scans.
+    #[arg(long, default_value_t = 1.0, requires = "twin")]
+    twin_period: f64,
+    /// Map what the recording in --state holds beyond the snapshot, snapshot, and stop
+    /// (after a crash, to inspect the state without a source).
+    #[arg(long, conflicts_with_all = ["replay", "twin"])]
+    recover_only: bool,
+    /// Stop after this many seconds without a scan.
+    #[arg(long)]
+    exit_when_idle: Option<f64>,
+    /// Stop after this many scans.
+    #[arg(long)]
+    exit_after_scans: Option<u64>,
+    /// Print the latest state of a state folder (another process's) and exit.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["design", "machine", "replay", "twin"])]
+    status: Option<PathBuf>,
+}
+
+fn main() {
+    if let Err(e) = real_main() {
+        eprintln!("cutmap live: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn real_main() -> Result<()> {
+    let a = Args::parse();
+    if let Some(dir) = &a.status {
+        return cutmap_live::state::print_status(dir);
+    }
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn")),
+        )
+        .init();
+    let state = a
+        .state
+        .clone()
+        .context("give --state DIR (where the map, the recording and the state are kept)")?;
+    let config = match &a.config {
+        Some(p) => LiveConfig::load(p)?,
+        None => LiveConfig::default(),
+    };
+    let source = if let Some(p) = &a.replay {
+        let pace = match (a.fast, a.speed) {
+            (true, _) => Pace::AsFast,
+            (false, Some(s)) if s.is_finite() && s > 0.0 => Pace::Rate(s),
+            (false, Some(s)) => bail!("--speed {s}: expected a positive number"),
+            (false, None) => Pace::Rate(1.0),
+        };
+        Source::Replay(p.clone(), pace)
+    } else if a.recover_only {
+        Source::RecoverOnly
+    } else if a.twin {
+        let lidar = match a.twin_lidar.as_str() {
+            "paper" => TwinLidar::PaperRig,
+            n => match n.parse::<u32>() {
+                Ok(b @ (16 | 32 | 64 | 128)) => TwinLidar::Beams(b),
+                _ => bail!("--twin-lidar {n}: expected paper, 16, 32, 64 or 128"),
+            },
+        };
+        if !(a.twin_period.is_finite() && a.twin_period >= 0.0) {
+            bail!("--twin-period {}: expected seconds >= 0", a.twin_period);
+        }
+        Source::Twin {
+            lidar,
+            scans: a.twin_scans,
+            period: Duration::from_secs_f64(a.twin_period),
+        }
+    } else {
+        Source::Zenoh
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+            .context("cannot install the SIGINT/SIGTERM handler")?;
+    }
+    let s = run(
+        RunOptions {
+            design: a.design,
+            machine: a.machine,
+            state: state.clone(),
+            config,
+            source,
+            exit_when_idle: a.exit_when_idle.map(Duration::from_secs_f64),
+            exit_after_scans: a.exit_after_scans,
+        },
+        stop,
+    )?;
+    eprintln!(
+        "cutmap live: stopped: {} scans handled, {} recovered; state in {}",
+        s.handled,
+        s.recovered,
+        state.display()
+    );
+    Ok(())
+}

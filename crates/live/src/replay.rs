@@ -1,0 +1,82 @@
+//! `cutmap live --replay FILE.mcap`: a recording of the same topics played through the
+//! same intake as the live subscription — at the recorded rate, `--speed N` times it, or
+//! as fast as the map takes the scans (then no scan is skipped).
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+
+use cutmap_io::ros2::{read_log, MsgType};
+
+use crate::intake::{Intake, Received};
+use crate::mailbox::Mailbox;
+use crate::service::ScanMsg;
+
+/// How fast to replay.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Pace {
+    /// `speed` × the recorded rate.
+    Rate(f64),
+    /// Each scan as soon as the previous one has been taken.
+    AsFast,
+}
+
+/// What a replay delivered.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Replayed {
+    /// Messages given to the intake.
+    pub messages: u64,
+    /// Messages on other topics or schemas (not ours), passed over.
+    pub other: u64,
+}
+
+/// Plays `path` into `intake`, stopping early when `stop()` says so.
+pub fn replay(
+    path: &Path,
+    intake: &Intake,
+    mailbox: &Mailbox<ScanMsg>,
+    pace: Pace,
+    stop: &dyn Fn() -> bool,
+) -> Result<Replayed> {
+    let mut out = Replayed::default();
+    let mut start: Option<(u64, Instant)> = None;
+    let end = read_log(path, &mut |m| {
+        if stop() {
+            return Ok(());
+        }
+        let Some(ty) = MsgType::from_ros_name(&m.schema_name) else {
+            out.other += 1;
+            return Ok(());
+        };
+        if m.message_encoding != "cdr" {
+            out.other += 1;
+            return Ok(());
+        }
+        if let Pace::Rate(speed) = pace {
+            let (t0, w0) = *start.get_or_insert((m.log_time_ns, Instant::now()));
+            let due = w0
+                + Duration::from_secs_f64(m.log_time_ns.saturating_sub(t0) as f64 * 1e-9 / speed);
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+        }
+        let scan = ty == MsgType::PointCloud2;
+        intake.receive(Received {
+            topic: m.topic,
+            ty,
+            log_time_ns: m.log_time_ns,
+            payload: m.data,
+        });
+        out.messages += 1;
+        if scan && pace == Pace::AsFast {
+            mailbox.wait_taken();
+        }
+        Ok(())
+    })
+    .with_context(|| format!("replaying {}", path.display()))?;
+    if let Some(at) = end.cut_short_at {
+        tracing::warn!(target: "cutmap::live", "{}: the recording ends at byte {at} before its footer (a recorder that was killed): replayed what it holds", path.display());
+    }
+    Ok(out)
+}

@@ -1,0 +1,248 @@
+//! One `cutmap live` process from start to stop: lock the state folder, open the map and
+//! recover it from the recording, start the source (Zenoh, a replay, the twin), map scans
+//! until told to stop, snapshot and close the recording.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Result};
+
+use cutmap_io::ros2::Recorder;
+
+use crate::config::{LiveConfig, PoseSource};
+use crate::intake::Intake;
+use crate::mailbox::{Mailbox, Taken};
+use crate::poses::PoseHub;
+use crate::recover::recover;
+use crate::replay::{replay, Pace};
+use crate::service::{lock_state, LiveMap, ScanMsg, LOG_PREFIX};
+use crate::twin::TwinLidar;
+
+/// Where scans come from.
+#[derive(Clone, Debug)]
+pub enum Source {
+    /// The Zenoh subscription of the configuration.
+    Zenoh,
+    /// A recording, at a pace.
+    Replay(PathBuf, Pace),
+    /// Nothing: recover the map from the recording, snapshot it, stop.
+    RecoverOnly,
+    /// The twin publishing over Zenoh on loopback, into the Zenoh subscription.
+    Twin {
+        /// Its lidar.
+        lidar: TwinLidar,
+        /// Scans (stops one metre apart).
+        scans: usize,
+        /// Wall time between scans.
+        period: Duration,
+    },
+}
+
+/// Everything a run needs.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// Design file (None with the twin: its own).
+    pub design: Option<PathBuf>,
+    /// Machine file (None with the twin: its own).
+    pub machine: Option<PathBuf>,
+    /// `--state DIR`.
+    pub state: PathBuf,
+    /// `live.toml`'s content.
+    pub config: LiveConfig,
+    /// The source.
+    pub source: Source,
+    /// Stop after this long without a scan.
+    pub exit_when_idle: Option<Duration>,
+    /// Stop after this many scans handled.
+    pub exit_after_scans: Option<u64>,
+}
+
+/// What a run did.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RunSummary {
+    /// Scans recovered from the recording at start.
+    pub recovered: u64,
+    /// Scans handled after start.
+    pub handled: u64,
+}
+
+/// Runs until the source ends (a replay), a stop condition holds, or SIGINT/SIGTERM.
+pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
+    let _lock = lock_state(&opts.state)?;
+    let cfg = opts.config.clone();
+    let (design, machine) = match (&opts.design, &opts.machine, &opts.source) {
+        (Some(d), Some(m), _) => (d.clone(), m.clone()),
+        (None, None, Source::Twin { lidar, scans, .. }) => {
+            crate::twin::write_files(&crate::twin::scenario(*lidar, *scans)?, &opts.state)?
+        }
+        _ => {
+            bail!("give --design DESIGN.toml and --machine MACHINE.toml (only --twin has its own)")
+        }
+    };
+    let source_name = match &opts.source {
+        Source::Zenoh => format!(
+            "zenoh {} listen {:?} connect {:?}",
+            cfg.zenoh.mode, cfg.zenoh.listen, cfg.zenoh.connect
+        ),
+        Source::Replay(p, pace) => format!("replay {} ({pace:?})", p.display()),
+        Source::RecoverOnly => "the recording only (--recover-only)".into(),
+        Source::Twin { lidar, scans, .. } => format!(
+            "twin {lidar:?}, {scans} scans, over zenoh {:?}",
+            cfg.zenoh.listen
+        ),
+    };
+    let mut live = LiveMap::open(&design, &machine, &opts.state, cfg.clone(), source_name)?;
+    let log_dir = live.paths().log_dir();
+    let rec = recover(&mut live, &log_dir)?;
+    if rec.scans > 0 {
+        live.counters_mut().scans_recovered = rec.scans;
+        tracing::info!(target: "cutmap::live", "recovered {} scans from the recording ({} already in the snapshot)", rec.scans, rec.in_snapshot);
+        live.snapshot()?;
+    }
+    if matches!(opts.source, Source::RecoverOnly) {
+        live.snapshot()?;
+        live.flush_state();
+        return Ok(RunSummary {
+            recovered: rec.scans,
+            handled: 0,
+        });
+    }
+    let recorder = Recorder::open(
+        &live.paths().log_dir(),
+        LOG_PREFIX,
+        cfg.state.log_rotate_bytes,
+    )?;
+    let hub = Arc::new(PoseHub::default());
+    let mailbox = Arc::new(Mailbox::<ScanMsg>::default());
+    let pose_topic = match &cfg.ros.pose {
+        PoseSource::Topic { topic, ty } => Some((topic.clone(), *ty)),
+        PoseSource::Fixed { .. } => None,
+    };
+    let intake = Arc::new(Intake::new(
+        recorder,
+        hub.clone(),
+        mailbox.clone(),
+        cfg.ros.cloud_topic.clone(),
+        pose_topic,
+    ));
+
+    // The source.
+    let mut zenoh = None;
+    let mut feeder = None;
+    match &opts.source {
+        Source::Replay(path, pace) => {
+            let (path, pace) = (path.clone(), *pace);
+            let (intake, mailbox, stop) = (intake.clone(), mailbox.clone(), stop.clone());
+            feeder = Some(std::thread::spawn(move || {
+                let r = replay(&path, &intake, &mailbox, pace, &|| {
+                    stop.load(Ordering::Relaxed)
+                });
+                mailbox.close();
+                r.map(|_| ())
+            }));
+        }
+        Source::RecoverOnly => {}
+        Source::Zenoh | Source::Twin { .. } => {
+            let session = crate::zenoh_source::open_session(&cfg.zenoh)?;
+            let subs = crate::zenoh_source::subscribe(&session, &cfg, intake.clone())?;
+            zenoh = Some((session, subs));
+            if let Source::Twin {
+                lidar,
+                scans,
+                period,
+            } = &opts.source
+            {
+                let run = crate::twin::scenario(*lidar, *scans)?.run()?;
+                let (cloud, pose) = match &cfg.ros.pose {
+                    PoseSource::Topic { topic, .. } => (cfg.ros.cloud_topic.clone(), topic.clone()),
+                    PoseSource::Fixed { .. } => {
+                        bail!("--twin publishes its poses: the configuration needs a pose_topic")
+                    }
+                };
+                let msgs = crate::twin::twin_messages(&run, *period, &cloud, &pose);
+                let (domain, eps, period, stop) = (
+                    cfg.ros.domain,
+                    cfg.zenoh.listen.clone(),
+                    *period,
+                    stop.clone(),
+                );
+                feeder = Some(std::thread::spawn(move || {
+                    crate::twin::publish(&msgs, domain, &eps, period, &|| {
+                        stop.load(Ordering::Relaxed)
+                    })
+                    .map(|_| ())
+                }));
+            }
+        }
+    }
+
+    // The worker: this thread.
+    let mut summary = RunSummary {
+        recovered: rec.scans,
+        handled: 0,
+    };
+    let mut last_activity = Instant::now();
+    let pose_wait = live.pose_wait();
+    let gap = live.max_pose_gap_ns();
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        let taken = mailbox.take(Duration::from_millis(100));
+        sync_counters(&mut live, &intake, &mailbox);
+        match taken {
+            Taken::Item(msg) => {
+                last_activity = Instant::now();
+                if let Some(d) = live.decode(msg, false) {
+                    live.map_scan(d, &|t| hub.wait_for(t, gap, pose_wait), false);
+                }
+                summary.handled += 1;
+                live.maybe_snapshot(&mut || intake.sync())?;
+                if opts.exit_after_scans.is_some_and(|n| summary.handled >= n) {
+                    break;
+                }
+            }
+            Taken::Timeout => {
+                live.maybe_snapshot(&mut || intake.sync())?;
+                if opts
+                    .exit_when_idle
+                    .is_some_and(|idle| last_activity.elapsed() >= idle)
+                {
+                    tracing::info!(target: "cutmap::live", "no scan for {:.1} s: stopping", last_activity.elapsed().as_secs_f64());
+                    break;
+                }
+            }
+            Taken::Closed => break,
+        }
+    }
+    stop.store(true, Ordering::Relaxed);
+    if let Some(f) = feeder {
+        match f.join() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => tracing::error!(target: "cutmap::live", "the source stopped: {e:#}"),
+            Err(_) => tracing::error!(target: "cutmap::live", "the source thread panicked"),
+        }
+    }
+    drop(zenoh);
+    sync_counters(&mut live, &intake, &mailbox);
+    intake.sync()?;
+    live.snapshot()?;
+    live.flush_state();
+    match Arc::try_unwrap(intake) {
+        Ok(i) => i.finish()?,
+        Err(_) => {
+            tracing::warn!(target: "cutmap::live", "the recording is still shared at exit: synced, footer not written")
+        }
+    }
+    Ok(summary)
+}
+
+fn sync_counters(live: &mut LiveMap, intake: &Intake, mailbox: &Mailbox<ScanMsg>) {
+    let c = live.counters_mut();
+    c.scans_received = intake.counters.scans.load(Ordering::Relaxed);
+    c.poses_received = intake.counters.poses.load(Ordering::Relaxed);
+    c.messages_refused = intake.counters.refused.load(Ordering::Relaxed);
+    c.scans_skipped = mailbox.replaced();
+}

@@ -1,0 +1,600 @@
+//! The live map: one [`RoadwayMap`] (the engine every command uses) kept across scans,
+//! each scan decoded, matched to its pose, checked and merged by the engine, the region
+//! around the machine reported and the re-cut re-planned; the state written after every
+//! scan and the map snapshotted atomically every N scans or seconds.
+//!
+//! Crash safety is the recording plus the snapshot: every message is in the recording
+//! before it is mapped (see `intake.rs`), and every snapshot lists the recording position
+//! of each scan in it. At start, [`LiveMap::open`] loads the snapshot and
+//! [`LiveMap::recover`] maps every scan the recording holds after it — so a `kill -9` at
+//! any moment, mid-snapshot included, loses no scan that was received.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+
+use cutmap_core::engine::RoadwayMap;
+use cutmap_core::frames::{Body, Cloud, Lidar, Roadway, Transform};
+use cutmap_core::plan::{check_command_safety_with, plan, MachineModel, PlanConfig};
+use cutmap_io::config::{load_design, load_machine, DesignConfig, MachineConfig};
+use cutmap_io::mapfile::{self, MapIdentity, MapMeta, ScanRecord};
+use cutmap_io::ros2::{decode_point_cloud2, LogPosition, PointCloud2};
+
+use crate::config::{LiveConfig, PoseSource};
+use crate::poses::PoseMatch;
+use crate::state::{self, Counters, LiveState, Outcome, PlanState, ScanEvent, Window};
+
+/// A scan as received: its place in the recording, its bytes, when it arrived.
+#[derive(Clone, Debug)]
+pub struct ScanMsg {
+    /// Where the recorder put it.
+    pub log: LogPosition,
+    /// The CDR-encoded PointCloud2.
+    pub payload: Vec<u8>,
+    /// When it arrived.
+    pub at: Instant,
+}
+
+/// A scan decoded, before its pose is known.
+pub struct Decoded {
+    msg: ScanMsg,
+    cloud: PointCloud2,
+}
+
+impl Decoded {
+    /// The header stamp, ns.
+    pub fn stamp_ns(&self) -> i64 {
+        self.cloud.stamp.as_ns()
+    }
+}
+
+/// The files of a state folder.
+pub struct StatePaths {
+    /// `--state DIR`.
+    pub dir: PathBuf,
+}
+
+impl StatePaths {
+    /// The map snapshot.
+    pub fn map(&self) -> PathBuf {
+        self.dir.join(mapfile::MAP_FILE_NAME)
+    }
+    /// The recording's folder.
+    pub fn log_dir(&self) -> PathBuf {
+        self.dir.join("log")
+    }
+    /// The current plan's commands.
+    pub fn plan(&self) -> PathBuf {
+        self.dir.join("plan.json")
+    }
+}
+
+/// The recording's file prefix.
+pub const LOG_PREFIX: &str = "live";
+
+/// The live map and everything kept with it.
+pub struct LiveMap {
+    design: DesignConfig,
+    machine: MachineConfig,
+    model: Option<MachineModel>,
+    cfg: LiveConfig,
+    map: RoadwayMap,
+    meta: MapMeta,
+    paths: StatePaths,
+    state: LiveState,
+    events: File,
+    last_stamp: Option<i64>,
+    since_snapshot: u32,
+    last_snapshot: Instant,
+    seq: u64,
+}
+
+impl LiveMap {
+    /// Loads the design and the machine, builds the map as `cutmap detect --scan-list`
+    /// would (the same settings, so the same cells), and loads the snapshot of `state_dir`
+    /// if there is one (it must have been made with the same design and settings).
+    pub fn open(
+        design_path: &Path,
+        machine_path: &Path,
+        state_dir: &Path,
+        cfg: LiveConfig,
+        source: String,
+    ) -> Result<LiveMap> {
+        let design = load_design(design_path)?;
+        let machine = load_machine(machine_path)?;
+        let model = machine.machine_model();
+        let map_cfg = machine.map_config(&design.detect, false, false);
+        let mut map = RoadwayMap::new(&design.design, design.cell, map_cfg)
+            .context("invalid detection settings")?;
+        // The one engine, on one thread: the live loop's latency is measured on one core.
+        map.set_threads(1);
+        std::fs::create_dir_all(state_dir)
+            .with_context(|| format!("cannot create the state folder {}", state_dir.display()))?;
+        let paths = StatePaths {
+            dir: state_dir.to_path_buf(),
+        };
+        let design_bytes = std::fs::read(design_path)
+            .with_context(|| format!("cannot read {}", design_path.display()))?;
+        let (_, machine_hash) = mapfile::file_fingerprint(machine_path)?;
+        let identity = MapIdentity::new(
+            &design_bytes,
+            mapfile::run_settings(&map, "roadway", Some(machine_hash)),
+        );
+        let mut meta = MapMeta {
+            identity: identity.clone(),
+            scans: Vec::new(),
+        };
+        if paths.map().exists() {
+            let (loaded, m) = mapfile::load_map(
+                &paths.map(),
+                &design.design,
+                design_path,
+                design.cell,
+                map.config(),
+                &identity,
+            )
+            .with_context(|| {
+                format!(
+                    "{}: the state folder's map cannot continue with this design and machine; \
+                     give another --state folder",
+                    state_dir.display()
+                )
+            })?;
+            map = loaded;
+            map.set_threads(1);
+            meta = m;
+        }
+        let events = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(state_dir.join(state::EVENTS_FILE))
+            .with_context(|| {
+                format!(
+                    "cannot open {}",
+                    state_dir.join(state::EVENTS_FILE).display()
+                )
+            })?;
+        let state = LiveState {
+            format: state::STATE_FORMAT,
+            source,
+            pid: std::process::id(),
+            updated_unix_s: state::unix_now(),
+            counters: Counters::default(),
+            map_scans: meta.scans.len(),
+            map_cells: map.counts(),
+            face_chainage_m: map.face_chainage_m(),
+            last_scan: None,
+            window: None,
+            plan: None,
+            snapshot_scans: meta.scans.len(),
+            last_faults: Vec::new(),
+            peak_rss_kib: 0,
+            rss_kib: 0,
+        };
+        Ok(LiveMap {
+            design,
+            machine,
+            model,
+            cfg,
+            map,
+            meta,
+            paths,
+            state,
+            events,
+            last_stamp: None,
+            since_snapshot: 0,
+            last_snapshot: Instant::now(),
+            seq: 0,
+        })
+    }
+
+    /// The map.
+    pub fn map(&self) -> &RoadwayMap {
+        &self.map
+    }
+
+    /// The map's scan records (recording positions, payload hashes, poses).
+    pub fn meta(&self) -> &MapMeta {
+        &self.meta
+    }
+
+    /// The latest state.
+    pub fn state(&self) -> &LiveState {
+        &self.state
+    }
+
+    /// The counters, for the receiving side to fill in.
+    pub fn counters_mut(&mut self) -> &mut Counters {
+        &mut self.state.counters
+    }
+
+    /// The state folder.
+    pub fn paths(&self) -> &StatePaths {
+        &self.paths
+    }
+
+    /// The recording position of the last scan in the map (recovery starts after it).
+    pub fn last_mapped_position(&self) -> Option<LogPosition> {
+        self.meta.scans.last().and_then(|r| parse_position(&r.path))
+    }
+
+    /// Decodes a scan; a scan that cannot be decoded is refused (event written).
+    pub fn decode(&mut self, msg: ScanMsg, recovered: bool) -> Option<Decoded> {
+        match decode_point_cloud2(&msg.payload, self.cfg.state.max_points_per_scan) {
+            Ok(cloud) => Some(Decoded { msg, cloud }),
+            Err(e) => {
+                let reason = format!("{}: PointCloud2 {e}", self.cfg.ros.cloud_topic);
+                self.refuse(&msg, 0, 0, reason, recovered);
+                None
+            }
+        }
+    }
+
+    /// Maps a decoded scan with the pose `pose_at` gives for its stamp; writes the event
+    /// and the state. Returns the event.
+    pub fn map_scan(
+        &mut self,
+        d: Decoded,
+        pose_at: &dyn Fn(i64) -> PoseMatch,
+        recovered: bool,
+    ) -> ScanEvent {
+        let stamp = d.stamp_ns();
+        let points = d.cloud.xyz.len() as u64;
+        if let Some(prev) = self.last_stamp.replace(stamp) {
+            if stamp <= prev {
+                let reason = format!(
+                    "{}: stamp {:.3} s is not after the previous scan's {:.3} s: the clock jumped back",
+                    self.cfg.ros.cloud_topic,
+                    stamp as f64 * 1e-9,
+                    prev as f64 * 1e-9
+                );
+                return self.refuse(&d.msg, stamp, points, reason, recovered);
+            }
+        }
+        if points == 0 {
+            let reason = format!(
+                "{}: no finite point ({} NaN)",
+                self.cfg.ros.cloud_topic, d.cloud.nan_points
+            );
+            return self.refuse(&d.msg, stamp, points, reason, recovered);
+        }
+        let (pose, gap) = match self.pose_for(stamp, pose_at) {
+            Ok(p) => p,
+            Err(reason) => return self.refuse(&d.msg, stamp, points, reason, recovered),
+        };
+        let t0 = Instant::now();
+        let cloud = Cloud::<Lidar>::assume_frame(d.cloud.xyz);
+        let s = self
+            .map
+            .add_lidar_scan(&cloud, &self.machine.mount, &pose.0);
+        self.meta.scans.push(ScanRecord {
+            path: format_position(&d.msg.log),
+            size: d.msg.payload.len() as u64,
+            hash: mapfile::content_hash(&d.msg.payload),
+            pose: Some(pose.1),
+        });
+        let map_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let t1 = Instant::now();
+        let chainage = self
+            .design
+            .design
+            .alignment
+            .locate(pose.0.apply(cutmap_core::frames::Point::new(0.0, 0.0, 0.0)))
+            .chainage;
+        self.update_window(chainage, &pose.0);
+        let report_plan_ms = t1.elapsed().as_secs_f64() * 1e3;
+        let (outcome, reasons) = if s.merged {
+            self.state.counters.scans_mapped += 1;
+            (Outcome::Mapped, Vec::new())
+        } else {
+            self.state.counters.scans_rejected += 1;
+            (
+                Outcome::Rejected,
+                s.faults.iter().map(|f| format!("{f:?}")).collect(),
+            )
+        };
+        self.state.last_faults = s.faults.clone();
+        if s.merged {
+            self.since_snapshot += 1;
+        }
+        self.seq += 1;
+        let e = ScanEvent {
+            seq: self.seq,
+            log: d.msg.log.clone(),
+            stamp_ns: stamp,
+            outcome,
+            reasons,
+            points,
+            points_in_raster: s.points_in_raster,
+            pose_gap_ms: Some(gap as f64 * 1e-6),
+            pose: Some(pose.1),
+            chainage_m: Some(chainage),
+            latency_ms: 0.0,
+            map_ms,
+            report_plan_ms,
+            skipped_so_far: self.state.counters.scans_skipped,
+            recovered,
+            done_unix_s: 0.0,
+        };
+        self.finish_event(e, d.msg.at)
+    }
+
+    /// The pose of a scan: the body in the roadway frame, and its record (position and
+    /// the machine file's angles, degrees) — the transform is built from the record, as
+    /// `cutmap detect --scan-list` builds it from a scan list's line.
+    #[allow(clippy::type_complexity)]
+    fn pose_for(
+        &self,
+        stamp: i64,
+        pose_at: &dyn Fn(i64) -> PoseMatch,
+    ) -> Result<((Transform<Body, Roadway>, [f64; 6]), i64), String> {
+        let conv = self.machine.pose_rotation;
+        let (pos, angles_deg, gap) = match &self.cfg.ros.pose {
+            PoseSource::Fixed {
+                position_m,
+                angles_deg,
+            } => (*position_m, *angles_deg, 0),
+            PoseSource::Topic { topic, .. } => match pose_at(stamp) {
+                PoseMatch::Found(p, gap) => {
+                    let r = p.orientation.to_rotation_matrix().into_inner();
+                    (p.position_m, conv.angles(&r).map(f64::to_degrees), gap)
+                }
+                PoseMatch::Wait => return Err(format!("{topic}: no pose at the scan's stamp yet")),
+                PoseMatch::Missing(why) => return Err(format!("{topic}: {why}")),
+            },
+        };
+        let rec = [
+            pos[0],
+            pos[1],
+            pos[2],
+            angles_deg[0],
+            angles_deg[1],
+            angles_deg[2],
+        ];
+        let t = Transform::assume_pose(conv, angles_deg.map(f64::to_radians), pos);
+        Ok(((t, rec), gap))
+    }
+
+    fn update_window(&mut self, chainage: f64, pose: &Transform<Body, Roadway>) {
+        let (from, to) = (
+            chainage - self.cfg.plan.behind_m,
+            chainage + self.cfg.plan.ahead_m,
+        );
+        let r = self.map.report_between(from, to);
+        self.state.window = Some(Window {
+            from_m: from,
+            to_m: to,
+            cells: r.cells,
+            volume_m3: r.volume_m3,
+            sections: r.sections,
+        });
+        self.state.map_cells = self.map.counts();
+        self.state.face_chainage_m = self.map.face_chainage_m();
+        self.state.map_scans = self.meta.scans.len();
+        if !self.cfg.plan.enabled {
+            return;
+        }
+        let plan_id = self.seq + 1;
+        let Some(model) = &self.model else {
+            self.state.plan = Some(PlanState::refused(
+                plan_id,
+                "the machine file has no [boom]: nothing to plan",
+            ));
+            return;
+        };
+        let cells = self.map.classified_cells_between(from, to);
+        let face = self.map.face_chainage_m();
+        let config = PlanConfig {
+            pose_uncertainty: self
+                .machine
+                .pose_uncertainty
+                .unwrap_or_else(cutmap_core::plan::PoseUncertainty::typical),
+            ..PlanConfig::default()
+        };
+        let design = &self.design.design;
+        let planned = plan(design, &cells, model, pose, face, &config)
+            .map_err(|e| e.to_string())
+            .and_then(|p| {
+                check_command_safety_with(
+                    design,
+                    model,
+                    pose,
+                    &p.commands,
+                    face,
+                    &config.pose_uncertainty,
+                )
+                .map(|c| (p, c))
+                .map_err(|e| format!("the independent safety re-check rejected the plan: {e}"))
+            });
+        self.state.plan = Some(match planned {
+            Ok((p, c)) => {
+                let doc = serde_json::json!({"plan_id": plan_id, "state": "planned", "plan": p});
+                if let Err(e) = cutmap_io::report::write_json(&self.paths.plan(), &doc) {
+                    tracing::warn!("cannot write {}: {e}", self.paths.plan().display());
+                }
+                PlanState {
+                    plan_id,
+                    commands: p.commands.len(),
+                    regions: p.regions.len(),
+                    unreachable: p.unreachable.len(),
+                    total_time_s: p.total_time_s,
+                    min_clearance_m: c.min_clearance_m.is_finite().then_some(c.min_clearance_m),
+                    refused: None,
+                }
+            }
+            Err(why) => PlanState::refused(plan_id, &why),
+        });
+    }
+
+    fn refuse(
+        &mut self,
+        msg: &ScanMsg,
+        stamp: i64,
+        points: u64,
+        reason: String,
+        recovered: bool,
+    ) -> ScanEvent {
+        tracing::warn!(target: "cutmap::live", "scan {} refused: {reason}", format_position(&msg.log));
+        self.state.counters.scans_refused += 1;
+        self.seq += 1;
+        let e = ScanEvent {
+            seq: self.seq,
+            log: msg.log.clone(),
+            stamp_ns: stamp,
+            outcome: Outcome::Refused,
+            reasons: vec![reason],
+            points,
+            points_in_raster: 0,
+            pose_gap_ms: None,
+            pose: None,
+            chainage_m: None,
+            latency_ms: 0.0,
+            map_ms: 0.0,
+            report_plan_ms: 0.0,
+            skipped_so_far: self.state.counters.scans_skipped,
+            recovered,
+            done_unix_s: 0.0,
+        };
+        self.finish_event(e, msg.at)
+    }
+
+    fn finish_event(&mut self, mut e: ScanEvent, at: Instant) -> ScanEvent {
+        // Received → state written (the write itself, a rename, is left out).
+        e.latency_ms = at.elapsed().as_secs_f64() * 1e3;
+        e.done_unix_s = state::unix_now();
+        if let Err(err) = state::append_event(&mut self.events, &e) {
+            tracing::error!("cannot append to {}: {err}", state::EVENTS_FILE);
+        }
+        self.state.last_scan = Some(e.clone());
+        self.state.updated_unix_s = state::unix_now();
+        (self.state.peak_rss_kib, self.state.rss_kib) = state::memory_kib();
+        if let Err(err) = state::write_state(&self.paths.dir, &self.state) {
+            tracing::error!("cannot write {}: {err}", state::STATE_FILE);
+        }
+        tracing::info!(
+            target: "cutmap::live",
+            "scan {} {:?}: {} points, {} in the raster, pose gap {}, latency {:.1} ms (map {:.1}, report+plan {:.1}){}",
+            e.seq,
+            e.outcome,
+            e.points,
+            e.points_in_raster,
+            e.pose_gap_ms.map_or("-".into(), |g| format!("{g:.1} ms")),
+            e.latency_ms,
+            e.map_ms,
+            e.report_plan_ms,
+            if e.reasons.is_empty() { String::new() } else { format!(": {}", e.reasons.join("; ")) }
+        );
+        e
+    }
+
+    /// Snapshots the map if `snapshot_every_scans` scans or `snapshot_every` have passed
+    /// since the last one (and a scan is new). `sync` runs first: the recording is on
+    /// disk before a snapshot that names its positions.
+    pub fn maybe_snapshot(&mut self, sync: &mut dyn FnMut() -> Result<()>) -> Result<bool> {
+        let due = self.since_snapshot >= self.cfg.state.snapshot_every_scans
+            || (self.since_snapshot > 0
+                && self.last_snapshot.elapsed() >= self.cfg.state.snapshot_every);
+        if due {
+            sync()?;
+            self.snapshot()?;
+        }
+        Ok(due)
+    }
+
+    /// Snapshots the map now (atomically: temporary file, fsync, rename).
+    pub fn snapshot(&mut self) -> Result<()> {
+        mapfile::save_map(&self.paths.map(), &self.map, &self.meta)
+            .with_context(|| format!("cannot save the snapshot {}", self.paths.map().display()))?;
+        self.since_snapshot = 0;
+        self.last_snapshot = Instant::now();
+        self.state.snapshot_scans = self.meta.scans.len();
+        tracing::info!(target: "cutmap::live", "snapshot: {} scans in {}", self.meta.scans.len(), self.paths.map().display());
+        Ok(())
+    }
+
+    /// Writes `state.json` now (at stop: the final counters).
+    pub fn flush_state(&mut self) {
+        self.state.updated_unix_s = state::unix_now();
+        (self.state.peak_rss_kib, self.state.rss_kib) = state::memory_kib();
+        if let Err(err) = state::write_state(&self.paths.dir, &self.state) {
+            tracing::error!("cannot write {}: {err}", state::STATE_FILE);
+        }
+    }
+
+    /// How long a scan waits for its pose.
+    pub fn pose_wait(&self) -> Duration {
+        self.cfg.ros.pose_wait
+    }
+
+    /// The pose gap limit, ns.
+    pub fn max_pose_gap_ns(&self) -> i64 {
+        self.cfg.ros.max_pose_gap_ns
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &LiveConfig {
+        &self.cfg
+    }
+}
+
+impl PlanState {
+    fn refused(plan_id: u64, why: &str) -> PlanState {
+        PlanState {
+            plan_id,
+            commands: 0,
+            regions: 0,
+            unreachable: 0,
+            total_time_s: 0.0,
+            min_clearance_m: None,
+            refused: Some(why.to_string()),
+        }
+    }
+}
+
+/// A recording position as the map's scan record names it: `log/<file>#<index>`.
+pub fn format_position(p: &LogPosition) -> String {
+    format!("log/{}#{}", p.file, p.index)
+}
+
+/// The inverse of [`format_position`].
+pub fn parse_position(s: &str) -> Option<LogPosition> {
+    let rest = s.strip_prefix("log/")?;
+    let (file, index) = rest.rsplit_once('#')?;
+    Some(LogPosition {
+        file: file.to_string(),
+        index: index.parse().ok()?,
+    })
+}
+
+/// Refuses a state folder that another live process holds (its pid in `live.lock`).
+pub fn lock_state(dir: &Path) -> Result<StateLock> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let p = dir.join("live.lock");
+    if let Ok(text) = std::fs::read_to_string(&p) {
+        if let Ok(pid) = text.trim().parse::<u32>() {
+            if pid != std::process::id() && Path::new(&format!("/proc/{pid}")).exists() {
+                bail!(
+                    "{}: another cutmap live (pid {pid}) holds this state folder; stop it or give another --state",
+                    dir.display()
+                );
+            }
+        }
+    }
+    std::fs::write(&p, std::process::id().to_string())
+        .with_context(|| format!("cannot write {}", p.display()))?;
+    Ok(StateLock { path: p })
+}
+
+/// Removes `live.lock` when the process ends normally (a crash leaves it: the next start
+/// sees its pid is gone).
+pub struct StateLock {
+    path: PathBuf,
+}
+
+impl Drop for StateLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}

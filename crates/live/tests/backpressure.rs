@@ -1,0 +1,127 @@
+//! Scans arriving faster than they are mapped: the process keeps the newest scan, counts
+//! the ones it skipped, and its memory does not grow with the number of scans.
+//! (The ten-minute run of the issue is `cutmap-bench live --backlog-minutes 10`.)
+
+mod common;
+
+use std::ffi::OsStr;
+use std::path::Path;
+use std::time::Duration;
+
+use common::*;
+use cutmap_io::ros2::{write_mcap, MsgType};
+use cutmap_live::twin::{self, TwinLidar};
+
+/// Peak resident memory of a finished child, KiB (getrusage of the children: Linux).
+fn run_and_peak(
+    design: &Path,
+    machine: &Path,
+    config: &Path,
+    rec: &Path,
+    state: &Path,
+) -> (u64, serde_json::Value) {
+    // /usr/bin/time is not on every machine; the process reports its own peak in the
+    // state file instead (VmHWM of /proc/self/status).
+    let mut r = LiveProc::start(&[
+        OsStr::new("--design"),
+        design.as_os_str(),
+        OsStr::new("--machine"),
+        machine.as_os_str(),
+        OsStr::new("--state"),
+        state.as_os_str(),
+        OsStr::new("--config"),
+        config.as_os_str(),
+        OsStr::new("--replay"),
+        rec.as_os_str(),
+        OsStr::new("--speed"),
+        OsStr::new("20"),
+    ]);
+    assert!(r.finish(Duration::from_secs(600)).success());
+    let s = common::state(state);
+    (s["peak_rss_kib"].as_u64().unwrap(), s)
+}
+
+#[test]
+fn the_newest_scan_is_mapped_the_skipped_counted_memory_flat() {
+    let dir = scratch("backpressure");
+    let sc = twin::scenario(TwinLidar::Beams(32), 3).unwrap();
+    let (design, machine) = twin::write_files(&sc, &dir).unwrap();
+    let run = sc.run().unwrap();
+    let config = live_toml(&dir, free_port(), 50, "");
+    let mut peaks = Vec::new();
+    for (k, repeats) in [(0, 20usize), (1, 80)] {
+        // The three scans over and over, 10 ms apart at 20× (2 ms of wall time): far
+        // faster than a scan is mapped.
+        let mut msgs = Vec::new();
+        for r in 0..repeats {
+            for (i, scan) in run.scans.iter().enumerate() {
+                let n = r * run.scans.len() + i;
+                let ns = twin::TWIN_EPOCH_NS + n as i64 * 10_000_000;
+                let stamp = cutmap_io::ros2::Stamp::from_ns(ns);
+                let m = scan.measured_pose;
+                let q = nalgebra::UnitQuaternion::from_matrix(&m.rotation());
+                let pose = cutmap_io::ros2::PoseMsg {
+                    stamp,
+                    frame_id: "roadway".into(),
+                    child_frame_id: String::new(),
+                    position_m: m.translation(),
+                    orientation_xyzw: [q.i, q.j, q.k, q.w],
+                    covariance: None,
+                };
+                msgs.push((
+                    "/machine/pose".to_string(),
+                    MsgType::PoseStamped,
+                    ns as u64,
+                    cutmap_io::ros2::encode_pose_stamped(&pose),
+                ));
+                let xyz: Vec<[f32; 3]> = scan
+                    .cloud
+                    .as_slice()
+                    .iter()
+                    .map(|p| p.map(|c| c as f32))
+                    .collect();
+                msgs.push((
+                    "/lidar/points".to_string(),
+                    MsgType::PointCloud2,
+                    ns as u64,
+                    cutmap_io::ros2::encode_point_cloud2(stamp, "lidar", &xyz, None),
+                ));
+            }
+        }
+        let rec = dir.join(format!("burst{k}.mcap"));
+        write_mcap(&rec, &msgs).unwrap();
+        let state_dir = dir.join(format!("state{k}"));
+        let (peak, s) = run_and_peak(&design, &machine, &config, &rec, &state_dir);
+        let c = &s["counters"];
+        let received = c["scans_received"].as_u64().unwrap();
+        let skipped = c["scans_skipped"].as_u64().unwrap();
+        let handled = c["scans_mapped"].as_u64().unwrap()
+            + c["scans_rejected"].as_u64().unwrap()
+            + c["scans_refused"].as_u64().unwrap();
+        eprintln!("{repeats}×3 scans: received {received}, handled {handled}, skipped {skipped}, peak RSS {peak} KiB");
+        assert_eq!(received, (repeats * 3) as u64);
+        assert!(
+            skipped > 0,
+            "scans came faster than they were mapped: some are skipped"
+        );
+        assert_eq!(
+            handled + skipped,
+            received,
+            "every scan is handled or counted as skipped"
+        );
+        // The newest scan is always handled: the last event is the last scan recorded.
+        let ev = events(&state_dir);
+        let last = ev.last().unwrap();
+        assert_eq!(
+            last["log"]["index"].as_u64().unwrap(),
+            (repeats * 3 * 2 - 1) as u64,
+            "the last message of the recording is the last scan mapped"
+        );
+        peaks.push(peak);
+    }
+    // Four times the scans, the same memory (within 15 % and 20 MB).
+    assert!(
+        peaks[1] as f64 <= peaks[0] as f64 * 1.15 + 20_000.0,
+        "peak RSS grew with the number of scans: {peaks:?} KiB"
+    );
+}

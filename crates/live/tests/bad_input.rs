@@ -1,0 +1,171 @@
+//! Bad input to the live map: a message in an unknown encoding, a pose far from the
+//! design, a clock that jumps back, a pose that is not a rotation — each is logged,
+//! counted and kept out of the map, and the map goes on; a configuration error stops the
+//! process at start with file:line.
+
+mod common;
+
+use std::time::Instant;
+
+use common::*;
+use cutmap_io::ros2::{encode_point_cloud2, LogPosition, Stamp};
+use cutmap_live::config::LiveConfig;
+use cutmap_live::poses::{Pose, PoseHub, PoseMatch};
+use cutmap_live::service::{LiveMap, ScanMsg};
+use cutmap_live::state::Outcome;
+use cutmap_live::twin::{self, TwinLidar, TWIN_EPOCH_NS};
+
+fn msg(i: u64, payload: Vec<u8>) -> ScanMsg {
+    ScanMsg {
+        log: LogPosition {
+            file: "test.mcap".into(),
+            index: i,
+        },
+        payload,
+        at: Instant::now(),
+    }
+}
+
+#[test]
+fn bad_scans_are_kept_out_and_the_map_goes_on() {
+    let dir = scratch("bad-input");
+    let sc = twin::scenario(TwinLidar::Beams(16), 1).unwrap();
+    let (design, machine) = twin::write_files(&sc, &dir).unwrap();
+    let run = sc.run().unwrap();
+    let mut live = LiveMap::open(
+        &design,
+        &machine,
+        &dir.join("state"),
+        LiveConfig::default(),
+        "test".into(),
+    )
+    .unwrap();
+    let scan = &run.scans[0];
+    let xyz: Vec<[f32; 3]> = scan
+        .cloud
+        .as_slice()
+        .iter()
+        .map(|p| p.map(|c| c as f32))
+        .collect();
+    let m = scan.measured_pose;
+    let q = nalgebra::UnitQuaternion::from_matrix(&m.rotation());
+    let good = Pose::from_message(m.translation(), [q.i, q.j, q.k, q.w]).unwrap();
+    let hub = PoseHub::default();
+    let t1 = TWIN_EPOCH_NS;
+    hub.insert(t1, good);
+
+    // An unknown CDR encapsulation.
+    let mut bytes = encode_point_cloud2(Stamp::from_ns(t1), "lidar", &xyz, None);
+    bytes[1] = 0x11;
+    assert!(live.decode(msg(0, bytes), false).is_none());
+    let last = live.state().last_scan.clone().unwrap();
+    assert_eq!(last.outcome, Outcome::Refused);
+    assert!(
+        last.reasons[0].contains("CDR byte offset 0"),
+        "{:?}",
+        last.reasons
+    );
+
+    // A good scan is mapped.
+    let d = live
+        .decode(
+            msg(
+                1,
+                encode_point_cloud2(Stamp::from_ns(t1), "lidar", &xyz, None),
+            ),
+            false,
+        )
+        .unwrap();
+    let e = live.map_scan(d, &|t| hub.now_at(t, 50_000_000), false);
+    assert_eq!(e.outcome, Outcome::Mapped, "{:?}", e.reasons);
+
+    // A clock that jumped back.
+    let d = live
+        .decode(
+            msg(
+                2,
+                encode_point_cloud2(Stamp::from_ns(t1 - 1_000_000_000), "lidar", &xyz, None),
+            ),
+            false,
+        )
+        .unwrap();
+    let e = live.map_scan(d, &|t| hub.now_at(t, 50_000_000), false);
+    assert_eq!(e.outcome, Outcome::Refused);
+    assert!(
+        e.reasons[0].contains("clock jumped back"),
+        "{:?}",
+        e.reasons
+    );
+
+    // No pose near the stamp.
+    let t3 = t1 + 5_000_000_000;
+    let d = live
+        .decode(
+            msg(
+                3,
+                encode_point_cloud2(Stamp::from_ns(t3), "lidar", &xyz, None),
+            ),
+            false,
+        )
+        .unwrap();
+    let e = live.map_scan(d, &|t| hub.now_at(t, 50_000_000), false);
+    assert_eq!(e.outcome, Outcome::Refused);
+    assert!(e.reasons[0].contains("nearest pose"), "{:?}", e.reasons);
+
+    // A pose 40 m off the design: the engine's scan checks keep the scan out.
+    let t4 = t3 + 1_000_000_000;
+    let mut far = good;
+    far.position_m[1] += 40.0;
+    hub.insert(t4, far);
+    let d = live
+        .decode(
+            msg(
+                4,
+                encode_point_cloud2(Stamp::from_ns(t4), "lidar", &xyz, None),
+            ),
+            false,
+        )
+        .unwrap();
+    let e = live.map_scan(d, &|t| hub.now_at(t, 50_000_000), false);
+    assert_eq!(e.outcome, Outcome::Rejected, "{:?}", e.reasons);
+    assert!(!e.reasons.is_empty());
+
+    // The map holds the one good scan; the counters say what happened.
+    let c = live.state().counters;
+    assert_eq!(
+        (c.scans_mapped, c.scans_rejected, c.scans_refused),
+        (1, 1, 3)
+    );
+    assert_eq!(
+        live.meta().scans.len(),
+        2,
+        "the engine saw the good and the far scan"
+    );
+    assert_eq!(hub.now_at(t1, 0), PoseMatch::Found(good, 0));
+    assert!(Pose::from_message([0.0; 3], [0.0, 0.0, 0.0, 0.0]).is_err());
+}
+
+#[test]
+fn a_configuration_error_stops_at_start_with_file_and_line() {
+    let dir = scratch("bad-config");
+    let cfg = dir.join("live.toml");
+    std::fs::write(
+        &cfg,
+        "[zenoh]\nmode = \"peer\"\n\n[ros]\npose_type = \"Twist\"\n",
+    )
+    .unwrap();
+    let out = std::process::Command::new(LIVE)
+        .arg("--twin")
+        .arg("--state")
+        .arg(dir.join("s"))
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("live.toml:5") && err.contains("Twist"),
+        "{err}"
+    );
+}

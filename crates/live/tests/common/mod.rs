@@ -1,0 +1,211 @@
+//! What the live tests share: scratch folders, a free loopback port, the programs, the
+//! Python with `eclipse-zenoh`, the twin's scans, and map comparison.
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+pub const LIVE: &str = env!("CARGO_BIN_EXE_cutmap-live");
+
+/// The Python package the independent publisher uses (CRATES.md: checked against
+/// zenoh 1.10 here).
+pub const PY_ZENOH: &str = "eclipse-zenoh==1.10.2";
+
+pub fn scratch(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A TCP port on loopback nothing listens on now.
+pub fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    l.local_addr().unwrap().port()
+}
+
+/// A live.toml listening on `port`, snapshotting after every `snapshot_every` scans.
+pub fn live_toml(dir: &Path, port: u16, snapshot_every: u32, extra: &str) -> PathBuf {
+    let p = dir.join("live.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "[zenoh]\nlisten = [\"tcp/127.0.0.1:{port}\"]\n\n[ros]\ncloud_topic = \"/lidar/points\"\npose_topic = \"/machine/pose\"\n\n[state]\nsnapshot_every_scans = {snapshot_every}\n{extra}"
+        ),
+    )
+    .unwrap();
+    p
+}
+
+/// The `cutmap` program (built by `cargo test --workspace`; built here if this crate's
+/// tests run alone).
+pub fn cutmap_exe() -> PathBuf {
+    let dir = Path::new(LIVE).parent().unwrap();
+    let exe = dir.join("cutmap");
+    if !exe.is_file() {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let st = Command::new(cargo)
+            .args(["build", "-p", "cutmap"])
+            .status()
+            .expect("cargo build -p cutmap");
+        assert!(st.success(), "cannot build the cutmap program");
+    }
+    assert!(exe.is_file(), "{} missing", exe.display());
+    exe
+}
+
+/// A Python that imports `zenoh`: the system one with the package installed into
+/// `target/py-live` from PyPI on first use. Fails (never skips) when it cannot be had.
+pub fn python_with_zenoh() -> (String, PathBuf) {
+    let py = std::env::var("PYTHON").unwrap_or_else(|_| "python3".to_string());
+    let site = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("../py-live");
+    let has = |site: &Path| {
+        Command::new(&py)
+            .args(["-c", "import zenoh"])
+            .env("PYTHONPATH", site)
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    if !has(&site) {
+        let st = Command::new(&py)
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "-q",
+                "--disable-pip-version-check",
+                "--target",
+            ])
+            .arg(&site)
+            .arg(PY_ZENOH)
+            .status()
+            .unwrap_or_else(|e| panic!("cannot run {py} -m pip: {e}"));
+        assert!(
+            st.success(),
+            "pip install {PY_ZENOH} failed: the test needs the Python Zenoh package from PyPI"
+        );
+    }
+    assert!(
+        has(&site),
+        "{py} cannot import zenoh from {}",
+        site.display()
+    );
+    (py, site)
+}
+
+/// A running `cutmap-live` whose stderr is watched.
+pub struct LiveProc {
+    pub child: Child,
+    lines: mpsc::Receiver<String>,
+    pub log: Vec<String>,
+}
+
+impl LiveProc {
+    pub fn start(args: &[&std::ffi::OsStr]) -> LiveProc {
+        let mut child = Command::new(LIVE)
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("cutmap-live");
+        let err = child.stderr.take().unwrap();
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            for l in BufReader::new(err).lines().map_while(Result::ok) {
+                if tx.send(l).is_err() {
+                    break;
+                }
+            }
+        });
+        LiveProc {
+            child,
+            lines: rx,
+            log: Vec::new(),
+        }
+    }
+
+    /// Waits until a stderr line contains `what` (`n` times in all).
+    pub fn wait_for(&mut self, what: &str, n: usize, timeout: Duration) {
+        let deadline = Instant::now() + timeout;
+        while self.log.iter().filter(|l| l.contains(what)).count() < n {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(l) => {
+                    eprintln!("live: {l}");
+                    self.log.push(l);
+                }
+                Err(_) => {
+                    let _ = self.child.kill();
+                    panic!(
+                        "cutmap-live did not say {what:?} {n} times in {timeout:?}; it said:\n{}",
+                        self.log.join("\n")
+                    );
+                }
+            }
+        }
+    }
+
+    /// Waits for the process to end; its exit status.
+    pub fn finish(&mut self, timeout: Duration) -> std::process::ExitStatus {
+        let deadline = Instant::now() + timeout;
+        loop {
+            while let Ok(l) = self.lines.try_recv() {
+                eprintln!("live: {l}");
+                self.log.push(l);
+            }
+            if let Some(s) = self.child.try_wait().unwrap() {
+                std::thread::sleep(Duration::from_millis(50));
+                while let Ok(l) = self.lines.try_recv() {
+                    eprintln!("live: {l}");
+                    self.log.push(l);
+                }
+                return s;
+            }
+            if Instant::now() > deadline {
+                let _ = self.child.kill();
+                panic!(
+                    "cutmap-live did not stop within {timeout:?}; it said:\n{}",
+                    self.log.join("\n")
+                );
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}
+
+/// The cells and scan summaries of two map files are the same, to the bit.
+pub fn assert_same_map(a: &Path, b: &Path) {
+    let x = cutmap_io::mapfile::read_map(a).unwrap_or_else(|e| panic!("{e}"));
+    let y = cutmap_io::mapfile::read_map(b).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        x.cells.len(),
+        y.cells.len(),
+        "cells in {} and {}",
+        a.display(),
+        b.display()
+    );
+    assert!(
+        x.cells == y.cells,
+        "the cells of {} and {} differ",
+        a.display(),
+        b.display()
+    );
+    assert_eq!(x.summaries, y.summaries, "scan summaries differ");
+}
+
+/// The events of a state folder.
+pub fn events(state: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(state.join("events.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// The state file of a state folder.
+pub fn state(state: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(state.join("state.json")).unwrap()).unwrap()
+}

@@ -1,0 +1,136 @@
+//! `kill -9` at random moments of a run (snapshots after every scan, so some kills land
+//! mid-snapshot): after a restart every scan that was received is in the map, and the map
+//! equals an uninterrupted run over the same scans.
+
+mod common;
+
+use std::ffi::OsStr;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use common::*;
+use cutmap_io::ros2::{read_log, write_mcap, MsgType};
+use cutmap_live::twin::{self, TwinLidar};
+
+fn replay_fast(design: &Path, machine: &Path, config: &Path, rec: &Path, state: &Path) {
+    let mut r = LiveProc::start(&[
+        OsStr::new("--design"),
+        design.as_os_str(),
+        OsStr::new("--machine"),
+        machine.as_os_str(),
+        OsStr::new("--state"),
+        state.as_os_str(),
+        OsStr::new("--config"),
+        config.as_os_str(),
+        OsStr::new("--replay"),
+        rec.as_os_str(),
+        OsStr::new("--fast"),
+    ]);
+    assert!(r.finish(Duration::from_secs(600)).success());
+}
+
+/// PointCloud2 messages in a state folder's recording.
+fn recorded_scans(state: &Path) -> usize {
+    let mut n = 0;
+    let Ok(dir) = std::fs::read_dir(state.join("log")) else {
+        return 0;
+    };
+    let mut files: Vec<_> = dir.map(|e| e.unwrap().path()).collect();
+    files.sort();
+    for f in files {
+        read_log(&f, &mut |m| {
+            if m.schema_name == MsgType::PointCloud2.ros_name() {
+                n += 1;
+            }
+            Ok(())
+        })
+        .unwrap();
+    }
+    n
+}
+
+#[test]
+fn kill_9_at_random_moments_loses_no_received_scan() {
+    let dir = scratch("crash");
+    let mut sc = twin::scenario(TwinLidar::Beams(16), 8).unwrap();
+    sc.advance.step_m = 0.25;
+    let (design, machine) = twin::write_files(&sc, &dir).unwrap();
+    let run = sc.run().unwrap();
+    let period = Duration::from_millis(700);
+    let msgs = twin::twin_messages(&run, period, "/lidar/points", "/machine/pose");
+    let rec = dir.join("rec.mcap");
+    let as_log: Vec<_> = msgs
+        .iter()
+        .map(|(t, ty, ns, b)| (t.clone(), *ty, *ns as u64, b.clone()))
+        .collect();
+    write_mcap(&rec, &as_log).unwrap();
+    let config = live_toml(&dir, free_port(), 1, "");
+
+    // A reproducible spread of kill times over the replay (8 scans at 0.7 s).
+    let kills_ms = [900u64, 2300, 3500, 4700];
+    for (trial, kill_ms) in kills_ms.iter().enumerate() {
+        let state = dir.join(format!("killed{trial}"));
+        let mut live = LiveProc::start(&[
+            OsStr::new("--design"),
+            design.as_os_str(),
+            OsStr::new("--machine"),
+            machine.as_os_str(),
+            OsStr::new("--state"),
+            state.as_os_str(),
+            OsStr::new("--config"),
+            config.as_os_str(),
+            OsStr::new("--replay"),
+            rec.as_os_str(),
+        ]);
+        let t0 = Instant::now();
+        while !state.join("log").exists() && t0.elapsed() < Duration::from_secs(60) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        std::thread::sleep(Duration::from_millis(*kill_ms));
+        live.child.kill().unwrap(); // SIGKILL
+        let _ = live.finish(Duration::from_secs(30));
+        let received = recorded_scans(&state);
+        eprintln!("trial {trial}: killed after {kill_ms} ms with {received} scans received");
+
+        // Restart: recover from the recording, stop.
+        let mut r = LiveProc::start(&[
+            OsStr::new("--design"),
+            design.as_os_str(),
+            OsStr::new("--machine"),
+            machine.as_os_str(),
+            OsStr::new("--state"),
+            state.as_os_str(),
+            OsStr::new("--config"),
+            config.as_os_str(),
+            OsStr::new("--recover-only"),
+        ]);
+        assert!(
+            r.finish(Duration::from_secs(300)).success(),
+            "recovery failed"
+        );
+        let snap = cutmap_io::mapfile::read_map(&state.join("map.cutmap")).unwrap();
+        assert_eq!(
+            snap.meta.scans.len(),
+            received,
+            "trial {trial}: every received scan is in the map"
+        );
+
+        // An uninterrupted run over the same scans: the recording's first `received` scans.
+        let mut prefix = Vec::new();
+        let mut scans = 0;
+        for m in &as_log {
+            if m.1 == MsgType::PointCloud2 {
+                if scans == received {
+                    break;
+                }
+                scans += 1;
+            }
+            prefix.push(m.clone());
+        }
+        let pre = dir.join(format!("prefix{trial}.mcap"));
+        write_mcap(&pre, &prefix).unwrap();
+        let reference = dir.join(format!("reference{trial}"));
+        replay_fast(&design, &machine, &config, &pre, &reference);
+        assert_same_map(&state.join("map.cutmap"), &reference.join("map.cutmap"));
+    }
+}

@@ -1,0 +1,100 @@
+//! The twin over a real Zenoh session, its recording replayed, and `cutmap simulate
+//! --mcap`'s recording replayed: the same map each time.
+
+mod common;
+
+use std::ffi::OsStr;
+use std::process::Command;
+use std::time::Duration;
+
+use common::*;
+
+#[test]
+fn the_twin_live_its_recording_and_simulate_mcap_give_one_map() {
+    let dir = scratch("replay-twin");
+    let port = free_port();
+    let config = live_toml(&dir, port, 2, "");
+    let a = dir.join("live");
+    let mut live = LiveProc::start(&[
+        OsStr::new("--twin"),
+        OsStr::new("--twin-scans"),
+        OsStr::new("3"),
+        OsStr::new("--twin-period"),
+        OsStr::new("2.0"),
+        OsStr::new("--state"),
+        a.as_os_str(),
+        OsStr::new("--config"),
+        config.as_os_str(),
+        OsStr::new("--exit-after-scans"),
+        OsStr::new("3"),
+    ]);
+    let st = live.finish(Duration::from_secs(300));
+    assert!(st.success(), "cutmap-live --twin failed");
+    let s = state(&a);
+    assert_eq!(s["counters"]["scans_mapped"], 3, "{s:#}");
+    assert_eq!(s["counters"]["scans_skipped"], 0, "{s:#}");
+    assert!(
+        s["window"]["cells"]["under"].as_u64().unwrap() > 0,
+        "the twin's humps are under-excavated: {s:#}"
+    );
+    assert!(
+        s["plan"]["commands"].as_u64().unwrap() > 0,
+        "a re-cut is planned: {s:#}"
+    );
+    let design = a.join("twin-design.toml");
+    let machine = a.join("twin-machine.toml");
+
+    // The live run's own recording, replayed as fast as possible.
+    let logs: Vec<_> = std::fs::read_dir(a.join("log"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(logs.len(), 1, "{logs:?}");
+    let b = dir.join("replayed");
+    let mut r = LiveProc::start(&[
+        OsStr::new("--design"),
+        design.as_os_str(),
+        OsStr::new("--machine"),
+        machine.as_os_str(),
+        OsStr::new("--state"),
+        b.as_os_str(),
+        OsStr::new("--config"),
+        config.as_os_str(),
+        OsStr::new("--replay"),
+        logs[0].as_os_str(),
+        OsStr::new("--fast"),
+    ]);
+    assert!(r.finish(Duration::from_secs(300)).success());
+    assert_same_map(&a.join("map.cutmap"), &b.join("map.cutmap"));
+
+    // `cutmap simulate --mcap`: the twin's messages written by the batch command.
+    let sim = dir.join("sim");
+    let o = Command::new(cutmap_exe())
+        .args(["simulate", "--out"])
+        .arg(&sim)
+        .arg("--mcap")
+        .arg(dir.join("twin.mcap"))
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "simulate: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let c = dir.join("from-simulate");
+    let mut r = LiveProc::start(&[
+        OsStr::new("--design"),
+        design.as_os_str(),
+        OsStr::new("--machine"),
+        machine.as_os_str(),
+        OsStr::new("--state"),
+        c.as_os_str(),
+        OsStr::new("--config"),
+        config.as_os_str(),
+        OsStr::new("--replay"),
+        dir.join("twin.mcap").as_os_str(),
+        OsStr::new("--fast"),
+    ]);
+    assert!(r.finish(Duration::from_secs(300)).success());
+    assert_same_map(&a.join("map.cutmap"), &c.join("map.cutmap"));
+}
