@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
-# Independent validation of cutmap-io's point-cloud files: Python readers and writers that no
-# one here wrote (plyfile, laspy + lazrs, pypcd4) read what cutmap-io writes and write what it
-# reads. Installs its own Python packages from PyPI.
+# Independent validation of cutmap-io's files: Python readers and writers that no one here
+# wrote (plyfile, laspy + lazrs, pypcd4; mcap + mcap-ros2-support for the ROS 2 logs, through
+# .ci/mcap_check.py) read what cutmap-io writes and write what it reads. Installs its own
+# Python packages from PyPI.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-echo "== io validation (plyfile, laspy, lazrs, pypcd4)"
-python3 -m pip install -q --disable-pip-version-check plyfile laspy lazrs numpy pypcd4
+echo "== io validation (plyfile, laspy, lazrs, pypcd4, mcap, mcap-ros2-support)"
+python3 -m pip install -q --disable-pip-version-check plyfile laspy lazrs numpy pypcd4 \
+    mcap mcap-ros2-support
 CUTMAP_PY_VALIDATE=1 cargo test -p cutmap-io --test python_validate -- --nocapture
+CUTMAP_PY_VALIDATE=1 cargo test -p cutmap-io --test ros2_log python -- --nocapture

@@ -4,15 +4,18 @@
 //! rmw_zenoh gives their topics, and the MCAP recorder and reader. `docs/ros2.md` describes
 //! what goes over the wire and into the files.
 //!
-//! Why the CDR code is hand-written (`cdr.rs`, about 300 lines) rather than the `cdr` crate
-//! (0.2, serde): its deserializer hands a `uint8[]` to serde as a sequence of single bytes,
-//! so a `Vec<u8>` of a 10 MB point blob is built byte by byte and copied, and it cannot be
-//! borrowed from the message; its errors say that a read ran out of bytes but not at which
-//! byte offset or in which field; and it needs a struct per message mirroring the .msg file,
-//! where cutmap wants to skip fields (extra PointFields, the odometry twist) and check a
-//! header's sizes against the bytes really there before anything is allocated. The cursor
-//! here borrows the point data, names the field and offset of every failure, and supports
-//! both byte orders and both XCDR versions (plain CDR2 caps alignment at 4).
+//! Why the CDR code is hand-written (`cdr.rs`) rather than the `cdr` crate (0.2, serde),
+//! from reading its deserializer (`hrektts/cdr-rs`, `src/de.rs`): it reads from an
+//! `io::Read` into owned buffers, so a `uint8[]` point blob of 10 MB is always copied (and a
+//! `Vec<u8>` field without `serde_bytes` goes through serde's sequence path one byte at a
+//! time) — it can never be borrowed from the message; its errors are an `io::Error`
+//! (unexpected end of file) or a message with no byte offset and no field name; it keeps its
+//! position modulo 8 and aligns to the full primitive size, so plain XCDR2 (alignment capped
+//! at 4) decodes wrongly, and it knows the encapsulations `00 00`…`00 03` only; and it needs
+//! a struct per message mirroring the .msg file, where cutmap wants to skip fields (extra
+//! PointFields, the odometry twist) and check a header's sizes against the bytes really
+//! there before anything is allocated. The cursor here borrows the point data, names the
+//! field and offset of every failure, and reads both byte orders and both XCDR versions.
 //!
 //! Files: `cdr.rs` the reader and writer, `header.rs` the stamp and `std_msgs/Header`,
 //! `pointcloud2.rs` and `pose.rs` the messages, `keys.rs` the types and key expressions,
