@@ -373,3 +373,70 @@ fn python_mcap_reads_recorder_and_write_mcap_files() {
         assert_eq!(total(ls, "/odom", "messages"), n(2));
     }
 }
+
+/// The recording half of [`a_recorder_killed_with_sigkill_loses_no_appended_message`]: runs
+/// only in the child process that test starts (it sets `CUTMAP_RECORDER_CHILD`), appends
+/// messages until killed and prints the index of each one after `append` returned.
+#[test]
+fn recorder_child_process() {
+    let Ok(dir) = std::env::var("CUTMAP_RECORDER_CHILD") else {
+        return;
+    };
+    use std::io::Write;
+    let mut rec = Recorder::open(Path::new(&dir), "kill", u64::MAX).unwrap();
+    let out = std::io::stdout();
+    for k in 0.. {
+        let m = message(k % 50);
+        rec.append(&m.0, m.1, k as u64, k as u64, &m.3).unwrap();
+        let mut o = out.lock();
+        writeln!(o, "appended {k}").unwrap();
+        o.flush().unwrap();
+    }
+}
+
+#[cfg(unix)]
+#[test]
+fn a_recorder_killed_with_sigkill_loses_no_appended_message() {
+    use std::io::BufRead;
+    let dir = scratch("rec-kill");
+    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "recorder_child_process",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env("CUTMAP_RECORDER_CHILD", &dir)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let mut acked = None;
+    for line in std::io::BufReader::new(stdout).lines() {
+        let line = line.unwrap();
+        if let Some(k) = line.strip_prefix("appended ") {
+            let k: usize = k.parse().unwrap();
+            acked = Some(k);
+            if k >= 200 {
+                child.kill().unwrap(); // SIGKILL: no destructor, no footer
+                break;
+            }
+        }
+    }
+    child.wait().unwrap();
+    let acked = acked.expect("the child appended messages");
+    let files = Recorder::files(&dir, "kill").unwrap();
+    assert_eq!(files.len(), 1);
+    let (got, end) = read_all(&files[0]);
+    assert!(
+        got.len() > acked,
+        "{} messages read, {} acknowledged",
+        got.len(),
+        acked + 1
+    );
+    for (k, m) in got.iter().enumerate() {
+        let want = message(k % 50);
+        assert_eq!((m.log_time_ns, &m.data), (k as u64, &want.3), "message {k}");
+    }
+    assert!(end.cut_short_at.is_some(), "no footer after a kill");
+}

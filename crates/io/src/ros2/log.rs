@@ -149,7 +149,8 @@ impl Current {
 }
 
 /// An append-only MCAP recorder: files `<dir>/<prefix>-<000001>.mcap`, a new file when the
-/// current one passes `rotate_bytes`. Unchunked records, each message written and flushed
+/// current one passes `rotate_bytes` (checked before each message: the file that passes it
+/// is finished when the next message comes, or on `finish`). Unchunked records, each message written and flushed
 /// to the OS before `append` returns (so a kill -9 loses nothing appended); `sync()` fsyncs
 /// the current file; the footer/summary written on rotation and on `finish`. Opening a
 /// folder that already has files continues with the next number (never overwrites).
@@ -232,8 +233,9 @@ impl Recorder {
     }
 
     /// Appends one message (CDR bytes of `ty`) on `topic`; returns where it went. The
-    /// message is in the file (in the OS's cache) when this returns. If the file has passed
-    /// `rotate_bytes`, it is then finished, and the next message starts a new file.
+    /// message is in the file (in the OS's cache) when this returns. A current file that has
+    /// passed `rotate_bytes` is finished first and the message starts the next file, so an
+    /// error means the message was not recorded.
     pub fn append(
         &mut self,
         topic: &str,
@@ -242,6 +244,18 @@ impl Recorder {
         publish_time_ns: u64,
         data: &[u8],
     ) -> Result<LogPosition, IoError> {
+        if let Some(cur) = &self.current {
+            let size = cur
+                .handle
+                .metadata()
+                .map_err(|e| IoError::io(&cur.path, e))?
+                .len();
+            if cur.messages > 0 && size >= self.rotate_bytes {
+                if let Some(done) = self.current.take() {
+                    done.finish()?;
+                }
+            }
+        }
         if self.current.is_none() {
             self.start_file()?;
         }
@@ -251,17 +265,15 @@ impl Recorder {
                 std::io::Error::other("recorder has no open file"),
             ));
         };
-        let seq = self.sequences.entry(topic.to_string()).or_insert(0);
-        let sequence = *seq;
-        *seq = seq.wrapping_add(1);
         let path = &cur.path;
         let channel_id = cur
             .ids
             .channel(&mut cur.writer, topic, ty)
             .map_err(|e| werr(path, e))?;
+        let seq = self.sequences.entry(topic.to_string()).or_insert(0);
         let header = MessageHeader {
             channel_id,
-            sequence,
+            sequence: *seq,
             log_time: log_time_ns,
             publish_time: publish_time_ns,
         };
@@ -269,21 +281,12 @@ impl Recorder {
             .write_to_known_channel(&header, data)
             .map_err(|e| werr(path, e))?;
         cur.writer.flush().map_err(|e| werr(path, e))?;
+        *seq = seq.wrapping_add(1);
         let pos = LogPosition {
             file: cur.name.clone(),
             index: cur.messages,
         };
         cur.messages += 1;
-        let size = cur
-            .handle
-            .metadata()
-            .map_err(|e| IoError::io(path, e))?
-            .len();
-        if size >= self.rotate_bytes {
-            if let Some(done) = self.current.take() {
-                done.finish()?;
-            }
-        }
         Ok(pos)
     }
 
