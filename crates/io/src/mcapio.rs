@@ -37,7 +37,7 @@ fn merr(path: &Path, at: String, expected: impl Into<String>, found: impl Into<S
 /// skipped.
 ///
 /// Errors: [`IoError::Malformed`] (naming the message index, topic and CDR byte offset, or
-/// the MCAP record the `mcap` crate rejects), [`IoError::NonFinite`] for ±∞,
+/// the MCAP record that is malformed), [`IoError::NonFinite`] for ±∞,
 /// [`IoError::Empty`] if there is no point at all.
 pub fn read_mcap(path: &Path) -> Result<PointTable, IoError> {
     sink::collect(path, |s| read_mcap_file(path, s))
