@@ -4,8 +4,9 @@ use anyhow::{bail, Context, Result};
 
 use cutmap_core::frames::{Body, Roadway, RotationConvention, Transform};
 use cutmap_core::plan::{
-    check_command_safety_with, choose_stations, plan, plan_stations, station_pose, Command,
-    MachineModel, Plan, PlanConfig, PlanTargets, SafetyChecks, StationConfig, StationsPlan,
+    check_command_safety_with, check_stations_safety, choose_stations, plan, plan_stations,
+    Command, MachineModel, Plan, PlanConfig, PlanTargets, SafetyChecks, StationConfig,
+    StationsPlan,
 };
 
 use cutmap_io::manifest::RunId;
@@ -97,27 +98,18 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         };
         let choice = choose_stations(&targets, &st, given_pose.as_ref())?;
         let sp = plan_stations(&targets, &choice, given_pose.as_ref())?;
-        let mut total = SafetyChecks::default();
-        for run in &sp.stations {
-            let pose = station_pose(design, run.spot.chainage_m, run.spot.left_m);
-            let c = check_command_safety_with(
-                design,
-                &machine,
-                &pose,
-                &run.plan.commands,
-                face,
-                &config.pose_uncertainty,
+        let total = check_stations_safety(
+            &sp,
+            design,
+            &machine,
+            face,
+            &config.pose_uncertainty,
+        )
+        .map_err(|(station, chainage, e)| {
+            anyhow::anyhow!(
+                "the independent safety re-check rejected station {station} (chainage {chainage:.2} m): no commands written: {e}"
             )
-            .with_context(|| {
-                format!(
-                    "the independent safety re-check rejected station {} (chainage {:.2} m): no commands written",
-                    run.station, run.spot.chainage_m
-                )
-            })?;
-            total.setpoints_checked += c.setpoints_checked;
-            total.interpolated_checked += c.interpolated_checked;
-            total.min_clearance_m = total.min_clearance_m.min(c.min_clearance_m);
-        }
+        })?;
         Outcome::Stations(Box::new(sp), total)
     } else {
         let Some(pose) = given_pose else {

@@ -394,35 +394,32 @@ impl LiveMap {
             ..PlanConfig::default()
         };
         let design = &self.design.design;
-        let planned = plan(design, &cells, model, pose, face, &config)
-            .map_err(|e| e.to_string())
-            .and_then(|p| {
-                check_command_safety_with(
-                    design,
-                    model,
-                    pose,
-                    &p.commands,
-                    face,
-                    &config.pose_uncertainty,
-                )
-                .map(|c| (p, c))
-                .map_err(|e| format!("the independent safety re-check rejected the plan: {e}"))
-            });
+        let planned = if model.tram_speed_m_per_s.is_some() {
+            // Where to stand and what to cut, as `plan --stations auto`, from here.
+            stations_plan(design, &cells, model, pose, face, &config, &self.machine)
+        } else {
+            plan(design, &cells, model, pose, face, &config)
+                .map_err(|e| e.to_string())
+                .and_then(|p| {
+                    check_command_safety_with(
+                        design,
+                        model,
+                        pose,
+                        &p.commands,
+                        face,
+                        &config.pose_uncertainty,
+                    )
+                    .map(|c| (LivePlan::Here(Box::new(p)), c))
+                    .map_err(|e| format!("the independent safety re-check rejected the plan: {e}"))
+                })
+        };
         self.state.plan = Some(match planned {
             Ok((p, c)) => {
                 let doc = serde_json::json!({"plan_id": plan_id, "state": "planned", "plan": p});
                 if let Err(e) = cutmap_io::report::write_json(&self.paths.plan(), &doc) {
                     tracing::warn!("cannot write {}: {e}", self.paths.plan().display());
                 }
-                PlanState {
-                    plan_id,
-                    commands: p.commands.len(),
-                    regions: p.regions.len(),
-                    unreachable: p.unreachable.len(),
-                    total_time_s: p.total_time_s,
-                    min_clearance_m: c.min_clearance_m.is_finite().then_some(c.min_clearance_m),
-                    refused: None,
-                }
+                p.summary(plan_id, &c)
             }
             Err(why) => PlanState::refused(plan_id, &why),
         });
@@ -539,6 +536,78 @@ impl LiveMap {
     }
 }
 
+/// The plan of the live loop: from the machine's pose, or (with a crawler speed in the
+/// machine file) over the stations that reach every target.
+#[derive(serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+enum LivePlan {
+    Here(Box<cutmap_core::plan::Plan>),
+    Stations(Box<cutmap_core::plan::StationsPlan>),
+}
+
+impl LivePlan {
+    fn summary(&self, plan_id: u64, c: &cutmap_core::plan::SafetyChecks) -> PlanState {
+        let clearance = c.min_clearance_m.is_finite().then_some(c.min_clearance_m);
+        match self {
+            LivePlan::Here(p) => PlanState {
+                plan_id,
+                commands: p.commands.len(),
+                regions: p.regions.len(),
+                unreachable: p.unreachable.len(),
+                total_time_s: p.total_time_s,
+                min_clearance_m: clearance,
+                refused: None,
+                stations: None,
+                first_station_chainage_m: None,
+            },
+            LivePlan::Stations(sp) => PlanState {
+                plan_id,
+                commands: sp.commands,
+                regions: sp.stations.iter().map(|r| r.plan.regions.len()).sum(),
+                unreachable: sp.choice.unreached.len(),
+                total_time_s: sp.total_time_s,
+                min_clearance_m: clearance,
+                refused: None,
+                stations: Some(sp.stations.len()),
+                first_station_chainage_m: sp.stations.first().map(|r| r.spot.chainage_m),
+            },
+        }
+    }
+}
+
+fn stations_plan(
+    design: &cutmap_core::design::Design,
+    cells: &[cutmap_core::classes::ClassifiedCell],
+    model: &MachineModel,
+    pose: &Transform<Body, Roadway>,
+    face: Option<f64>,
+    config: &PlanConfig,
+    machine: &MachineConfig,
+) -> Result<(LivePlan, cutmap_core::plan::SafetyChecks), String> {
+    use cutmap_core::plan::{
+        check_stations_safety, choose_stations, plan_stations, PlanTargets, StationConfig,
+    };
+    let targets =
+        PlanTargets::new(design, cells, model, face, config).map_err(|e| e.to_string())?;
+    let st = StationConfig {
+        lateral_offsets_m: machine
+            .lateral_offsets_m
+            .clone()
+            .unwrap_or_else(|| vec![0.0]),
+        ..StationConfig::default()
+    };
+    let choice = choose_stations(&targets, &st, Some(pose)).map_err(|e| e.to_string())?;
+    let sp = plan_stations(&targets, &choice, Some(pose)).map_err(|e| e.to_string())?;
+    let c = check_stations_safety(&sp, design, model, face, &config.pose_uncertainty).map_err(
+        |(k, ch, e)| {
+            format!(
+                "the independent safety re-check rejected station {k} (chainage {ch:.2} m): {e}"
+            )
+        },
+    )?;
+    Ok((LivePlan::Stations(Box::new(sp)), c))
+}
+
 impl PlanState {
     fn refused(plan_id: u64, why: &str) -> PlanState {
         PlanState {
@@ -549,6 +618,8 @@ impl PlanState {
             total_time_s: 0.0,
             min_clearance_m: None,
             refused: Some(why.to_string()),
+            stations: None,
+            first_station_chainage_m: None,
         }
     }
 }

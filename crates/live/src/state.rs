@@ -122,6 +122,11 @@ pub struct PlanState {
     pub min_clearance_m: Option<f64>,
     /// Why there is no plan (no boom in the machine file, the safety re-check failed…).
     pub refused: Option<String>,
+    /// Stations the machine must stand at (with a crawler speed in the machine file), in
+    /// tramming order from where it is.
+    pub stations: Option<usize>,
+    /// The first station's chainage, m.
+    pub first_station_chainage_m: Option<f64>,
 }
 
 /// `state.json`.

@@ -66,8 +66,8 @@ mod uncertainty;
 pub use machine::MachineModel;
 pub use safety::{SafetyChecks, SafetyViolation, BOOM_STEP_M};
 pub use stations::{
-    choose_stations, plan_stations, station_pose, StationChoice, StationConfig, StationRun,
-    StationsPlan, TramMove, UnreachedTarget,
+    check_stations_safety, choose_stations, plan_stations, station_pose, StationChoice,
+    StationConfig, StationRun, StationsPlan, TramMove, UnreachedTarget,
 };
 pub use target_set::{PlanTargets, TargetPoint};
 pub use uncertainty::{PoseUncertainty, UncertaintyReport};

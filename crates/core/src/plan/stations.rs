@@ -617,3 +617,37 @@ fn summary_line(choice: &StationChoice, commands: usize, tram_s: f64) -> String 
     }
     s
 }
+
+/// The independent safety re-check ([`super::check_command_safety_with`]) of every
+/// station's commands from its own pose, summed; the first station that fails, with its
+/// number and chainage. Every command that plans stations (`plan --stations auto`, the
+/// live mode) releases commands only after this.
+pub fn check_stations_safety(
+    sp: &StationsPlan,
+    design: &Design,
+    machine: &super::MachineModel,
+    face_chainage_m: Option<f64>,
+    uncertainty: &super::PoseUncertainty,
+) -> Result<super::SafetyChecks, (usize, f64, super::SafetyViolation)> {
+    let mut total = super::SafetyChecks::default();
+    for run in &sp.stations {
+        let pose = station_pose(design, run.spot.chainage_m, run.spot.left_m);
+        let c = super::check_command_safety_with(
+            design,
+            machine,
+            &pose,
+            &run.plan.commands,
+            face_chainage_m,
+            uncertainty,
+        )
+        .map_err(|e| (run.station, run.spot.chainage_m, e))?;
+        total.setpoints_checked += c.setpoints_checked;
+        total.interpolated_checked += c.interpolated_checked;
+        total.min_clearance_m = total.min_clearance_m.min(c.min_clearance_m);
+        total.min_face_clearance_m = match (total.min_face_clearance_m, c.min_face_clearance_m) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+    }
+    Ok(total)
+}
