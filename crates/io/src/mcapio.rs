@@ -162,6 +162,8 @@ struct State {
     tolerant: bool,
     /// Where the data ended without a footer (the end of the last whole record).
     cut: Option<u64>,
+    /// Byte offset in the file of the slice being walked (a streamed record's start).
+    base: u64,
 }
 
 /// Calls `f` with every message of an in-memory MCAP file, in file order. Returns where the
@@ -209,6 +211,97 @@ pub(crate) fn walk_messages(
         }
     }
     Ok(st.cut)
+}
+
+/// [`walk_messages`] (tolerant) over a file read record by record: memory holds one
+/// top-level record (a chunk, or one unchunked message) at a time, so a recording of any
+/// length replays in bounded memory. Each record is checked against the memory budget.
+pub(crate) fn walk_messages_stream(
+    path: &Path,
+    r: &mut dyn Read,
+    size: u64,
+    f: &mut dyn FnMut(RawMessage<'_>) -> Result<(), IoError>,
+) -> Result<Option<u64>, IoError> {
+    let io = |e| IoError::io(path, e);
+    // Reads as much of `buf` as the file holds; how much.
+    let fill = |r: &mut dyn Read, buf: &mut [u8]| -> Result<usize, IoError> {
+        let mut n = 0;
+        while n < buf.len() {
+            match r.read(&mut buf[n..]) {
+                Ok(0) => break,
+                Ok(k) => n += k,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(io(e)),
+            }
+        }
+        Ok(n)
+    };
+    let mut magic = [0u8; 8];
+    let n = fill(r, &mut magic)?;
+    if n < 8 && crate::MCAP_MAGIC.starts_with(&magic[..n]) {
+        // Empty, or cut inside the magic: a recorder stopped before its first record.
+        return Ok(Some(0));
+    }
+    if magic != *crate::MCAP_MAGIC {
+        return Err(merr(
+            path,
+            "byte offset 0".into(),
+            "the MCAP magic \\x89MCAP0\\r\\n",
+            format!("{:02x?}", &magic[..n]),
+        ));
+    }
+    let mut st = State {
+        tolerant: true,
+        ..State::default()
+    };
+    let mut pos: u64 = 8;
+    let mut rec = Vec::new();
+    loop {
+        let mut h = [0u8; 9];
+        let n = fill(r, &mut h)?;
+        if n < 9 {
+            return Ok(Some(pos)); // no footer: the file ends after its last whole record
+        }
+        let len = u64::from_le_bytes([h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8]]);
+        if len > size.saturating_sub(pos + 9) {
+            return Ok(Some(pos)); // a partial last record: a recorder stopped mid-write
+        }
+        if h[0] == 0x02 {
+            // Footer: the closing magic must follow.
+            std::io::copy(&mut r.take(len), &mut std::io::sink()).map_err(io)?;
+            let mut m = [0u8; 8];
+            let k = fill(r, &mut m)?;
+            return Ok((k < 8 || m != *crate::MCAP_MAGIC).then_some(pos + 9 + len));
+        }
+        crate::guard::check_budget(
+            path,
+            format!("record at byte offset {pos}"),
+            "an MCAP record",
+            len + 9,
+        )?;
+        rec.clear();
+        rec.extend_from_slice(&h);
+        rec.resize(9 + len as usize, 0);
+        let got = fill(r, &mut rec[9..])?;
+        if got < len as usize {
+            return Ok(Some(pos));
+        }
+        st.base = pos;
+        let run = || walk(path, &rec, 0, None, &mut st, f);
+        match catch_unwind(AssertUnwindSafe(run)) {
+            Ok(res) => res?,
+            Err(_) => {
+                return Err(merr(
+                    path,
+                    format!("record at byte offset {pos}"),
+                    "a well-formed MCAP record",
+                    "a decoder panic",
+                ))
+            }
+        }
+        st.cut = None;
+        pos += 9 + len;
+    }
 }
 
 /// Calls `f` with every PointCloud2 message, parsed (messages on other schemas skipped).
@@ -276,9 +369,13 @@ fn walk(
     st: &mut State,
     f: &mut dyn FnMut(RawMessage<'_>) -> Result<(), IoError>,
 ) -> Result<(), IoError> {
+    let base = st.base;
     let at = |pos: usize| match chunk {
-        None => format!("record at byte offset {pos}"),
-        Some(c) => format!("record at byte {pos} of the chunk at byte offset {c}"),
+        None => format!("record at byte offset {}", base + pos as u64),
+        Some(c) => format!(
+            "record at byte {pos} of the chunk at byte offset {}",
+            base + c as u64
+        ),
     };
     // In the file itself (not a chunk), a tolerant walk ends at a partial record.
     let cut_here = |st: &mut State, pos: usize| {

@@ -31,8 +31,36 @@ pub struct Replayed {
     pub other: u64,
 }
 
-/// Plays `path` into `intake`, stopping early when `stop()` says so.
+/// Plays `path` into `intake` — a recording, or a state folder's `log/` folder of
+/// rotated recordings (in order) — stopping early when `stop()` says so.
 pub fn replay(
+    path: &Path,
+    intake: &Intake,
+    mailbox: &Mailbox<ScanMsg>,
+    pace: Pace,
+    stop: &dyn Fn() -> bool,
+) -> Result<Replayed> {
+    if !path.is_dir() {
+        return replay_file(path, intake, mailbox, pace, stop);
+    }
+    let files = cutmap_io::ros2::Recorder::files(path, crate::service::LOG_PREFIX)?;
+    if files.is_empty() {
+        anyhow::bail!(
+            "{}: no recording in this folder (expected {}-NNNNNN.mcap files)",
+            path.display(),
+            crate::service::LOG_PREFIX
+        );
+    }
+    let mut out = Replayed::default();
+    for f in files {
+        let r = replay_file(&f, intake, mailbox, pace, stop)?;
+        out.messages += r.messages;
+        out.other += r.other;
+    }
+    Ok(out)
+}
+
+fn replay_file(
     path: &Path,
     intake: &Intake,
     mailbox: &Mailbox<ScanMsg>,

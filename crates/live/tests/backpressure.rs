@@ -12,7 +12,7 @@ use common::*;
 use cutmap_io::ros2::{write_mcap, MsgType};
 use cutmap_live::twin::{self, TwinLidar};
 
-/// Peak resident memory of a finished child, KiB (getrusage of the children: Linux).
+/// Runs a replay; the peak resident memory the process reported (VmHWM), KiB.
 fn run_and_peak(
     design: &Path,
     machine: &Path,
@@ -119,7 +119,8 @@ fn the_newest_scan_is_mapped_the_skipped_counted_memory_flat() {
         );
         peaks.push(peak);
     }
-    // Four times the scans, the same memory (within 15 % and 20 MB).
+    // Four times the scans, the same memory (within 15 % and 20 MB: the map holds the
+    // cells of more mapped scans; the replay reads its file a record at a time).
     assert!(
         peaks[1] as f64 <= peaks[0] as f64 * 1.15 + 20_000.0,
         "peak RSS grew with the number of scans: {peaks:?} KiB"

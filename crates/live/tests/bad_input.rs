@@ -169,3 +169,49 @@ fn a_configuration_error_stops_at_start_with_file_and_line() {
         "{err}"
     );
 }
+
+#[test]
+fn odometry_poses_match_like_pose_stamped_and_bad_ones_are_refused() {
+    use cutmap_io::ros2::{encode_odometry, encode_pose_stamped, MsgType, PoseMsg};
+    use cutmap_live::intake::route_pose;
+    let msg = |ns: i64, xyzw: [f64; 4]| PoseMsg {
+        stamp: Stamp::from_ns(ns),
+        frame_id: "roadway".into(),
+        child_frame_id: "base_link".into(),
+        position_m: [5.0, 0.1, 0.0],
+        orientation_xyzw: xyzw,
+        covariance: Some([0.0; 36]),
+    };
+    let (s, c) = (0.1f64.sin(), 0.1f64.cos());
+    let hub = PoseHub::default();
+    route_pose(
+        &hub,
+        MsgType::Odometry,
+        &encode_odometry(&msg(1_000, [0.0, 0.0, s, c])),
+    )
+    .unwrap();
+    route_pose(
+        &hub,
+        MsgType::PoseStamped,
+        &encode_pose_stamped(&msg(3_000, [0.0, 0.0, s, c])),
+    )
+    .unwrap();
+    let PoseMatch::Found(p, _) = hub.now_at(2_000, 10_000) else {
+        panic!("no pose")
+    };
+    assert_eq!(p.position_m, [5.0, 0.1, 0.0]);
+    // Yaw 0.2 rad (the quaternion of half-angle 0.1).
+    assert!((p.orientation.euler_angles().2 - 0.2).abs() < 1e-12);
+    // A zero quaternion, a message cut short, a cloud on the pose topic: refused.
+    let e = route_pose(
+        &hub,
+        MsgType::Odometry,
+        &encode_odometry(&msg(4_000, [0.0; 4])),
+    )
+    .unwrap_err();
+    assert!(e.contains("unit quaternion"), "{e}");
+    let b = encode_odometry(&msg(5_000, [0.0, 0.0, s, c]));
+    let e = route_pose(&hub, MsgType::Odometry, &b[..b.len() / 2]).unwrap_err();
+    assert!(e.contains("CDR byte offset"), "{e}");
+    assert!(route_pose(&hub, MsgType::PointCloud2, &b).is_err());
+}

@@ -63,8 +63,9 @@ pub fn read_log(
     path: &Path,
     f: &mut dyn FnMut(LogMessage) -> Result<(), IoError>,
 ) -> Result<LogEnd, IoError> {
-    let bytes = crate::guard::read_all(path, u64::MAX)?;
-    let cut = crate::mcapio::walk_messages(path, &bytes, true, &mut |m| {
+    let (file, size) = crate::guard::open(path)?;
+    let mut r = std::io::BufReader::with_capacity(1 << 20, file);
+    let cut = crate::mcapio::walk_messages_stream(path, &mut r, size, &mut |m| {
         f(LogMessage {
             topic: m.topic.to_string(),
             schema_name: m.schema_name.to_string(),
