@@ -170,7 +170,7 @@ pub fn main(args: Vec<String>) -> Result<()> {
             .wait()
             .map_err(|e| anyhow!("{e}"))?;
         published += 1;
-        if published % (a.rate_hz.ceil() as usize).max(1) == 0 {
+        if published.is_multiple_of((a.rate_hz.ceil() as usize).max(1)) {
             if let Ok(text) = std::fs::read_to_string(state.join("state.json")) {
                 if let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) {
                     if let Some(r) = v["rss_kib"].as_u64() {
