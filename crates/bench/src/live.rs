@@ -148,18 +148,9 @@ pub fn main(args: Vec<String>) -> Result<()> {
         let k = published % clouds.len();
         let ns = now_ns();
         let stamp = Stamp::from_ns(ns);
-        let m = sim.scans[k].measured_pose;
-        let q = nalgebra::UnitQuaternion::from_matrix(&m.rotation());
-        let pose = PoseMsg {
-            stamp,
-            frame_id: "roadway".into(),
-            child_frame_id: String::new(),
-            position_m: m.translation(),
-            orientation_xyzw: [q.i, q.j, q.k, q.w],
-            covariance: None,
-        };
+        let pose = cutmap_sim::ros2::pose_message(stamp, &sim.scans[k].measured_pose);
         session
-            .put(&pose_key, encode_pose_stamped(&pose))
+            .put(&pose_key, pose)
             .wait()
             .map_err(|e| anyhow!("{e}"))?;
         session

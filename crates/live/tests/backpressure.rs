@@ -11,6 +11,7 @@ use std::time::Duration;
 use common::*;
 use cutmap_io::ros2::{write_mcap, MsgType};
 use cutmap_live::twin::{self, TwinLidar};
+use cutmap_sim::ros2::{cloud_message, pose_message};
 
 /// Runs a replay; the peak resident memory the process reported (VmHWM), KiB.
 fn run_and_peak(
@@ -22,20 +23,18 @@ fn run_and_peak(
 ) -> (u64, serde_json::Value) {
     // /usr/bin/time is not on every machine; the process reports its own peak in the
     // state file instead (VmHWM of /proc/self/status).
-    let mut r = LiveProc::start(&[
-        OsStr::new("--design"),
-        design.as_os_str(),
-        OsStr::new("--machine"),
-        machine.as_os_str(),
-        OsStr::new("--state"),
-        state.as_os_str(),
-        OsStr::new("--config"),
-        config.as_os_str(),
-        OsStr::new("--replay"),
-        rec.as_os_str(),
-        OsStr::new("--speed"),
-        OsStr::new("20"),
-    ]);
+    let mut r = LiveProc::start(&live_args(
+        &design,
+        &machine,
+        &state,
+        &config,
+        &[
+            OsStr::new("--replay"),
+            rec.as_os_str(),
+            OsStr::new("--speed"),
+            OsStr::new("20"),
+        ],
+    ));
     assert!(r.finish(Duration::from_secs(600)).success());
     let s = common::state(state);
     (s["peak_rss_kib"].as_u64().unwrap(), s)
@@ -58,33 +57,17 @@ fn the_newest_scan_is_mapped_the_skipped_counted_memory_flat() {
                 let n = r * run.scans.len() + i;
                 let ns = twin::TWIN_EPOCH_NS + n as i64 * 10_000_000;
                 let stamp = cutmap_io::ros2::Stamp::from_ns(ns);
-                let m = scan.measured_pose;
-                let q = nalgebra::UnitQuaternion::from_matrix(&m.rotation());
-                let pose = cutmap_io::ros2::PoseMsg {
-                    stamp,
-                    frame_id: "roadway".into(),
-                    child_frame_id: String::new(),
-                    position_m: m.translation(),
-                    orientation_xyzw: [q.i, q.j, q.k, q.w],
-                    covariance: None,
-                };
                 msgs.push((
                     "/machine/pose".to_string(),
                     MsgType::PoseStamped,
                     ns as u64,
-                    cutmap_io::ros2::encode_pose_stamped(&pose),
+                    pose_message(stamp, &scan.measured_pose),
                 ));
-                let xyz: Vec<[f32; 3]> = scan
-                    .cloud
-                    .as_slice()
-                    .iter()
-                    .map(|p| p.map(|c| c as f32))
-                    .collect();
                 msgs.push((
                     "/lidar/points".to_string(),
                     MsgType::PointCloud2,
                     ns as u64,
-                    cutmap_io::ros2::encode_point_cloud2(stamp, "lidar", &xyz, None),
+                    cloud_message(stamp, &scan.cloud),
                 ));
             }
         }

@@ -13,19 +13,17 @@ use cutmap_io::ros2::{read_log, write_mcap, MsgType};
 use cutmap_live::twin::{self, TwinLidar};
 
 fn replay_fast(design: &Path, machine: &Path, config: &Path, rec: &Path, state: &Path) {
-    let mut r = LiveProc::start(&[
-        OsStr::new("--design"),
-        design.as_os_str(),
-        OsStr::new("--machine"),
-        machine.as_os_str(),
-        OsStr::new("--state"),
-        state.as_os_str(),
-        OsStr::new("--config"),
-        config.as_os_str(),
-        OsStr::new("--replay"),
-        rec.as_os_str(),
-        OsStr::new("--fast"),
-    ]);
+    let mut r = LiveProc::start(&live_args(
+        &design,
+        &machine,
+        &state,
+        &config,
+        &[
+            OsStr::new("--replay"),
+            rec.as_os_str(),
+            OsStr::new("--fast"),
+        ],
+    ));
     assert!(r.finish(Duration::from_secs(600)).success());
 }
 
@@ -70,18 +68,13 @@ fn kill_9_at_random_moments_loses_no_received_scan() {
     let kills_ms = [900u64, 2300, 3500, 4700];
     for (trial, kill_ms) in kills_ms.iter().enumerate() {
         let state = dir.join(format!("killed{trial}"));
-        let mut live = LiveProc::start(&[
-            OsStr::new("--design"),
-            design.as_os_str(),
-            OsStr::new("--machine"),
-            machine.as_os_str(),
-            OsStr::new("--state"),
-            state.as_os_str(),
-            OsStr::new("--config"),
-            config.as_os_str(),
-            OsStr::new("--replay"),
-            rec.as_os_str(),
-        ]);
+        let mut live = LiveProc::start(&live_args(
+            &design,
+            &machine,
+            &state,
+            &config,
+            &[OsStr::new("--replay"), rec.as_os_str()],
+        ));
         let t0 = Instant::now();
         while !state.join("log").exists() && t0.elapsed() < Duration::from_secs(60) {
             std::thread::sleep(Duration::from_millis(5));
@@ -93,17 +86,13 @@ fn kill_9_at_random_moments_loses_no_received_scan() {
         eprintln!("trial {trial}: killed after {kill_ms} ms with {received} scans received");
 
         // Restart: recover from the recording, stop.
-        let mut r = LiveProc::start(&[
-            OsStr::new("--design"),
-            design.as_os_str(),
-            OsStr::new("--machine"),
-            machine.as_os_str(),
-            OsStr::new("--state"),
-            state.as_os_str(),
-            OsStr::new("--config"),
-            config.as_os_str(),
-            OsStr::new("--recover-only"),
-        ]);
+        let mut r = LiveProc::start(&live_args(
+            &design,
+            &machine,
+            &state,
+            &config,
+            &[OsStr::new("--recover-only")],
+        ));
         assert!(
             r.finish(Duration::from_secs(300)).success(),
             "recovery failed"

@@ -51,19 +51,17 @@ fn the_twin_live_its_recording_and_simulate_mcap_give_one_map() {
         .collect();
     assert_eq!(logs.len(), 1, "{logs:?}");
     let b = dir.join("replayed");
-    let mut r = LiveProc::start(&[
-        OsStr::new("--design"),
-        design.as_os_str(),
-        OsStr::new("--machine"),
-        machine.as_os_str(),
-        OsStr::new("--state"),
-        b.as_os_str(),
-        OsStr::new("--config"),
-        config.as_os_str(),
-        OsStr::new("--replay"),
-        logs[0].as_os_str(),
-        OsStr::new("--fast"),
-    ]);
+    let mut r = LiveProc::start(&live_args(
+        &design,
+        &machine,
+        &b,
+        &config,
+        &[
+            OsStr::new("--replay"),
+            logs[0].as_os_str(),
+            OsStr::new("--fast"),
+        ],
+    ));
     assert!(r.finish(Duration::from_secs(300)).success());
     assert_same_map(&a.join("map.cutmap"), &b.join("map.cutmap"));
 
@@ -82,19 +80,17 @@ fn the_twin_live_its_recording_and_simulate_mcap_give_one_map() {
         String::from_utf8_lossy(&o.stderr)
     );
     let c = dir.join("from-simulate");
-    let mut r = LiveProc::start(&[
-        OsStr::new("--design"),
-        design.as_os_str(),
-        OsStr::new("--machine"),
-        machine.as_os_str(),
-        OsStr::new("--state"),
-        c.as_os_str(),
-        OsStr::new("--config"),
-        config.as_os_str(),
-        OsStr::new("--replay"),
-        dir.join("twin.mcap").as_os_str(),
-        OsStr::new("--fast"),
-    ]);
+    let mut r = LiveProc::start(&live_args(
+        &design,
+        &machine,
+        &c,
+        &config,
+        &[
+            OsStr::new("--replay"),
+            dir.join("twin.mcap").as_os_str(),
+            OsStr::new("--fast"),
+        ],
+    ));
     assert!(r.finish(Duration::from_secs(300)).success());
     assert_same_map(&a.join("map.cutmap"), &c.join("map.cutmap"));
 }

@@ -99,18 +99,13 @@ fn a_python_ros2_publisher_feeds_the_same_map_as_detect() {
     )
     .unwrap();
     let n = handled.to_string();
-    let mut live = LiveProc::start(&[
-        OsStr::new("--design"),
-        design.as_os_str(),
-        OsStr::new("--machine"),
-        machine.as_os_str(),
-        OsStr::new("--state"),
-        state.as_os_str(),
-        OsStr::new("--config"),
-        config.as_os_str(),
-        OsStr::new("--exit-after-scans"),
-        OsStr::new(&n),
-    ]);
+    let mut live = LiveProc::start(&live_args(
+        &design,
+        &machine,
+        &state,
+        &config,
+        &[OsStr::new("--exit-after-scans"), OsStr::new(&n)],
+    ));
     live.wait_for("subscribed to", 2, Duration::from_secs(60));
     let out = Command::new(&py)
         .arg(concat!(

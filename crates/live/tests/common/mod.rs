@@ -96,6 +96,28 @@ pub fn python_with_zenoh() -> (String, PathBuf) {
     (py, site)
 }
 
+/// `--design D --machine M --state S --config C` and `extra`.
+pub fn live_args<'a>(
+    design: &'a Path,
+    machine: &'a Path,
+    state: &'a Path,
+    config: &'a Path,
+    extra: &[&'a std::ffi::OsStr],
+) -> Vec<&'a std::ffi::OsStr> {
+    let mut v: Vec<&std::ffi::OsStr> = vec![
+        "--design".as_ref(),
+        design.as_os_str(),
+        "--machine".as_ref(),
+        machine.as_os_str(),
+        "--state".as_ref(),
+        state.as_os_str(),
+        "--config".as_ref(),
+        config.as_os_str(),
+    ];
+    v.extend_from_slice(extra);
+    v
+}
+
 /// A running `cutmap-live` whose stderr is watched.
 pub struct LiveProc {
     pub child: Child,
