@@ -21,9 +21,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use clap::Parser;
 use zenoh::Wait;
 
-use cutmap_io::ros2::{
-    data_key, encode_point_cloud2, encode_pose_stamped, MsgType, PoseMsg, Stamp,
-};
+use cutmap_io::ros2::{data_key, encode_point_cloud2, MsgType, Stamp};
 use cutmap_live::config::LiveConfig;
 use cutmap_live::run::{run, RunOptions, Source};
 use cutmap_live::twin::{self, TwinLidar};
@@ -151,6 +149,7 @@ pub fn main(args: Vec<String>) -> Result<()> {
         let pose = cutmap_sim::ros2::pose_message(stamp, &sim.scans[k].measured_pose);
         session
             .put(&pose_key, pose)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
             .map_err(|e| anyhow!("{e}"))?;
         session
@@ -158,6 +157,8 @@ pub fn main(args: Vec<String>) -> Result<()> {
                 &cloud_key,
                 encode_point_cloud2(stamp, "lidar", &clouds[k], None),
             )
+            // A reliable publisher (a ROS 2 driver with reliable QoS): block, never drop.
+            .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
             .map_err(|e| anyhow!("{e}"))?;
         published += 1;

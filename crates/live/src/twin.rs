@@ -74,6 +74,8 @@ pub fn publish(
         let key = data_key(domain, topic, *ty);
         session
             .put(&key, bytes.clone())
+            // Reliable, as a ROS 2 driver with a reliable QoS publishes: block, never drop.
+            .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
             .map_err(|e| anyhow!("the twin cannot publish on {key}: {e}"))?;
         if *ty == MsgType::PointCloud2 {

@@ -24,10 +24,10 @@ fn run_and_peak(
     // /usr/bin/time is not on every machine; the process reports its own peak in the
     // state file instead (VmHWM of /proc/self/status).
     let mut r = LiveProc::start(&live_args(
-        &design,
-        &machine,
-        &state,
-        &config,
+        design,
+        machine,
+        state,
+        config,
         &[
             OsStr::new("--replay"),
             rec.as_os_str(),

@@ -14,10 +14,10 @@ use cutmap_live::twin::{self, TwinLidar};
 
 fn replay_fast(design: &Path, machine: &Path, config: &Path, rec: &Path, state: &Path) {
     let mut r = LiveProc::start(&live_args(
-        &design,
-        &machine,
-        &state,
-        &config,
+        design,
+        machine,
+        state,
+        config,
         &[
             OsStr::new("--replay"),
             rec.as_os_str(),
