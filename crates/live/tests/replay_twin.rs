@@ -20,7 +20,7 @@ fn the_twin_live_its_recording_and_simulate_mcap_give_one_map() {
         OsStr::new("--twin-scans"),
         OsStr::new("3"),
         OsStr::new("--twin-period"),
-        OsStr::new("2.0"),
+        OsStr::new("3.0"),
         OsStr::new("--state"),
         a.as_os_str(),
         OsStr::new("--config"),
