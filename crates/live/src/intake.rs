@@ -40,6 +40,9 @@ pub struct IntakeCounters {
 /// What the receiving side needs.
 pub struct Intake {
     recorder: Mutex<Recorder>,
+    log_dir: std::path::PathBuf,
+    log_prefix: &'static str,
+    rotate_bytes: u64,
     poses: Arc<PoseHub>,
     scans: Arc<Mailbox<ScanMsg>>,
     cloud_topic: String,
@@ -49,22 +52,29 @@ pub struct Intake {
 }
 
 impl Intake {
-    /// An intake recording into `recorder`, for the cloud topic and the pose topic.
+    /// An intake recording into a [`Recorder`] of `log_dir` (files `<prefix>-N.mcap`,
+    /// rotated past `rotate_bytes`), for the cloud topic and the pose topic.
     pub fn new(
-        recorder: Recorder,
+        log_dir: &std::path::Path,
+        log_prefix: &'static str,
+        rotate_bytes: u64,
         poses: Arc<PoseHub>,
         scans: Arc<Mailbox<ScanMsg>>,
         cloud_topic: String,
         pose: Option<(String, MsgType)>,
-    ) -> Intake {
-        Intake {
+    ) -> anyhow::Result<Intake> {
+        let recorder = Recorder::open(log_dir, log_prefix, rotate_bytes)?;
+        Ok(Intake {
             recorder: Mutex::new(recorder),
+            log_dir: log_dir.to_path_buf(),
+            log_prefix,
+            rotate_bytes,
             poses,
             scans,
             cloud_topic,
             pose,
             counters: IntakeCounters::default(),
-        }
+        })
     }
 
     /// Counts and logs a message refused before it was recorded (wrong key or type hash).
@@ -100,12 +110,20 @@ impl Intake {
         let pos = match pos {
             Ok(p) => p,
             Err(e) => {
-                // Not recorded means not crash-safe: say so loudly, but keep mapping.
-                tracing::error!(target: "cutmap::live", "{}: cannot record: {e}", m.topic);
-                cutmap_io::ros2::LogPosition {
-                    file: "(not recorded)".into(),
-                    index: 0,
+                // Not recorded means not crash-safe: the message is kept out (counted), and
+                // the recording starts a new file, so that positions stay what a reader counts.
+                self.refuse(
+                    &m.topic,
+                    &format!("cannot record it ({e}): kept out of the map"),
+                );
+                let mut r = self.recorder.lock().unwrap_or_else(|e| e.into_inner());
+                match Recorder::open(&self.log_dir, self.log_prefix, self.rotate_bytes) {
+                    Ok(fresh) => *r = fresh,
+                    Err(e) => {
+                        tracing::error!(target: "cutmap::live", "cannot start a new recording file: {e}")
+                    }
                 }
+                return;
             }
         };
         if is_scan {

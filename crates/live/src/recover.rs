@@ -6,7 +6,7 @@
 use std::collections::VecDeque;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
 use cutmap_io::ros2::{read_log, LogPosition, MsgType, Recorder};
 
@@ -17,7 +17,7 @@ use crate::service::{Decoded, LiveMap, ScanMsg, LOG_PREFIX};
 
 /// Scans decoded but waiting for the pose after them: more than this, and the oldest is
 /// matched with what there is (a pose stream that stopped must not hold every scan).
-const MAX_PENDING: usize = 16;
+const MAX_PENDING: usize = 4;
 
 /// What recovery did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -104,8 +104,15 @@ pub fn recover(live: &mut LiveMap, log_dir: &Path) -> Result<Recovered> {
                 }
             }
             Ok(())
-        })
-        .with_context(|| format!("recovering from {}", file.display()))?;
+        });
+        // A damaged record inside a file ends that file, not the start-up.
+        let end = match end {
+            Ok(e) => e,
+            Err(e) => {
+                tracing::error!(target: "cutmap::live", "{}: a damaged record: {e}; the scans after it in this file are not recovered", file.display());
+                continue;
+            }
+        };
         if let Some(at) = end.cut_short_at {
             tracing::warn!(target: "cutmap::live", "{}: cut short at byte {at} (the process was stopped while writing): recovered the messages before it", file.display());
         }

@@ -83,10 +83,16 @@ fn replay_file(
         }
         if let Pace::Rate(speed) = pace {
             let (t0, w0) = *start.get_or_insert((m.log_time_ns, Instant::now()));
-            let due = w0
-                + Duration::from_secs_f64(m.log_time_ns.saturating_sub(t0) as f64 * 1e-9 / speed);
-            if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                std::thread::sleep(wait);
+            let after =
+                Duration::try_from_secs_f64(m.log_time_ns.saturating_sub(t0) as f64 * 1e-9 / speed)
+                    .unwrap_or(Duration::MAX);
+            let due = w0.checked_add(after);
+            // Sleep in short slices: a stop (or a wild log time) must not hold the replay.
+            while let Some(wait) = due.and_then(|d| d.checked_duration_since(Instant::now())) {
+                if stop() {
+                    return Ok(());
+                }
+                std::thread::sleep(wait.min(Duration::from_millis(100)));
             }
         }
         let scan = ty == MsgType::PointCloud2;

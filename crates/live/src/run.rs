@@ -9,8 +9,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Result};
 
-use cutmap_io::ros2::Recorder;
-
 use crate::config::{LiveConfig, PoseSource};
 use crate::intake::Intake;
 use crate::mailbox::{Mailbox, Taken};
@@ -81,6 +79,18 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
             bail!("give --design DESIGN.toml and --machine MACHINE.toml (only --twin has its own)")
         }
     };
+    if let Source::Replay(p, _) = &opts.source {
+        let own = opts.state.join("log");
+        if let (Ok(p), Ok(own)) = (p.canonicalize(), own.canonicalize()) {
+            if p.starts_with(&own) {
+                bail!(
+                    "--replay {}: this is the state folder's own recording, which the map already holds \
+                     (it is recovered at start); replay it into another --state",
+                    p.display()
+                );
+            }
+        }
+    }
     let source_name = match &opts.source {
         Source::Zenoh => format!(
             "zenoh {} listen {:?} connect {:?}",
@@ -109,11 +119,6 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
             handled: 0,
         });
     }
-    let recorder = Recorder::open(
-        &live.paths().log_dir(),
-        LOG_PREFIX,
-        cfg.state.log_rotate_bytes,
-    )?;
     let hub = Arc::new(PoseHub::default());
     let mailbox = Arc::new(Mailbox::<ScanMsg>::default());
     let pose_topic = match &cfg.ros.pose {
@@ -121,12 +126,14 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         PoseSource::Fixed { .. } => None,
     };
     let intake = Arc::new(Intake::new(
-        recorder,
+        &live.paths().log_dir(),
+        LOG_PREFIX,
+        cfg.state.log_rotate_bytes,
         hub.clone(),
         mailbox.clone(),
         cfg.ros.cloud_topic.clone(),
         pose_topic,
-    ));
+    )?);
 
     // The source.
     let mut zenoh = None;
@@ -206,6 +213,12 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
             }
             Taken::Timeout => {
                 live.maybe_snapshot(&mut || intake.sync())?;
+                // A replay that ended without closing the mailbox (its thread failed).
+                if matches!(opts.source, Source::Replay(..))
+                    && feeder.as_ref().is_some_and(|f| f.is_finished())
+                {
+                    break;
+                }
                 if opts
                     .exit_when_idle
                     .is_some_and(|idle| last_activity.elapsed() >= idle)
@@ -218,6 +231,8 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         }
     }
     stop.store(true, Ordering::Relaxed);
+    // A fast replay waits for its scan to be taken: closing releases it.
+    mailbox.close();
     if let Some(f) = feeder {
         match f.join() {
             Ok(Ok(())) => {}

@@ -296,9 +296,9 @@ impl LiveMap {
             )
         };
         self.state.last_faults = s.faults.clone();
-        if s.merged {
-            self.since_snapshot += 1;
-        }
+        // Every scan the engine saw (merged or rejected) is in the snapshot's records:
+        // a run of rejected scans must not grow what recovery replays.
+        self.since_snapshot += 1;
         self.seq += 1;
         let e = ScanEvent {
             seq: self.seq,
@@ -639,33 +639,42 @@ pub fn parse_position(s: &str) -> Option<LogPosition> {
     })
 }
 
-/// Refuses a state folder that another live process holds (its pid in `live.lock`).
+/// Refuses a state folder that another live process holds: an exclusive lock on
+/// `live.lock` (the kernel releases it when the process dies, whatever way; the pid in
+/// the file is for the message only).
 pub fn lock_state(dir: &Path) -> Result<StateLock> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let p = dir.join("live.lock");
-    if let Ok(text) = std::fs::read_to_string(&p) {
-        if let Ok(pid) = text.trim().parse::<u32>() {
-            if pid != std::process::id() && Path::new(&format!("/proc/{pid}")).exists() {
-                bail!(
-                    "{}: another cutmap live (pid {pid}) holds this state folder; stop it or give another --state",
-                    dir.display()
-                );
-            }
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .read(true)
+        .write(true)
+        .open(&p)
+        .with_context(|| format!("cannot open {}", p.display()))?;
+    match f.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let holder = std::fs::read_to_string(&p).unwrap_or_default();
+            bail!(
+                "{}: another cutmap live (pid {}) holds this state folder; stop it or give another --state",
+                dir.display(),
+                holder.trim()
+            );
+        }
+        Err(std::fs::TryLockError::Error(e)) => {
+            return Err(e).with_context(|| format!("cannot lock {}", p.display()))
         }
     }
-    std::fs::write(&p, std::process::id().to_string())
+    use std::io::{Seek, Write};
+    f.set_len(0)
+        .and_then(|_| f.rewind())
+        .and_then(|_| write!(f, "{}", std::process::id()))
         .with_context(|| format!("cannot write {}", p.display()))?;
-    Ok(StateLock { path: p })
+    Ok(StateLock { _file: f })
 }
 
-/// Removes `live.lock` when the process ends normally (a crash leaves it: the next start
-/// sees its pid is gone).
+/// Holds the state folder's lock until the process ends.
 pub struct StateLock {
-    path: PathBuf,
-}
-
-impl Drop for StateLock {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
-    }
+    _file: File,
 }

@@ -215,3 +215,20 @@ fn odometry_poses_match_like_pose_stamped_and_bad_ones_are_refused() {
     assert!(e.contains("CDR byte offset"), "{e}");
     assert!(route_pose(&hub, MsgType::PointCloud2, &b).is_err());
 }
+
+#[test]
+fn a_second_process_on_a_state_folder_is_refused_and_a_dead_ones_lock_is_not() {
+    let dir = scratch("lock");
+    let first = cutmap_live::service::lock_state(&dir).unwrap();
+    let e = cutmap_live::service::lock_state(&dir)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("another cutmap live") && e.contains(&std::process::id().to_string()),
+        "{e}"
+    );
+    // The holder gone (its file closed, as at a crash), the folder is free again.
+    drop(first);
+    cutmap_live::service::lock_state(&dir).unwrap();
+}
