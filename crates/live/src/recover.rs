@@ -8,7 +8,7 @@ use std::path::Path;
 
 use anyhow::Result;
 
-use cutmap_io::ros2::{read_log, LogPosition, MsgType, Recorder};
+use cutmap_io::ros2::{decode_point_cloud2, read_log, LogPosition, MsgType, Recorder};
 
 use crate::config::PoseSource;
 use crate::intake::route_pose;
@@ -82,6 +82,15 @@ pub fn recover(live: &mut LiveMap, log_dir: &Path) -> Result<Recovered> {
             } else if ty == Some(MsgType::PointCloud2) && m.topic == cfg.ros.cloud_topic {
                 if after.as_ref().is_some_and(|a| pos <= *a) {
                     out.in_snapshot += 1;
+                    if after.as_ref() == Some(&pos) {
+                        // The snapshot's last scan: its stamp is what the next must follow
+                        // (the clock-jump check goes on where the stopped run left it).
+                        if let Ok(c) =
+                            decode_point_cloud2(&m.data, live.config().state.max_points_per_scan)
+                        {
+                            live.follow_stamp(c.stamp.as_ns());
+                        }
+                    }
                     return Ok(());
                 }
                 out.scans += 1;

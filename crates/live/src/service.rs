@@ -220,6 +220,12 @@ impl LiveMap {
         self.meta.scans.last().and_then(|r| parse_position(&r.path))
     }
 
+    /// The next scan's stamp must come after `stamp_ns` (recovery: the snapshot's last
+    /// scan's).
+    pub fn follow_stamp(&mut self, stamp_ns: i64) {
+        self.last_stamp = Some(stamp_ns);
+    }
+
     /// Decodes a scan; a scan that cannot be decoded is refused (event written).
     pub fn decode(&mut self, msg: ScanMsg, recovered: bool) -> Option<Decoded> {
         match decode_point_cloud2(&msg.payload, self.cfg.state.max_points_per_scan) {
