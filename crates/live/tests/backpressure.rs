@@ -4,9 +4,7 @@
 
 mod common;
 
-use std::ffi::OsStr;
 use std::path::Path;
-use std::time::Duration;
 
 use common::*;
 use cutmap_io::ros2::{write_mcap, MsgType};
@@ -21,21 +19,8 @@ fn run_and_peak(
     rec: &Path,
     state: &Path,
 ) -> (u64, serde_json::Value) {
-    // /usr/bin/time is not on every machine; the process reports its own peak in the
-    // state file instead (VmHWM of /proc/self/status).
-    let mut r = LiveProc::start(&live_args(
-        design,
-        machine,
-        state,
-        config,
-        &[
-            OsStr::new("--replay"),
-            rec.as_os_str(),
-            OsStr::new("--speed"),
-            OsStr::new("20"),
-        ],
-    ));
-    assert!(r.finish(Duration::from_secs(600)).success());
+    // The process reports its own peak (VmHWM of /proc/self/status) in the state file.
+    replay_into(design, machine, config, rec, state, &["--speed", "20"]);
     let s = common::state(state);
     (s["peak_rss_kib"].as_u64().unwrap(), s)
 }

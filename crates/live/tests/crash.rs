@@ -12,21 +12,6 @@ use common::*;
 use cutmap_io::ros2::{read_log, write_mcap, MsgType};
 use cutmap_live::twin::{self, TwinLidar};
 
-fn replay_fast(design: &Path, machine: &Path, config: &Path, rec: &Path, state: &Path) {
-    let mut r = LiveProc::start(&live_args(
-        design,
-        machine,
-        state,
-        config,
-        &[
-            OsStr::new("--replay"),
-            rec.as_os_str(),
-            OsStr::new("--fast"),
-        ],
-    ));
-    assert!(r.finish(Duration::from_secs(600)).success());
-}
-
 /// PointCloud2 messages in a state folder's recording.
 fn recorded_scans(state: &Path) -> usize {
     let mut n = 0;
@@ -119,7 +104,7 @@ fn kill_9_at_random_moments_loses_no_received_scan() {
         let pre = dir.join(format!("prefix{trial}.mcap"));
         write_mcap(&pre, &prefix).unwrap();
         let reference = dir.join(format!("reference{trial}"));
-        replay_fast(&design, &machine, &config, &pre, &reference);
+        replay_into(&design, &machine, &config, &pre, &reference, &["--fast"]);
         assert_same_map(&state.join("map.cutmap"), &reference.join("map.cutmap"));
     }
 }

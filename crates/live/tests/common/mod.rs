@@ -118,6 +118,26 @@ pub fn live_args<'a>(
     v
 }
 
+/// Runs `cutmap-live --replay rec` into `state` with the pace flags `pace` (`--fast`,
+/// `--speed N`) to the end; fails if it fails.
+pub fn replay_into(
+    design: &Path,
+    machine: &Path,
+    config: &Path,
+    rec: &Path,
+    state: &Path,
+    pace: &[&str],
+) {
+    let mut extra: Vec<&std::ffi::OsStr> = vec!["--replay".as_ref(), rec.as_os_str()];
+    extra.extend(pace.iter().map(|p| std::ffi::OsStr::new(*p)));
+    let mut r = LiveProc::start(&live_args(design, machine, state, config, &extra));
+    assert!(
+        r.finish(Duration::from_secs(600)).success(),
+        "cutmap-live --replay {} failed",
+        rec.display()
+    );
+}
+
 /// A running `cutmap-live` whose stderr is watched.
 pub struct LiveProc {
     pub child: Child,
