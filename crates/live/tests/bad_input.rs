@@ -228,7 +228,20 @@ fn a_second_process_on_a_state_folder_is_refused_and_a_dead_ones_lock_is_not() {
         e.contains("another cutmap live") && e.contains(&std::process::id().to_string()),
         "{e}"
     );
-    // The holder gone (its file closed, as at a crash), the folder is free again.
+    // The holder gone (its file closed, as at a crash), the folder is free again. An flock
+    // lives as long as any descriptor of the open file: a process the other tests in this
+    // binary spawn holds a copy between its fork and its exec (then CLOEXEC closes it), so
+    // the lock may outlive `drop` by that moment. Retry briefly; a lock that never frees fails.
     drop(first);
-    cutmap_live::service::lock_state(&dir).unwrap();
+    let t0 = std::time::Instant::now();
+    loop {
+        match cutmap_live::service::lock_state(&dir) {
+            Ok(_) => break,
+            Err(e) if t0.elapsed() < std::time::Duration::from_secs(5) => {
+                let _ = e;
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            Err(e) => panic!("the lock stayed held 5 s after its holder closed it: {e}"),
+        }
+    }
 }
