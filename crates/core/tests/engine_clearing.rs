@@ -116,3 +116,54 @@ fn rescans_clear_cut_rock_on_straights_and_curves() {
         );
     }
 }
+
+/// The map keeps the last scan's range image, emptied, for the next (its memory is not
+/// zeroed anew each scan): every scan after the first reuses one. A clone of the map
+/// starts without a spare, so each re-scan onto a clone uses a new image; the cells must
+/// be the same, bit for bit, after each of several scans from different places.
+#[test]
+fn a_reused_range_image_clears_as_a_new_one() {
+    let d = design(Some(30.0));
+    let cfg = MapConfig {
+        filter: ScanFilter {
+            face: FaceRule::None,
+            ..ScanFilter::default()
+        },
+        ..MapConfig::default()
+    };
+    let mut reused = RoadwayMap::new(&d, CellSize::cube(0.1).unwrap(), cfg).unwrap();
+    let mut fresh = reused.clone();
+    let mut prev_bump = false;
+    for (n, (chainage, bump)) in [
+        (4.5, true),
+        (4.5, false),
+        (6.0, true),
+        (6.0, false),
+        (9.0, false),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let origin = d.alignment.place(Station {
+            chainage,
+            y: 0.3,
+            z: 1.5,
+        });
+        let cloud = Cloud::<Roadway>::assume_frame(scan(&d, bump));
+        let a = reused.add_roadway_scan(&cloud, Some(origin));
+        fresh = fresh.clone();
+        let b = fresh.add_roadway_scan(&cloud, Some(origin));
+        assert_eq!(a.cleared_cells, b.cleared_cells, "scan {n}");
+        if prev_bump && !bump {
+            assert!(
+                a.cleared_cells > 0,
+                "scan {n}: a re-scan without the bump clears"
+            );
+        }
+        prev_bump = bump;
+        assert!(
+            reused.cells_raw() == fresh.cells_raw(),
+            "scan {n}: the cells differ"
+        );
+    }
+}

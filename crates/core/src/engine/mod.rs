@@ -48,7 +48,7 @@ use crate::filter::FaceRule;
 use crate::frames::{Body, Cloud, Frame, Lidar, Point, Rigid, Roadway, Transform};
 use crate::raster::{find_face, CellPoints, CellSize, FaceHits, Occupancy, RangeImage, RasterGrid};
 
-use scan::{Chain, Pending};
+use scan::{Chain, Pending, SpareImage};
 
 /// Points a direct scan locates and merges at a time: large enough for the threads to
 /// share the locating (at least [`crate::raster::PAR_MIN_POINTS`]), small enough that
@@ -68,6 +68,7 @@ pub struct RoadwayMap {
     /// Section (y, z) of each outline bin's foot.
     foot: Vec<[f64; 2]>,
     scans: Vec<ScanSummary>,
+    spare_image: SpareImage,
 }
 
 impl RoadwayMap {
@@ -89,6 +90,7 @@ impl RoadwayMap {
             config,
             foot,
             scans: Vec::new(),
+            spare_image: SpareImage::default(),
         })
     }
 
@@ -229,7 +231,7 @@ impl RoadwayMap {
                 located: Vec::new(),
                 removed: FilterCounts::default(),
                 near: 0,
-                image: clearing.then(|| RangeImage::new(f.clear_bin_deg)),
+                image: clearing.then(|| self.spare_image.take(f.clear_bin_deg)),
                 points: 0,
                 in_raster: 0,
                 near_outline: 0,
@@ -443,6 +445,9 @@ impl RoadwayMap {
             self.occ.shrink();
         } else if direct {
             self.occ.unstage();
+        }
+        if let Some(img) = image {
+            self.spare_image.put(img);
         }
         let summary = ScanSummary {
             index: self.scans.len(),
@@ -659,7 +664,13 @@ impl RoadwayMap {
     /// of what the window holds. Counts, volumes and sections are of the window; the scan
     /// summaries and the face are the map's.
     pub fn report_between(&self, from_m: f64, to_m: f64) -> Report {
-        let cells = self.classified_cells_between(from_m, to_m);
+        self.report_of_window(&self.classified_cells_between(from_m, to_m), from_m, to_m)
+    }
+
+    /// [`RoadwayMap::report_between`] from the window's cells already listed by
+    /// [`RoadwayMap::classified_cells_between`] with the same bounds (the live loop lists
+    /// them once for the report and the plan).
+    pub fn report_of_window(&self, cells: &[ClassifiedCell], from_m: f64, to_m: f64) -> Report {
         let (from, to) = self.slices_between(from_m, to_m);
         let columns = self.columns_between(from, to);
         report::build(&report::Parts {
@@ -671,7 +682,7 @@ impl RoadwayMap {
             rule: self.config.rule,
             section_step_m: self.config.section_step_m,
             min_coverage: self.config.min_coverage,
-            cells: &cells,
+            cells,
             columns: &columns,
             scans: &self.scans,
             face_chainage_m: self.face_chainage_m(),

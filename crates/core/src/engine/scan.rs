@@ -44,6 +44,36 @@ pub(super) struct Pending {
     pub direct: bool,
 }
 
+/// The range image of the last scan, emptied, kept for the next. A new image is 16 bytes
+/// a bin of zeroed memory (4 MB at the live map's 0.5° bins, 20 MB at 0.25°): zeroing it
+/// was a tenth of a paper-rig scan's update, where [`RangeImage::reset`] costs only the
+/// bins the scan used. A clone of the map starts without one.
+#[derive(Debug, Default)]
+pub(super) struct SpareImage(std::sync::Mutex<Option<RangeImage>>);
+
+impl Clone for SpareImage {
+    fn clone(&self) -> Self {
+        SpareImage::default()
+    }
+}
+
+impl SpareImage {
+    /// The spare image if it has bins of `bin_deg`, else a new one.
+    pub fn take(&self, bin_deg: f64) -> RangeImage {
+        let spare = self.0.lock().unwrap_or_else(|e| e.into_inner()).take();
+        match spare {
+            Some(img) if img.has_bins_of(bin_deg) => img,
+            _ => RangeImage::new(bin_deg),
+        }
+    }
+
+    /// Keeps `img`, emptied, for the next scan.
+    pub fn put(&mut self, mut img: RangeImage) {
+        img.reset();
+        *self.0.get_mut().unwrap_or_else(|e| e.into_inner()) = Some(img);
+    }
+}
+
 /// Range image batches (see [`RangeImage::add_all`]).
 const IMAGE_BATCH: usize = 64;
 

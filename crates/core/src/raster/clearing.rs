@@ -64,6 +64,11 @@ impl RangeImage {
         }
     }
 
+    /// Whether [`RangeImage::new`]`(bin_deg)` would give bins of this image's size.
+    pub fn has_bins_of(&self, bin_deg: f64) -> bool {
+        bin_deg.to_radians().clamp(1e-3, 0.2) == self.bin_rad
+    }
+
     /// Bytes held.
     pub fn bytes(&self) -> u64 {
         (self.returns.capacity() * 16 + self.touched.capacity() * 4 + self.tiles.capacity() * 4)
