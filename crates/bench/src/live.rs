@@ -2,8 +2,9 @@
 //! loopback. The twin's scans (the paper's rig, 46,104 points, or a 128-beam lidar, about
 //! 230 k) are published at a fixed rate, each with a pose of the same stamp, to a
 //! `cutmap live` run (the library's `run`, mapping on one thread) in this process; every
-//! scan's latency — received → state written (classification, window report and plan),
-//! and published → state written — comes from the run's own events. Reports p50/p99,
+//! scan's latency — received → state written (classification and window report),
+//! received → plan written (on the planning thread), and published → state written —
+//! comes from the run's own `events.jsonl` and `plans.jsonl`. Reports p50/p99,
 //! scans skipped (back-pressure) and the slope of the resident memory after the first
 //! minute.
 //!
@@ -196,8 +197,20 @@ pub fn main(args: Vec<String>) -> Result<()> {
     let mut map_ms: Vec<f64> = mapped.iter().filter_map(|e| e["map_ms"].as_f64()).collect();
     let mut rp_ms: Vec<f64> = mapped
         .iter()
-        .filter_map(|e| e["report_plan_ms"].as_f64())
+        .filter_map(|e| e["report_ms"].as_f64())
         .collect();
+    // The plans the planning thread made (a line each).
+    let plans: Vec<serde_json::Value> = std::fs::read_to_string(state.join("plans.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let mut plan_lat: Vec<f64> = plans
+        .iter()
+        .filter_map(|e| e["latency_ms"].as_f64())
+        .collect();
+    let mut plan_ms: Vec<f64> = plans.iter().filter_map(|e| e["plan_ms"].as_f64()).collect();
+    let plans_refused = plans.iter().filter(|e| e["state"] == "refused").count();
     let mut e2e: Vec<f64> = mapped
         .iter()
         .filter_map(|e| {
@@ -241,8 +254,14 @@ pub fn main(args: Vec<String>) -> Result<()> {
         "latency_ms_p99": pct(&mut lat, 0.99),
         "map_ms_p50": pct(&mut map_ms, 0.5),
         "map_ms_p99": pct(&mut map_ms, 0.99),
-        "report_plan_ms_p50": pct(&mut rp_ms, 0.5),
-        "report_plan_ms_p99": pct(&mut rp_ms, 0.99),
+        "report_ms_p50": pct(&mut rp_ms, 0.5),
+        "report_ms_p99": pct(&mut rp_ms, 0.99),
+        "plans": plans.len(),
+        "plans_refused": plans_refused,
+        "plan_latency_ms_p50": pct(&mut plan_lat, 0.5),
+        "plan_latency_ms_p99": pct(&mut plan_lat, 0.99),
+        "plan_ms_p50": pct(&mut plan_ms, 0.5),
+        "plan_ms_p99": pct(&mut plan_ms, 0.99),
         "published_to_state_ms_p50": pct(&mut e2e, 0.5),
         "published_to_state_ms_p99": pct(&mut e2e, 0.99),
         "rss_kib_last": rss.last().map(|r| r.1),
@@ -273,9 +292,21 @@ pub fn main(args: Vec<String>) -> Result<()> {
             out["map_ms_p99"].as_f64().unwrap_or(f64::NAN)
         );
         println!(
-            "    report + plan       p50 {:.1} ms  p99 {:.1} ms",
-            out["report_plan_ms_p50"].as_f64().unwrap_or(f64::NAN),
-            out["report_plan_ms_p99"].as_f64().unwrap_or(f64::NAN)
+            "    of which report     p50 {:.1} ms  p99 {:.1} ms",
+            out["report_ms_p50"].as_f64().unwrap_or(f64::NAN),
+            out["report_ms_p99"].as_f64().unwrap_or(f64::NAN)
+        );
+        println!(
+            "  plans made {} ({} refused); the other scans' plan stood or was superseded",
+            plans.len(),
+            plans_refused
+        );
+        println!(
+            "  received → plan       p50 {:.1} ms  p99 {:.1} ms (making it p50 {:.1} ms  p99 {:.1} ms)",
+            out["plan_latency_ms_p50"].as_f64().unwrap_or(f64::NAN),
+            out["plan_latency_ms_p99"].as_f64().unwrap_or(f64::NAN),
+            out["plan_ms_p50"].as_f64().unwrap_or(f64::NAN),
+            out["plan_ms_p99"].as_f64().unwrap_or(f64::NAN)
         );
         println!(
             "  published → state     p50 {:.1} ms  p99 {:.1} ms",

@@ -9,14 +9,17 @@
 //! Followed as data, a scan goes: a source (`zenoh_source`, `replay`, `twin`) →
 //! [`intake::Intake`] (record, route) → the one-scan [`mailbox::Mailbox`] → the worker in
 //! [`run::run`] → [`service::LiveMap`] (decode, pose from [`poses`], engine, window report,
-//! plan, state) → `state.json`, `events.jsonl`, `plan.json`, `map.cutmap`. At start
-//! [`recover::recover`] maps what the recording holds beyond the snapshot.
+//! state) → `state.json`, `events.jsonl`, `map.cutmap`; the window's under-excavated cells
+//! → the [`planner`]'s thread (re-plan, safety re-check) → `plan.json`, `plans.jsonl`, and
+//! back into the state. At start [`recover::recover`] maps what the recording holds beyond
+//! the snapshot.
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 pub mod config;
 pub mod intake;
 pub mod mailbox;
+pub mod planner;
 pub mod poses;
 pub mod recover;
 pub mod replay;

@@ -15,7 +15,7 @@ use std::time::Duration;
 pub enum Taken<T> {
     /// The newest item.
     Item(T),
-    /// Nothing arrived within the timeout.
+    /// Nothing arrived within the timeout, or the taker was nudged ([`Mailbox::nudge`]).
     Timeout,
     /// Closed and empty: no item will come.
     Closed,
@@ -25,6 +25,7 @@ struct Slot<T> {
     item: Option<T>,
     replaced: u64,
     closed: bool,
+    nudged: bool,
 }
 
 /// A single-slot, newest-wins mailbox.
@@ -41,6 +42,7 @@ impl<T> Default for Mailbox<T> {
                 item: None,
                 replaced: 0,
                 closed: false,
+                nudged: false,
             }),
             ready: Condvar::new(),
             taken: Condvar::new(),
@@ -73,8 +75,9 @@ impl<T> Mailbox<T> {
         let s = self.lock();
         let (mut s, _) = self
             .ready
-            .wait_timeout_while(s, timeout, |s| s.item.is_none() && !s.closed)
+            .wait_timeout_while(s, timeout, |s| s.item.is_none() && !s.closed && !s.nudged)
             .unwrap_or_else(|e| e.into_inner());
+        s.nudged = false;
         match s.item.take() {
             Some(t) => {
                 self.taken.notify_all();
@@ -102,6 +105,13 @@ impl<T> Mailbox<T> {
         self.taken.notify_all();
     }
 
+    /// Wakes a waiting (or the next) `take` without an item: it returns `Timeout` (the
+    /// worker has other news: a plan made on its own thread).
+    pub fn nudge(&self) {
+        self.lock().nudged = true;
+        self.ready.notify_all();
+    }
+
     /// Items replaced before they were taken, so far.
     pub fn replaced(&self) -> u64 {
         self.lock().replaced
@@ -124,6 +134,23 @@ mod tests {
         assert!(matches!(m.take(Duration::from_millis(1)), Taken::Timeout));
         m.close();
         assert!(matches!(m.take(Duration::from_secs(5)), Taken::Closed));
+    }
+
+    #[test]
+    fn a_nudge_wakes_the_taker_without_an_item() {
+        let m = Arc::new(Mailbox::<u32>::default());
+        let m2 = m.clone();
+        let t = std::thread::spawn(move || {
+            let t0 = std::time::Instant::now();
+            (m2.take(Duration::from_secs(30)), t0.elapsed())
+        });
+        std::thread::sleep(Duration::from_millis(20));
+        m.nudge();
+        let (taken, waited) = t.join().map_err(|_| ()).unwrap();
+        assert!(matches!(taken, Taken::Timeout));
+        assert!(waited < Duration::from_secs(20));
+        // The nudge is used up: the next take waits its timeout.
+        assert!(matches!(m.take(Duration::from_millis(1)), Taken::Timeout));
     }
 
     #[test]

@@ -113,6 +113,7 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
     }
     if matches!(opts.source, Source::RecoverOnly) {
         live.snapshot()?;
+        live.finish_plans();
         live.flush_state();
         return Ok(RunSummary {
             recovered: rec.scans,
@@ -121,6 +122,11 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
     }
     let hub = Arc::new(PoseHub::default());
     let mailbox = Arc::new(Mailbox::<ScanMsg>::default());
+    if let Some(p) = live.planner() {
+        // A plan made wakes the worker to put it in the state.
+        let m = mailbox.clone();
+        p.on_done(move || m.nudge());
+    }
     let pose_topic = match &cfg.ros.pose {
         PoseSource::Topic { topic, ty } => Some((topic.clone(), *ty)),
         PoseSource::Fixed { .. } => None,
@@ -199,6 +205,7 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         }
         let taken = mailbox.take(Duration::from_millis(100));
         sync_counters(&mut live, &intake, &mailbox);
+        live.collect_plan();
         match taken {
             Taken::Item(msg) => {
                 last_activity = Instant::now();
@@ -244,6 +251,7 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
     sync_counters(&mut live, &intake, &mailbox);
     intake.sync()?;
     live.snapshot()?;
+    live.finish_plans();
     live.flush_state();
     match Arc::try_unwrap(intake) {
         Ok(i) => i.finish()?,

@@ -17,12 +17,13 @@ use anyhow::{bail, Context, Result};
 
 use cutmap_core::engine::RoadwayMap;
 use cutmap_core::frames::{Body, Cloud, Lidar, Roadway, Transform};
-use cutmap_core::plan::{check_command_safety_with, plan, MachineModel, PlanConfig};
+use cutmap_core::plan::PlanConfig;
 use cutmap_io::config::{load_design, load_machine, DesignConfig, MachineConfig};
 use cutmap_io::mapfile::{self, MapIdentity, MapMeta, ScanRecord};
 use cutmap_io::ros2::{decode_point_cloud2, LogPosition, PointCloud2};
 
 use crate::config::{LiveConfig, PoseSource};
+use crate::planner::{PlanContext, PlanJob, PlanKey, Planner};
 use crate::poses::PoseMatch;
 use crate::state::{self, Counters, LiveState, Outcome, PlanState, ScanEvent, Window};
 
@@ -78,7 +79,9 @@ pub const LOG_PREFIX: &str = "live";
 pub struct LiveMap {
     design: DesignConfig,
     machine: MachineConfig,
-    model: Option<MachineModel>,
+    planner: Option<Planner>,
+    /// The last plan submitted: its inputs, its id, the last scan with the same inputs.
+    plan_key: Option<(PlanKey, u64, u64)>,
     cfg: LiveConfig,
     map: RoadwayMap,
     meta: MapMeta,
@@ -173,10 +176,33 @@ impl LiveMap {
             peak_rss_kib: 0,
             rss_kib: 0,
         };
+        let planner = match (model, cfg.plan.enabled) {
+            (Some(model), true) => Some(
+                Planner::start(PlanContext {
+                    design: design.design.clone(),
+                    model,
+                    lateral_offsets_m: machine
+                        .lateral_offsets_m
+                        .clone()
+                        .unwrap_or_else(|| vec![0.0]),
+                    config: PlanConfig {
+                        pose_uncertainty: machine
+                            .pose_uncertainty
+                            .unwrap_or_else(cutmap_core::plan::PoseUncertainty::typical),
+                        ..PlanConfig::default()
+                    },
+                    plan_file: paths.plan(),
+                    plans_file: state_dir.join(crate::planner::PLANS_FILE),
+                })
+                .context("cannot start the planning thread")?,
+            ),
+            _ => None,
+        };
         Ok(LiveMap {
             design,
             machine,
-            model,
+            planner,
+            plan_key: None,
             cfg,
             map,
             meta,
@@ -289,8 +315,8 @@ impl LiveMap {
             .alignment
             .locate(pose.0.apply(cutmap_core::frames::Point::new(0.0, 0.0, 0.0)))
             .chainage;
-        self.update_window(chainage, &pose.0);
-        let report_plan_ms = t1.elapsed().as_secs_f64() * 1e3;
+        self.update_window(chainage, &pose.0, pose.1, d.msg.at);
+        let report_ms = t1.elapsed().as_secs_f64() * 1e3;
         let (outcome, reasons) = if s.merged {
             self.state.counters.scans_mapped += 1;
             (Outcome::Mapped, Vec::new())
@@ -319,7 +345,7 @@ impl LiveMap {
             chainage_m: Some(chainage),
             latency_ms: 0.0,
             map_ms,
-            report_plan_ms,
+            report_ms,
             skipped_so_far: self.state.counters.scans_skipped,
             recovered,
             done_unix_s: 0.0,
@@ -363,12 +389,20 @@ impl LiveMap {
         Ok(((t, rec), gap))
     }
 
-    fn update_window(&mut self, chainage: f64, pose: &Transform<Body, Roadway>) {
+    fn update_window(
+        &mut self,
+        chainage: f64,
+        pose: &Transform<Body, Roadway>,
+        pose_rec: [f64; 6],
+        received: Instant,
+    ) {
         let (from, to) = (
             chainage - self.cfg.plan.behind_m,
             chainage + self.cfg.plan.ahead_m,
         );
-        let r = self.map.report_between(from, to);
+        // The window's cells, listed once for the report and the plan.
+        let cells = self.map.classified_cells_between(from, to);
+        let r = self.map.report_of_window(&cells, from, to);
         self.state.window = Some(Window {
             from_m: from,
             to_m: to,
@@ -383,52 +417,75 @@ impl LiveMap {
             return;
         }
         let plan_id = self.seq + 1;
-        let Some(model) = &self.model else {
+        let Some(planner) = &self.planner else {
             self.state.plan = Some(PlanState::refused(
                 plan_id,
                 "the machine file has no [boom]: nothing to plan",
             ));
             return;
         };
-        let cells = self.map.classified_cells_between(from, to);
+        let under = crate::planner::under_cells(cells);
         let face = self.map.face_chainage_m();
-        let config = PlanConfig {
-            pose_uncertainty: self
-                .machine
-                .pose_uncertainty
-                .unwrap_or_else(cutmap_core::plan::PoseUncertainty::typical),
-            ..PlanConfig::default()
-        };
-        let design = &self.design.design;
-        let planned = if model.tram_speed_m_per_s.is_some() {
-            // Where to stand and what to cut, as `plan --stations auto`, from here.
-            stations_plan(design, &cells, model, pose, face, &config, &self.machine)
-        } else {
-            plan(design, &cells, model, pose, face, &config)
-                .map_err(|e| e.to_string())
-                .and_then(|p| {
-                    check_command_safety_with(
-                        design,
-                        model,
-                        pose,
-                        &p.commands,
-                        face,
-                        &config.pose_uncertainty,
-                    )
-                    .map(|c| (LivePlan::Here(Box::new(p)), c))
-                    .map_err(|e| format!("the independent safety re-check rejected the plan: {e}"))
-                })
-        };
-        self.state.plan = Some(match planned {
-            Ok((p, c)) => {
-                let doc = serde_json::json!({"plan_id": plan_id, "state": "planned", "plan": p});
-                if let Err(e) = cutmap_io::report::write_json(&self.paths.plan(), &doc) {
-                    tracing::warn!("cannot write {}: {e}", self.paths.plan().display());
+        let key = PlanKey::new(&under, face, pose_rec, planner.stations());
+        if let Some((last, id, current)) = &mut self.plan_key {
+            if last.same_plan(&key) {
+                // The plan made (or being made) for these inputs stands.
+                *current = plan_id;
+                if let Some(p) = self.state.plan.as_mut().filter(|p| p.plan_id == *id) {
+                    p.current_at_scan = plan_id;
                 }
-                p.summary(plan_id, &c)
+                return;
             }
-            Err(why) => PlanState::refused(plan_id, &why),
+        }
+        self.plan_key = Some((key, plan_id, plan_id));
+        planner.submit(PlanJob {
+            plan_id,
+            under,
+            face,
+            pose: *pose,
+            received,
         });
+    }
+
+    /// Takes a plan the planning thread finished into the state (and writes it). Returns
+    /// whether there was one.
+    pub fn collect_plan(&mut self) -> bool {
+        let Some(done) = self.planner.as_ref().and_then(|p| p.take_done()) else {
+            return false;
+        };
+        self.merge_plan(done);
+        self.flush_state();
+        true
+    }
+
+    /// Makes the plan still waiting and takes it in (at stop).
+    pub fn finish_plans(&mut self) {
+        if let Some(done) = self.planner.as_mut().and_then(|p| p.finish()) {
+            self.merge_plan(done);
+        }
+    }
+
+    fn merge_plan(&mut self, done: crate::planner::PlanDone) {
+        let mut p = done.state;
+        if self
+            .state
+            .plan
+            .as_ref()
+            .is_some_and(|old| old.plan_id > p.plan_id)
+        {
+            return;
+        }
+        if let Some((_, id, current)) = &self.plan_key {
+            if *id == p.plan_id {
+                p.current_at_scan = *current;
+            }
+        }
+        self.state.plan = Some(p);
+    }
+
+    /// The planning thread, to be woken by (the worker's mailbox).
+    pub fn planner(&self) -> Option<&Planner> {
+        self.planner.as_ref()
     }
 
     fn refuse(
@@ -455,7 +512,7 @@ impl LiveMap {
             chainage_m: None,
             latency_ms: 0.0,
             map_ms: 0.0,
-            report_plan_ms: 0.0,
+            report_ms: 0.0,
             skipped_so_far: self.state.counters.scans_skipped,
             recovered,
             done_unix_s: 0.0,
@@ -478,7 +535,7 @@ impl LiveMap {
         }
         tracing::info!(
             target: "cutmap::live",
-            "scan {} {:?}: {} points, {} in the raster, pose gap {}, latency {:.1} ms (map {:.1}, report+plan {:.1}){}",
+            "scan {} {:?}: {} points, {} in the raster, pose gap {}, latency {:.1} ms (map {:.1}, report {:.1}){}",
             e.seq,
             e.outcome,
             e.points,
@@ -486,7 +543,7 @@ impl LiveMap {
             e.pose_gap_ms.map_or("-".into(), |g| format!("{g:.1} ms")),
             e.latency_ms,
             e.map_ms,
-            e.report_plan_ms,
+            e.report_ms,
             if e.reasons.is_empty() { String::new() } else { format!(": {}", e.reasons.join("; ")) }
         );
         e
@@ -539,94 +596,6 @@ impl LiveMap {
     /// The settings.
     pub fn config(&self) -> &LiveConfig {
         &self.cfg
-    }
-}
-
-/// The plan of the live loop: from the machine's pose, or (with a crawler speed in the
-/// machine file) over the stations that reach every target.
-#[derive(serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-enum LivePlan {
-    Here(Box<cutmap_core::plan::Plan>),
-    Stations(Box<cutmap_core::plan::StationsPlan>),
-}
-
-impl LivePlan {
-    fn summary(&self, plan_id: u64, c: &cutmap_core::plan::SafetyChecks) -> PlanState {
-        let clearance = c.min_clearance_m.is_finite().then_some(c.min_clearance_m);
-        match self {
-            LivePlan::Here(p) => PlanState {
-                plan_id,
-                commands: p.commands.len(),
-                regions: p.regions.len(),
-                unreachable: p.unreachable.len(),
-                total_time_s: p.total_time_s,
-                min_clearance_m: clearance,
-                refused: None,
-                stations: None,
-                first_station_chainage_m: None,
-            },
-            LivePlan::Stations(sp) => PlanState {
-                plan_id,
-                commands: sp.commands,
-                regions: sp.stations.iter().map(|r| r.plan.regions.len()).sum(),
-                unreachable: sp.choice.unreached.len(),
-                total_time_s: sp.total_time_s,
-                min_clearance_m: clearance,
-                refused: None,
-                stations: Some(sp.stations.len()),
-                first_station_chainage_m: sp.stations.first().map(|r| r.spot.chainage_m),
-            },
-        }
-    }
-}
-
-fn stations_plan(
-    design: &cutmap_core::design::Design,
-    cells: &[cutmap_core::classes::ClassifiedCell],
-    model: &MachineModel,
-    pose: &Transform<Body, Roadway>,
-    face: Option<f64>,
-    config: &PlanConfig,
-    machine: &MachineConfig,
-) -> Result<(LivePlan, cutmap_core::plan::SafetyChecks), String> {
-    use cutmap_core::plan::{
-        check_stations_safety, choose_stations, plan_stations, PlanTargets, StationConfig,
-    };
-    let targets =
-        PlanTargets::new(design, cells, model, face, config).map_err(|e| e.to_string())?;
-    let st = StationConfig {
-        lateral_offsets_m: machine
-            .lateral_offsets_m
-            .clone()
-            .unwrap_or_else(|| vec![0.0]),
-        ..StationConfig::default()
-    };
-    let choice = choose_stations(&targets, &st, Some(pose)).map_err(|e| e.to_string())?;
-    let sp = plan_stations(&targets, &choice, Some(pose)).map_err(|e| e.to_string())?;
-    let c = check_stations_safety(&sp, design, model, face, &config.pose_uncertainty).map_err(
-        |(k, ch, e)| {
-            format!(
-                "the independent safety re-check rejected station {k} (chainage {ch:.2} m): {e}"
-            )
-        },
-    )?;
-    Ok((LivePlan::Stations(Box::new(sp)), c))
-}
-
-impl PlanState {
-    fn refused(plan_id: u64, why: &str) -> PlanState {
-        PlanState {
-            plan_id,
-            commands: 0,
-            regions: 0,
-            unreachable: 0,
-            total_time_s: 0.0,
-            min_clearance_m: None,
-            refused: Some(why.to_string()),
-            stations: None,
-            first_station_chainage_m: None,
-        }
     }
 }
 

@@ -17,7 +17,7 @@ pub const STATE_FILE: &str = "state.json";
 /// The event log's name.
 pub const EVENTS_FILE: &str = "events.jsonl";
 /// The version of `state.json`'s and `events.jsonl`'s layout (docs/live.md).
-pub const STATE_FORMAT: u32 = 1;
+pub const STATE_FORMAT: u32 = 2;
 
 /// What happened to one scan.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -59,8 +59,8 @@ pub struct ScanEvent {
     pub latency_ms: f64,
     /// Of which the map update (engine), ms.
     pub map_ms: f64,
-    /// Of which the window report and the plan, ms.
-    pub report_plan_ms: f64,
+    /// Of which the window report, ms (the plan is made on its own thread: `plans.jsonl`).
+    pub report_ms: f64,
     /// Scans replaced in the mailbox before this one was taken (so far).
     pub skipped_so_far: u64,
     /// Whether the scan came from the recording at start (crash recovery).
@@ -105,11 +105,19 @@ pub struct Window {
     pub sections: Vec<SectionReport>,
 }
 
-/// The re-cut planned from the machine's pose after the last scan.
+/// The re-cut planned from the machine's pose after a scan (on the planning thread:
+/// `planner.rs`).
 #[derive(Clone, Debug, Serialize)]
 pub struct PlanState {
     /// Plan id: the scan sequence it was planned after.
     pub plan_id: u64,
+    /// The last scan whose plan inputs (under-excavated cells, face, pose) were this
+    /// plan's: the plan is current for the map as of that scan.
+    pub current_at_scan: u64,
+    /// Scan received → plan written, ms.
+    pub latency_ms: f64,
+    /// Of which making and checking the plan, ms.
+    pub plan_ms: f64,
     /// Setpoints.
     pub commands: usize,
     /// Regions.
@@ -127,6 +135,26 @@ pub struct PlanState {
     pub stations: Option<usize>,
     /// The first station's chainage, m.
     pub first_station_chainage_m: Option<f64>,
+}
+
+impl PlanState {
+    /// No plan, and why, after scan `plan_id`.
+    pub fn refused(plan_id: u64, why: &str) -> PlanState {
+        PlanState {
+            plan_id,
+            current_at_scan: plan_id,
+            latency_ms: 0.0,
+            plan_ms: 0.0,
+            commands: 0,
+            regions: 0,
+            unreachable: 0,
+            total_time_s: 0.0,
+            min_clearance_m: None,
+            refused: Some(why.to_string()),
+            stations: None,
+            first_station_chainage_m: None,
+        }
+    }
 }
 
 /// `state.json`.
@@ -274,8 +302,10 @@ pub fn print_status(dir: &Path) -> anyhow::Result<()> {
         match pl["refused"].as_str() {
             Some(r) => println!("plan                 none: {r}"),
             None => println!(
-                "plan                 #{}: {} commands, {} regions, {} unreachable, {:.1} s",
+                "plan                 #{} (current at scan {}, {:.0} ms after its scan): {} commands, {} regions, {} unreachable, {:.1} s",
                 pl["plan_id"],
+                pl["current_at_scan"],
+                pl["latency_ms"].as_f64().unwrap_or(f64::NAN),
                 pl["commands"],
                 pl["regions"],
                 pl["unreachable"],

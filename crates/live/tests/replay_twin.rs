@@ -41,6 +41,26 @@ fn the_twin_live_its_recording_and_simulate_mcap_give_one_map() {
         s["plan"]["commands"].as_u64().unwrap() > 0,
         "a re-cut is planned: {s:#}"
     );
+    // Planned on its own thread, the plan in the final state is current for the last
+    // scan (made after it, or after an earlier scan with the same inputs); each plan made
+    // is a line of plans.jsonl, and plan.json is the state's plan.
+    assert_eq!(s["plan"]["current_at_scan"], s["last_scan"]["seq"], "{s:#}");
+    let plans: Vec<serde_json::Value> = std::fs::read_to_string(a.join("plans.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let last = plans.last().expect("a plan was made");
+    assert_eq!(last["plan_id"], s["plan"]["plan_id"], "{plans:?}");
+    for p in &plans {
+        assert!(
+            p["latency_ms"].as_f64().unwrap() >= p["plan_ms"].as_f64().unwrap(),
+            "{p}"
+        );
+    }
+    let plan_doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("plan.json")).unwrap()).unwrap();
+    assert_eq!(plan_doc["plan_id"], s["plan"]["plan_id"]);
     let design = a.join("twin-design.toml");
     let machine = a.join("twin-machine.toml");
 

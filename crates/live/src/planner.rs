@@ -1,0 +1,406 @@
+//! The re-plan, on its own thread.
+//!
+//! A scan's classification and window report reach the state within milliseconds of the
+//! engine; the re-cut plan (as `cutmap plan --stations auto` from the machine's pose, or
+//! from the pose alone without a crawler speed, and the independent safety re-check of
+//! every command) takes tens to hundreds of milliseconds. Inline, it set the live loop's
+//! latency, and at 10 Hz it made scans wait and be skipped. So the worker hands the plan's
+//! inputs — the window's under-excavated cells, the face, the pose — to this thread through
+//! a one-slot, newest-wins [`Mailbox`] (a plan of an older window is worth less than one of
+//! the newest) and takes the finished plan back at its next turn, woken by `done`. The
+//! state names the scan each plan is of (`plan_id`), and every plan made is a line of
+//! `plans.jsonl` with its latency.
+//!
+//! The worker skips a re-plan whose inputs equal the last plan's ([`PlanKey`]): the same
+//! under-excavated cells (key, class, points, score, mean δ), the same face, and the same
+//! pose — for a stations plan a pose within [`STATION_POSE_M`] and [`STATION_POSE_DEG`],
+//! since there the pose only sets the tramming order; every command is planned and checked
+//! at its station, not from where the machine stands. The plan stands, and the state says
+//! at which scan its inputs were last seen (`current_at_scan`).
+
+use std::hash::{Hash, Hasher};
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex, OnceLock};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use cutmap_core::classes::{CellClass, ClassifiedCell};
+use cutmap_core::design::Design;
+use cutmap_core::frames::{Body, Roadway, Transform};
+use cutmap_core::plan::{
+    check_command_safety_with, check_stations_safety, choose_stations, plan, plan_stations,
+    MachineModel, PlanConfig, PlanTargets, SafetyChecks, StationConfig,
+};
+
+use crate::mailbox::{Mailbox, Taken};
+use crate::state::{unix_now, PlanState};
+
+/// The plan log's name in `--state DIR`: a line per plan made.
+pub const PLANS_FILE: &str = "plans.jsonl";
+
+/// A stations plan stands while the machine stays within this distance of the pose it
+/// was planned from, m.
+pub const STATION_POSE_M: f64 = 0.25;
+/// … and within this of each of its angles, degrees.
+pub const STATION_POSE_DEG: f64 = 2.0;
+
+/// What a plan is made from, besides the job.
+pub struct PlanContext {
+    /// The design.
+    pub design: Design,
+    /// The boom.
+    pub model: MachineModel,
+    /// Lateral offsets a station may take (the machine file's), m.
+    pub lateral_offsets_m: Vec<f64>,
+    /// Pose uncertainty, margins, steps.
+    pub config: PlanConfig,
+    /// `plan.json`.
+    pub plan_file: PathBuf,
+    /// `plans.jsonl`.
+    pub plans_file: PathBuf,
+}
+
+impl PlanContext {
+    fn stations(&self) -> bool {
+        self.model.tram_speed_m_per_s.is_some()
+    }
+}
+
+/// One plan to make.
+pub struct PlanJob {
+    /// The scan it is of (its `seq`).
+    pub plan_id: u64,
+    /// The window's under-excavated cells.
+    pub under: Vec<ClassifiedCell>,
+    /// The working face, m.
+    pub face: Option<f64>,
+    /// The machine's pose at the scan.
+    pub pose: Transform<Body, Roadway>,
+    /// When the scan arrived.
+    pub received: Instant,
+}
+
+/// The inputs a plan depends on, to tell when a re-plan would give the same plan.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanKey {
+    cells: u64,
+    count: usize,
+    face: Option<u64>,
+    /// Position (m) and the machine file's angles (degrees).
+    pose: [f64; 6],
+    stations: bool,
+}
+
+impl PlanKey {
+    /// The key of `under` (the window's under-excavated cells), `face` and `pose`.
+    pub fn new(
+        under: &[ClassifiedCell],
+        face: Option<f64>,
+        pose: [f64; 6],
+        stations: bool,
+    ) -> Self {
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        for c in under {
+            c.key.hash(&mut h);
+            (c.class as u8).hash(&mut h);
+            c.points.hash(&mut h);
+            c.score.hash(&mut h);
+            c.under_point.hash(&mut h);
+            c.mean_delta_m.to_bits().hash(&mut h);
+        }
+        PlanKey {
+            cells: h.finish(),
+            count: under.len(),
+            face: face.map(f64::to_bits),
+            pose,
+            stations,
+        }
+    }
+
+    /// Whether a plan made for `self` is the plan for `other`.
+    pub fn same_plan(&self, other: &PlanKey) -> bool {
+        if (self.cells, self.count, self.face, self.stations)
+            != (other.cells, other.count, other.face, other.stations)
+        {
+            return false;
+        }
+        if !self.stations {
+            // From the pose: any other pose is another plan.
+            return self.pose == other.pose;
+        }
+        let d = (0..3)
+            .map(|i| (self.pose[i] - other.pose[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        d <= STATION_POSE_M
+            && (3..6).all(|i| angle_diff_deg(self.pose[i], other.pose[i]) <= STATION_POSE_DEG)
+    }
+}
+
+fn angle_diff_deg(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(360.0);
+    d.min(360.0 - d)
+}
+
+/// A plan made: what the state shows.
+pub struct PlanDone {
+    /// The state's `plan`.
+    pub state: PlanState,
+}
+
+/// One line of `plans.jsonl`.
+#[derive(serde::Serialize)]
+struct PlanEvent<'a> {
+    plan_id: u64,
+    state: &'a str,
+    commands: usize,
+    /// Scan received → plan written, ms.
+    latency_ms: f64,
+    /// Of which making and checking the plan, ms.
+    plan_ms: f64,
+    refused: Option<&'a str>,
+    done_unix_s: f64,
+}
+
+type Notify = Box<dyn Fn() + Send + Sync>;
+
+/// The planning thread and its two slots.
+pub struct Planner {
+    jobs: Arc<Mailbox<PlanJob>>,
+    done: Arc<Mutex<Option<PlanDone>>>,
+    notify: Arc<OnceLock<Notify>>,
+    thread: Option<JoinHandle<()>>,
+    stations: bool,
+}
+
+impl Planner {
+    /// Starts the thread.
+    pub fn start(ctx: PlanContext) -> std::io::Result<Planner> {
+        let jobs = Arc::new(Mailbox::<PlanJob>::default());
+        let done = Arc::new(Mutex::new(None));
+        let notify: Arc<OnceLock<Notify>> = Arc::new(OnceLock::new());
+        let stations = ctx.stations();
+        let (j, d, n) = (jobs.clone(), done.clone(), notify.clone());
+        let thread = std::thread::Builder::new()
+            .name("cutmap-plan".into())
+            .spawn(move || worker(ctx, &j, &d, &n))?;
+        Ok(Planner {
+            jobs,
+            done,
+            notify,
+            thread: Some(thread),
+            stations,
+        })
+    }
+
+    /// Whether plans are over stations (the pose only orders them).
+    pub fn stations(&self) -> bool {
+        self.stations
+    }
+
+    /// Called after each plan is made (the worker's wake-up). Set once.
+    pub fn on_done(&self, f: impl Fn() + Send + Sync + 'static) {
+        let _ = self.notify.set(Box::new(f));
+    }
+
+    /// Hands over a plan to make; a job still waiting is replaced.
+    pub fn submit(&self, job: PlanJob) {
+        self.jobs.put(job);
+    }
+
+    /// The newest plan made since the last call.
+    pub fn take_done(&self) -> Option<PlanDone> {
+        self.done.lock().unwrap_or_else(|e| e.into_inner()).take()
+    }
+
+    /// Makes the waiting plan, if any, stops the thread, and returns the newest plan made.
+    pub fn finish(&mut self) -> Option<PlanDone> {
+        self.jobs.close();
+        if let Some(t) = self.thread.take() {
+            if t.join().is_err() {
+                tracing::error!(target: "cutmap::live", "the planning thread panicked");
+            }
+        }
+        self.take_done()
+    }
+}
+
+impl Drop for Planner {
+    fn drop(&mut self) {
+        self.jobs.close();
+    }
+}
+
+fn worker(
+    ctx: PlanContext,
+    jobs: &Mailbox<PlanJob>,
+    done: &Mutex<Option<PlanDone>>,
+    notify: &OnceLock<Notify>,
+) {
+    let mut log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&ctx.plans_file)
+        .map_err(|e| tracing::warn!("cannot open {}: {e}", ctx.plans_file.display()))
+        .ok();
+    loop {
+        let job = match jobs.take(Duration::from_secs(1)) {
+            Taken::Item(j) => j,
+            Taken::Timeout => continue,
+            Taken::Closed => return,
+        };
+        let t0 = Instant::now();
+        // A panic in the planner must not stop the map: the plan is refused instead.
+        let planned = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| make(&ctx, &job)))
+            .unwrap_or_else(|_| {
+                Err("the planner panicked (a bug: please report it with the recording)".into())
+            });
+        let mut state = match planned {
+            Ok((p, c)) => {
+                let doc =
+                    serde_json::json!({"plan_id": job.plan_id, "state": "planned", "plan": p});
+                if let Err(e) = cutmap_io::report::write_json(&ctx.plan_file, &doc) {
+                    tracing::warn!("cannot write {}: {e}", ctx.plan_file.display());
+                }
+                p.summary(job.plan_id, &c)
+            }
+            Err(why) => PlanState::refused(job.plan_id, &why),
+        };
+        state.plan_ms = t0.elapsed().as_secs_f64() * 1e3;
+        state.latency_ms = job.received.elapsed().as_secs_f64() * 1e3;
+        if let Some(f) = log.as_mut() {
+            let e = PlanEvent {
+                plan_id: job.plan_id,
+                state: if state.refused.is_some() {
+                    "refused"
+                } else {
+                    "planned"
+                },
+                commands: state.commands,
+                latency_ms: state.latency_ms,
+                plan_ms: state.plan_ms,
+                refused: state.refused.as_deref(),
+                done_unix_s: unix_now(),
+            };
+            let mut line = serde_json::to_vec(&e).unwrap_or_default();
+            line.push(b'\n');
+            if let Err(err) = f.write_all(&line) {
+                tracing::warn!("cannot append to {}: {err}", ctx.plans_file.display());
+            }
+        }
+        tracing::info!(
+            target: "cutmap::live",
+            "plan {}: {} commands{} in {:.1} ms, {:.1} ms after its scan arrived",
+            job.plan_id,
+            state.commands,
+            state.refused.as_deref().map_or(String::new(), |r| format!(" (refused: {r})")),
+            state.plan_ms,
+            state.latency_ms
+        );
+        *done.lock().unwrap_or_else(|e| e.into_inner()) = Some(PlanDone { state });
+        if let Some(f) = notify.get() {
+            f();
+        }
+    }
+}
+
+/// The plan of the live loop: from the machine's pose, or (with a crawler speed in the
+/// machine file) over the stations that reach every target.
+#[derive(serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+enum LivePlan {
+    Here(Box<cutmap_core::plan::Plan>),
+    Stations(Box<cutmap_core::plan::StationsPlan>),
+}
+
+fn make(ctx: &PlanContext, job: &PlanJob) -> Result<(LivePlan, SafetyChecks), String> {
+    let (design, model, config) = (&ctx.design, &ctx.model, &ctx.config);
+    if ctx.stations() {
+        // Where to stand and what to cut, as `plan --stations auto`, from here.
+        let targets = PlanTargets::new(design, &job.under, model, job.face, config)
+            .map_err(|e| e.to_string())?;
+        let st = StationConfig {
+            lateral_offsets_m: ctx.lateral_offsets_m.clone(),
+            ..StationConfig::default()
+        };
+        let choice = choose_stations(&targets, &st, Some(&job.pose)).map_err(|e| e.to_string())?;
+        let sp = plan_stations(&targets, &choice, Some(&job.pose)).map_err(|e| e.to_string())?;
+        let c = check_stations_safety(&sp, design, model, job.face, &config.pose_uncertainty)
+            .map_err(|(k, ch, e)| {
+                format!(
+                    "the independent safety re-check rejected station {k} (chainage {ch:.2} m): {e}"
+                )
+            })?;
+        return Ok((LivePlan::Stations(Box::new(sp)), c));
+    }
+    let p =
+        plan(design, &job.under, model, &job.pose, job.face, config).map_err(|e| e.to_string())?;
+    let c = check_command_safety_with(
+        design,
+        model,
+        &job.pose,
+        &p.commands,
+        job.face,
+        &config.pose_uncertainty,
+    )
+    .map_err(|e| format!("the independent safety re-check rejected the plan: {e}"))?;
+    Ok((LivePlan::Here(Box::new(p)), c))
+}
+
+impl LivePlan {
+    fn summary(&self, plan_id: u64, c: &SafetyChecks) -> PlanState {
+        let clearance = c.min_clearance_m.is_finite().then_some(c.min_clearance_m);
+        let mut s = PlanState::refused(plan_id, "");
+        s.refused = None;
+        s.min_clearance_m = clearance;
+        match self {
+            LivePlan::Here(p) => {
+                s.commands = p.commands.len();
+                s.regions = p.regions.len();
+                s.unreachable = p.unreachable.len();
+                s.total_time_s = p.total_time_s;
+            }
+            LivePlan::Stations(sp) => {
+                s.commands = sp.commands;
+                s.regions = sp.stations.iter().map(|r| r.plan.regions.len()).sum();
+                s.unreachable = sp.choice.unreached.len();
+                s.total_time_s = sp.total_time_s;
+                s.stations = Some(sp.stations.len());
+                s.first_station_chainage_m = sp.stations.first().map(|r| r.spot.chainage_m);
+            }
+        }
+        s
+    }
+}
+
+/// Only the under-excavated cells of a window (what a plan reads).
+pub fn under_cells(cells: Vec<ClassifiedCell>) -> Vec<ClassifiedCell> {
+    cells
+        .into_iter()
+        .filter(|c| c.class == CellClass::Under)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(pose: [f64; 6], stations: bool) -> PlanKey {
+        PlanKey::new(&[], Some(10.0), pose, stations)
+    }
+
+    #[test]
+    fn a_stations_plan_stands_within_its_pose_bounds_a_pose_plan_does_not() {
+        let p = [1.0, 0.0, 0.0, 0.0, 0.0, 359.5];
+        let q = [1.2, 0.0, 0.0, 0.0, 0.0, 1.0];
+        assert!(key(p, true).same_plan(&key(q, true)));
+        assert!(!key(p, false).same_plan(&key(q, false)));
+        assert!(key(p, false).same_plan(&key(p, false)));
+        let far = [1.3, 0.0, 0.0, 0.0, 0.0, 359.5];
+        assert!(!key(p, true).same_plan(&key(far, true)));
+        let turned = [1.0, 0.0, 0.0, 0.0, 0.0, 2.0];
+        assert!(!key(p, true).same_plan(&key(turned, true)));
+        assert!(!key(p, true).same_plan(&PlanKey::new(&[], Some(10.1), p, true)));
+    }
+}
