@@ -267,6 +267,35 @@ fn a_folder_with_files_continues_with_the_next_number_and_overwrites_nothing() {
     }
     assert!(Recorder::open(&dir, "a/b", 1).is_err());
     assert!(Recorder::open(&dir, "", 1).is_err());
+
+    // Numbered at least `first` (after a snapshot's last file, the folder emptied), and
+    // after the last file if that is later.
+    let empty = scratch("rec-from");
+    let mut rec = Recorder::open_from(&empty, "live", 1 << 20, 8).unwrap();
+    let p = rec.append(&m.0, m.1, m.2, m.2, &m.3).unwrap();
+    assert_eq!(p.file, "live-000008.mcap");
+    rec.finish().unwrap();
+    let mut rec = Recorder::open_from(&empty, "live", 1 << 20, 3).unwrap();
+    assert_eq!(
+        rec.append(&m.0, m.1, m.2, m.2, &m.3).unwrap().file,
+        "live-000009.mcap"
+    );
+    rec.finish().unwrap();
+}
+
+#[test]
+fn positions_order_by_file_number_then_index() {
+    let at = |file: &str, index| LogPosition {
+        file: file.into(),
+        index,
+    };
+    assert_eq!(at("live-000012.mcap", 0).file_number(), Some(12));
+    assert_eq!(at("live-1000000.mcap", 0).file_number(), Some(1_000_000));
+    assert_eq!(at("live-01.mcap", 0).file_number(), None);
+    assert_eq!(at("rec.mcap", 0).file_number(), None);
+    // By name, "live-1000000" sorts before "live-999999"; in recording order it follows.
+    assert!(at("live-999999.mcap", 7).order_key() < at("live-1000000.mcap", 0).order_key());
+    assert!(at("live-000003.mcap", 2).order_key() < at("live-000003.mcap", 10).order_key());
 }
 
 #[test]

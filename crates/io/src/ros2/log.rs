@@ -87,6 +87,26 @@ fn werr(path: &Path, e: McapError) -> IoError {
     }
 }
 
+impl LogPosition {
+    /// The number of a recorder's file (`live-000012.mcap` → 12), if it has one.
+    pub fn file_number(&self) -> Option<u64> {
+        let stem = self.file.strip_suffix(".mcap")?;
+        let digits = &stem[stem.rfind('-')? + 1..];
+        (digits.len() >= 6 && digits.bytes().all(|b| b.is_ascii_digit()))
+            .then(|| digits.parse().ok())
+            .flatten()
+    }
+
+    /// Recording order: by file number (numerically: `live-1000000` follows
+    /// `live-999999`), then index; a file without a number sorts by name, first.
+    pub fn order_key(&self) -> (u64, &str, u64) {
+        match self.file_number() {
+            Some(n) => (n, "", self.index),
+            None => (0, self.file.as_str(), self.index),
+        }
+    }
+}
+
 /// Where a message went: file name (no folder) and its 0-based index in that file.
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
 pub struct LogPosition {
@@ -176,6 +196,18 @@ impl Recorder {
     /// Errors: a prefix that is empty or holds a path separator, a folder that cannot be
     /// created or listed, a file that cannot be created.
     pub fn open(dir: &Path, prefix: &str, rotate_bytes: u64) -> Result<Recorder, IoError> {
+        Self::open_from(dir, prefix, rotate_bytes, 1)
+    }
+
+    /// [`Recorder::open`], numbering the first file at least `first`: a reader that keeps
+    /// positions (a map snapshot naming `live-000007.mcap#12`) must never see a later
+    /// message under an earlier name, even if the folder's files were deleted meanwhile.
+    pub fn open_from(
+        dir: &Path,
+        prefix: &str,
+        rotate_bytes: u64,
+        first: u64,
+    ) -> Result<Recorder, IoError> {
         if prefix.is_empty() || prefix.contains(['/', '\\']) || prefix.starts_with('.') {
             return Err(IoError::io(
                 dir,
@@ -194,7 +226,7 @@ impl Recorder {
             dir: dir.to_path_buf(),
             prefix: prefix.to_string(),
             rotate_bytes,
-            next: last + 1,
+            next: (last + 1).max(first),
             current: None,
             sequences: HashMap::new(),
         };
