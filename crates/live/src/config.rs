@@ -12,10 +12,11 @@
 //! [ros]
 //! domain = 0
 //! cloud_topic = "/lidar/points"      # sensor_msgs/msg/PointCloud2, lidar frame
-//! pose_topic = "/machine/pose"       # body pose in the roadway frame; "" = fixed_pose
+//! pose_topic = "/machine/pose"       # body pose in the roadway frame; "" = pose_list or fixed_pose
 //! pose_type = "PoseStamped"          # or "Odometry"
 //! max_pose_gap_ms = 50               # a scan's pose must lie this close to its stamp
 //! pose_wait_ms = 200                 # how long a scan waits for the pose after it
+//! # pose_list = "poses.txt"          # stamp_s x y z a1 a2 a3 per scan (pose_list.rs)
 //! # fixed_pose = { position_m = [5, 0, 0], angles_deg = [0, 0, 0] }
 //!
 //! [state]
@@ -80,6 +81,7 @@ struct RawRos {
     pose_type: String,
     max_pose_gap_ms: f64,
     pose_wait_ms: f64,
+    pose_list: String,
     fixed_pose: Option<RawFixedPose>,
 }
 
@@ -92,6 +94,7 @@ impl Default for RawRos {
             pose_type: "PoseStamped".into(),
             max_pose_gap_ms: 50.0,
             pose_wait_ms: 200.0,
+            pose_list: String::new(),
             fixed_pose: None,
         }
     }
@@ -168,6 +171,8 @@ pub enum PoseSource {
         /// Its type.
         ty: MsgType,
     },
+    /// A pose per scan from a list, by header stamp (`pose_list.rs`).
+    List(std::sync::Arc<crate::pose_list::PoseList>),
     /// One pose for every scan: position (m) and angles (degrees, the machine file's
     /// `[navigation] rotation` order).
     Fixed {
@@ -233,7 +238,7 @@ pub struct LiveConfig {
 impl Default for LiveConfig {
     fn default() -> Self {
         // The defaults of the raw file are valid by construction.
-        check(Raw::default(), &|field, msg| ConfigError::Invalid {
+        check(Raw::default(), None, &|field, msg| ConfigError::Invalid {
             path: "(defaults)".into(),
             line: 0,
             field: field.into(),
@@ -248,7 +253,11 @@ impl LiveConfig {
     pub fn load(path: &Path) -> Result<LiveConfig, ConfigError> {
         let f = TomlFile::<Raw>::load(path)?;
         let raw = f.value.clone();
-        check(raw, &|field, msg| f.invalid(field, msg))
+        let dir = match path.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => Path::new("."),
+        };
+        check(raw, Some(dir), &|field, msg| f.invalid(field, msg))
     }
 }
 
@@ -271,7 +280,12 @@ fn endpoint_ok(e: &str) -> Result<(), String> {
         })
 }
 
-fn check(raw: Raw, bad: &dyn Fn(&str, String) -> ConfigError) -> Result<LiveConfig, ConfigError> {
+/// Checks the raw file; `dir` (the file's folder) resolves `pose_list`.
+fn check(
+    raw: Raw,
+    dir: Option<&Path>,
+    bad: &dyn Fn(&str, String) -> ConfigError,
+) -> Result<LiveConfig, ConfigError> {
     let z = raw.zenoh;
     if z.mode != "peer" && z.mode != "client" {
         return Err(bad(
@@ -306,11 +320,23 @@ fn check(raw: Raw, bad: &dyn Fn(&str, String) -> ConfigError) -> Result<LiveConf
             ),
         ));
     }
-    let pose = if r.pose_topic.is_empty() {
+    let pose = if !r.pose_list.is_empty() {
+        if !r.pose_topic.is_empty() || r.fixed_pose.is_some() {
+            return Err(bad(
+                "ros.pose_list",
+                "give one of pose_topic, pose_list and fixed_pose (set pose_topic = \"\" for a pose list)"
+                    .into(),
+            ));
+        }
+        let p = dir.unwrap_or(Path::new(".")).join(&r.pose_list);
+        let list = crate::pose_list::PoseList::load(&p)
+            .map_err(|e| bad("ros.pose_list", e.to_string()))?;
+        PoseSource::List(std::sync::Arc::new(list))
+    } else if r.pose_topic.is_empty() {
         let Some(f) = r.fixed_pose else {
             return Err(bad(
                 "ros.fixed_pose",
-                "no pose_topic and no fixed_pose: expected one of them".into(),
+                "no pose_topic, no pose_list and no fixed_pose: expected one of them".into(),
             ));
         };
         if f.position_m

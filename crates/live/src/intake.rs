@@ -37,12 +37,29 @@ pub struct IntakeCounters {
     pub refused: AtomicU64,
 }
 
+/// Where and how the recording is written.
+#[derive(Clone, Debug)]
+pub struct LogSpec {
+    /// The folder.
+    pub dir: std::path::PathBuf,
+    /// File names `<prefix>-NNNNNN.mcap`.
+    pub prefix: &'static str,
+    /// A new file past this size, bytes.
+    pub rotate_bytes: u64,
+    /// Files are numbered at least this (after the snapshot's last).
+    pub first_file: u64,
+}
+
+impl LogSpec {
+    fn open(&self) -> Result<Recorder, cutmap_io::IoError> {
+        Recorder::open_from(&self.dir, self.prefix, self.rotate_bytes, self.first_file)
+    }
+}
+
 /// What the receiving side needs.
 pub struct Intake {
     recorder: Mutex<Recorder>,
-    log_dir: std::path::PathBuf,
-    log_prefix: &'static str,
-    rotate_bytes: u64,
+    log: LogSpec,
     poses: Arc<PoseHub>,
     scans: Arc<Mailbox<ScanMsg>>,
     cloud_topic: String,
@@ -52,23 +69,19 @@ pub struct Intake {
 }
 
 impl Intake {
-    /// An intake recording into a [`Recorder`] of `log_dir` (files `<prefix>-N.mcap`,
-    /// rotated past `rotate_bytes`), for the cloud topic and the pose topic.
+    /// An intake recording into a [`Recorder`] as `log` says, for the cloud topic and the
+    /// pose topic.
     pub fn new(
-        log_dir: &std::path::Path,
-        log_prefix: &'static str,
-        rotate_bytes: u64,
+        log: LogSpec,
         poses: Arc<PoseHub>,
         scans: Arc<Mailbox<ScanMsg>>,
         cloud_topic: String,
         pose: Option<(String, MsgType)>,
     ) -> anyhow::Result<Intake> {
-        let recorder = Recorder::open(log_dir, log_prefix, rotate_bytes)?;
+        let recorder = log.open()?;
         Ok(Intake {
             recorder: Mutex::new(recorder),
-            log_dir: log_dir.to_path_buf(),
-            log_prefix,
-            rotate_bytes,
+            log,
             poses,
             scans,
             cloud_topic,
@@ -117,7 +130,7 @@ impl Intake {
                     &format!("cannot record it ({e}): kept out of the map"),
                 );
                 let mut r = self.recorder.lock().unwrap_or_else(|e| e.into_inner());
-                match Recorder::open(&self.log_dir, self.log_prefix, self.rotate_bytes) {
+                match self.log.open() {
                     Ok(fresh) => *r = fresh,
                     Err(e) => {
                         tracing::error!(target: "cutmap::live", "cannot start a new recording file: {e}")

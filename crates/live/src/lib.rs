@@ -20,6 +20,7 @@ pub mod config;
 pub mod intake;
 pub mod mailbox;
 pub mod planner;
+pub mod pose_list;
 pub mod poses;
 pub mod recover;
 pub mod replay;

@@ -41,7 +41,7 @@ pub fn recover(live: &mut LiveMap, log_dir: &Path) -> Result<Recovered> {
     let cfg = live.config().clone();
     let pose_topic = match &cfg.ros.pose {
         PoseSource::Topic { topic, ty } => Some((topic.clone(), *ty)),
-        PoseSource::Fixed { .. } => None,
+        PoseSource::Fixed { .. } | PoseSource::List(_) => None,
     };
     let gap = cfg.ros.max_pose_gap_ns;
     let mut pending: VecDeque<Decoded> = VecDeque::new();
@@ -80,7 +80,10 @@ pub fn recover(live: &mut LiveMap, log_dir: &Path) -> Result<Recovered> {
                     }
                 }
             } else if ty == Some(MsgType::PointCloud2) && m.topic == cfg.ros.cloud_topic {
-                if after.as_ref().is_some_and(|a| pos <= *a) {
+                if after
+                    .as_ref()
+                    .is_some_and(|a| pos.order_key() <= a.order_key())
+                {
                     out.in_snapshot += 1;
                     if after.as_ref() == Some(&pos) {
                         // The snapshot's last scan: its stamp is what the next must follow

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Result};
 
 use crate::config::{LiveConfig, PoseSource};
-use crate::intake::Intake;
+use crate::intake::{Intake, LogSpec};
 use crate::mailbox::{Mailbox, Taken};
 use crate::poses::PoseHub;
 use crate::recover::recover;
@@ -129,12 +129,20 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
     }
     let pose_topic = match &cfg.ros.pose {
         PoseSource::Topic { topic, ty } => Some((topic.clone(), *ty)),
-        PoseSource::Fixed { .. } => None,
+        PoseSource::Fixed { .. } | PoseSource::List(_) => None,
     };
     let intake = Arc::new(Intake::new(
-        &live.paths().log_dir(),
-        LOG_PREFIX,
-        cfg.state.log_rotate_bytes,
+        LogSpec {
+            dir: live.paths().log_dir(),
+            prefix: LOG_PREFIX,
+            rotate_bytes: cfg.state.log_rotate_bytes,
+            // Numbered after the snapshot's last scan's file even if the recording was
+            // deleted: recovery takes every position after that one as new.
+            first_file: live
+                .last_mapped_position()
+                .and_then(|p| p.file_number())
+                .map_or(1, |n| n + 1),
+        },
         hub.clone(),
         mailbox.clone(),
         cfg.ros.cloud_topic.clone(),
@@ -170,7 +178,7 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
                 let run = crate::twin::scenario(*lidar, *scans)?.run()?;
                 let (cloud, pose) = match &cfg.ros.pose {
                     PoseSource::Topic { topic, .. } => (cfg.ros.cloud_topic.clone(), topic.clone()),
-                    PoseSource::Fixed { .. } => {
+                    PoseSource::Fixed { .. } | PoseSource::List(_) => {
                         bail!("--twin publishes its poses: the configuration needs a pose_topic")
                     }
                 };

@@ -368,6 +368,7 @@ impl LiveMap {
                 position_m,
                 angles_deg,
             } => (*position_m, *angles_deg, 0),
+            PoseSource::List(list) => list.at(stamp, self.cfg.ros.max_pose_gap_ns)?,
             PoseSource::Topic { topic, .. } => match pose_at(stamp) {
                 PoseMatch::Found(p, gap) => {
                     let r = p.orientation.to_rotation_matrix().into_inner();

@@ -108,3 +108,78 @@ fn kill_9_at_random_moments_loses_no_received_scan() {
         assert_same_map(&state.join("map.cutmap"), &reference.join("map.cutmap"));
     }
 }
+
+/// The recording deleted (to free the disk, say) after a run: the next run's recording is
+/// numbered after the snapshot's last file, so a crash in it loses no scan — recovery
+/// takes every position after the snapshot's last one as new, and a new file under an
+/// old name would have its first scans taken for ones already in the map.
+#[test]
+fn a_deleted_recording_does_not_make_a_later_crash_lose_scans() {
+    let dir = scratch("crash-deleted-log");
+    let sc = twin::scenario(TwinLidar::Beams(16), 6).unwrap();
+    let (design, machine) = twin::write_files(&sc, &dir).unwrap();
+    let run = sc.run().unwrap();
+    let msgs = twin::twin_messages(
+        &run,
+        Duration::from_millis(600),
+        "/lidar/points",
+        "/machine/pose",
+    );
+    let as_log: Vec<_> = msgs
+        .iter()
+        .map(|(t, ty, ns, b)| (t.clone(), *ty, *ns as u64, b.clone()))
+        .collect();
+    let rec = dir.join("rec.mcap");
+    write_mcap(&rec, &as_log).unwrap();
+    // No snapshot but the one at stop.
+    let config = live_toml(&dir, free_port(), 1000, "");
+    let state = dir.join("state");
+    replay_into(&design, &machine, &config, &rec, &state, &["--fast"]);
+    let first = cutmap_io::mapfile::read_map(&state.join("map.cutmap"))
+        .unwrap()
+        .meta
+        .scans
+        .len();
+    assert_eq!(first, 6);
+    std::fs::remove_dir_all(state.join("log")).unwrap();
+
+    // A second run, killed after a few scans.
+    let mut live = LiveProc::start(&live_args(
+        &design,
+        &machine,
+        &state,
+        &config,
+        &[OsStr::new("--replay"), rec.as_os_str()],
+    ));
+    live.wait_for("Mapped", 3, Duration::from_secs(120));
+    live.child.kill().unwrap(); // SIGKILL
+    let _ = live.finish(Duration::from_secs(30));
+    let names: Vec<String> = std::fs::read_dir(state.join("log"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(
+        names,
+        vec!["live-000002.mcap".to_string()],
+        "numbered after the snapshot's file"
+    );
+    let received = recorded_scans(&state);
+    assert!(received >= 3);
+    let mut r = LiveProc::start(&live_args(
+        &design,
+        &machine,
+        &state,
+        &config,
+        &[OsStr::new("--recover-only")],
+    ));
+    assert!(
+        r.finish(Duration::from_secs(300)).success(),
+        "recovery failed"
+    );
+    let snap = cutmap_io::mapfile::read_map(&state.join("map.cutmap")).unwrap();
+    assert_eq!(
+        snap.meta.scans.len(),
+        first + received,
+        "every received scan is in the map"
+    );
+}
