@@ -1147,6 +1147,17 @@ pub struct ScanEntry {
     pub line: usize,
 }
 
+/// The columns of one line of a scan list (or a list like it): whitespace or commas
+/// separate them, `#` starts a comment; `None` for a line with none.
+pub fn list_columns(line: &str) -> Option<Vec<&str>> {
+    let l = line.split('#').next().unwrap_or("").trim();
+    (!l.is_empty()).then(|| {
+        l.split(|c: char| c == ',' || c.is_whitespace())
+            .filter(|c| !c.is_empty())
+            .collect()
+    })
+}
+
 /// Reads a scan list: one scan per line, `file x_m y_m z_m yaw_deg pitch_deg roll_deg`
 /// (whitespace or commas), `#` comments and blank lines ignored. Files are resolved
 /// relative to the list's folder and must stay inside it (see [`load_scan_list_with`]).
@@ -1178,14 +1189,9 @@ pub fn load_scan_list_with(
     };
     let mut out = Vec::new();
     for (n, raw) in text.lines().enumerate() {
-        let l = raw.split('#').next().unwrap_or("").trim();
-        if l.is_empty() {
+        let Some(cols) = list_columns(raw) else {
             continue;
-        }
-        let cols: Vec<&str> = l
-            .split(|c: char| c == ',' || c.is_whitespace())
-            .filter(|c| !c.is_empty())
-            .collect();
+        };
         let bad = |message: String| ConfigError::Syntax {
             path: path.into(),
             line: n + 1,

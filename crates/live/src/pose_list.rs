@@ -79,14 +79,9 @@ impl PoseList {
         const NAMES: [&str; 6] = ["x_m", "y_m", "z_m", "a1_deg", "a2_deg", "a3_deg"];
         for (n, raw) in text.lines().enumerate() {
             let line = n + 1;
-            let l = raw.split('#').next().unwrap_or("").trim();
-            if l.is_empty() {
+            let Some(cols) = cutmap_io::config::list_columns(raw) else {
                 continue;
-            }
-            let cols: Vec<&str> = l
-                .split(|c: char| c == ',' || c.is_whitespace())
-                .filter(|c| !c.is_empty())
-                .collect();
+            };
             if cols.len() != 7 {
                 return Err(at(
                     line,

@@ -4,7 +4,6 @@
 
 mod common;
 
-use std::ffi::OsStr;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -53,13 +52,7 @@ fn kill_9_at_random_moments_loses_no_received_scan() {
     let kills_ms = [900u64, 2300, 3500, 4700];
     for (trial, kill_ms) in kills_ms.iter().enumerate() {
         let state = dir.join(format!("killed{trial}"));
-        let mut live = LiveProc::start(&live_args(
-            &design,
-            &machine,
-            &state,
-            &config,
-            &[OsStr::new("--replay"), rec.as_os_str()],
-        ));
+        let mut live = start_replay(&design, &machine, &state, &config, &rec);
         let t0 = Instant::now();
         while !state.join("log").exists() && t0.elapsed() < Duration::from_secs(60) {
             std::thread::sleep(Duration::from_millis(5));
@@ -71,17 +64,7 @@ fn kill_9_at_random_moments_loses_no_received_scan() {
         eprintln!("trial {trial}: killed after {kill_ms} ms with {received} scans received");
 
         // Restart: recover from the recording, stop.
-        let mut r = LiveProc::start(&live_args(
-            &design,
-            &machine,
-            &state,
-            &config,
-            &[OsStr::new("--recover-only")],
-        ));
-        assert!(
-            r.finish(Duration::from_secs(300)).success(),
-            "recovery failed"
-        );
+        recover_only(&design, &machine, &state, &config);
         let snap = cutmap_io::mapfile::read_map(&state.join("map.cutmap")).unwrap();
         assert_eq!(
             snap.meta.scans.len(),
@@ -144,13 +127,7 @@ fn a_deleted_recording_does_not_make_a_later_crash_lose_scans() {
     std::fs::remove_dir_all(state.join("log")).unwrap();
 
     // A second run, killed after a few scans.
-    let mut live = LiveProc::start(&live_args(
-        &design,
-        &machine,
-        &state,
-        &config,
-        &[OsStr::new("--replay"), rec.as_os_str()],
-    ));
+    let mut live = start_replay(&design, &machine, &state, &config, &rec);
     live.wait_for("Mapped", 3, Duration::from_secs(120));
     live.child.kill().unwrap(); // SIGKILL
     let _ = live.finish(Duration::from_secs(30));
@@ -165,17 +142,7 @@ fn a_deleted_recording_does_not_make_a_later_crash_lose_scans() {
     );
     let received = recorded_scans(&state);
     assert!(received >= 3);
-    let mut r = LiveProc::start(&live_args(
-        &design,
-        &machine,
-        &state,
-        &config,
-        &[OsStr::new("--recover-only")],
-    ));
-    assert!(
-        r.finish(Duration::from_secs(300)).success(),
-        "recovery failed"
-    );
+    recover_only(&design, &machine, &state, &config);
     let snap = cutmap_io::mapfile::read_map(&state.join("map.cutmap")).unwrap();
     assert_eq!(
         snap.meta.scans.len(),

@@ -9,7 +9,6 @@ mod common;
 use std::ffi::OsStr;
 use std::fmt::Write as _;
 use std::process::Command;
-use std::time::Duration;
 
 use common::*;
 use cutmap_io::ros2::{decode_point_cloud2, read_log};
@@ -19,18 +18,7 @@ fn a_pose_list_maps_a_recording_as_detect_maps_its_scan_list() {
     let dir = scratch("pose-list");
     // The twin's scans and measured poses: files and a recording.
     let sim = dir.join("sim");
-    let o = Command::new(cutmap_exe())
-        .args(["simulate", "--out"])
-        .arg(&sim)
-        .arg("--mcap")
-        .arg(dir.join("twin.mcap"))
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "simulate: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    simulate_mcap(&sim, &dir.join("twin.mcap"));
     // The poses of simulate's scan list, line by line (the numbers as written).
     let poses: Vec<Vec<String>> = std::fs::read_to_string(sim.join("scans.txt"))
         .unwrap()
@@ -75,18 +63,8 @@ fn a_pose_list_maps_a_recording_as_detect_maps_its_scan_list() {
     .unwrap();
     let (design, machine) = (sim.join("design.toml"), sim.join("machine.toml"));
     let state = dir.join("live");
-    let mut live = LiveProc::start(&live_args(
-        &design,
-        &machine,
-        &state,
-        &config,
-        &[
-            OsStr::new("--replay"),
-            dir.join("twin.mcap").as_os_str(),
-            OsStr::new("--fast"),
-        ],
-    ));
-    assert!(live.finish(Duration::from_secs(300)).success());
+    let rec = dir.join("twin.mcap");
+    replay_into(&design, &machine, &config, &rec, &state, &["--fast"]);
     let s = common::state(&state);
     assert_eq!(s["counters"]["scans_mapped"], poses.len() as u64, "{s:#}");
     // The live map's recorded poses are the list's numbers.
@@ -102,22 +80,7 @@ fn a_pose_list_maps_a_recording_as_detect_maps_its_scan_list() {
         assert_eq!(got, want);
     }
     let out = dir.join("detect");
-    let o = Command::new(cutmap_exe())
-        .args(["detect", "--no-pictures", "--design"])
-        .arg(&design)
-        .arg("--machine")
-        .arg(&machine)
-        .arg("--scan-list")
-        .arg(dir.join("scans.txt"))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "detect: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    detect_scan_list(&design, &machine, &dir.join("scans.txt"), &out);
     assert_same_map(&state.join("map.cutmap"), &out.join("map.cutmap"));
 
     // A list that lacks the last scan's pose: that scan is refused, naming the list.
@@ -128,18 +91,7 @@ fn a_pose_list_maps_a_recording_as_detect_maps_its_scan_list() {
         .collect();
     std::fs::write(dir.join("poses.txt"), short).unwrap();
     let state2 = dir.join("live-short");
-    let mut live = LiveProc::start(&live_args(
-        &design,
-        &machine,
-        &state2,
-        &config,
-        &[
-            OsStr::new("--replay"),
-            dir.join("twin.mcap").as_os_str(),
-            OsStr::new("--fast"),
-        ],
-    ));
-    assert!(live.finish(Duration::from_secs(300)).success());
+    replay_into(&design, &machine, &config, &rec, &state2, &["--fast"]);
     let s = common::state(&state2);
     assert_eq!(s["counters"]["scans_refused"], 1, "{s:#}");
     let last = events(&state2).pop().unwrap();

@@ -4,7 +4,6 @@
 mod common;
 
 use std::ffi::OsStr;
-use std::process::Command;
 use std::time::Duration;
 
 use common::*;
@@ -87,18 +86,7 @@ fn the_twin_live_its_recording_and_simulate_mcap_give_one_map() {
 
     // `cutmap simulate --mcap`: the twin's messages written by the batch command.
     let sim = dir.join("sim");
-    let o = Command::new(cutmap_exe())
-        .args(["simulate", "--out"])
-        .arg(&sim)
-        .arg("--mcap")
-        .arg(dir.join("twin.mcap"))
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "simulate: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    simulate_mcap(&sim, &dir.join("twin.mcap"));
     let c = dir.join("from-simulate");
     let mut r = LiveProc::start(&live_args(
         &design,

@@ -175,21 +175,6 @@ fn a_python_ros2_publisher_feeds_the_same_map_as_detect() {
     // `cutmap detect` on the same points with the same poses: the same map, to the bit.
     std::fs::write(dir.join("scans.txt"), &detect_list).unwrap();
     let out_dir = dir.join("detect");
-    let d = Command::new(cutmap_exe())
-        .args(["detect", "--no-pictures", "--design"])
-        .arg(&design)
-        .arg("--machine")
-        .arg(&machine)
-        .arg("--scan-list")
-        .arg(dir.join("scans.txt"))
-        .arg("--out")
-        .arg(&out_dir)
-        .output()
-        .unwrap();
-    assert!(
-        d.status.success(),
-        "detect: {}",
-        String::from_utf8_lossy(&d.stderr)
-    );
+    detect_scan_list(&design, &machine, &dir.join("scans.txt"), &out_dir);
     assert_same_map(&state.join("map.cutmap"), &out_dir.join("map.cutmap"));
 }

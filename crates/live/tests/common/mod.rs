@@ -251,3 +251,71 @@ pub fn events(state: &Path) -> Vec<serde_json::Value> {
 pub fn state(state: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(state.join("state.json")).unwrap()).unwrap()
 }
+
+/// `cutmap detect --scan-list` of `scan_list` into `out` (its map is `out/map.cutmap`).
+pub fn detect_scan_list(design: &Path, machine: &Path, scan_list: &Path, out: &Path) {
+    let d = Command::new(cutmap_exe())
+        .args(["detect", "--no-pictures", "--design"])
+        .arg(design)
+        .arg("--machine")
+        .arg(machine)
+        .arg("--scan-list")
+        .arg(scan_list)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        d.status.success(),
+        "detect: {}",
+        String::from_utf8_lossy(&d.stderr)
+    );
+}
+
+/// `cutmap-live --recover-only` on a state folder; it must succeed.
+pub fn recover_only(design: &Path, machine: &Path, state: &Path, config: &Path) {
+    let mut r = LiveProc::start(&live_args(
+        design,
+        machine,
+        state,
+        config,
+        &["--recover-only".as_ref()],
+    ));
+    assert!(
+        r.finish(Duration::from_secs(300)).success(),
+        "recovery failed"
+    );
+}
+
+/// `cutmap simulate --out OUT --mcap MCAP`: the twin's scans as files and as a recording.
+pub fn simulate_mcap(out: &Path, mcap: &Path) {
+    let o = Command::new(cutmap_exe())
+        .args(["simulate", "--out"])
+        .arg(out)
+        .arg("--mcap")
+        .arg(mcap)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "simulate: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// A replay of `rec` at its recorded pace into `state`, running.
+pub fn start_replay(
+    design: &Path,
+    machine: &Path,
+    state: &Path,
+    config: &Path,
+    rec: &Path,
+) -> LiveProc {
+    LiveProc::start(&live_args(
+        design,
+        machine,
+        state,
+        config,
+        &["--replay".as_ref(), rec.as_os_str()],
+    ))
+}
