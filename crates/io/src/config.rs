@@ -1147,15 +1147,24 @@ pub struct ScanEntry {
     pub line: usize,
 }
 
+/// Columns [`list_columns`] keeps; the rest of a line is only counted (a 64 MiB line of
+/// commas must not become a vector of 32 M slices).
+pub const LIST_COLUMNS_KEPT: usize = 16;
+
 /// The columns of one line of a scan list (or a list like it): whitespace or commas
-/// separate them, `#` starts a comment; `None` for a line with none.
-pub fn list_columns(line: &str) -> Option<Vec<&str>> {
+/// separate them, `#` starts a comment. The first [`LIST_COLUMNS_KEPT`] and how many there
+/// are; `None` for a line with none.
+pub fn list_columns(line: &str) -> Option<(Vec<&str>, usize)> {
     let l = line.split('#').next().unwrap_or("").trim();
-    (!l.is_empty()).then(|| {
-        l.split(|c: char| c == ',' || c.is_whitespace())
-            .filter(|c| !c.is_empty())
-            .collect()
-    })
+    if l.is_empty() {
+        return None;
+    }
+    let mut it = l
+        .split(|c: char| c == ',' || c.is_whitespace())
+        .filter(|c| !c.is_empty());
+    let kept: Vec<&str> = it.by_ref().take(LIST_COLUMNS_KEPT).collect();
+    let count = kept.len() + it.count();
+    Some((kept, count))
 }
 
 /// Reads a scan list: one scan per line, `file x_m y_m z_m yaw_deg pitch_deg roll_deg`
@@ -1189,7 +1198,7 @@ pub fn load_scan_list_with(
     };
     let mut out = Vec::new();
     for (n, raw) in text.lines().enumerate() {
-        let Some(cols) = list_columns(raw) else {
+        let Some((cols, count)) = list_columns(raw) else {
             continue;
         };
         let bad = |message: String| ConfigError::Syntax {
@@ -1197,10 +1206,10 @@ pub fn load_scan_list_with(
             line: n + 1,
             message,
         };
-        if cols.len() != 7 {
+        if count != 7 {
             return Err(bad(format!(
                 "{} columns: expected 7: file x_m y_m z_m yaw_deg pitch_deg roll_deg",
-                cols.len()
+                count
             )));
         }
         let mut v = [0.0; 6];

@@ -280,6 +280,7 @@ fn a_folder_with_files_continues_with_the_next_number_and_overwrites_nothing() {
         rec.append(&m.0, m.1, m.2, m.2, &m.3).unwrap().file,
         "live-000009.mcap"
     );
+    assert_eq!(rec.next_number(), 10);
     rec.finish().unwrap();
 }
 

@@ -51,8 +51,14 @@ pub struct LogSpec {
 }
 
 impl LogSpec {
-    fn open(&self) -> Result<Recorder, cutmap_io::IoError> {
-        Recorder::open_from(&self.dir, self.prefix, self.rotate_bytes, self.first_file)
+    /// A recorder numbering its first file at least `first_file` and at least `after`.
+    fn open(&self, after: u64) -> Result<Recorder, cutmap_io::IoError> {
+        Recorder::open_from(
+            &self.dir,
+            self.prefix,
+            self.rotate_bytes,
+            self.first_file.max(after),
+        )
     }
 }
 
@@ -78,7 +84,7 @@ impl Intake {
         cloud_topic: String,
         pose: Option<(String, MsgType)>,
     ) -> anyhow::Result<Intake> {
-        let recorder = log.open()?;
+        let recorder = log.open(0)?;
         Ok(Intake {
             recorder: Mutex::new(recorder),
             log,
@@ -130,7 +136,10 @@ impl Intake {
                     &format!("cannot record it ({e}): kept out of the map"),
                 );
                 let mut r = self.recorder.lock().unwrap_or_else(|e| e.into_inner());
-                match self.log.open() {
+                // After the failed recorder's numbers, even if the folder was emptied
+                // meanwhile: a later position under an earlier name would be taken by
+                // recovery for one already in the snapshot.
+                match self.log.open(r.next_number()) {
                     Ok(fresh) => *r = fresh,
                     Err(e) => {
                         tracing::error!(target: "cutmap::live", "cannot start a new recording file: {e}")

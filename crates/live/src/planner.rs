@@ -77,6 +77,8 @@ pub struct PlanJob {
     pub face: Option<f64>,
     /// The machine's pose at the scan.
     pub pose: Transform<Body, Roadway>,
+    /// … as recorded: position (m) and the machine file's angles (degrees).
+    pub pose_rec: [f64; 6],
     /// When the scan arrived.
     pub received: Instant,
 }
@@ -256,17 +258,25 @@ fn worker(
             .unwrap_or_else(|_| {
                 Err("the planner panicked (a bug: please report it with the recording)".into())
             });
-        let mut state = match planned {
+        // plan.json is always the newest plan's outcome: a refusal replaces the commands
+        // of an earlier pose, which must not be left looking current.
+        let (mut state, doc) = match planned {
             Ok((p, c)) => {
-                let doc =
-                    serde_json::json!({"plan_id": job.plan_id, "state": "planned", "plan": p});
-                if let Err(e) = cutmap_io::report::write_json(&ctx.plan_file, &doc) {
-                    tracing::warn!("cannot write {}: {e}", ctx.plan_file.display());
-                }
-                p.summary(job.plan_id, &c)
+                let doc = serde_json::json!({
+                    "plan_id": job.plan_id, "state": "planned", "pose": job.pose_rec, "plan": p
+                });
+                (p.summary(job.plan_id, &c), doc)
             }
-            Err(why) => PlanState::refused(job.plan_id, &why),
+            Err(why) => {
+                let doc = serde_json::json!({
+                    "plan_id": job.plan_id, "state": "refused", "pose": job.pose_rec, "reason": why
+                });
+                (PlanState::refused(job.plan_id, &why), doc)
+            }
         };
+        if let Err(e) = cutmap_io::report::write_json(&ctx.plan_file, &doc) {
+            tracing::warn!("cannot write {}: {e}", ctx.plan_file.display());
+        }
         state.plan_ms = t0.elapsed().as_secs_f64() * 1e3;
         state.latency_ms = job.received.elapsed().as_secs_f64() * 1e3;
         if let Some(f) = log.as_mut() {

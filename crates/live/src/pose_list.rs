@@ -79,15 +79,14 @@ impl PoseList {
         const NAMES: [&str; 6] = ["x_m", "y_m", "z_m", "a1_deg", "a2_deg", "a3_deg"];
         for (n, raw) in text.lines().enumerate() {
             let line = n + 1;
-            let Some(cols) = cutmap_io::config::list_columns(raw) else {
+            let Some((cols, count)) = cutmap_io::config::list_columns(raw) else {
                 continue;
             };
-            if cols.len() != 7 {
+            if count != 7 {
                 return Err(at(
                     line,
                     format!(
-                        "{} columns: expected 7: stamp_s x_m y_m z_m a1_deg a2_deg a3_deg",
-                        cols.len()
+                        "{count} columns: expected 7: stamp_s x_m y_m z_m a1_deg a2_deg a3_deg"
                     ),
                 ));
             }
@@ -156,18 +155,22 @@ impl PoseList {
     /// The pose nearest `stamp_ns` within `max_gap_ns`: (position, angles, gap ns).
     pub fn at(&self, stamp_ns: i64, max_gap_ns: i64) -> Result<([f64; 3], [f64; 3], i64), String> {
         let i = self.entries.partition_point(|e| e.0 < stamp_ns);
+        // abs_diff: a list stamp near i64::MAX and a negative scan stamp must not overflow.
         let near = [i.checked_sub(1), Some(i)]
             .into_iter()
             .flatten()
             .filter_map(|k| self.entries.get(k))
-            .min_by_key(|e| (e.0 - stamp_ns).unsigned_abs());
+            .min_by_key(|e| e.0.abs_diff(stamp_ns));
+        let max_gap = max_gap_ns.max(0).unsigned_abs();
         match near {
-            Some(&(s, p, a)) if (s - stamp_ns).abs() <= max_gap_ns => Ok((p, a, (s - stamp_ns).abs())),
+            Some(&(s, p, a)) if s.abs_diff(stamp_ns) <= max_gap => {
+                Ok((p, a, i64::try_from(s.abs_diff(stamp_ns)).unwrap_or(i64::MAX)))
+            }
             Some(&(s, ..)) => Err(format!(
                 "{}: the nearest pose ({:.3} s) is {:.1} ms from the scan's stamp {:.3} s (max_pose_gap_ms {:.1})",
                 self.path.display(),
                 s as f64 * 1e-9,
-                (s - stamp_ns).abs() as f64 * 1e-6,
+                s.abs_diff(stamp_ns) as f64 * 1e-6,
                 stamp_ns as f64 * 1e-9,
                 max_gap_ns as f64 * 1e-6
             )),
@@ -233,6 +236,10 @@ mod tests {
         );
         let e = l.at(10_500_000_000, 50_000_000).unwrap_err();
         assert!(e.contains("500.0 ms"), "{e}");
+        // Extreme stamps: refused, no overflow.
+        let far = list("9223372036.854775807 1 2 3 0 0 0\n").unwrap();
+        assert!(far.at(i64::MIN, 50_000_000).is_err());
+        assert!(far.at(0, i64::MAX).is_ok());
     }
 
     #[test]

@@ -141,7 +141,7 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
             first_file: live
                 .last_mapped_position()
                 .and_then(|p| p.file_number())
-                .map_or(1, |n| n + 1),
+                .map_or(1, |n| n.saturating_add(1)),
         },
         hub.clone(),
         mailbox.clone(),

@@ -171,6 +171,7 @@ impl LiveMap {
             last_scan: None,
             window: None,
             plan: None,
+            plan_pending: None,
             snapshot_scans: meta.scans.len(),
             last_faults: Vec::new(),
             peak_rss_kib: 0,
@@ -315,7 +316,8 @@ impl LiveMap {
             .alignment
             .locate(pose.0.apply(cutmap_core::frames::Point::new(0.0, 0.0, 0.0)))
             .chainage;
-        self.update_window(chainage, &pose.0, pose.1, d.msg.at);
+        // A scan the checks kept out (a wrong pose, say) re-plans nothing.
+        self.update_window(chainage, &pose.0, pose.1, d.msg.at, s.merged);
         let report_ms = t1.elapsed().as_secs_f64() * 1e3;
         let (outcome, reasons) = if s.merged {
             self.state.counters.scans_mapped += 1;
@@ -396,6 +398,7 @@ impl LiveMap {
         pose: &Transform<Body, Roadway>,
         pose_rec: [f64; 6],
         received: Instant,
+        replan: bool,
     ) {
         let (from, to) = (
             chainage - self.cfg.plan.behind_m,
@@ -414,7 +417,7 @@ impl LiveMap {
         self.state.map_cells = self.map.counts();
         self.state.face_chainage_m = self.map.face_chainage_m();
         self.state.map_scans = self.meta.scans.len();
-        if !self.cfg.plan.enabled {
+        if !self.cfg.plan.enabled || !replan {
             return;
         }
         let plan_id = self.seq + 1;
@@ -439,11 +442,13 @@ impl LiveMap {
             }
         }
         self.plan_key = Some((key, plan_id, plan_id));
+        self.state.plan_pending = Some(plan_id);
         planner.submit(PlanJob {
             plan_id,
             under,
             face,
             pose: *pose,
+            pose_rec,
             received,
         });
     }
@@ -480,6 +485,9 @@ impl LiveMap {
             if *id == p.plan_id {
                 p.current_at_scan = *current;
             }
+        }
+        if self.state.plan_pending.is_some_and(|n| n <= p.plan_id) {
+            self.state.plan_pending = None;
         }
         self.state.plan = Some(p);
     }

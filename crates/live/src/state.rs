@@ -180,8 +180,11 @@ pub struct LiveState {
     pub last_scan: Option<ScanEvent>,
     /// Around the machine.
     pub window: Option<Window>,
-    /// The plan.
+    /// The newest plan made.
     pub plan: Option<PlanState>,
+    /// A newer plan, after this scan, is being made: `plan` is of an earlier map or pose
+    /// until it replaces it.
+    pub plan_pending: Option<u64>,
     /// Scans in the last snapshot, and where the recording stood.
     pub snapshot_scans: usize,
     /// Faults of the last scan the engine saw, as the engine names them.
@@ -298,6 +301,11 @@ pub fn print_status(dir: &Path) -> anyhow::Result<()> {
         );
     }
     let pl = &v["plan"];
+    if let Some(n) = v["plan_pending"].as_u64() {
+        println!(
+            "plan                 the plan after scan #{n} is being made; the one below is older"
+        );
+    }
     if pl.is_object() {
         match pl["refused"].as_str() {
             Some(r) => println!("plan                 none: {r}"),

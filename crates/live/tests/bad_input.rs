@@ -129,6 +129,18 @@ fn bad_scans_are_kept_out_and_the_map_goes_on() {
     let e = live.map_scan(d, &|t| hub.now_at(t, 50_000_000), false);
     assert_eq!(e.outcome, Outcome::Rejected, "{:?}", e.reasons);
     assert!(!e.reasons.is_empty());
+    // A scan the checks kept out (its pose is wrong) re-plans nothing: every plan made is
+    // of the good scan, and none is left pending.
+    live.finish_plans();
+    let plans: Vec<serde_json::Value> =
+        std::fs::read_to_string(dir.join("state").join("plans.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+    assert!(!plans.is_empty(), "the good scan was planned");
+    assert!(plans.iter().all(|p| p["plan_id"] != e.seq), "{plans:?}");
+    assert_eq!(live.state().plan_pending, None);
 
     // The map holds the one good scan; the counters say what happened.
     let c = live.state().counters;

@@ -60,6 +60,12 @@ fn the_twin_live_its_recording_and_simulate_mcap_give_one_map() {
     let plan_doc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(a.join("plan.json")).unwrap()).unwrap();
     assert_eq!(plan_doc["plan_id"], s["plan"]["plan_id"]);
+    assert_eq!(
+        plan_doc["pose"].as_array().map(Vec::len),
+        Some(6),
+        "{plan_doc}"
+    );
+    assert!(s["plan_pending"].is_null(), "{s:#}");
     let design = a.join("twin-design.toml");
     let machine = a.join("twin-machine.toml");
 

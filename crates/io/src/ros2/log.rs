@@ -108,7 +108,9 @@ impl LogPosition {
 }
 
 /// Where a message went: file name (no folder) and its 0-based index in that file.
-#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+/// Not `Ord`: compare with [`LogPosition::order_key`] (by name, `live-1000000` would sort
+/// before `live-999999`).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct LogPosition {
     /// File name, e.g. `live-000003.mcap`.
     pub file: String,
@@ -340,6 +342,12 @@ impl Recorder {
             Some(cur) => cur.finish(),
             None => Ok(()),
         }
+    }
+
+    /// The number the next file will take (a recorder reopened after a failure continues
+    /// from it, never below).
+    pub fn next_number(&self) -> u64 {
+        self.next
     }
 
     /// Files of a recorder folder, in order.
