@@ -145,12 +145,6 @@ fn angle_diff_deg(a: f64, b: f64) -> f64 {
     d.min(360.0 - d)
 }
 
-/// A plan made: what the state shows.
-pub struct PlanDone {
-    /// The state's `plan`.
-    pub state: PlanState,
-}
-
 /// One line of `plans.jsonl`.
 #[derive(serde::Serialize)]
 struct PlanEvent<'a> {
@@ -170,7 +164,7 @@ type Notify = Box<dyn Fn() + Send + Sync>;
 /// The planning thread and its two slots.
 pub struct Planner {
     jobs: Arc<Mailbox<PlanJob>>,
-    done: Arc<Mutex<Option<PlanDone>>>,
+    done: Arc<Mutex<Option<PlanState>>>,
     notify: Arc<OnceLock<Notify>>,
     thread: Option<JoinHandle<()>>,
     stations: bool,
@@ -212,12 +206,12 @@ impl Planner {
     }
 
     /// The newest plan made since the last call.
-    pub fn take_done(&self) -> Option<PlanDone> {
+    pub fn take_done(&self) -> Option<PlanState> {
         self.done.lock().unwrap_or_else(|e| e.into_inner()).take()
     }
 
     /// Makes the waiting plan, if any, stops the thread, and returns the newest plan made.
-    pub fn finish(&mut self) -> Option<PlanDone> {
+    pub fn finish(&mut self) -> Option<PlanState> {
         self.jobs.close();
         if let Some(t) = self.thread.take() {
             if t.join().is_err() {
@@ -237,7 +231,7 @@ impl Drop for Planner {
 fn worker(
     ctx: PlanContext,
     jobs: &Mailbox<PlanJob>,
-    done: &Mutex<Option<PlanDone>>,
+    done: &Mutex<Option<PlanState>>,
     notify: &OnceLock<Notify>,
 ) {
     let mut log = std::fs::OpenOptions::new()
@@ -308,7 +302,7 @@ fn worker(
             state.plan_ms,
             state.latency_ms
         );
-        *done.lock().unwrap_or_else(|e| e.into_inner()) = Some(PlanDone { state });
+        *done.lock().unwrap_or_else(|e| e.into_inner()) = Some(state);
         if let Some(f) = notify.get() {
             f();
         }
@@ -361,8 +355,7 @@ fn make(ctx: &PlanContext, job: &PlanJob) -> Result<(LivePlan, SafetyChecks), St
 impl LivePlan {
     fn summary(&self, plan_id: u64, c: &SafetyChecks) -> PlanState {
         let clearance = c.min_clearance_m.is_finite().then_some(c.min_clearance_m);
-        let mut s = PlanState::refused(plan_id, "");
-        s.refused = None;
+        let mut s = PlanState::new(plan_id);
         s.min_clearance_m = clearance;
         match self {
             LivePlan::Here(p) => {

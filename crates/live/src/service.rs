@@ -51,6 +51,16 @@ impl Decoded {
     }
 }
 
+/// The last plan handed to the planning thread.
+struct LastPlan {
+    /// What it is made from.
+    key: PlanKey,
+    /// The scan it is of.
+    plan_id: u64,
+    /// The last scan whose inputs were the same.
+    current_at: u64,
+}
+
 /// The files of a state folder.
 pub struct StatePaths {
     /// `--state DIR`.
@@ -80,8 +90,8 @@ pub struct LiveMap {
     design: DesignConfig,
     machine: MachineConfig,
     planner: Option<Planner>,
-    /// The last plan submitted: its inputs, its id, the last scan with the same inputs.
-    plan_key: Option<(PlanKey, u64, u64)>,
+    /// The last plan submitted.
+    last_plan: Option<LastPlan>,
     cfg: LiveConfig,
     map: RoadwayMap,
     meta: MapMeta,
@@ -203,7 +213,7 @@ impl LiveMap {
             design,
             machine,
             planner,
-            plan_key: None,
+            last_plan: None,
             cfg,
             map,
             meta,
@@ -431,17 +441,24 @@ impl LiveMap {
         let under = crate::planner::under_cells(cells);
         let face = self.map.face_chainage_m();
         let key = PlanKey::new(&under, face, pose_rec, planner.stations());
-        if let Some((last, id, current)) = &mut self.plan_key {
-            if last.same_plan(&key) {
-                // The plan made (or being made) for these inputs stands.
-                *current = plan_id;
-                if let Some(p) = self.state.plan.as_mut().filter(|p| p.plan_id == *id) {
-                    p.current_at_scan = plan_id;
-                }
-                return;
+        if let Some(last) = self.last_plan.as_mut().filter(|l| l.key.same_plan(&key)) {
+            // The plan made (or being made) for these inputs stands.
+            last.current_at = plan_id;
+            if let Some(p) = self
+                .state
+                .plan
+                .as_mut()
+                .filter(|p| p.plan_id == last.plan_id)
+            {
+                p.current_at_scan = plan_id;
             }
+            return;
         }
-        self.plan_key = Some((key, plan_id, plan_id));
+        self.last_plan = Some(LastPlan {
+            key,
+            plan_id,
+            current_at: plan_id,
+        });
         self.state.plan_pending = Some(plan_id);
         planner.submit(PlanJob {
             plan_id,
@@ -471,8 +488,7 @@ impl LiveMap {
         }
     }
 
-    fn merge_plan(&mut self, done: crate::planner::PlanDone) {
-        let mut p = done.state;
+    fn merge_plan(&mut self, mut p: PlanState) {
         if self
             .state
             .plan
@@ -481,10 +497,8 @@ impl LiveMap {
         {
             return;
         }
-        if let Some((_, id, current)) = &self.plan_key {
-            if *id == p.plan_id {
-                p.current_at_scan = *current;
-            }
+        if let Some(last) = self.last_plan.as_ref().filter(|l| l.plan_id == p.plan_id) {
+            p.current_at_scan = last.current_at;
         }
         if self.state.plan_pending.is_some_and(|n| n <= p.plan_id) {
             self.state.plan_pending = None;

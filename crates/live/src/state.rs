@@ -138,8 +138,8 @@ pub struct PlanState {
 }
 
 impl PlanState {
-    /// No plan, and why, after scan `plan_id`.
-    pub fn refused(plan_id: u64, why: &str) -> PlanState {
+    /// An empty plan after scan `plan_id` (no command yet), to be filled in.
+    pub fn new(plan_id: u64) -> PlanState {
         PlanState {
             plan_id,
             current_at_scan: plan_id,
@@ -150,9 +150,17 @@ impl PlanState {
             unreachable: 0,
             total_time_s: 0.0,
             min_clearance_m: None,
-            refused: Some(why.to_string()),
+            refused: None,
             stations: None,
             first_station_chainage_m: None,
+        }
+    }
+
+    /// No plan, and why, after scan `plan_id`.
+    pub fn refused(plan_id: u64, why: &str) -> PlanState {
+        PlanState {
+            refused: Some(why.to_string()),
+            ..PlanState::new(plan_id)
         }
     }
 }
