@@ -566,9 +566,10 @@ pub(crate) fn plan_targets_from(
                 Err(target_set::Miss::Fails {
                     pass,
                     head,
-                    reason,
+                    note,
                     why,
                 }) => {
+                    let reason = note.unwrap_or_else(|| why.describe());
                     let advice = targets.advice(&why, head, pose);
                     out.unreachable
                         .push(unreachable(rid, pass, info, head, reason, advice));

@@ -297,6 +297,24 @@ impl<'a> SafetyModel<'a> {
         }
     }
 
+    /// Whether a boom sample `dist_m` along the arm from one measured at δ = `delta0_m`
+    /// passes the ball test of `radius` with clearance `need_m` without measuring it.
+    ///
+    /// δ is 1-Lipschitz along the straight arm (the premise of the ball test itself), so
+    /// there δ ≤ δ₀ + dist, and no band is tighter than `tight_band` (the least of the
+    /// two): the clearance is at least `tight_band − (δ₀ + dist + radius)`. Only a sample
+    /// that bound clears by a micrometre is passed over, so a sample the measurement
+    /// would fail is always measured, and the arm's first failing sample is the same.
+    pub(crate) fn boom_sample_passes(
+        &self,
+        delta0_m: f64,
+        dist_m: f64,
+        radius: f64,
+        need_m: f64,
+    ) -> bool {
+        self.tight_band - (delta0_m + dist_m.abs() + radius) >= need_m + 1e-6
+    }
+
     /// The ball test with a margin: `Err` names what fails.
     pub(crate) fn ball_ok(&self, c: [f64; 3], margin: f64) -> Result<BallCheck, Failure> {
         let b = self.ball(c);
@@ -372,6 +390,19 @@ pub(crate) fn body_ok(
     q: &JointState,
     m: &Margins,
 ) -> Result<BallCheck, Failure> {
+    body_ok_pruned(model, machine, pose, q, m, true)
+}
+
+/// [`body_ok`], measuring every boom sample when `prune` is false (the reference the
+/// pruning is tested against: the same result, check for check).
+pub(crate) fn body_ok_pruned(
+    model: &SafetyModel<'_>,
+    machine: &MachineModel,
+    pose: &Transform<Body, Roadway>,
+    q: &JointState,
+    m: &Margins,
+    prune: bool,
+) -> Result<BallCheck, Failure> {
     let g = &machine.geometry;
     let c = forward(g, q);
     let head = pose.apply(Point::<Body>::from_array(c)).to_array();
@@ -385,6 +416,9 @@ pub(crate) fn body_ok(
     if end > 0.0 && len > 0.0 {
         let n = (end / BOOM_STEP_M).ceil() as usize;
         let h = end / n as f64;
+        let radius = rb + 0.5 * h;
+        // The last sample measured: its distance from the pivot and its δ.
+        let mut measured: Option<(f64, f64)> = None;
         for i in 0..=n {
             let t = i as f64 * h;
             let f = t / len;
@@ -393,14 +427,22 @@ pub(crate) fn body_ok(
                 p0[1] + f * axis[1],
                 p0[2] + f * axis[2],
             ];
+            let need = m.ball_m + m.pose.at_point(p);
+            if prune {
+                if let Some((t0, delta0)) = measured {
+                    if model.boom_sample_passes(delta0, t - t0, radius, need) {
+                        continue;
+                    }
+                }
+            }
             let at = pose.apply(Point::<Body>::from_array(p)).to_array();
-            let mut bc = model.ball_of(at, rb + 0.5 * h);
+            let mut bc = model.ball_of(at, radius);
             // The arm is behind the head: the face test is the head's.
             bc.face_clearance_m = None;
-            let need = m.ball_m + m.pose.at_point(p);
             if bc.clearance_m.is_nan() || bc.clearance_m < need {
                 return Err(Failure::Boom(bc, t));
             }
+            measured = Some((t, bc.reach_m - radius));
         }
     }
     Ok(b)
@@ -455,4 +497,175 @@ pub(crate) fn move_ok(
     }
     *tally = local;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::design::{Alignment, ElementSpec, Section, Shape, Tolerance};
+    use crate::frames::RotationConvention;
+
+    /// A small deterministic generator (xorshift64*): the states below are the same
+    /// every run, so a failure names a reproducible case.
+    struct Rng(u64);
+    impl Rng {
+        fn unit(&mut self) -> f64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn range(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * self.unit()
+        }
+    }
+
+    fn design(arch: bool, radius: Option<f64>, floor_over: f64) -> Design {
+        let shape = if arch {
+            Shape::SemicircularArch {
+                width: 4.5,
+                wall_height: 1.6,
+            }
+        } else {
+            Shape::Rectangle {
+                width: 4.2,
+                height: 3.4,
+            }
+        };
+        let spec = ElementSpec {
+            length_m: 40.0,
+            radius_m: radius,
+            gradient: 0.0,
+            azimuth: None,
+        };
+        Design::new(
+            Alignment::new("alignment", &[spec]).unwrap(),
+            Section::new("section", shape).unwrap(),
+            Tolerance {
+                floor_over_m: floor_over,
+                ..Tolerance::default()
+            },
+        )
+        .unwrap()
+    }
+
+    /// Passing over boom samples the Lipschitz bound clears gives the same answer as
+    /// measuring every sample — the same pass, the same first failing sample — over
+    /// states that pass, fail at the head and fail along the arm.
+    #[test]
+    fn pruned_boom_samples_give_the_same_result_as_measuring_every_one() {
+        let machine = MachineModel::ebz_class_example();
+        let lim = machine.limits;
+        let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+        let (mut passed, mut head, mut boom) = (0, 0, 0);
+        for (arch, radius, floor_over) in [
+            (false, None, 0.1),
+            (true, None, 0.06),
+            (true, Some(30.0), 0.1),
+            (false, Some(-40.0), 0.06),
+        ] {
+            let d = design(arch, radius, floor_over);
+            let model = SafetyModel::new(&d, machine.head_radius(), Some(12.0));
+            // Until the arm has failed often enough on this design (or a cap).
+            let boom_before = boom;
+            for _ in 0..200_000 {
+                if boom - boom_before >= 100 {
+                    break;
+                }
+                let pose = Transform::assume_pose(
+                    RotationConvention::YawPitchRoll,
+                    [rng.range(-0.6, 0.6), rng.range(-0.1, 0.1), rng.range(-0.1, 0.1)],
+                    [rng.range(2.0, 8.0), rng.range(-1.2, 1.2), rng.range(-0.3, 0.5)],
+                );
+                let q = JointState::new(
+                    rng.range(lim.theta1.0, lim.theta1.1),
+                    rng.range(lim.theta2.0, lim.theta2.1),
+                    rng.range(lim.d.0, lim.d.1),
+                );
+                let m = Margins {
+                    ball_m: rng.range(0.0, 0.05),
+                    joints: JointMargin::ZERO,
+                    stroke_m: 0.0,
+                    step_m: 0.02,
+                    pose: PoseUncertainty::typical(),
+                };
+                let pruned = body_ok_pruned(&model, &machine, &pose, &q, &m, true);
+                let every = body_ok_pruned(&model, &machine, &pose, &q, &m, false);
+                assert_eq!(pruned, every, "pose {pose:?}, joints {q:?}");
+                match every {
+                    Ok(_) => passed += 1,
+                    Err(Failure::Boom(..)) => boom += 1,
+                    Err(_) => head += 1,
+                }
+            }
+        }
+        assert!(
+            passed > 100 && head > 100 && boom >= 400,
+            "{passed} passed, {head} failed at the head, {boom} along the arm"
+        );
+    }
+
+    /// The bound itself against measurement: wherever it passes a sample over, the
+    /// sample measured passes too — on straights and curves, floor band tighter or not,
+    /// along segments pointing anywhere, up to 3 m long (longer than any arm).
+    #[test]
+    fn a_sample_the_bound_passes_over_passes_when_measured() {
+        let mut rng = Rng(0xD1B5_4A32_D192_ED03);
+        let (mut passed_over, mut close) = (0, 0);
+        for (arch, radius, floor_over) in [
+            (false, None, 0.1),
+            (true, None, 0.06),
+            (true, Some(30.0), 0.1),
+            (false, Some(-25.0), 0.06),
+        ] {
+            let d = design(arch, radius, floor_over);
+            let model = SafetyModel::new(&d, 0.5, None);
+            for _ in 0..20_000 {
+                // Half the segments anywhere, half heading almost straight at the
+                // outline (there δ grows at nearly the bound's own rate).
+                let dist = rng.range(0.0, 3.0);
+                let (p0, p1) = if rng.unit() < 0.5 {
+                    let p0 = [rng.range(4.0, 36.0), rng.range(-2.5, 2.5), rng.range(-0.2, 3.6)];
+                    let (a, z) = (rng.range(-3.2, 3.2), rng.range(-1.0, 1.0));
+                    let r = (1.0 - z * z).sqrt();
+                    let p1 = [
+                        p0[0] + dist * r * a.cos(),
+                        p0[1] + dist * r * a.sin(),
+                        p0[2] + dist * z,
+                    ];
+                    (p0, p1)
+                } else {
+                    let o = d.section.outline();
+                    let u = rng.range(0.0, o.length());
+                    let (f, n) = (o.point_at(u), o.normal_at(u));
+                    let (depth, s) = (rng.range(-0.1, 0.5), rng.range(4.0, 36.0));
+                    let (jy, jz) = (rng.range(-0.05, 0.05), rng.range(-0.05, 0.05));
+                    let at = |back: f64, jitter: f64| {
+                        let st = crate::design::Station {
+                            chainage: s,
+                            y: f[0] - (depth + back) * n[0] + jitter * jy,
+                            z: f[1] - (depth + back) * n[1] + jitter * jz,
+                        };
+                        d.alignment.place(st).to_array()
+                    };
+                    (at(dist, dist), at(0.0, 0.0))
+                };
+                let dist = (0..3).map(|k| (p1[k] - p0[k]).powi(2)).sum::<f64>().sqrt();
+                let (ball, need) = (rng.range(0.1, 0.3), rng.range(0.0, 0.15));
+                let delta0 = model.ball_of(p0, ball).reach_m - ball;
+                if model.boom_sample_passes(delta0, dist, ball, need) {
+                    passed_over += 1;
+                    let c = model.ball_of(p1, ball).clearance_m;
+                    assert!(c >= need, "{p0:?} → {p1:?}: clearance {c} < {need}");
+                    if c < need + 0.02 {
+                        close += 1;
+                    }
+                }
+            }
+        }
+        assert!(
+            passed_over > 5_000 && close > 100,
+            "{passed_over} passed over, {close} within 2 cm of failing"
+        );
+    }
 }

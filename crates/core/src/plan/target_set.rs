@@ -58,7 +58,9 @@ pub(crate) enum Miss {
     Fails {
         pass: usize,
         head: [f64; 3],
-        reason: String,
+        /// Words other than `why`'s own (the face's); `None`: `why.describe()`, made
+        /// only when someone reads it (station search tries thousands that fail).
+        note: Option<String>,
         why: Failure,
     },
 }
@@ -258,7 +260,10 @@ impl<'a> PlanTargets<'a> {
         match self.node(rid, ni, pose).result {
             Ok((sps, _)) => Ok(sps.iter().map(|s| s.pass).max().unwrap_or(0)),
             Err(Miss::TooUncertain { reason, .. }) => Err(reason),
-            Err(Miss::Fails { pass, reason, .. }) => Err(format!("pass {pass}: {reason}")),
+            Err(Miss::Fails { pass, note, why, .. }) => Err(format!(
+                "pass {pass}: {}",
+                note.unwrap_or_else(|| why.describe())
+            )),
         }
     }
 
@@ -393,7 +398,7 @@ impl<'a> PlanTargets<'a> {
                     result: Err(Miss::Fails {
                         pass: k,
                         head,
-                        reason: note.clone(),
+                        note: Some(note.clone()),
                         why: Failure::Face(model.ball(head)),
                     }),
                 };
@@ -419,7 +424,7 @@ impl<'a> PlanTargets<'a> {
                         result: Err(Miss::Fails {
                             pass: k,
                             head,
-                            reason: e.describe(),
+                            note: None,
                             why: e,
                         }),
                     }
