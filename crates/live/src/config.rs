@@ -23,6 +23,7 @@
 //! snapshot_every_scans = 20
 //! snapshot_every_s = 30
 //! log_rotate_mb = 512
+//! log_keep_mb = 0                    # delete the oldest recording files past this; 0 keeps all
 //! max_points_per_scan = 4000000
 //!
 //! [plan]
@@ -113,6 +114,7 @@ struct RawState {
     snapshot_every_scans: u32,
     snapshot_every_s: f64,
     log_rotate_mb: f64,
+    log_keep_mb: f64,
     max_points_per_scan: u64,
 }
 
@@ -122,6 +124,7 @@ impl Default for RawState {
             snapshot_every_scans: 20,
             snapshot_every_s: 30.0,
             log_rotate_mb: 512.0,
+            log_keep_mb: 0.0,
             max_points_per_scan: 4_000_000,
         }
     }
@@ -207,6 +210,9 @@ pub struct StateSettings {
     pub snapshot_every: Duration,
     /// Start a new recording file past this size, bytes.
     pub log_rotate_bytes: u64,
+    /// Delete the oldest recording files once the folder passes this, bytes, keeping
+    /// what recovery needs (`retention.rs`); 0 keeps every file.
+    pub log_keep_bytes: u64,
     /// A scan with more points is refused (a header cannot make us allocate more).
     pub max_points_per_scan: u64,
 }
@@ -406,6 +412,13 @@ fn check(
             format!("{mb}: expected at least 1"),
         ));
     }
+    let keep = ms("state.log_keep_mb", s.log_keep_mb, 1e9)?;
+    if keep > 0.0 && keep < mb {
+        return Err(bad(
+            "state.log_keep_mb",
+            format!("log_keep_mb = {keep}: expected 0 (keep every file) or at least log_rotate_mb ({mb})"),
+        ));
+    }
     if s.max_points_per_scan == 0 {
         return Err(bad(
             "state.max_points_per_scan",
@@ -439,6 +452,7 @@ fn check(
             snapshot_every_scans: s.snapshot_every_scans,
             snapshot_every: Duration::from_secs_f64(every),
             log_rotate_bytes: (mb * 1024.0 * 1024.0) as u64,
+            log_keep_bytes: (keep * 1024.0 * 1024.0) as u64,
             max_points_per_scan: s.max_points_per_scan,
         },
         plan: PlanSettings {
@@ -492,6 +506,15 @@ mod tests {
             .err()
             .unwrap_or_default();
         assert!(e.contains("live.toml:2"), "{e}");
+        let e = load("[state]\nlog_rotate_mb = 64\nlog_keep_mb = 10\n")
+            .err()
+            .unwrap_or_default();
+        assert!(
+            e.contains("live.toml:3") && e.contains("log_keep_mb") && e.contains("at least"),
+            "{e}"
+        );
+        let c = load("[state]\nlog_rotate_mb = 64\nlog_keep_mb = 128\n").unwrap();
+        assert_eq!(c.state.log_keep_bytes, 128 << 20);
     }
 
     #[test]

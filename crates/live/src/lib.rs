@@ -24,6 +24,7 @@ pub mod pose_list;
 pub mod poses;
 pub mod recover;
 pub mod replay;
+pub mod retention;
 pub mod run;
 pub mod service;
 pub mod state;

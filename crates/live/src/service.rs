@@ -594,6 +594,15 @@ impl LiveMap {
         self.last_snapshot = Instant::now();
         self.state.snapshot_scans = self.meta.scans.len();
         tracing::info!(target: "cutmap::live", "snapshot: {} scans in {}", self.meta.scans.len(), self.paths.map().display());
+        // Only now may recording files before the snapshot's last scan go.
+        if let Some(n) = self.last_mapped_position().and_then(|p| p.file_number()) {
+            crate::retention::prune(
+                &self.paths.log_dir(),
+                LOG_PREFIX,
+                self.cfg.state.log_keep_bytes,
+                n,
+            );
+        }
         Ok(())
     }
 

@@ -150,3 +150,90 @@ fn a_deleted_recording_does_not_make_a_later_crash_lose_scans() {
         "every received scan is in the map"
     );
 }
+
+/// A recording capped at 1 MB (`log_keep_mb`, 1 MB files): old files go as the run goes,
+/// yet a kill -9 loses no received scan — the files recovery needs stay — and the
+/// recovered map equals an uninterrupted run over the same scans.
+#[test]
+fn a_capped_recording_deletes_old_files_but_not_what_recovery_needs() {
+    let dir = scratch("crash-capped-log");
+    let mut sc = twin::scenario(TwinLidar::Beams(16), 24).unwrap();
+    sc.advance.step_m = 0.2;
+    let (design, machine) = twin::write_files(&sc, &dir).unwrap();
+    let run = sc.run().unwrap();
+    let msgs = twin::twin_messages(
+        &run,
+        Duration::from_millis(300),
+        "/lidar/points",
+        "/machine/pose",
+    );
+    let as_log: Vec<_> = msgs
+        .iter()
+        .map(|(t, ty, ns, b)| (t.clone(), *ty, *ns as u64, b.clone()))
+        .collect();
+    let scan_payloads: Vec<&Vec<u8>> = as_log
+        .iter()
+        .filter(|m| m.1 == MsgType::PointCloud2)
+        .map(|m| &m.3)
+        .collect();
+    assert!(
+        scan_payloads.iter().all(|p| p.len() > 300_000),
+        "a scan fills a third of a 1 MB file at least"
+    );
+    let rec = dir.join("rec.mcap");
+    write_mcap(&rec, &as_log).unwrap();
+    let config = live_toml(&dir, free_port(), 2, "log_rotate_mb = 1\nlog_keep_mb = 1\n");
+    let state = dir.join("state");
+    let mut live = start_replay(&design, &machine, &state, &config, &rec);
+    live.wait_for("Mapped", 19, Duration::from_secs(120));
+    live.child.kill().unwrap(); // SIGKILL
+    let _ = live.finish(Duration::from_secs(30));
+
+    let files = cutmap_io::ros2::Recorder::numbered_files(&state.join("log"), "live").unwrap();
+    assert!(files[0].0 > 2, "old files deleted: {files:?}");
+    // Kept: the file of the snapshot's last scan, the one before it, every later one.
+    let snap = cutmap_io::mapfile::read_map(&state.join("map.cutmap")).unwrap();
+    let last = cutmap_live::service::parse_position(&snap.meta.scans.last().unwrap().path)
+        .and_then(|p| p.file_number())
+        .unwrap();
+    let numbers: Vec<u64> = files.iter().map(|f| f.0).collect();
+    let expected: Vec<u64> = (last - 1..=*numbers.last().unwrap()).collect();
+    assert_eq!(numbers, expected, "what recovery needs is kept");
+    // The newest scan recorded is the last received (the replay publishes in order).
+    let mut newest = None;
+    for (_, f) in &files {
+        read_log(f, &mut |m| {
+            if m.schema_name == MsgType::PointCloud2.ros_name() {
+                let k = scan_payloads.iter().position(|p| **p == m.data).unwrap();
+                newest = newest.max(Some(k));
+            }
+            Ok(())
+        })
+        .unwrap();
+    }
+    let received = newest.unwrap() + 1;
+    recover_only(&design, &machine, &state, &config);
+    let snap = cutmap_io::mapfile::read_map(&state.join("map.cutmap")).unwrap();
+    assert_eq!(
+        snap.meta.scans.len(),
+        received,
+        "every received scan is in the map"
+    );
+
+    let mut prefix = Vec::new();
+    let mut scans = 0;
+    for m in &as_log {
+        if m.1 == MsgType::PointCloud2 {
+            if scans == received {
+                break;
+            }
+            scans += 1;
+        }
+        prefix.push(m.clone());
+    }
+    let pre = dir.join("prefix.mcap");
+    write_mcap(&pre, &prefix).unwrap();
+    let reference = dir.join("reference");
+    replay_into(&design, &machine, &config, &pre, &reference, &["--fast"]);
+    assert_same_map(&state.join("map.cutmap"), &reference.join("map.cutmap"));
+}

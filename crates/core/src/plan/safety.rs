@@ -574,8 +574,16 @@ mod tests {
                 }
                 let pose = Transform::assume_pose(
                     RotationConvention::YawPitchRoll,
-                    [rng.range(-0.6, 0.6), rng.range(-0.1, 0.1), rng.range(-0.1, 0.1)],
-                    [rng.range(2.0, 8.0), rng.range(-1.2, 1.2), rng.range(-0.3, 0.5)],
+                    [
+                        rng.range(-0.6, 0.6),
+                        rng.range(-0.1, 0.1),
+                        rng.range(-0.1, 0.1),
+                    ],
+                    [
+                        rng.range(2.0, 8.0),
+                        rng.range(-1.2, 1.2),
+                        rng.range(-0.3, 0.5),
+                    ],
                 );
                 let q = JointState::new(
                     rng.range(lim.theta1.0, lim.theta1.1),
@@ -625,7 +633,11 @@ mod tests {
                 // outline (there δ grows at nearly the bound's own rate).
                 let dist = rng.range(0.0, 3.0);
                 let (p0, p1) = if rng.unit() < 0.5 {
-                    let p0 = [rng.range(4.0, 36.0), rng.range(-2.5, 2.5), rng.range(-0.2, 3.6)];
+                    let p0 = [
+                        rng.range(4.0, 36.0),
+                        rng.range(-2.5, 2.5),
+                        rng.range(-0.2, 3.6),
+                    ];
                     let (a, z) = (rng.range(-3.2, 3.2), rng.range(-1.0, 1.0));
                     let r = (1.0 - z * z).sqrt();
                     let p1 = [

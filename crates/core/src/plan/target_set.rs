@@ -260,7 +260,9 @@ impl<'a> PlanTargets<'a> {
         match self.node(rid, ni, pose).result {
             Ok((sps, _)) => Ok(sps.iter().map(|s| s.pass).max().unwrap_or(0)),
             Err(Miss::TooUncertain { reason, .. }) => Err(reason),
-            Err(Miss::Fails { pass, note, why, .. }) => Err(format!(
+            Err(Miss::Fails {
+                pass, note, why, ..
+            }) => Err(format!(
                 "pass {pass}: {}",
                 note.unwrap_or_else(|| why.describe())
             )),

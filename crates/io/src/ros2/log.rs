@@ -223,7 +223,9 @@ impl Recorder {
             ));
         }
         std::fs::create_dir_all(dir).map_err(|e| IoError::io(dir, e))?;
-        let last = Self::numbered(dir, prefix)?.last().map_or(0, |(n, _)| *n);
+        let last = Self::numbered_files(dir, prefix)?
+            .last()
+            .map_or(0, |(n, _)| *n);
         let mut r = Recorder {
             dir: dir.to_path_buf(),
             prefix: prefix.to_string(),
@@ -352,14 +354,14 @@ impl Recorder {
 
     /// Files of a recorder folder, in order.
     pub fn files(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>, IoError> {
-        Ok(Self::numbered(dir, prefix)?
+        Ok(Self::numbered_files(dir, prefix)?
             .into_iter()
             .map(|(_, p)| p)
             .collect())
     }
 
     /// The `<prefix>-<number>.mcap` files of `dir` (number of at least 6 digits), by number.
-    fn numbered(dir: &Path, prefix: &str) -> Result<Vec<(u64, PathBuf)>, IoError> {
+    pub fn numbered_files(dir: &Path, prefix: &str) -> Result<Vec<(u64, PathBuf)>, IoError> {
         let mut out = Vec::new();
         for entry in std::fs::read_dir(dir).map_err(|e| IoError::io(dir, e))? {
             let entry = entry.map_err(|e| IoError::io(dir, e))?;
