@@ -185,8 +185,11 @@ struct Out {
     classified_cells_whole_map_ms: f64,
     /// The same for 20 m of chainage around the last scanner, ms.
     classified_cells_20m_ms: f64,
-    /// Cells per class without the list, whole map, ms.
+    /// Cells per class without the list, every cell of the map counted, ms.
     class_counts_ms: f64,
+    /// The same kept per chunk (`RoadwayMap::counts`, what the live loop calls): after
+    /// the last scan mapped once more, only the chunks it changed counted again, ms.
+    class_counts_after_scan_ms: f64,
     baseline_points_per_s: f64,
     /// Map + classify one thread over the baseline.
     ratio_to_baseline: f64,
@@ -514,9 +517,24 @@ fn main() -> Result<()> {
     );
     let counts_ms = median(
         (0..a.runs)
-            .map(|_| time_ms(&|| live.counts().under as usize))
+            .map(|_| time_ms(&|| live.counts_anew().under as usize))
             .collect(),
     );
+    let counts_after_scan_ms = {
+        let mut again = live_scans.clone();
+        std::hint::black_box(again.counts());
+        if let (Some(s), Some(c)) = (scans.last(), clouds.last()) {
+            let sum = again.add_roadway_scan(c, Some(Point::<Roadway>::from_array(s.origin)));
+            if !sum.merged {
+                bail!("the last scan mapped again was kept out: {:?}", sum.faults);
+            }
+        }
+        let ms = time_ms(&|| again.counts().under as usize);
+        if again.counts() != again.counts_anew() {
+            bail!("the counts kept per chunk differ from a count of every cell");
+        }
+        ms
+    };
     let (_, live_clear, _) = run_scans(
         &design,
         cell,
@@ -566,6 +584,7 @@ fn main() -> Result<()> {
         classified_cells_whole_map_ms: classify_all,
         classified_cells_20m_ms: classify_win,
         class_counts_ms: counts_ms,
+        class_counts_after_scan_ms: counts_after_scan_ms,
         baseline_points_per_s: n / m[4],
         ratio_to_baseline: m[4] / m[0],
         matches_baseline: matches,
@@ -611,8 +630,8 @@ fn main() -> Result<()> {
             out.live_map_bytes_with_images as f64 / 1e6
         );
         println!(
-            "cells classified for the planner: whole map {:.1} ms, 20 m around the scanner {:.2} ms; counts per class {:.1} ms",
-            out.classified_cells_whole_map_ms, out.classified_cells_20m_ms, out.class_counts_ms
+            "cells classified for the planner: whole map {:.1} ms, 20 m around the scanner {:.2} ms; counts per class {:.1} ms, after a scan (kept per chunk) {:.2} ms",
+            out.classified_cells_whole_map_ms, out.classified_cells_20m_ms, out.class_counts_ms, out.class_counts_after_scan_ms
         );
         println!(
             "same cells as the baseline (1 and {threads} threads, one batch and scan by scan): {}",

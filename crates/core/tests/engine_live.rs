@@ -103,8 +103,14 @@ impl std::ops::Deref for Scan {
     }
 }
 
+/// The map's class counts, kept per chunk between scans, against a count of every cell.
+fn counts_agree(m: &RoadwayMap) {
+    assert_eq!(m.counts(), m.counts_anew(), "the counts kept per chunk");
+}
+
 fn add_roadway(m: &mut RoadwayMap, pts: &[[f64; 3]], origin: Option<Point<Roadway>>) -> Scan {
     let summary = m.add_roadway_scan(&Cloud::assume_frame(pts.to_vec()), origin);
+    counts_agree(m);
     Scan {
         summary,
         occupied_cells: m.occupancy().occupied_cells(),
@@ -118,6 +124,7 @@ fn add_lidar(
     pose: &Transform<Body, Roadway>,
 ) -> Scan {
     let summary = m.add_lidar_scan(&Cloud::assume_frame(pts.to_vec()), mount, pose);
+    counts_agree(m);
     Scan {
         summary,
         occupied_cells: m.occupancy().occupied_cells(),
@@ -800,6 +807,92 @@ fn cells_and_classes_equal_the_grids_truth() {
             assert_eq!(two.classified_cells(), a, "{name} {face:?}: two threads");
         }
     }
+}
+
+/// The counts kept per chunk follow every change: scans advancing the automatic face
+/// (cells beyond it not excavated, then excavated), rescans clearing, the same map
+/// counted twice with nothing between; each time equal to a count of every cell.
+#[test]
+fn counts_kept_per_chunk_follow_the_face_and_every_scan() {
+    let d = straight();
+    let mut config = clearing_config();
+    config.filter.face = FaceRule::Auto;
+    config.faults.reject = false;
+    let mut m = live(&d, config);
+    let walls = survey(&d, 40_000, 7);
+    let mut faces = Vec::new();
+    for k in 1..=5 {
+        // Scan k: the face wall at 6 + 2k m, every 2 cm, and the walls before it; from
+        // the centreline 3 m short of it (its rays clear the last scan's face wall).
+        let face = 6.0 + 2.0 * k as f64;
+        let mut pts: Vec<[f64; 3]> = walls.iter().copied().filter(|p| p[0] < face).collect();
+        let mut y = -1.99;
+        while y < 2.0 {
+            let mut z = 0.01;
+            while z < 3.0 {
+                pts.push([face, y, z]);
+                z += 0.02;
+            }
+            y += 0.02;
+        }
+        add_roadway(
+            &mut m,
+            &pts,
+            Some(Point::<Roadway>::from_array([face - 3.0, 0.0, 1.5])),
+        );
+        assert_eq!(
+            m.counts(),
+            m.counts_anew(),
+            "counted again, nothing changed"
+        );
+        faces.push(m.face_chainage_m());
+    }
+    let moved = faces.windows(2).filter(|w| w[0] != w[1]).count();
+    assert!(moved >= 3, "the face moved: {faces:?}");
+    let c = m.counts();
+    assert!(
+        c.not_excavated > 0 && c.under + c.over + c.within > 0,
+        "{c:?}"
+    );
+}
+
+/// Clearing changes chunks no point of the scan falls in: a block of rock seen once in
+/// mid-roadway at 5.5 m, then seen through by a scan of the face at 12 m alone — the
+/// counts kept per chunk see it go.
+#[test]
+fn counts_kept_per_chunk_see_cells_cleared_where_the_scan_has_no_point() {
+    let d = straight();
+    let mut m = live(&d, unjudged(clearing_config()));
+    let origin = Some(Point::<Roadway>::from_array([3.0, 0.0, 1.5]));
+    let mut block = Vec::new();
+    for a in 0..10 {
+        for b in 0..10 {
+            block.push([5.55, -0.45 + 0.1 * a as f64, 1.05 + 0.1 * b as f64]);
+        }
+    }
+    add_roadway(&mut m, &block, origin);
+    let before = m.counts();
+    assert_eq!(before.under, 100, "{before:?}");
+    let mut face = Vec::new();
+    let mut y = -1.99;
+    while y < 2.0 {
+        let mut z = 0.01;
+        while z < 3.0 {
+            face.push([12.0, y, z]);
+            z += 0.02;
+        }
+        y += 0.02;
+    }
+    add_roadway(&mut m, &face, origin);
+    let left = m
+        .classified_cells()
+        .iter()
+        .filter(|c| c.key.i < 70 && c.class == CellClass::Under)
+        .count();
+    assert!(
+        left < 50,
+        "the block is seen through: {left} of its cells left"
+    );
 }
 
 // ---------------------------------------------------------------------------------

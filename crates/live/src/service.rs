@@ -346,6 +346,7 @@ impl LiveMap {
         self.seq += 1;
         let e = ScanEvent {
             seq: self.seq,
+            map_scan: Some(self.meta.scans.len() as u64),
             log: d.msg.log.clone(),
             stamp_ns: stamp,
             outcome,
@@ -430,7 +431,8 @@ impl LiveMap {
         if !self.cfg.plan.enabled || !replan {
             return;
         }
-        let plan_id = self.seq + 1;
+        // The scan's number in the map (it is in the map's records by now).
+        let plan_id = self.meta.scans.len() as u64;
         let Some(planner) = &self.planner else {
             self.state.plan = Some(PlanState::refused(
                 plan_id,
@@ -524,6 +526,7 @@ impl LiveMap {
         self.seq += 1;
         let e = ScanEvent {
             seq: self.seq,
+            map_scan: None,
             log: msg.log.clone(),
             stamp_ns: stamp,
             outcome: Outcome::Refused,

@@ -17,7 +17,7 @@ pub const STATE_FILE: &str = "state.json";
 /// The event log's name.
 pub const EVENTS_FILE: &str = "events.jsonl";
 /// The version of `state.json`'s and `events.jsonl`'s layout (docs/live.md).
-pub const STATE_FORMAT: u32 = 2;
+pub const STATE_FORMAT: u32 = 3;
 
 /// What happened to one scan.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -36,6 +36,10 @@ pub enum Outcome {
 pub struct ScanEvent {
     /// Scans handled by this process so far, from 1.
     pub seq: u64,
+    /// For a scan the engine saw (mapped or rejected): its number among the map's scans,
+    /// from 1, counting the snapshot's (so it does not restart with the process, and a
+    /// scan recovered after a crash has the number it had). Plans are named by it.
+    pub map_scan: Option<u64>,
     /// Where the scan is in the recording.
     pub log: LogPosition,
     /// The scan's header stamp, ns.
@@ -109,7 +113,8 @@ pub struct Window {
 /// `planner.rs`).
 #[derive(Clone, Debug, Serialize)]
 pub struct PlanState {
-    /// Plan id: the scan sequence it was planned after.
+    /// Plan id: the `map_scan` of the scan it was planned after (unique across restarts;
+    /// a scan recovered after a crash plans under the number it had, from the same map).
     pub plan_id: u64,
     /// The last scan whose plan inputs (under-excavated cells, face, pose) were this
     /// plan's: the plan is current for the map as of that scan.
@@ -278,8 +283,9 @@ pub fn print_status(dir: &Path) -> anyhow::Result<()> {
     let l = &v["last_scan"];
     if l.is_object() {
         println!(
-            "last scan            #{} {} at chainage {}: {} points, latency {:.1} ms {}",
+            "last scan            #{} (map scan {}) {} at chainage {}: {} points, latency {:.1} ms {}",
             l["seq"],
+            l["map_scan"].as_u64().map_or("-".into(), |n| n.to_string()),
             l["outcome"].as_str().unwrap_or("?"),
             l["chainage_m"]
                 .as_f64()
@@ -311,14 +317,14 @@ pub fn print_status(dir: &Path) -> anyhow::Result<()> {
     let pl = &v["plan"];
     if let Some(n) = v["plan_pending"].as_u64() {
         println!(
-            "plan                 the plan after scan #{n} is being made; the one below is older"
+            "plan                 the plan after map scan {n} is being made; the one below is older"
         );
     }
     if pl.is_object() {
         match pl["refused"].as_str() {
             Some(r) => println!("plan                 none: {r}"),
             None => println!(
-                "plan                 #{} (current at scan {}, {:.0} ms after its scan): {} commands, {} regions, {} unreachable, {:.1} s",
+                "plan                 #{} (current at map scan {}, {:.0} ms after its scan): {} commands, {} regions, {} unreachable, {:.1} s",
                 pl["plan_id"],
                 pl["current_at_scan"],
                 pl["latency_ms"].as_f64().unwrap_or(f64::NAN),

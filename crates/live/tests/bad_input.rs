@@ -139,7 +139,12 @@ fn bad_scans_are_kept_out_and_the_map_goes_on() {
             .map(|l| serde_json::from_str(l).unwrap())
             .collect();
     assert!(!plans.is_empty(), "the good scan was planned");
-    assert!(plans.iter().all(|p| p["plan_id"] != e.seq), "{plans:?}");
+    assert!(
+        plans
+            .iter()
+            .all(|p| Some(p["plan_id"].as_u64().unwrap()) != e.map_scan),
+        "{plans:?}"
+    );
     assert_eq!(live.state().plan_pending, None);
 
     // The map holds the one good scan; the counters say what happened.

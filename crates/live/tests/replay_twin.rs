@@ -43,7 +43,10 @@ fn the_twin_live_its_recording_and_simulate_mcap_give_one_map() {
     // Planned on its own thread, the plan in the final state is current for the last
     // scan (made after it, or after an earlier scan with the same inputs); each plan made
     // is a line of plans.jsonl, and plan.json is the state's plan.
-    assert_eq!(s["plan"]["current_at_scan"], s["last_scan"]["seq"], "{s:#}");
+    assert_eq!(
+        s["plan"]["current_at_scan"], s["last_scan"]["map_scan"],
+        "{s:#}"
+    );
     let plans: Vec<serde_json::Value> = std::fs::read_to_string(a.join("plans.jsonl"))
         .unwrap()
         .lines()

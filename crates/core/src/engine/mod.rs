@@ -31,6 +31,7 @@
 
 mod checks;
 mod config;
+mod counts;
 mod report;
 mod scan;
 mod surface;
@@ -69,6 +70,8 @@ pub struct RoadwayMap {
     foot: Vec<[f64; 2]>,
     scans: Vec<ScanSummary>,
     spare_image: SpareImage,
+    /// Class counts per chunk (`counts.rs`).
+    count_cache: counts::CountCache,
 }
 
 impl RoadwayMap {
@@ -91,6 +94,7 @@ impl RoadwayMap {
             foot,
             scans: Vec::new(),
             spare_image: SpareImage::default(),
+            count_cache: counts::CountCache::default(),
         })
     }
 
@@ -583,9 +587,44 @@ impl RoadwayMap {
     }
 
     /// Counted cells per class under the configured rule, without building the cells.
+    ///
+    /// Counted again only in the chunks that changed since the last call (`counts.rs`):
+    /// the same figures as [`RoadwayMap::counts_anew`], at the cost of what changed.
     pub fn counts(&self) -> ClassCounts {
+        use crate::raster::OCC_CHUNK_SLICES;
+        let slices = self.grid.slices();
+        let (lim, min, rule) = (self.face_limit(), self.config.min_score(), self.config.rule);
+        let span = |ci: usize| {
+            let from = ci as u32 * OCC_CHUNK_SLICES;
+            (from, (from + OCC_CHUNK_SLICES).min(slices))
+        };
+        self.count_cache.total(
+            self.occ.chunks(),
+            |ci| {
+                let (from, to) = span(ci);
+                counts::CountKey {
+                    generation: self.occ.chunk_generation(ci),
+                    face: lim.clamp(from, to),
+                    min_score: min,
+                    rule,
+                }
+            },
+            |ci| {
+                let (from, to) = span(ci);
+                self.counts_between(from, to)
+            },
+        )
+    }
+
+    /// [`RoadwayMap::counts`] counted over every cell now (the reference it is tested
+    /// against).
+    pub fn counts_anew(&self) -> ClassCounts {
+        self.counts_between(0, self.grid.slices())
+    }
+
+    fn counts_between(&self, from: u32, to: u32) -> ClassCounts {
         let mut c = ClassCounts::default();
-        self.for_each_counted(0, self.grid.slices(), |_, _, _, _, (class, _)| c.add(class));
+        self.for_each_counted(from, to, |_, _, _, _, (class, _)| c.add(class));
         c
     }
 

@@ -41,6 +41,7 @@ impl Occupancy {
         if lo >= hi {
             return 0;
         }
+        self.gens.touch_range(lo as usize, hi as usize);
         let ctx = ClearCtx {
             cell: [cell.along, cell.across, cell.up],
             j0: self.j0,

@@ -106,6 +106,14 @@ impl Occupancy {
         counts
     }
 
+    /// Raises the generation of the chunks `located` falls in (see `generations.rs`).
+    fn touch_located(&mut self, located: &[Located]) {
+        let g = self.gens.next();
+        for l in located {
+            self.gens.touch((l.code >> 32) as usize, g);
+        }
+    }
+
     /// Marks the cells of `located` that are occupied now, so that [`Occupancy::clear`]
     /// leaves them alone (a cell a scan hits is not seen through by it); replaces any
     /// earlier marks.
@@ -147,6 +155,7 @@ impl Occupancy {
     /// were free.
     pub fn commit(&mut self, located: &[Located]) -> u64 {
         self.begin_bulk();
+        self.touch_located(located);
         let positions = self.geo.positions;
         let mut new = 0u64;
         for l in located {
@@ -172,6 +181,7 @@ impl Occupancy {
             return self.commit(located);
         }
         self.begin_bulk();
+        self.touch_located(located);
         let team = self.team.clone();
         let positions = self.geo.positions;
         let mut sets: Vec<Vec<&mut super::chunk::Chunk>> =
@@ -262,6 +272,8 @@ impl Occupancy {
             return false;
         }
         self.settle();
+        let g = self.gens.next();
+        self.gens.touch(ci, g);
         let positions = self.geo.positions;
         let (block, stats) = self.chunks[ci].cells_mut_or_new(pos, positions);
         let was = super::chunk::get_score(block, c);

@@ -26,6 +26,7 @@ use super::RasterGrid;
 
 mod chunk;
 mod clear;
+mod generations;
 mod kernel;
 mod located;
 #[allow(unsafe_code)] // the AVX-512 compress of `split_two_avx512`
@@ -78,6 +79,8 @@ pub struct Occupancy {
     marked: Vec<u32>,
     /// The threads of the parallel paths.
     team: Team,
+    /// Per chunk, when it last changed.
+    gens: generations::Generations,
 }
 
 impl Occupancy {
@@ -119,7 +122,14 @@ impl Occupancy {
             marks: vec![Vec::new(); slices.div_ceil(OCC_CHUNK_SLICES) as usize],
             marked: Vec::new(),
             team: Team::default(),
+            gens: generations::Generations::new(slices.div_ceil(OCC_CHUNK_SLICES) as usize),
         }
+    }
+
+    /// When chunk `ci` last changed: a number that every call changing its scores or
+    /// points raises (0: never changed). Equal numbers, equal contents.
+    pub fn chunk_generation(&self, ci: usize) -> u64 {
+        self.gens.of(ci)
     }
 
     /// The workers for `threads` threads and the team that runs them (for the live
@@ -152,6 +162,8 @@ impl Occupancy {
             return false;
         };
         let positions = self.geo.positions;
+        let g = self.gens.next();
+        self.gens.touch(ci, g);
         let ch = &mut self.chunks[ci];
         let new = bump(ch.block_mut_or_new(pos, positions), c);
         self.occupied += new as u64;
@@ -164,6 +176,8 @@ impl Occupancy {
         let Some((ci, pos, c)) = self.locate_cell(i, j, k) else {
             return false;
         };
+        let g = self.gens.next();
+        self.gens.touch(ci, g);
         let ch = &mut self.chunks[ci];
         let freed = ch.block_mut(pos).is_some_and(|b| drop_one(b, c));
         self.occupied -= freed as u64;
@@ -264,6 +278,7 @@ impl Occupancy {
         pts: &[P],
     ) -> HitCounts {
         self.begin_bulk();
+        self.gens.touch_all();
         let mut counts = HitCounts::default();
         let (g, zones) = (self.geo, &self.zones);
         let chunks = &mut self.chunks;
@@ -353,6 +368,7 @@ impl Occupancy {
     /// Applies the hits of [`Occupancy::stage_points`]; returns the cells that were free.
     pub fn commit_staged(&mut self) -> u64 {
         self.begin_bulk();
+        self.gens.touch_all();
         let positions = self.geo.positions;
         let staged = std::mem::take(&mut self.staged);
         let new = staged

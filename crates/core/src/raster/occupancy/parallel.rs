@@ -50,6 +50,7 @@ impl Occupancy {
     ) -> HitCounts {
         let team = self.team.clone();
         self.begin_bulk();
+        self.gens.touch_all();
         use std::sync::atomic::{AtomicUsize, Ordering};
         use std::sync::{Mutex, PoisonError};
         let (g, zones) = (self.geo, &self.zones);
