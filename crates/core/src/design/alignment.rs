@@ -443,6 +443,28 @@ impl Alignment {
         let e = self.element_at(s);
         e.kappa * e.grade_cos
     }
+
+    /// Whether the map from a roadway point to its section coordinates (y, z) is
+    /// 1-Lipschitz everywhere near the alignment: every curve level (a graded curve twists
+    /// its sections as they advance, a little more than 1: 1.0008 at the roof of a 30 m
+    /// curve at 0.3 rad) and every joint tangent (at a kink (y, z) jumps where the nearest
+    /// joint is taken). Then it is an orthogonal projection on straights, the cylindrical
+    /// projection about a level curve's vertical axis, continuous across the joints — and
+    /// a bound on how far δ can grow along a segment holds (`plan::safety`).
+    pub fn sections_are_one_lipschitz(&self) -> bool {
+        let level_curves = self
+            .elements
+            .iter()
+            .all(|e| e.kappa == 0.0 || e.grade_sin == 0.0);
+        let tangent_joints = self.elements.windows(2).all(|w| {
+            let (_, x0, _, z0) = w[0].frame(w[0].length);
+            let (_, x1, _, z1) = w[1].frame(0.0);
+            let d =
+                |a: [f64; 3], b: [f64; 3]| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0, f64::max);
+            d(x0, x1) <= 1e-9 && d(z0, z1) <= 1e-9
+        });
+        level_curves && tangent_joints
+    }
 }
 
 #[cfg(test)]

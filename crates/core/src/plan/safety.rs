@@ -235,6 +235,9 @@ pub(crate) struct SafetyModel<'a> {
     tight: Vec<SectionXy>,
     tight_band: f64,
     reach_window: f64,
+    /// Whether boom samples may be passed over by the Lipschitz bound (the alignment's
+    /// section coordinates are 1-Lipschitz: [`crate::design::Alignment::sections_are_one_lipschitz`]).
+    prune: bool,
 }
 
 impl<'a> SafetyModel<'a> {
@@ -263,6 +266,7 @@ impl<'a> SafetyModel<'a> {
             tight,
             tight_band,
             reach_window: radius + tol.over_m.max(tol.floor_over_m) + 0.02,
+            prune: design.alignment.sections_are_one_lipschitz(),
         }
     }
 
@@ -300,11 +304,12 @@ impl<'a> SafetyModel<'a> {
     /// Whether a boom sample `dist_m` along the arm from one measured at δ = `delta0_m`
     /// passes the ball test of `radius` with clearance `need_m` without measuring it.
     ///
-    /// δ is 1-Lipschitz along the straight arm (the premise of the ball test itself), so
-    /// there δ ≤ δ₀ + dist, and no band is tighter than `tight_band` (the least of the
-    /// two): the clearance is at least `tight_band − (δ₀ + dist + radius)`. Only a sample
-    /// that bound clears by a micrometre is passed over, so a sample the measurement
-    /// would fail is always measured, and the arm's first failing sample is the same.
+    /// On an alignment whose section coordinates are 1-Lipschitz (level curves, tangent
+    /// joints; otherwise never), δ is 1-Lipschitz along the straight arm, so there
+    /// δ ≤ δ₀ + dist, and no band is tighter than `tight_band` (the least of the two):
+    /// the clearance is at least `tight_band − (δ₀ + dist + radius)`. Only a sample that
+    /// bound clears by a micrometre is passed over, so a sample the measurement would
+    /// fail is always measured, and the arm's first failing sample is the same.
     pub(crate) fn boom_sample_passes(
         &self,
         delta0_m: f64,
@@ -312,7 +317,7 @@ impl<'a> SafetyModel<'a> {
         radius: f64,
         need_m: f64,
     ) -> bool {
-        self.tight_band - (delta0_m + dist_m.abs() + radius) >= need_m + 1e-6
+        self.prune && self.tight_band - (delta0_m + dist_m.abs() + radius) >= need_m + 1e-6
     }
 
     /// The ball test with a margin: `Err` names what fails.
@@ -520,6 +525,8 @@ mod tests {
         }
     }
 
+    /// On one 40 m element of `radius` (`None`: straight), or (radius `Some(0.0)`) a
+    /// straight, a 25 m left curve, a 40 m right curve and a straight, tangent.
     fn design(arch: bool, radius: Option<f64>, floor_over: f64) -> Design {
         let shape = if arch {
             Shape::SemicircularArch {
@@ -532,14 +539,17 @@ mod tests {
                 height: 3.4,
             }
         };
-        let spec = ElementSpec {
-            length_m: 40.0,
-            radius_m: radius,
-            gradient: 0.0,
-            azimuth: None,
+        let a = match radius {
+            Some(0.0) => alignment(&[
+                (8.0, None, 0.0),
+                (12.0, Some(25.0), 0.0),
+                (12.0, Some(-40.0), 0.0),
+                (8.0, None, 0.0),
+            ]),
+            _ => alignment(&[(40.0, radius, 0.0)]),
         };
         Design::new(
-            Alignment::new("alignment", &[spec]).unwrap(),
+            a,
             Section::new("section", shape).unwrap(),
             Tolerance {
                 floor_over_m: floor_over,
@@ -547,6 +557,61 @@ mod tests {
             },
         )
         .unwrap()
+    }
+
+    fn alignment(specs: &[(f64, Option<f64>, f64)]) -> Alignment {
+        let specs: Vec<ElementSpec> = specs
+            .iter()
+            .map(|&(length_m, radius_m, gradient)| ElementSpec {
+                length_m,
+                radius_m,
+                gradient,
+                azimuth: None,
+            })
+            .collect();
+        Alignment::new("alignment", &specs).unwrap()
+    }
+
+    /// The bound is used only where δ is 1-Lipschitz: straights of any grade, level
+    /// curves, tangent joints — not on a graded curve (its sections twist) nor across a
+    /// change of grade (a kink: the nearest joint is taken above a crest).
+    #[test]
+    fn samples_are_passed_over_only_where_sections_are_one_lipschitz() {
+        let cases = [
+            (vec![(40.0, None, 0.0)], true),
+            (vec![(40.0, None, 0.1)], true),
+            (
+                vec![
+                    (10.0, None, 0.0),
+                    (15.0, Some(30.0), 0.0),
+                    (10.0, None, 0.0),
+                ],
+                true,
+            ),
+            (vec![(40.0, Some(30.0), 0.3)], false),
+            (vec![(20.0, None, 0.15), (20.0, None, -0.15)], false),
+        ];
+        for (specs, prune) in cases {
+            let d = Design::new(
+                alignment(&specs),
+                Section::new(
+                    "section",
+                    Shape::Rectangle {
+                        width: 4.2,
+                        height: 3.4,
+                    },
+                )
+                .unwrap(),
+                Tolerance::default(),
+            )
+            .unwrap();
+            let model = SafetyModel::new(&d, 0.5, None);
+            assert_eq!(
+                model.boom_sample_passes(-2.0, 0.1, 0.2, 0.0),
+                prune,
+                "{specs:?}"
+            );
+        }
     }
 
     /// Passing over boom samples the Lipschitz bound clears gives the same answer as
@@ -563,6 +628,7 @@ mod tests {
             (true, None, 0.06),
             (true, Some(30.0), 0.1),
             (false, Some(-40.0), 0.06),
+            (true, Some(0.0), 0.06),
         ] {
             let d = design(arch, radius, floor_over);
             let model = SafetyModel::new(&d, machine.head_radius(), Some(12.0));
@@ -625,6 +691,7 @@ mod tests {
             (true, None, 0.06),
             (true, Some(30.0), 0.1),
             (false, Some(-25.0), 0.06),
+            (false, Some(0.0), 0.1),
         ] {
             let d = design(arch, radius, floor_over);
             let model = SafetyModel::new(&d, 0.5, None);
