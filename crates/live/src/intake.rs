@@ -11,6 +11,7 @@ use cutmap_io::ros2::{decode_odometry, decode_pose_stamped, MsgType, Recorder};
 
 use crate::mailbox::Mailbox;
 use crate::poses::{Pose, PoseHub};
+use crate::retention::PoseFiles;
 use crate::service::ScanMsg;
 
 /// A message as a source delivers it.
@@ -70,6 +71,8 @@ pub struct Intake {
     scans: Arc<Mailbox<ScanMsg>>,
     cloud_topic: String,
     pose: Option<(String, MsgType)>,
+    /// Which recording file holds which poses (for the retention).
+    pose_files: Arc<PoseFiles>,
     /// The counters.
     pub counters: IntakeCounters,
 }
@@ -83,6 +86,7 @@ impl Intake {
         scans: Arc<Mailbox<ScanMsg>>,
         cloud_topic: String,
         pose: Option<(String, MsgType)>,
+        pose_files: Arc<PoseFiles>,
     ) -> anyhow::Result<Intake> {
         let recorder = log.open(0)?;
         Ok(Intake {
@@ -92,6 +96,7 @@ impl Intake {
             scans,
             cloud_topic,
             pose,
+            pose_files,
             counters: IntakeCounters::default(),
         })
     }
@@ -157,8 +162,13 @@ impl Intake {
             });
         } else {
             self.counters.poses.fetch_add(1, Ordering::Relaxed);
-            if let Err(why) = route_pose(&self.poses, m.ty, &m.payload) {
-                self.refuse(&m.topic, &why);
+            match route_pose(&self.poses, m.ty, &m.payload) {
+                Ok(stamp) => {
+                    if let Some(f) = pos.file_number() {
+                        self.pose_files.note(f, stamp);
+                    }
+                }
+                Err(why) => self.refuse(&m.topic, &why),
             }
         }
     }
@@ -181,8 +191,8 @@ impl Intake {
     }
 }
 
-/// Decodes a pose message into the buffer.
-pub fn route_pose(hub: &PoseHub, ty: MsgType, payload: &[u8]) -> Result<(), String> {
+/// Decodes a pose message into the buffer; its header stamp, ns.
+pub fn route_pose(hub: &PoseHub, ty: MsgType, payload: &[u8]) -> Result<i64, String> {
     let msg = match ty {
         MsgType::PoseStamped => decode_pose_stamped(payload),
         MsgType::Odometry => decode_odometry(payload),
@@ -194,5 +204,5 @@ pub fn route_pose(hub: &PoseHub, ty: MsgType, payload: &[u8]) -> Result<(), Stri
     if let Some(back) = hub.insert(msg.stamp.as_ns(), pose) {
         tracing::warn!(target: "cutmap::live", "pose stamp jumped back by {:.3} s: the clock was reset; earlier poses dropped", back as f64 * 1e-9);
     }
-    Ok(())
+    Ok(msg.stamp.as_ns())
 }

@@ -69,8 +69,11 @@ impl PlanContext {
 
 /// One plan to make.
 pub struct PlanJob {
-    /// The scan it is of (its `seq`).
+    /// Its id: the `map_scan` of the scan it is of, or the next number after the last id
+    /// given on the state folder if that is higher (never reused).
     pub plan_id: u64,
+    /// The `map_scan` of the scan it is of.
+    pub scan: u64,
     /// The window's under-excavated cells.
     pub under: Vec<ClassifiedCell>,
     /// The working face, m.
@@ -143,6 +146,26 @@ impl PlanKey {
 fn angle_diff_deg(a: f64, b: f64) -> f64 {
     let d = (a - b).rem_euclid(360.0);
     d.min(360.0 - d)
+}
+
+/// The highest `plan_id` in a `plans.jsonl` (0: none, or no file): read from its last
+/// 64 KiB, so a long file costs nothing. A line cut short by a crash is passed over.
+pub fn last_plan_id(path: &std::path::Path) -> u64 {
+    use std::io::{Read, Seek, SeekFrom};
+    let Ok(mut f) = std::fs::File::open(path) else {
+        return 0;
+    };
+    let len = f.metadata().map(|m| m.len()).unwrap_or(0);
+    let from = len.saturating_sub(64 * 1024);
+    let mut tail = Vec::new();
+    if f.seek(SeekFrom::Start(from)).is_err() || f.read_to_end(&mut tail).is_err() {
+        return 0;
+    }
+    tail.split(|b| *b == b'\n')
+        .filter_map(|l| serde_json::from_slice::<serde_json::Value>(l).ok())
+        .filter_map(|v| v["plan_id"].as_u64())
+        .max()
+        .unwrap_or(0)
 }
 
 /// One line of `plans.jsonl`.
@@ -268,6 +291,7 @@ fn worker(
                 (PlanState::refused(job.plan_id, &why), doc)
             }
         };
+        state.current_at_scan = job.scan;
         if let Err(e) = cutmap_io::report::write_json(&ctx.plan_file, &doc) {
             tracing::warn!("cannot write {}: {e}", ctx.plan_file.display());
         }
@@ -388,6 +412,20 @@ pub fn under_cells(cells: Vec<ClassifiedCell>) -> Vec<ClassifiedCell> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_last_plan_id_is_read_from_the_tail_past_a_line_cut_short() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("plans.jsonl");
+        assert_eq!(last_plan_id(&p), 0, "no file");
+        let mut text = String::new();
+        for id in 1..=5000u64 {
+            text.push_str(&format!("{{\"plan_id\":{id},\"state\":\"planned\"}}\n"));
+        }
+        text.push_str("{\"plan_id\":9999,\"sta");
+        std::fs::write(&p, text).unwrap();
+        assert_eq!(last_plan_id(&p), 5000);
+    }
 
     fn key(pose: [f64; 6], stations: bool) -> PlanKey {
         PlanKey::new(&[], Some(10.0), pose, stations)

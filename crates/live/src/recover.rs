@@ -69,7 +69,10 @@ pub fn recover(live: &mut LiveMap, log_dir: &Path) -> Result<Recovered> {
             {
                 if let Some(ty) = ty {
                     // A bad pose was refused live too; here it is only passed over.
-                    let _ = route_pose(&hub, ty, &m.data);
+                    if let (Ok(stamp), Some(f)) = (route_pose(&hub, ty, &m.data), pos.file_number())
+                    {
+                        live.pose_files().note(f, stamp);
+                    }
                 }
                 while let Some(front) = pending.front() {
                     if hub.peek(front.stamp_ns(), gap) == PoseMatch::Wait {

@@ -147,6 +147,7 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         mailbox.clone(),
         cfg.ros.cloud_topic.clone(),
         pose_topic,
+        live.pose_files(),
     )?);
 
     // The source.

@@ -11,6 +11,7 @@
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
@@ -99,6 +100,12 @@ pub struct LiveMap {
     state: LiveState,
     events: File,
     last_stamp: Option<i64>,
+    /// The last plan id given, this process or an earlier one on the folder.
+    last_plan_id: u64,
+    /// The stamp of the last scan in the map's records (the snapshot's, once saved).
+    record_stamp: Option<i64>,
+    /// Which recording file holds which poses (the retention keeps what recovery needs).
+    pose_files: Arc<crate::retention::PoseFiles>,
     since_snapshot: u32,
     last_snapshot: Instant,
     seq: u64,
@@ -221,6 +228,9 @@ impl LiveMap {
             state,
             events,
             last_stamp: None,
+            record_stamp: None,
+            last_plan_id: crate::planner::last_plan_id(&state_dir.join(crate::planner::PLANS_FILE)),
+            pose_files: Arc::default(),
             since_snapshot: 0,
             last_snapshot: Instant::now(),
             seq: 0,
@@ -261,6 +271,12 @@ impl LiveMap {
     /// scan's).
     pub fn follow_stamp(&mut self, stamp_ns: i64) {
         self.last_stamp = Some(stamp_ns);
+        self.record_stamp = Some(stamp_ns);
+    }
+
+    /// Which recording file holds which poses: the intake and the recovery note them.
+    pub fn pose_files(&self) -> Arc<crate::retention::PoseFiles> {
+        self.pose_files.clone()
     }
 
     /// Decodes a scan; a scan that cannot be decoded is refused (event written).
@@ -312,6 +328,7 @@ impl LiveMap {
         let s = self
             .map
             .add_lidar_scan(&cloud, &self.machine.mount, &pose.0);
+        self.record_stamp = Some(stamp);
         self.meta.scans.push(ScanRecord {
             path: format_position(&d.msg.log),
             size: d.msg.payload.len() as u64,
@@ -431,13 +448,17 @@ impl LiveMap {
         if !self.cfg.plan.enabled || !replan {
             return;
         }
-        // The scan's number in the map (it is in the map's records by now).
-        let plan_id = self.meta.scans.len() as u64;
+        // The scan's number in the map (it is in the map's records by now), unless an
+        // earlier process on this folder gave that number already (recovery maps the
+        // scans the run skipped, so numbers after the snapshot can shift).
+        let scan_no = self.meta.scans.len() as u64;
+        let plan_id = scan_no.max(self.last_plan_id + 1);
         let Some(planner) = &self.planner else {
-            self.state.plan = Some(PlanState::refused(
-                plan_id,
-                "the machine file has no [boom]: nothing to plan",
-            ));
+            self.last_plan_id = plan_id;
+            let mut refused =
+                PlanState::refused(plan_id, "the machine file has no [boom]: nothing to plan");
+            refused.current_at_scan = scan_no;
+            self.state.plan = Some(refused);
             return;
         };
         let under = crate::planner::under_cells(cells);
@@ -445,25 +466,27 @@ impl LiveMap {
         let key = PlanKey::new(&under, face, pose_rec, planner.stations());
         if let Some(last) = self.last_plan.as_mut().filter(|l| l.key.same_plan(&key)) {
             // The plan made (or being made) for these inputs stands.
-            last.current_at = plan_id;
+            last.current_at = scan_no;
             if let Some(p) = self
                 .state
                 .plan
                 .as_mut()
                 .filter(|p| p.plan_id == last.plan_id)
             {
-                p.current_at_scan = plan_id;
+                p.current_at_scan = scan_no;
             }
             return;
         }
+        self.last_plan_id = plan_id;
         self.last_plan = Some(LastPlan {
             key,
             plan_id,
-            current_at: plan_id,
+            current_at: scan_no,
         });
         self.state.plan_pending = Some(plan_id);
         planner.submit(PlanJob {
             plan_id,
+            scan: scan_no,
             under,
             face,
             pose: *pose,
@@ -597,13 +620,21 @@ impl LiveMap {
         self.last_snapshot = Instant::now();
         self.state.snapshot_scans = self.meta.scans.len();
         tracing::info!(target: "cutmap::live", "snapshot: {} scans in {}", self.meta.scans.len(), self.paths.map().display());
-        // Only now may recording files before the snapshot's last scan go.
-        if let Some(n) = self.last_mapped_position().and_then(|p| p.file_number()) {
+        // Only now may recording files recovery no longer needs go (`retention.rs`).
+        let last = self.last_mapped_position().and_then(|p| p.file_number());
+        if let (Some(n), Some(stamp)) = (last, self.record_stamp) {
+            let from = crate::retention::keep_from(
+                n,
+                stamp,
+                self.cfg.ros.max_pose_gap_ns,
+                &self.pose_files,
+            );
             crate::retention::prune(
                 &self.paths.log_dir(),
                 LOG_PREFIX,
                 self.cfg.state.log_keep_bytes,
-                n,
+                from,
+                &self.pose_files,
             );
         }
         Ok(())

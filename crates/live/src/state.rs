@@ -37,8 +37,9 @@ pub struct ScanEvent {
     /// Scans handled by this process so far, from 1.
     pub seq: u64,
     /// For a scan the engine saw (mapped or rejected): its number among the map's scans,
-    /// from 1, counting the snapshot's (so it does not restart with the process, and a
-    /// scan recovered after a crash has the number it had). Plans are named by it.
+    /// from 1, counting the snapshot's (so it does not restart with the process). A scan
+    /// mapped again by a recovery can get another number than it had in the crashed run
+    /// (the recovery also maps the scans that run skipped).
     pub map_scan: Option<u64>,
     /// Where the scan is in the recording.
     pub log: LogPosition,
@@ -113,11 +114,13 @@ pub struct Window {
 /// `planner.rs`).
 #[derive(Clone, Debug, Serialize)]
 pub struct PlanState {
-    /// Plan id: the `map_scan` of the scan it was planned after (unique across restarts;
-    /// a scan recovered after a crash plans under the number it had, from the same map).
+    /// Plan id: the `map_scan` of the scan it was planned after, or the next number after
+    /// the last id given on this state folder (`plans.jsonl`) where that is higher — a
+    /// recovery maps the scans a run skipped, so the numbers after a snapshot can shift.
+    /// Never reused on the folder.
     pub plan_id: u64,
-    /// The last scan whose plan inputs (under-excavated cells, face, pose) were this
-    /// plan's: the plan is current for the map as of that scan.
+    /// The last scan (`map_scan`) whose plan inputs (under-excavated cells, face, pose)
+    /// were this plan's: the plan is current for the map as of that scan.
     pub current_at_scan: u64,
     /// Scan received → plan written, ms.
     pub latency_ms: f64,

@@ -219,6 +219,18 @@ fn a_capped_recording_deletes_old_files_but_not_what_recovery_needs() {
         received,
         "every received scan is in the map"
     );
+    // Plan ids never repeat on the folder: the killed run's, then the recovery's.
+    let ids: Vec<u64> = std::fs::read_to_string(state.join("plans.jsonl"))
+        .unwrap()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .map(|v| v["plan_id"].as_u64().unwrap())
+        .collect();
+    assert!(ids.len() > 2, "{ids:?}");
+    assert!(
+        ids.windows(2).all(|w| w[0] < w[1]),
+        "plan ids increase: {ids:?}"
+    );
 
     let mut prefix = Vec::new();
     let mut scans = 0;
