@@ -11,6 +11,20 @@ use common::*;
 use cutmap_io::ros2::{read_log, write_mcap, MsgType};
 use cutmap_live::twin::{self, TwinLidar};
 
+/// The twin's scans and poses, one scan every `period_ms`, as recording messages.
+fn twin_log(sc: &cutmap_sim::Scenario, period_ms: u64) -> Vec<(String, MsgType, u64, Vec<u8>)> {
+    let run = sc.run().unwrap();
+    twin::twin_messages(
+        &run,
+        Duration::from_millis(period_ms),
+        "/lidar/points",
+        "/machine/pose",
+    )
+    .into_iter()
+    .map(|(t, ty, ns, b)| (t, ty, ns as u64, b))
+    .collect()
+}
+
 /// PointCloud2 messages in a state folder's recording.
 fn recorded_scans(state: &Path) -> usize {
     let mut n = 0;
@@ -37,14 +51,8 @@ fn kill_9_at_random_moments_loses_no_received_scan() {
     let mut sc = twin::scenario(TwinLidar::Beams(16), 8).unwrap();
     sc.advance.step_m = 0.25;
     let (design, machine) = twin::write_files(&sc, &dir).unwrap();
-    let run = sc.run().unwrap();
-    let period = Duration::from_millis(700);
-    let msgs = twin::twin_messages(&run, period, "/lidar/points", "/machine/pose");
+    let as_log = twin_log(&sc, 700);
     let rec = dir.join("rec.mcap");
-    let as_log: Vec<_> = msgs
-        .iter()
-        .map(|(t, ty, ns, b)| (t.clone(), *ty, *ns as u64, b.clone()))
-        .collect();
     write_mcap(&rec, &as_log).unwrap();
     let config = live_toml(&dir, free_port(), 1, "");
 
@@ -72,24 +80,56 @@ fn kill_9_at_random_moments_loses_no_received_scan() {
             "trial {trial}: every received scan is in the map"
         );
 
-        // An uninterrupted run over the same scans: the recording's first `received` scans.
-        let mut prefix = Vec::new();
-        let mut scans = 0;
-        for m in &as_log {
-            if m.1 == MsgType::PointCloud2 {
-                if scans == received {
-                    break;
-                }
-                scans += 1;
-            }
-            prefix.push(m.clone());
-        }
-        let pre = dir.join(format!("prefix{trial}.mcap"));
-        write_mcap(&pre, &prefix).unwrap();
-        let reference = dir.join(format!("reference{trial}"));
-        replay_into(&design, &machine, &config, &pre, &reference, &["--fast"]);
-        assert_same_map(&state.join("map.cutmap"), &reference.join("map.cutmap"));
+        let run = Files {
+            dir: &dir,
+            design: &design,
+            machine: &machine,
+            config: &config,
+        };
+        assert_map_of_first_scans(&run, &as_log, received, &state, &format!("{trial}"));
     }
+}
+
+/// A run's files.
+struct Files<'a> {
+    dir: &'a Path,
+    design: &'a Path,
+    machine: &'a Path,
+    config: &'a Path,
+}
+
+/// The map in `state` equals an uninterrupted run over the first `received` scans of
+/// `as_log` (with the poses among them), replayed into `reference<name>`.
+fn assert_map_of_first_scans(
+    run: &Files<'_>,
+    as_log: &[(String, MsgType, u64, Vec<u8>)],
+    received: usize,
+    state: &Path,
+    name: &str,
+) {
+    let mut prefix = Vec::new();
+    let mut scans = 0;
+    for m in as_log {
+        if m.1 == MsgType::PointCloud2 {
+            if scans == received {
+                break;
+            }
+            scans += 1;
+        }
+        prefix.push(m.clone());
+    }
+    let pre = run.dir.join(format!("prefix{name}.mcap"));
+    write_mcap(&pre, &prefix).unwrap();
+    let reference = run.dir.join(format!("reference{name}"));
+    replay_into(
+        run.design,
+        run.machine,
+        run.config,
+        &pre,
+        &reference,
+        &["--fast"],
+    );
+    assert_same_map(&state.join("map.cutmap"), &reference.join("map.cutmap"));
 }
 
 /// The recording deleted (to free the disk, say) after a run: the next run's recording is
@@ -101,17 +141,7 @@ fn a_deleted_recording_does_not_make_a_later_crash_lose_scans() {
     let dir = scratch("crash-deleted-log");
     let sc = twin::scenario(TwinLidar::Beams(16), 6).unwrap();
     let (design, machine) = twin::write_files(&sc, &dir).unwrap();
-    let run = sc.run().unwrap();
-    let msgs = twin::twin_messages(
-        &run,
-        Duration::from_millis(600),
-        "/lidar/points",
-        "/machine/pose",
-    );
-    let as_log: Vec<_> = msgs
-        .iter()
-        .map(|(t, ty, ns, b)| (t.clone(), *ty, *ns as u64, b.clone()))
-        .collect();
+    let as_log = twin_log(&sc, 600);
     let rec = dir.join("rec.mcap");
     write_mcap(&rec, &as_log).unwrap();
     // No snapshot but the one at stop.
@@ -160,17 +190,7 @@ fn a_capped_recording_deletes_old_files_but_not_what_recovery_needs() {
     let mut sc = twin::scenario(TwinLidar::Beams(16), 24).unwrap();
     sc.advance.step_m = 0.2;
     let (design, machine) = twin::write_files(&sc, &dir).unwrap();
-    let run = sc.run().unwrap();
-    let msgs = twin::twin_messages(
-        &run,
-        Duration::from_millis(300),
-        "/lidar/points",
-        "/machine/pose",
-    );
-    let as_log: Vec<_> = msgs
-        .iter()
-        .map(|(t, ty, ns, b)| (t.clone(), *ty, *ns as u64, b.clone()))
-        .collect();
+    let as_log = twin_log(&sc, 300);
     let scan_payloads: Vec<&Vec<u8>> = as_log
         .iter()
         .filter(|m| m.1 == MsgType::PointCloud2)
@@ -232,20 +252,11 @@ fn a_capped_recording_deletes_old_files_but_not_what_recovery_needs() {
         "plan ids increase: {ids:?}"
     );
 
-    let mut prefix = Vec::new();
-    let mut scans = 0;
-    for m in &as_log {
-        if m.1 == MsgType::PointCloud2 {
-            if scans == received {
-                break;
-            }
-            scans += 1;
-        }
-        prefix.push(m.clone());
-    }
-    let pre = dir.join("prefix.mcap");
-    write_mcap(&pre, &prefix).unwrap();
-    let reference = dir.join("reference");
-    replay_into(&design, &machine, &config, &pre, &reference, &["--fast"]);
-    assert_same_map(&state.join("map.cutmap"), &reference.join("map.cutmap"));
+    let run = Files {
+        dir: &dir,
+        design: &design,
+        machine: &machine,
+        config: &config,
+    };
+    assert_map_of_first_scans(&run, &as_log, received, &state, "");
 }
