@@ -57,12 +57,12 @@ pub(crate) fn count_hint(path: &Path) -> Result<Option<u64>, IoError> {
 }
 
 /// The point count of a LAS header: the legacy u32 at byte 107, or for LAS 1.4 headers
-/// (375 bytes or more) with a legacy count of 0, the u64 at byte 247 (`wide`).
+/// with a legacy count of 0, the u64 at byte 247 (`wide`; the `las` crate reads it whatever
+/// the stated header size).
 fn header_points(h: &[u8; 227], wide: Option<[u8; 8]>) -> u64 {
     let legacy = u64::from(u32::from_le_bytes([h[107], h[108], h[109], h[110]]));
-    let header_size = u16::from_le_bytes([h[94], h[95]]);
     match wide {
-        Some(w) if legacy == 0 && h[25] >= 4 && header_size >= 375 => u64::from_le_bytes(w),
+        Some(w) if legacy == 0 && h[25] >= 4 => u64::from_le_bytes(w),
         _ => legacy,
     }
 }
@@ -281,7 +281,8 @@ fn precheck<R: Read + Seek>(path: &Path, file: &mut R, file_len: u64) -> Result<
         }
     }
 
-    if minor >= 4 && header_size >= 375 {
+    // The las crate reads a 1.4 header's extended fields whatever its stated size.
+    if minor >= 4 {
         if let Some(e) = read_at::<12>(file, 235).map_err(io)? {
             let mut pos = u64::from_le_bytes([e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7]]);
             let count = u32::from_le_bytes([e[8], e[9], e[10], e[11]]);
@@ -366,11 +367,25 @@ fn precheck<R: Read + Seek>(path: &Path, file: &mut R, file_len: u64) -> Result<
             file_len
         };
         let vlrs = u32_at(100);
-        if let Some((first, layers)) = laszip_layers(file, header_size, vlrs).map_err(io)? {
+        let at = vlr_start(minor, header_size);
+        if let Some((first, layers)) = laszip_layers(file, at, vlrs).map_err(io)? {
             precheck_layered(path, file, file_len, first, layers, point_offset, limit)?;
         }
     }
     Ok(())
+}
+
+/// Where the `las` crate reads the first VLR: after the version's own header (227, 235 or
+/// 375 bytes), or after the stated header size where that is larger (the rest is padding)
+/// — not at a smaller stated size (found by fuzzing: a 1.4 header stating 374 bytes hid
+/// its laszip VLR from the checks below while the crate found and used it).
+fn vlr_start(minor: u8, header_size: u64) -> u64 {
+    let own = match minor {
+        0..=2 => 227,
+        3 => 235,
+        _ => 375,
+    };
+    header_size.max(own)
 }
 
 /// Reads the laszip VLR: for the layered compressor (point formats 6–10), the raw first-point

@@ -244,7 +244,13 @@ fn las_1_4_point_format_6_scale_and_offset_are_honoured() {
 fn fuzz_regression_laz_layer_size_larger_than_file() {
     // The second one also changes the header's record length: the layers are counted from
     // the laszip VLR's items, as the laz crate does.
-    for name in ["las_layer_size_oom.laz", "las_layer_size_oom2.laz"] {
+    // The third states a 374-byte 1.4 header: the VLRs are read after 375 bytes, as the las
+    // crate reads them.
+    for name in [
+        "las_layer_size_oom.laz",
+        "las_layer_size_oom2.laz",
+        "las_layer_size_oom3.laz",
+    ] {
         let p = common::data(&format!("fuzz/{name}"));
         let e = read_las(&p).unwrap_err();
         assert!(matches!(e, IoError::LasHeader { .. }), "{e}");
