@@ -17,12 +17,15 @@
 #![deny(missing_docs)]
 
 pub mod config;
+pub mod guidance;
 pub mod intake;
 pub mod mailbox;
+pub mod page_link;
 pub mod planner;
 pub mod pose_list;
 pub mod poses;
 pub mod recover;
+pub mod release;
 pub mod replay;
 pub mod retention;
 pub mod run;

@@ -61,6 +61,16 @@ struct Args {
     /// Stop after this many scans.
     #[arg(long)]
     exit_after_scans: Option<u64>,
+    /// Serve the operator's page on ADDR (default 127.0.0.1:8080); needs --users.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8080", requires = "users")]
+    http: Option<std::net::SocketAddr>,
+    /// Who may log in to the page: names, roles, argon2 password hashes (docs/page.md).
+    #[arg(long, value_name = "FILE", requires = "http")]
+    users: Option<PathBuf>,
+    /// Read a password from standard input, print its argon2 hash for the users file, and
+    /// exit.
+    #[arg(long, exclusive = true)]
+    hash_password: bool,
     /// Print the latest state of a state folder (another process's) and exit.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["design", "machine", "replay", "twin"])]
     status: Option<PathBuf>,
@@ -75,6 +85,18 @@ fn main() {
 
 fn real_main() -> Result<()> {
     let a = Args::parse();
+    if a.hash_password {
+        let mut line = String::new();
+        std::io::stdin()
+            .read_line(&mut line)
+            .context("cannot read the password from standard input")?;
+        let pw = line.trim_end_matches(['\n', '\r']);
+        if pw.is_empty() {
+            bail!("--hash-password: the password on standard input is empty");
+        }
+        println!("{}", cutmap_page::hash_password(pw)?);
+        return Ok(());
+    }
     if let Some(dir) = &a.status {
         return cutmap_live::state::print_status(dir);
     }
@@ -122,6 +144,13 @@ fn real_main() -> Result<()> {
     } else {
         Source::Zenoh
     };
+    let page = match (a.http, &a.users) {
+        (Some(addr), Some(u)) => Some(cutmap_live::run::PageOptions {
+            addr,
+            users: cutmap_page::Users::load(u)?,
+        }),
+        _ => None,
+    };
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
@@ -137,6 +166,7 @@ fn real_main() -> Result<()> {
             source,
             exit_when_idle: a.exit_when_idle.map(Duration::from_secs_f64),
             exit_after_scans: a.exit_after_scans,
+            page,
         },
         stop,
     )?;

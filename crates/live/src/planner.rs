@@ -34,7 +34,7 @@ use cutmap_core::plan::{
 };
 
 use crate::mailbox::{Mailbox, Taken};
-use crate::state::{unix_now, PlanState};
+use crate::state::{unix_now, PlanState, Setpoint};
 
 /// The plan log's name in `--state DIR`: a line per plan made.
 pub const PLANS_FILE: &str = "plans.jsonl";
@@ -383,12 +383,23 @@ impl LivePlan {
         s.min_clearance_m = clearance;
         match self {
             LivePlan::Here(p) => {
+                s.setpoints = p.commands.iter().map(|c| setpoint(0, c)).collect();
                 s.commands = p.commands.len();
                 s.regions = p.regions.len();
                 s.unreachable = p.unreachable.len();
                 s.total_time_s = p.total_time_s;
             }
             LivePlan::Stations(sp) => {
+                s.setpoints = sp
+                    .stations
+                    .iter()
+                    .flat_map(|r| r.plan.commands.iter().map(|c| setpoint(r.station, c)))
+                    .enumerate()
+                    .map(|(k, mut x)| {
+                        x.index = k;
+                        x
+                    })
+                    .collect();
                 s.commands = sp.commands;
                 s.regions = sp.stations.iter().map(|r| r.plan.regions.len()).sum();
                 s.unreachable = sp.choice.unreached.len();
@@ -398,6 +409,22 @@ impl LivePlan {
             }
         }
         s
+    }
+}
+
+fn setpoint(station: usize, c: &cutmap_core::plan::Command) -> Setpoint {
+    Setpoint {
+        index: c.index,
+        station,
+        kind: c.kind,
+        theta1_deg: c.theta1_deg,
+        theta2_deg: c.theta2_deg,
+        d_m: c.d_m,
+        strokes: c.strokes,
+        time_s: c.time_s,
+        target_chainage_m: c.target_chainage_m,
+        target_y_m: c.target_y_m,
+        target_z_m: c.target_z_m,
     }
 }
 

@@ -55,6 +55,17 @@ pub struct RunOptions {
     pub exit_when_idle: Option<Duration>,
     /// Stop after this many scans handled.
     pub exit_after_scans: Option<u64>,
+    /// The operator's page.
+    pub page: Option<PageOptions>,
+}
+
+/// `--http ADDR --users FILE`.
+#[derive(Clone, Debug)]
+pub struct PageOptions {
+    /// Where the page listens.
+    pub addr: std::net::SocketAddr,
+    /// Who may log in.
+    pub users: cutmap_page::Users,
 }
 
 /// What a run did.
@@ -127,6 +138,25 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         let m = mailbox.clone();
         p.on_done(move || m.nudge());
     }
+    // The operator's page: before the source, so a taken port stops the start.
+    let _page = match &opts.page {
+        Some(po) => {
+            let release = live.release();
+            let m = mailbox.clone();
+            release.on_change(move || m.nudge());
+            if !po.addr.ip().is_loopback() {
+                tracing::warn!(target: "cutmap::page", "--http {}: not a loopback address, and the page has no TLS yet: passwords and sessions cross the network in clear text (put it behind a TLS proxy)", po.addr);
+            }
+            let board = live.attach_board();
+            Some(cutmap_page::Page::start(
+                po.addr,
+                po.users.clone(),
+                board,
+                Arc::new(crate::page_link::PageControl(release)),
+            )?)
+        }
+        None => None,
+    };
     let pose_topic = match &cfg.ros.pose {
         PoseSource::Topic { topic, ty } => Some((topic.clone(), *ty)),
         PoseSource::Fixed { .. } | PoseSource::List(_) => None,
@@ -215,6 +245,7 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         let taken = mailbox.take(Duration::from_millis(100));
         sync_counters(&mut live, &intake, &mailbox);
         live.collect_plan();
+        live.collect_release();
         match taken {
             Taken::Item(msg) => {
                 last_activity = Instant::now();

@@ -26,7 +26,9 @@ use cutmap_io::ros2::{decode_point_cloud2, LogPosition, PointCloud2};
 use crate::config::{LiveConfig, PoseSource};
 use crate::planner::{PlanContext, PlanJob, PlanKey, Planner};
 use crate::poses::PoseMatch;
+use crate::release::Release;
 use crate::state::{self, Counters, LiveState, Outcome, PlanState, ScanEvent, Window};
+use cutmap_page::Board;
 
 /// A scan as received: its place in the recording, its bytes, when it arrived.
 #[derive(Clone, Debug)]
@@ -109,6 +111,10 @@ pub struct LiveMap {
     since_snapshot: u32,
     last_snapshot: Instant,
     seq: u64,
+    /// The newest plan's release (approval by an operator).
+    release: Arc<Release>,
+    /// The operator's page, if it is on.
+    board: Option<Arc<Board>>,
 }
 
 impl LiveMap {
@@ -190,6 +196,7 @@ impl LiveMap {
             plan: None,
             plan_pending: None,
             snapshot_scans: meta.scans.len(),
+            guidance: None,
             last_faults: Vec::new(),
             peak_rss_kib: 0,
             rss_kib: 0,
@@ -234,6 +241,8 @@ impl LiveMap {
             since_snapshot: 0,
             last_snapshot: Instant::now(),
             seq: 0,
+            release: Arc::new(Release::new(state_dir.join(crate::release::RELEASES_FILE))),
+            board: None,
         })
     }
 
@@ -445,6 +454,16 @@ impl LiveMap {
         self.state.map_cells = self.map.counts();
         self.state.face_chainage_m = self.map.face_chainage_m();
         self.state.map_scans = self.meta.scans.len();
+        self.state.guidance = Some(crate::guidance::guidance(
+            &self.design.design.alignment,
+            pose,
+            self.state.face_chainage_m,
+        ));
+        if let Some(b) = &self.board {
+            let (i0, i1) = self.map.slices_between(from, to);
+            let cols = self.map.columns_between(i0, i1);
+            b.publish_columns(i0, i1, cols.iter().map(|c| (c.i as u32, c.u_bin, c.delta)));
+        }
         if !self.cfg.plan.enabled || !replan {
             return;
         }
@@ -484,6 +503,8 @@ impl LiveMap {
             current_at: scan_no,
         });
         self.state.plan_pending = Some(plan_id);
+        self.release.newer_plan_coming(plan_id, scan_no);
+        self.release.apply(self.state.plan.as_mut());
         planner.submit(PlanJob {
             plan_id,
             scan: scan_no,
@@ -528,7 +549,58 @@ impl LiveMap {
         if self.state.plan_pending.is_some_and(|n| n <= p.plan_id) {
             self.state.plan_pending = None;
         }
+        self.release.plan_made(&mut p);
         self.state.plan = Some(p);
+    }
+
+    /// Takes an approval or abort (from the page) into the state (and writes it). Returns
+    /// whether there was one.
+    pub fn collect_release(&mut self) -> bool {
+        if !self.release.apply(self.state.plan.as_mut()) {
+            return false;
+        }
+        self.flush_state();
+        true
+    }
+
+    /// The newest plan's release, for the page and the controller.
+    pub fn release(&self) -> Arc<Release> {
+        self.release.clone()
+    }
+
+    /// Starts publishing to the operator's page: the whole unrolled map now, the window
+    /// after every scan, the state whenever it is written.
+    pub fn attach_board(&mut self) -> Arc<Board> {
+        let board = Arc::new(Board::new(crate::page_link::geometry(
+            &self.map,
+            &self.design.name,
+        )));
+        let cols = self.map.columns();
+        board.publish_columns(
+            0,
+            self.map.grid().slices(),
+            cols.iter().map(|c| (c.i as u32, c.u_bin, c.delta)),
+        );
+        self.board = Some(board.clone());
+        self.flush_state();
+        board
+    }
+
+    /// Writes `state.json` (by rename) and publishes it to the page.
+    fn write_state(&mut self) {
+        let text = match serde_json::to_string(&self.state) {
+            Ok(t) => t,
+            Err(err) => {
+                tracing::error!("cannot encode {}: {err}", state::STATE_FILE);
+                return;
+            }
+        };
+        if let Err(err) = state::write_state_text(&self.paths.dir, &text) {
+            tracing::error!("cannot write {}: {err}", state::STATE_FILE);
+        }
+        if let Some(b) = &self.board {
+            b.publish_state(text);
+        }
     }
 
     /// The planning thread, to be woken by (the worker's mailbox).
@@ -579,9 +651,7 @@ impl LiveMap {
         self.state.last_scan = Some(e.clone());
         self.state.updated_unix_s = state::unix_now();
         (self.state.peak_rss_kib, self.state.rss_kib) = state::memory_kib();
-        if let Err(err) = state::write_state(&self.paths.dir, &self.state) {
-            tracing::error!("cannot write {}: {err}", state::STATE_FILE);
-        }
+        self.write_state();
         tracing::info!(
             target: "cutmap::live",
             "scan {} {:?}: {} points, {} in the raster, pose gap {}, latency {:.1} ms (map {:.1}, report {:.1}){}",
@@ -644,9 +714,7 @@ impl LiveMap {
     pub fn flush_state(&mut self) {
         self.state.updated_unix_s = state::unix_now();
         (self.state.peak_rss_kib, self.state.rss_kib) = state::memory_kib();
-        if let Err(err) = state::write_state(&self.paths.dir, &self.state) {
-            tracing::error!("cannot write {}: {err}", state::STATE_FILE);
-        }
+        self.write_state();
     }
 
     /// How long a scan waits for its pose.

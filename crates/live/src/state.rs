@@ -10,6 +10,8 @@ use serde::Serialize;
 
 use cutmap_core::classes::ClassCounts;
 use cutmap_core::engine::{ScanFault, SectionReport, Volumes};
+use cutmap_core::kinematics::CylinderStrokes;
+use cutmap_core::plan::CommandKind;
 use cutmap_io::ros2::LogPosition;
 
 /// The state file's name in `--state DIR`.
@@ -17,7 +19,7 @@ pub const STATE_FILE: &str = "state.json";
 /// The event log's name.
 pub const EVENTS_FILE: &str = "events.jsonl";
 /// The version of `state.json`'s and `events.jsonl`'s layout (docs/live.md).
-pub const STATE_FORMAT: u32 = 3;
+pub const STATE_FORMAT: u32 = 4;
 
 /// What happened to one scan.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -143,6 +145,54 @@ pub struct PlanState {
     pub stations: Option<usize>,
     /// The first station's chainage, m.
     pub first_station_chainage_m: Option<f64>,
+    /// Where the plan is in its release (`release.rs`): planned, approved, withdrawn or
+    /// refused.
+    pub phase: Phase,
+    /// Who approved or withdrew it and why, when.
+    pub phase_note: Option<String>,
+    /// Every setpoint, in order (over all stations).
+    pub setpoints: Vec<Setpoint>,
+}
+
+/// A plan's release (`release.rs`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// Made and checked; waiting for an operator.
+    Planned,
+    /// An operator released it to the controller.
+    Approved,
+    /// Withdrawn: aborted, or a newer scan changed what it was made of.
+    Withdrawn,
+    /// There is no plan (see `refused`).
+    Refused,
+}
+
+/// One setpoint of a plan, as the page and the controller show it.
+#[derive(Clone, Debug, Serialize)]
+pub struct Setpoint {
+    /// Position in the plan, from 0 (over all stations).
+    pub index: usize,
+    /// Station, from 0 (0 for a plan from the machine's pose).
+    pub station: usize,
+    /// Cut or retreat.
+    pub kind: CommandKind,
+    /// θ1, slewing, degrees.
+    pub theta1_deg: f64,
+    /// θ2, lifting, degrees.
+    pub theta2_deg: f64,
+    /// d, telescopic extension, m.
+    pub d_m: f64,
+    /// The four cylinder strokes, m.
+    pub strokes: CylinderStrokes,
+    /// Arrival time from the plan's start, s.
+    pub time_s: f64,
+    /// Target chainage, m.
+    pub target_chainage_m: f64,
+    /// Target section y (left +), m.
+    pub target_y_m: f64,
+    /// Target section z (above the floor centreline), m.
+    pub target_z_m: f64,
 }
 
 impl PlanState {
@@ -161,6 +211,9 @@ impl PlanState {
             refused: None,
             stations: None,
             first_station_chainage_m: None,
+            phase: Phase::Planned,
+            phase_note: None,
+            setpoints: Vec::new(),
         }
     }
 
@@ -168,6 +221,7 @@ impl PlanState {
     pub fn refused(plan_id: u64, why: &str) -> PlanState {
         PlanState {
             refused: Some(why.to_string()),
+            phase: Phase::Refused,
             ..PlanState::new(plan_id)
         }
     }
@@ -203,6 +257,8 @@ pub struct LiveState {
     pub plan_pending: Option<u64>,
     /// Scans in the last snapshot, and where the recording stood.
     pub snapshot_scans: usize,
+    /// The machine against the design alignment at the last scan's pose.
+    pub guidance: Option<crate::guidance::Guidance>,
     /// Faults of the last scan the engine saw, as the engine names them.
     pub last_faults: Vec<ScanFault>,
     /// The process's peak resident memory so far, KiB (Linux `VmHWM`; 0 elsewhere).
@@ -234,8 +290,13 @@ pub fn unix_now() -> f64 {
 /// Writes `state.json` by rename (a reader never sees half a file). No fsync: the state is
 /// rewritten every scan and rebuilt from the snapshot and the recording after a crash.
 pub fn write_state(dir: &Path, s: &LiveState) -> std::io::Result<()> {
+    let text = serde_json::to_string(s).map_err(std::io::Error::other)?;
+    write_state_text(dir, &text)
+}
+
+/// [`write_state`] of a state already encoded (the page is sent the same text).
+pub fn write_state_text(dir: &Path, text: &str) -> std::io::Result<()> {
     let tmp = dir.join(".state.json.tmp");
-    let text = serde_json::to_vec_pretty(s).map_err(std::io::Error::other)?;
     std::fs::write(&tmp, text)?;
     std::fs::rename(&tmp, dir.join(STATE_FILE))
 }

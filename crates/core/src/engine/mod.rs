@@ -667,7 +667,9 @@ impl RoadwayMap {
         out
     }
 
-    fn slices_between(&self, from_m: f64, to_m: f64) -> (u32, u32) {
+    /// The slices `[from, to)` whose centre lies in `[from_m, to_m)` (what
+    /// [`RoadwayMap::report_between`] reports).
+    pub fn slices_between(&self, from_m: f64, to_m: f64) -> (u32, u32) {
         let e1 = self.grid.cell().along;
         let slice = |s: f64| {
             ((s / e1) - 0.5)

@@ -1,0 +1,307 @@
+//! A plan's release to the controller: made → approved by an operator → (later: sent,
+//! acknowledged, done), or withdrawn.
+//!
+//! Nothing leaves cutmap for the machine unless an operator approved that very plan (by
+//! its id) while it was the newest plan and no newer one was being made. A scan that
+//! changes what the plan was made of (the worker submits a new plan) withdraws it, as
+//! does an operator's abort; a withdrawn plan is never approved again — the new plan is.
+//! Approvals do not survive the process: after a restart every plan is new.
+//!
+//! The worker owns the state; the page (and later the controller interface) call
+//! [`Release::approve`] and [`Release::abort`] from their threads, and the worker copies
+//! the phase into the state at its next turn ([`Release::apply`]), woken by `on_change`.
+//! Every change is a line of `releases.jsonl` (who, what, when).
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::{Mutex, OnceLock};
+
+use crate::state::{unix_now, Phase, PlanState};
+
+/// The release log's name in `--state DIR`.
+pub const RELEASES_FILE: &str = "releases.jsonl";
+
+#[derive(Clone, Debug)]
+struct Current {
+    plan_id: u64,
+    phase: Phase,
+    note: Option<String>,
+    commands: usize,
+}
+
+#[derive(Default)]
+struct Inner {
+    current: Option<Current>,
+    /// A newer plan is being made.
+    pending: Option<u64>,
+    changed: bool,
+}
+
+type Notify = Box<dyn Fn() + Send + Sync>;
+
+/// The release of the newest plan.
+pub struct Release {
+    inner: Mutex<Inner>,
+    log: Mutex<Option<std::fs::File>>,
+    log_path: PathBuf,
+    notify: OnceLock<Notify>,
+}
+
+#[derive(serde::Serialize)]
+struct Line<'a> {
+    plan_id: u64,
+    phase: Phase,
+    by: &'a str,
+    note: Option<&'a str>,
+    unix_s: f64,
+}
+
+impl Release {
+    /// Logging to `log_path` (`releases.jsonl`, appended).
+    pub fn new(log_path: PathBuf) -> Release {
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&log_path)
+            .map_err(|e| tracing::warn!("cannot open {}: {e}", log_path.display()))
+            .ok();
+        Release {
+            inner: Mutex::new(Inner::default()),
+            log: Mutex::new(log),
+            log_path,
+            notify: OnceLock::new(),
+        }
+    }
+
+    /// Called after each change from another thread (the worker's wake-up). Set once.
+    pub fn on_change(&self, f: impl Fn() + Send + Sync + 'static) {
+        let _ = self.notify.set(Box::new(f));
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn record(&self, c: &Current, by: &str) {
+        let line = Line {
+            plan_id: c.plan_id,
+            phase: c.phase,
+            by,
+            note: c.note.as_deref(),
+            unix_s: unix_now(),
+        };
+        let mut text = serde_json::to_vec(&line).unwrap_or_default();
+        text.push(b'\n');
+        if let Some(f) = self.log.lock().unwrap_or_else(|e| e.into_inner()).as_mut() {
+            if let Err(e) = f.write_all(&text) {
+                tracing::warn!("cannot append to {}: {e}", self.log_path.display());
+            }
+        }
+    }
+
+    /// The worker is making plan `plan_id` after map scan `scan`: the newest plan no
+    /// longer shows the map, and is withdrawn if it was waiting or approved.
+    pub fn newer_plan_coming(&self, plan_id: u64, scan: u64) {
+        let mut g = self.lock();
+        g.pending = Some(plan_id);
+        let Some(c) = g.current.as_mut() else { return };
+        if matches!(c.phase, Phase::Planned | Phase::Approved) {
+            let was = c.phase;
+            c.phase = Phase::Withdrawn;
+            c.note = Some(format!(
+                "withdrawn: map scan {scan} changed what it was made of (plan {plan_id} is being made)"
+            ));
+            let c = c.clone();
+            g.changed = true;
+            drop(g);
+            if was == Phase::Approved {
+                tracing::warn!(target: "cutmap::live", "approved plan {} withdrawn: map scan {scan} changed it", c.plan_id);
+            }
+            self.record(&c, "cutmap");
+        }
+    }
+
+    /// The planning thread made `p`; it becomes the newest plan, waiting for approval (or
+    /// refused). Its phase is set in `p`.
+    pub fn plan_made(&self, p: &mut PlanState) {
+        let mut g = self.lock();
+        if g.pending.is_some_and(|n| n <= p.plan_id) {
+            g.pending = None;
+        }
+        let c = Current {
+            plan_id: p.plan_id,
+            phase: if p.refused.is_some() {
+                Phase::Refused
+            } else {
+                Phase::Planned
+            },
+            note: None,
+            commands: p.commands,
+        };
+        p.phase = c.phase;
+        p.phase_note = None;
+        g.current = Some(c.clone());
+        drop(g);
+        self.record(&c, "cutmap");
+    }
+
+    /// Releases plan `plan_id` (operator `user`).
+    pub fn approve(&self, user: &str, plan_id: u64) -> Result<String, String> {
+        let mut g = self.lock();
+        if let Some(n) = g.pending {
+            return Err(format!(
+                "plan {n} is being made from a newer scan: approve it when it is shown"
+            ));
+        }
+        let Some(c) = g.current.as_mut() else {
+            return Err("there is no plan".into());
+        };
+        if c.plan_id != plan_id {
+            return Err(format!(
+                "plan {plan_id} is not the newest plan (that is plan {})",
+                c.plan_id
+            ));
+        }
+        match c.phase {
+            Phase::Planned if c.commands > 0 => {}
+            Phase::Planned => return Err(format!("plan {plan_id} has no setpoint")),
+            Phase::Approved => return Err(format!("plan {plan_id} is approved already")),
+            Phase::Withdrawn => return Err(format!("plan {plan_id} was withdrawn")),
+            Phase::Refused => {
+                return Err(format!(
+                    "plan {plan_id} was refused: there is nothing to approve"
+                ))
+            }
+        }
+        c.phase = Phase::Approved;
+        c.note = Some(format!("approved by {user}"));
+        let c = c.clone();
+        g.changed = true;
+        drop(g);
+        tracing::info!(target: "cutmap::live", "plan {plan_id} approved by {user:?}");
+        self.record(&c, user);
+        self.wake();
+        Ok(format!("plan {plan_id} approved"))
+    }
+
+    /// Withdraws the newest plan (operator `user`).
+    pub fn abort(&self, user: &str) -> Result<String, String> {
+        let mut g = self.lock();
+        let Some(c) = g.current.as_mut() else {
+            return Err("there is no plan".into());
+        };
+        if !matches!(c.phase, Phase::Planned | Phase::Approved) {
+            return Err(format!("plan {} is not waiting or approved", c.plan_id));
+        }
+        c.phase = Phase::Withdrawn;
+        c.note = Some(format!("aborted by {user}"));
+        let c = c.clone();
+        g.changed = true;
+        drop(g);
+        tracing::warn!(target: "cutmap::live", "plan {} aborted by {user:?}", c.plan_id);
+        self.record(&c, user);
+        self.wake();
+        Ok(format!("plan {} withdrawn", c.plan_id))
+    }
+
+    fn wake(&self) {
+        if let Some(f) = self.notify.get() {
+            f();
+        }
+    }
+
+    /// Copies the phase into the state's plan (the worker); whether anything changed since
+    /// the last call.
+    pub fn apply(&self, plan: Option<&mut PlanState>) -> bool {
+        let mut g = self.lock();
+        let changed = std::mem::take(&mut g.changed);
+        if let (Some(p), Some(c)) = (plan, g.current.as_ref()) {
+            if p.plan_id == c.plan_id {
+                p.phase = c.phase;
+                p.phase_note = c.note.clone();
+            }
+        }
+        changed
+    }
+
+    /// The plan released to the controller, if any: its id.
+    pub fn approved(&self) -> Option<u64> {
+        let g = self.lock();
+        g.current
+            .as_ref()
+            .filter(|c| c.phase == Phase::Approved && g.pending.is_none())
+            .map(|c| c.plan_id)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn planned(id: u64, commands: usize) -> PlanState {
+        let mut p = PlanState::new(id);
+        p.commands = commands;
+        p
+    }
+
+    #[test]
+    fn only_the_newest_waiting_plan_is_approved_and_a_new_scan_withdraws_it() {
+        let d = tempfile::tempdir().unwrap();
+        let r = Release::new(d.path().join(RELEASES_FILE));
+        assert!(r.approve("ana", 1).is_err(), "no plan");
+        r.newer_plan_coming(1, 1);
+        let mut p1 = planned(1, 4);
+        r.plan_made(&mut p1);
+        assert_eq!(p1.phase, Phase::Planned);
+        assert!(r.approve("ana", 2).unwrap_err().contains("not the newest"));
+        assert_eq!(r.approved(), None);
+        r.approve("ana", 1).unwrap();
+        assert!(r.approve("ana", 1).unwrap_err().contains("already"));
+        assert_eq!(r.approved(), Some(1));
+        assert!(r.apply(Some(&mut p1)));
+        assert_eq!(p1.phase, Phase::Approved);
+        assert!(!r.apply(Some(&mut p1)), "nothing new");
+        // A newer scan: withdrawn, and nothing is approved while plan 2 is made.
+        r.newer_plan_coming(2, 2);
+        assert_eq!(r.approved(), None);
+        r.apply(Some(&mut p1));
+        assert_eq!(p1.phase, Phase::Withdrawn);
+        assert!(r.approve("ana", 1).unwrap_err().contains("being made"));
+        let mut p2 = planned(2, 0);
+        r.plan_made(&mut p2);
+        assert!(r.approve("ana", 2).unwrap_err().contains("no setpoint"));
+        let mut p3 = PlanState::refused(3, "unsafe");
+        r.plan_made(&mut p3);
+        assert_eq!(p3.phase, Phase::Refused);
+        assert!(r.approve("ana", 3).unwrap_err().contains("refused"));
+        let mut p4 = planned(4, 2);
+        r.plan_made(&mut p4);
+        r.approve("bob", 4).unwrap();
+        r.abort("bob").unwrap();
+        assert_eq!(r.approved(), None);
+        assert!(r.approve("bob", 4).unwrap_err().contains("withdrawn"));
+        let log = std::fs::read_to_string(d.path().join(RELEASES_FILE)).unwrap();
+        let phases: Vec<String> = log
+            .lines()
+            .map(|l| {
+                serde_json::from_str::<serde_json::Value>(l).unwrap()["phase"]
+                    .as_str()
+                    .unwrap()
+                    .to_string()
+            })
+            .collect();
+        assert_eq!(
+            phases,
+            [
+                "planned",
+                "approved",
+                "withdrawn",
+                "planned",
+                "refused",
+                "planned",
+                "approved",
+                "withdrawn"
+            ]
+        );
+    }
+}
