@@ -43,7 +43,6 @@ pub mod sessions;
 pub mod throttle;
 pub mod users;
 
-use std::future::IntoFuture;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -60,6 +59,57 @@ pub trait Control: Send + Sync + 'static {
     fn approve(&self, user: &str, plan_id: u64) -> Result<String, String>;
     /// Withdraws the current plan.
     fn abort(&self, user: &str) -> Result<String, String>;
+}
+
+/// Connections open at once at most; one more is closed at accept (logged). Each costs a
+/// file descriptor the live process also needs for its recording, state and snapshot, and
+/// a request's answer in memory: a flood of held connections must not reach either.
+pub const MAX_CONNECTIONS: usize = 64;
+/// A request's header must arrive within this (slow or idle connections are closed).
+pub const HEADER_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
+
+/// The accept loop: axum's router over hyper's HTTP/1 connections, capped and timed.
+async fn serve(listener: tokio::net::TcpListener, router: axum::Router) {
+    use hyper_util::rt::{TokioIo, TokioTimer};
+    use tower::Service;
+    let slots = Arc::new(tokio::sync::Semaphore::new(MAX_CONNECTIONS));
+    let mut last_refusal_log: Option<std::time::Instant> = None;
+    loop {
+        let (stream, peer) = match listener.accept().await {
+            Ok(x) => x,
+            Err(e) => {
+                // Out of descriptors, say: wait, never spin.
+                tracing::warn!(target: "cutmap::page", "accept: {e}");
+                tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+                continue;
+            }
+        };
+        let Ok(slot) = slots.clone().try_acquire_owned() else {
+            if last_refusal_log.is_none_or(|t| t.elapsed().as_secs() >= 10) {
+                tracing::warn!(target: "cutmap::page", "connection from {peer} closed: {MAX_CONNECTIONS} connections are open (logged once per 10 s)");
+                last_refusal_log = Some(std::time::Instant::now());
+            }
+            drop(stream);
+            continue;
+        };
+        let router = router.clone();
+        tokio::spawn(async move {
+            let svc = hyper::service::service_fn(
+                move |mut req: hyper::Request<hyper::body::Incoming>| {
+                    req.extensions_mut()
+                        .insert(axum::extract::ConnectInfo(peer));
+                    // The router is always ready.
+                    router.clone().call(req)
+                },
+            );
+            let conn = hyper::server::conn::http1::Builder::new()
+                .timer(TokioTimer::new())
+                .header_read_timeout(HEADER_TIMEOUT)
+                .serve_connection(TokioIo::new(stream), svc);
+            let _ = conn.await;
+            drop(slot);
+        });
+    }
 }
 
 /// The running page: its own thread and runtime, off the scan loop.
@@ -97,6 +147,7 @@ impl Page {
             throttle: throttle::Throttle::default(),
             verifying: tokio::sync::Semaphore::new(1),
             control,
+            hosts: routes::allowed_hosts(addr),
         });
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();
         let thread = std::thread::Builder::new()
@@ -110,15 +161,10 @@ impl Page {
                             return;
                         }
                     };
-                    let svc =
-                        routes::router(app).into_make_service_with_connect_info::<SocketAddr>();
+                    let router = routes::router(app);
                     // Not a graceful shutdown: open event streams never end by themselves.
                     tokio::select! {
-                        served = axum::serve(listener, svc).into_future() => {
-                            if let Err(e) = served {
-                                tracing::error!(target: "cutmap::page", "the page stopped: {e}");
-                            }
-                        }
+                        _ = serve(listener, router) => {}
                         _ = rx => {}
                     }
                 });

@@ -18,7 +18,7 @@ use tokio_stream::StreamExt;
 
 use crate::board::Board;
 use crate::sessions::{Session, Sessions};
-use crate::throttle::Throttle;
+use crate::throttle::{Key, Throttle};
 use crate::users::{Role, Users};
 use crate::Control;
 
@@ -49,6 +49,45 @@ pub struct App {
     pub verifying: Semaphore,
     /// The live process's actions.
     pub control: Arc<dyn Control>,
+    /// The `Host` headers a request may carry (None: any). On a loopback address only
+    /// the address itself and `localhost` with its port: a web page elsewhere that makes
+    /// its own name resolve to 127.0.0.1 (DNS rebinding) is refused.
+    pub hosts: Option<Vec<String>>,
+}
+
+/// The `Host` values a page bound to `addr` answers to.
+pub fn allowed_hosts(addr: std::net::SocketAddr) -> Option<Vec<String>> {
+    addr.ip().is_loopback().then(|| {
+        let p = addr.port();
+        vec![
+            format!("127.0.0.1:{p}"),
+            format!("localhost:{p}"),
+            format!("[::1]:{p}"),
+            addr.to_string(),
+        ]
+    })
+}
+
+async fn check_host(
+    State(app): State<Arc<App>>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    if let Some(hosts) = &app.hosts {
+        let host = req
+            .headers()
+            .get(header::HOST)
+            .and_then(|h| h.to_str().ok())
+            .unwrap_or("");
+        if !hosts.iter().any(|h| h.eq_ignore_ascii_case(host)) {
+            tracing::warn!(target: "cutmap::page", "request for host {host:?} refused: this page answers to {hosts:?}");
+            return refuse(
+                StatusCode::MISDIRECTED_REQUEST,
+                format!("Host {host:?} is not this page's ({})", hosts.join(", ")),
+            );
+        }
+    }
+    next.run(req).await
 }
 
 /// The router.
@@ -75,7 +114,16 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/map", get(map))
         .route("/api/plan/approve", post(approve))
         .route("/api/plan/abort", post(abort))
+        .layer(axum::middleware::from_fn_with_state(
+            app.clone(),
+            check_host,
+        ))
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
+        // A body that does not arrive in time is refused (408): a slow sender must not
+        // hold a connection slot.
+        .layer(tower_http::timeout::RequestBodyTimeoutLayer::new(
+            Duration::from_secs(10),
+        ))
         .with_state(app)
 }
 
@@ -156,26 +204,23 @@ async fn login(
     if req.user.len() > 64 || req.password.len() > 1024 {
         return refuse(StatusCode::BAD_REQUEST, "user or password too long");
     }
-    let keys = [format!("ip:{}", peer.ip()), format!("user:{}", req.user)];
+    let keys = [Key::address(peer.ip()), Key::user(&req.user)];
     let wait = app.throttle.wait(&keys);
     if !wait.is_zero() {
         tracing::warn!(target: "cutmap::page", "login for {:?} from {} refused unchecked: too many wrong passwords, {:.0} s to wait", req.user, peer.ip(), wait.as_secs_f64().ceil());
-        let mut r = refuse(
-            StatusCode::TOO_MANY_REQUESTS,
-            format!(
-                "too many wrong passwords: try again in {:.0} s",
-                wait.as_secs_f64().ceil()
-            ),
-        );
-        if let Ok(v) = HeaderValue::from_str(&format!("{}", wait.as_secs().max(1))) {
-            r.headers_mut().insert(header::RETRY_AFTER, v);
-        }
-        return r;
+        return slowed(wait);
     }
     // One verification at a time, off the async threads.
     let Ok(_permit) = app.verifying.acquire().await else {
         return refuse(StatusCode::SERVICE_UNAVAILABLE, "stopping");
     };
+    // Asked again now: guesses sent at once queue here, and those behind the failures
+    // that started a wait are refused unchecked.
+    let wait = app.throttle.wait(&keys);
+    if !wait.is_zero() {
+        tracing::warn!(target: "cutmap::page", "login for {:?} from {} refused unchecked: too many wrong passwords, {:.0} s to wait", req.user, peer.ip(), wait.as_secs_f64().ceil());
+        return slowed(wait);
+    }
     let checked = {
         let app = app.clone();
         let (u, p) = (req.user.clone(), req.password);
@@ -210,8 +255,29 @@ async fn login(
     }
 }
 
+fn slowed(wait: Duration) -> Response {
+    let mut r = refuse(
+        StatusCode::TOO_MANY_REQUESTS,
+        format!(
+            "too many wrong passwords: try again in {:.0} s",
+            wait.as_secs_f64().ceil()
+        ),
+    );
+    if let Ok(v) = HeaderValue::from_str(&format!("{}", wait.as_secs().max(1))) {
+        r.headers_mut().insert(header::RETRY_AFTER, v);
+    }
+    r
+}
+
 async fn logout(State(app): State<Arc<App>>, headers: HeaderMap) -> Response {
-    if let Some(t) = token_of(&headers) {
+    // With the session's CSRF token only: another site cannot log the operator out.
+    if let Ok((t, s)) = session(&app, &headers) {
+        if headers.get(CSRF_HEADER).and_then(|v| v.to_str().ok()) != Some(s.csrf.as_str()) {
+            return refuse(
+                StatusCode::FORBIDDEN,
+                format!("logging out: the request lacks the session's {CSRF_HEADER} header"),
+            );
+        }
         app.sessions.end(&t);
     }
     let mut r = StatusCode::NO_CONTENT.into_response();

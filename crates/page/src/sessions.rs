@@ -2,8 +2,9 @@
 //! SameSite=Strict), its user and role, a second random token that every request that
 //! changes something must carry in the `X-Cutmap-Csrf` header, and an expiry.
 //!
-//! At most [`MAX_SESSIONS`] sessions are kept; a new login past that drops the oldest, so a
-//! flood of logins cannot grow the memory.
+//! At most [`MAX_SESSIONS_PER_USER`] sessions per user (a new login past that ends the
+//! user's own oldest: one user's logins never end another's) and [`MAX_SESSIONS`] in all
+//! (then the oldest of anyone's goes), so a flood of logins cannot grow the memory.
 
 use std::collections::HashMap;
 use std::sync::Mutex;
@@ -13,6 +14,8 @@ use crate::users::Role;
 
 /// Sessions kept at most.
 pub const MAX_SESSIONS: usize = 256;
+/// Sessions of one user kept at most.
+pub const MAX_SESSIONS_PER_USER: usize = 8;
 
 /// One login.
 #[derive(Clone, Debug)]
@@ -56,9 +59,14 @@ impl Sessions {
         let token = random_token();
         let mut m = self.map.lock().unwrap_or_else(|e| e.into_inner());
         m.retain(|_, s| s.expires > now);
-        while m.len() >= MAX_SESSIONS {
+        loop {
+            let own = m.values().filter(|s| s.user == user).count();
+            if own < MAX_SESSIONS_PER_USER && m.len() < MAX_SESSIONS {
+                break;
+            }
             let oldest = m
                 .iter()
+                .filter(|(_, s)| own < MAX_SESSIONS_PER_USER || s.user == user)
                 .min_by_key(|(_, s)| s.started)
                 .map(|(k, _)| k.clone());
             match oldest {
@@ -112,6 +120,25 @@ mod tests {
         }
         assert!(s.map.lock().unwrap().len() <= MAX_SESSIONS);
         assert!(s.get(&first).is_none(), "the oldest went first");
+        // One user's logins end only that user's own sessions.
+        let ana = s.start("ana", Role::Operator, Duration::from_secs(60)).0;
+        let vic_first = s.start("vic", Role::Viewer, Duration::from_secs(60)).0;
+        for _ in 0..(MAX_SESSIONS * 2) {
+            s.start("vic", Role::Viewer, Duration::from_secs(60));
+        }
+        assert!(
+            s.get(&ana).is_some(),
+            "a viewer's logins ended the operator's session"
+        );
+        assert!(s.get(&vic_first).is_none());
+        let vics = s
+            .map
+            .lock()
+            .unwrap()
+            .values()
+            .filter(|x| x.user == "vic")
+            .count();
+        assert_eq!(vics, MAX_SESSIONS_PER_USER);
         assert_ne!(random_token(), random_token());
         assert_eq!(random_token().len(), 64);
     }

@@ -87,16 +87,20 @@ impl Users {
             anyhow::anyhow!("{at}{}", e.message())
         })?;
         let hours = f.session_hours.unwrap_or(8.0);
-        if !(hours.is_finite() && hours > 0.0 && hours <= 24.0 * 30.0) {
-            bail!("session_hours = {hours}: expected hours in (0, 720]");
+        if !(hours.is_finite() && (1.0 / 60.0..=24.0 * 30.0).contains(&hours)) {
+            bail!("session_hours = {hours}: expected hours from 1/60 (a minute) to 720");
         }
         let mut users: Vec<User> = Vec::new();
         for e in f.user {
             let line = line_of(text, e.span().start);
             let e = e.into_inner();
-            if e.name.is_empty() || e.name.len() > 64 || e.name.chars().any(char::is_control) {
+            if e.name.is_empty()
+                || e.name.len() > 64
+                || e.name.chars().any(char::is_control)
+                || e.name.trim() != e.name
+            {
                 bail!(
-                    "line {line}: [[user]] name {:?}: expected 1–64 printable characters",
+                    "line {line}: [[user]] name {:?}: expected 1–64 bytes of printable characters, no space at either end",
                     e.name
                 );
             }
@@ -115,6 +119,17 @@ impl Users {
                     "line {line}: user {:?}: password hash is {}, expected argon2id",
                     e.name,
                     parsed.algorithm
+                );
+            }
+            // A cost the page cannot afford per login (or that is below argon2's floor)
+            // would make every login of that name fail or stall the machine.
+            let param = |k: &str| parsed.params.get_decimal(k).unwrap_or(0);
+            let (m, t, p) = (param("m"), param("t"), param("p"));
+            if !(8..=262_144).contains(&m) || !(1..=16).contains(&t) || !(1..=8).contains(&p) {
+                bail!(
+                    "line {line}: user {:?}: argon2 cost m={m} KiB, t={t}, p={p}: expected m 8–262144, t 1–16, p 1–8 \
+                     (make the hash with `cutmap live --hash-password`)",
+                    e.name
                 );
             }
             users.push(User {
@@ -202,6 +217,16 @@ mod tests {
         );
         let e = format!("{:#}", Users::parse(&twice).unwrap_err());
         assert!(e.contains("line 5") && e.contains("twice"), "{e}");
+        let costly = "[[user]]\nname = \"a\"\nrole = \"viewer\"\npassword = \"$argon2id$v=19$m=4000000,t=2,p=1$ZnhIwJvfWcECMcDV1YCdqg$CANABt7gkPppcRCgq22iADEiGDsOCFQZLMfQFT0GLl0\"\n";
+        let e = format!("{:#}", Users::parse(costly).unwrap_err());
+        assert!(e.contains("line 1") && e.contains("m=4000000"), "{e}");
+        let e = format!(
+            "{:#}",
+            Users::parse(&format!("session_hours = 0.0001\n[[user]]\nname = \"a\"\nrole = \"viewer\"\npassword = \"{h}\"\n")).unwrap_err()
+        );
+        assert!(e.contains("session_hours"), "{e}");
+        let spaced = format!("[[user]]\nname = \"ana \"\nrole = \"viewer\"\npassword = \"{h}\"\n");
+        assert!(format!("{:#}", Users::parse(&spaced).unwrap_err()).contains("no space"));
         assert!(format!("{:#}", Users::parse("").unwrap_err()).contains("no [[user]]"));
     }
 }
