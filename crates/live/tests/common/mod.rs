@@ -60,11 +60,20 @@ pub fn cutmap_exe() -> PathBuf {
 /// A Python that imports `zenoh`: the system one with the package installed into
 /// `target/py-live` from PyPI on first use. Fails (never skips) when it cannot be had.
 pub fn python_with_zenoh() -> (String, PathBuf) {
+    python_with(PY_ZENOH, "zenoh", "py-live")
+}
+
+/// A Python that imports `module`: the system one (or `$PYTHON`) with `package` installed
+/// from PyPI into `target/<site>` on first use; (the program, the folder for
+/// `PYTHONPATH`). Fails (never skips) when it cannot be had.
+pub fn python_with(package: &str, module: &str, site: &str) -> (String, PathBuf) {
     let py = std::env::var("PYTHON").unwrap_or_else(|_| "python3".to_string());
-    let site = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("../py-live");
+    let site = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("..")
+        .join(site);
     let has = |site: &Path| {
         Command::new(&py)
-            .args(["-c", "import zenoh"])
+            .args(["-c", &format!("import {module}")])
             .env("PYTHONPATH", site)
             .status()
             .is_ok_and(|s| s.success())
@@ -80,17 +89,17 @@ pub fn python_with_zenoh() -> (String, PathBuf) {
                 "--target",
             ])
             .arg(&site)
-            .arg(PY_ZENOH)
+            .arg(package)
             .status()
             .unwrap_or_else(|e| panic!("cannot run {py} -m pip: {e}"));
         assert!(
             st.success(),
-            "pip install {PY_ZENOH} failed: the test needs the Python Zenoh package from PyPI"
+            "pip install {package} failed: the test needs the Python package from PyPI"
         );
     }
     assert!(
         has(&site),
-        "{py} cannot import zenoh from {}",
+        "{py} cannot import {module} from {}",
         site.display()
     );
     (py, site)
