@@ -43,6 +43,10 @@ struct LiveArgs {
     /// Leave the re-plan out of the loop (map, classify and report only).
     #[arg(long)]
     no_plan: bool,
+    /// Keep the operator's page open: logged in, subscribed to the state events, fetching
+    /// the changed map after each (what publishing to the page adds).
+    #[arg(long)]
+    page: bool,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -117,9 +121,45 @@ pub fn main(args: Vec<String>) -> Result<()> {
         source: Source::Zenoh,
         exit_when_idle: None,
         exit_after_scans: None,
+        page: None,
     };
+    let mut opts = opts;
+    let page_addr: std::net::SocketAddr = format!(
+        "127.0.0.1:{}",
+        std::net::TcpListener::bind("127.0.0.1:0")?
+            .local_addr()?
+            .port()
+    )
+    .parse()?;
+    if a.page {
+        let users = cutmap_page::Users::parse(&format!(
+            "[[user]]\nname = \"bench\"\nrole = \"operator\"\npassword = \"{}\"\n",
+            cutmap_page::hash_password("bench")?
+        ))?;
+        opts.page = Some(cutmap_live::run::PageOptions {
+            addr: page_addr,
+            users,
+        });
+    }
     let live_stop = stop.clone();
     let live = std::thread::spawn(move || run(opts, live_stop));
+    let watcher = a.page.then(|| {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            // The page starts after the map is opened.
+            let t0 = Instant::now();
+            loop {
+                match crate::page_watch::watch(page_addr, "bench", "bench", &stop) {
+                    Ok(w) => return Ok(w),
+                    Err(e) if t0.elapsed() < Duration::from_secs(20) => {
+                        let _ = e;
+                        std::thread::sleep(Duration::from_millis(200));
+                    }
+                    Err(e) => return Err(e),
+                }
+            }
+        })
+    });
     // Wait for the subscriber, then publish at the rate.
     std::thread::sleep(Duration::from_millis(1500));
     let session = zenoh::open({
@@ -182,6 +222,17 @@ pub fn main(args: Vec<String>) -> Result<()> {
     let _ = session.close().wait();
     live.join()
         .map_err(|_| anyhow!("the live thread panicked"))??;
+    let watched = match watcher {
+        Some(w) => Some(
+            w.join()
+                .map_err(|_| anyhow!("the page watcher panicked"))??,
+        ),
+        None => None,
+    };
+    let mut page_delay = watched
+        .as_ref()
+        .map(|w| w.delays_ms.clone())
+        .unwrap_or_default();
 
     // The run's events.
     let text = std::fs::read_to_string(state.join("events.jsonl")).context("events.jsonl")?;
@@ -264,6 +315,12 @@ pub fn main(args: Vec<String>) -> Result<()> {
         "plan_ms_p99": pct(&mut plan_ms, 0.99),
         "published_to_state_ms_p50": pct(&mut e2e, 0.5),
         "published_to_state_ms_p99": pct(&mut e2e, 0.99),
+        "page": a.page,
+        "page_events": watched.as_ref().map(|w| w.delays_ms.len()),
+        "page_state_to_event_ms_p50": watched.as_ref().map(|_| pct(&mut page_delay, 0.5)),
+        "page_state_to_event_ms_p99": watched.as_ref().map(|_| pct(&mut page_delay, 0.99)),
+        "page_first_map_bytes": watched.as_ref().map(|w| w.first_map_bytes),
+        "page_map_bytes_per_fetch": watched.as_ref().map(|w| w.map_bytes as f64 / (w.map_fetches.max(1)) as f64),
         "rss_kib_last": rss.last().map(|r| r.1),
         "rss_slope_kib_per_min": slope,
     });
@@ -317,6 +374,16 @@ pub fn main(args: Vec<String>) -> Result<()> {
                 .as_f64()
                 .unwrap_or(f64::NAN)
         );
+        if let Some(w) = &watched {
+            println!(
+                "  page open: {} events, state written → event at the page p50 {:.1} ms  p99 {:.1} ms; first map {} kB, then {:.0} kB a fetch",
+                w.delays_ms.len(),
+                out["page_state_to_event_ms_p50"].as_f64().unwrap_or(f64::NAN),
+                out["page_state_to_event_ms_p99"].as_f64().unwrap_or(f64::NAN),
+                w.first_map_bytes / 1000,
+                out["page_map_bytes_per_fetch"].as_f64().unwrap_or(f64::NAN) / 1000.0
+            );
+        }
         println!(
             "  RSS {:.0} MiB at the end, slope {slope:.1} KiB/min after {from:.0} s",
             rss.last().map_or(f64::NAN, |r| r.1 / 1024.0)

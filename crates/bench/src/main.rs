@@ -11,6 +11,7 @@
 #![forbid(unsafe_code)]
 
 mod live;
+mod page_watch;
 
 use std::collections::{HashMap, HashSet};
 use std::path::PathBuf;

@@ -443,7 +443,7 @@ impl LiveMap {
         );
         // The window's cells, listed once for the report and the plan.
         let cells = self.map.classified_cells_between(from, to);
-        let r = self.map.report_of_window(&cells, from, to);
+        let (r, columns, (i0, i1)) = self.map.report_and_columns_of_window(&cells, from, to);
         self.state.window = Some(Window {
             from_m: from,
             to_m: to,
@@ -460,9 +460,11 @@ impl LiveMap {
             self.state.face_chainage_m,
         ));
         if let Some(b) = &self.board {
-            let (i0, i1) = self.map.slices_between(from, to);
-            let cols = self.map.columns_between(i0, i1);
-            b.publish_columns(i0, i1, cols.iter().map(|c| (c.i as u32, c.u_bin, c.delta)));
+            b.publish_columns(
+                i0,
+                i1,
+                columns.iter().map(|c| (c.i as u32, c.u_bin, c.delta)),
+            );
         }
         if !self.cfg.plan.enabled || !replan {
             return;

@@ -669,7 +669,7 @@ impl RoadwayMap {
 
     /// The slices `[from, to)` whose centre lies in `[from_m, to_m)` (what
     /// [`RoadwayMap::report_between`] reports).
-    pub fn slices_between(&self, from_m: f64, to_m: f64) -> (u32, u32) {
+    fn slices_between(&self, from_m: f64, to_m: f64) -> (u32, u32) {
         let e1 = self.grid.cell().along;
         let slice = |s: f64| {
             ((s / e1) - 0.5)
@@ -712,9 +712,20 @@ impl RoadwayMap {
     /// [`RoadwayMap::classified_cells_between`] with the same bounds (the live loop lists
     /// them once for the report and the plan).
     pub fn report_of_window(&self, cells: &[ClassifiedCell], from_m: f64, to_m: f64) -> Report {
+        self.report_and_columns_of_window(cells, from_m, to_m).0
+    }
+
+    /// [`RoadwayMap::report_of_window`] and the window's columns it was made from (the live
+    /// mode sends them to the operator's page), with the slices `[from, to)` they cover.
+    pub fn report_and_columns_of_window(
+        &self,
+        cells: &[ClassifiedCell],
+        from_m: f64,
+        to_m: f64,
+    ) -> (Report, Vec<Column>, (u32, u32)) {
         let (from, to) = self.slices_between(from_m, to_m);
         let columns = self.columns_between(from, to);
-        report::build(&report::Parts {
+        let r = report::build(&report::Parts {
             cell: self.grid.cell(),
             u_bins: self.grid.u_bins(),
             u_bin_m: self.grid.u_bin_m(),
@@ -727,7 +738,8 @@ impl RoadwayMap {
             columns: &columns,
             scans: &self.scans,
             face_chainage_m: self.face_chainage_m(),
-        })
+        });
+        (r, columns, (from, to))
     }
 }
 
