@@ -139,6 +139,7 @@ pub fn main(args: Vec<String>) -> Result<()> {
         opts.page = Some(cutmap_live::run::PageOptions {
             addr: page_addr,
             users,
+            tls: None,
         });
     }
     let live_stop = stop.clone();

@@ -67,6 +67,12 @@ struct Args {
     /// Who may log in to the page: names, roles, argon2 password hashes (docs/page.md).
     #[arg(long, value_name = "FILE", requires = "http")]
     users: Option<PathBuf>,
+    /// The page's TLS certificate chain (PEM): with it the page speaks HTTPS only.
+    #[arg(long, value_name = "FILE", requires_all = ["http", "tls_key"])]
+    tls_cert: Option<PathBuf>,
+    /// The certificate's private key (PEM).
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
     /// Read a password from standard input, print its argon2 hash for the users file, and
     /// exit.
     #[arg(long, exclusive = true)]
@@ -148,6 +154,10 @@ fn real_main() -> Result<()> {
         (Some(addr), Some(u)) => Some(cutmap_live::run::PageOptions {
             addr,
             users: cutmap_page::Users::load(u)?,
+            tls: match (&a.tls_cert, &a.tls_key) {
+                (Some(c), Some(k)) => Some(cutmap_page::tls::load(c, k)?),
+                _ => None,
+            },
         }),
         _ => None,
     };

@@ -66,6 +66,8 @@ pub struct PageOptions {
     pub addr: std::net::SocketAddr,
     /// Who may log in.
     pub users: cutmap_page::Users,
+    /// TLS (`--tls-cert`, `--tls-key`), if given.
+    pub tls: Option<Arc<cutmap_page::rustls::ServerConfig>>,
 }
 
 /// What a run did.
@@ -144,13 +146,14 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
             let release = live.release();
             let m = mailbox.clone();
             release.on_change(move || m.nudge());
-            if !po.addr.ip().is_loopback() {
-                tracing::warn!(target: "cutmap::page", "--http {}: not a loopback address, and the page has no TLS yet: passwords and sessions cross the network in clear text (put it behind a TLS proxy)", po.addr);
+            if !po.addr.ip().is_loopback() && po.tls.is_none() {
+                tracing::warn!(target: "cutmap::page", "--http {}: not a loopback address, and the page has no certificate (--tls-cert, --tls-key): passwords and sessions cross the network in clear text", po.addr);
             }
             let board = live.attach_board();
             Some(cutmap_page::Page::start(
                 po.addr,
                 po.users.clone(),
+                po.tls.clone(),
                 board,
                 Arc::new(crate::page_link::PageControl(release)),
             )?)

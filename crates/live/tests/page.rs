@@ -45,12 +45,22 @@ fn users_file(dir: &Path) -> PathBuf {
 
 /// `cutmap-live --twin` with the page on a free port; its URL.
 fn twin_with_page(dir: &Path, scans: usize, period: f64) -> (LiveProc, String, PathBuf) {
+    twin_with_page_and(dir, scans, period, &[])
+}
+
+/// … with `extra` flags.
+fn twin_with_page_and(
+    dir: &Path,
+    scans: usize,
+    period: f64,
+    extra: &[&OsStr],
+) -> (LiveProc, String, PathBuf) {
     let config = live_toml(dir, free_port(), 1000, "");
     let users = users_file(dir);
     let state = dir.join("state");
     let http = format!("127.0.0.1:{}", free_port());
     let (scans_s, period_s) = (scans.to_string(), period.to_string());
-    let mut live = LiveProc::start(&[
+    let mut args = vec![
         OsStr::new("--twin"),
         OsStr::new("--twin-scans"),
         OsStr::new(&scans_s),
@@ -64,10 +74,13 @@ fn twin_with_page(dir: &Path, scans: usize, period: f64) -> (LiveProc, String, P
         OsStr::new(&http),
         OsStr::new("--users"),
         users.as_os_str(),
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let mut live = LiveProc::start(&args);
     live.wait_for("operator's page on", 1, Duration::from_secs(120));
     live.wait_for("Mapped", 1, Duration::from_secs(300));
-    (live, format!("http://{http}"), state)
+    let scheme = if extra.is_empty() { "http" } else { "https" };
+    (live, format!("{scheme}://{http}"), state)
 }
 
 fn python(args: &[&OsStr], site: Option<&Path>) -> serde_json::Value {
@@ -205,5 +218,107 @@ fn the_page_in_headless_chromium_shows_the_scans_and_lets_only_an_operator_appro
     assert_eq!(
         format!("#{}", st["plan"]["plan_id"]),
         s["approved"]["plan"].as_str().unwrap()
+    );
+}
+
+/// A self-signed certificate for 127.0.0.1 and localhost, by the openssl program.
+fn self_signed(dir: &Path) -> (PathBuf, PathBuf) {
+    let (cert, key) = (dir.join("page-cert.pem"), dir.join("page-key.pem"));
+    let st = Command::new("openssl")
+        .args([
+            "req",
+            "-x509",
+            "-newkey",
+            "ec",
+            "-pkeyopt",
+            "ec_paramgen_curve:prime256v1",
+        ])
+        .args(["-nodes", "-days", "2", "-subj", "/CN=localhost"])
+        .args([
+            "-addext",
+            "subjectAltName=IP:127.0.0.1,DNS:localhost",
+            "-keyout",
+        ])
+        .arg(&key)
+        .arg("-out")
+        .arg(&cert)
+        .stderr(Stdio::null())
+        .status()
+        .expect("the openssl program (Debian's openssl)");
+    assert!(st.success(), "openssl req failed");
+    (cert, key)
+}
+
+#[test]
+fn with_a_certificate_the_page_speaks_https_only_and_its_cookie_is_secure() {
+    let dir = scratch("page-tls");
+    let (cert, key) = self_signed(&dir);
+    let (mut live, url, _) = twin_with_page_and(
+        &dir,
+        2,
+        1.0,
+        &[
+            OsStr::new("--tls-cert"),
+            cert.as_os_str(),
+            OsStr::new("--tls-key"),
+            key.as_os_str(),
+        ],
+    );
+    assert!(url.starts_with("https://"));
+    // Python's ssl module, trusting only this certificate.
+    let (user, pw) = OPERATOR.split_once(':').unwrap();
+    let script = format!(
+        r#"
+import http.client, json, ssl, sys, urllib.parse
+u = urllib.parse.urlsplit("{url}")
+ctx = ssl.create_default_context(cafile="{cert}")
+c = http.client.HTTPSConnection(u.hostname, u.port, context=ctx, timeout=30)
+c.request("POST", "/api/login", body=json.dumps({{"user": "{user}", "password": "{pw}"}}),
+          headers={{"Content-Type": "application/json"}})
+r = c.getresponse(); r.read()
+cookie = r.getheader("Set-Cookie")
+out = {{"login": r.status, "secure": "; Secure" in cookie, "tls": c.sock.version()}}
+c.request("GET", "/api/state", headers={{"Cookie": cookie.split(";")[0]}})
+r = c.getresponse(); out["state"] = r.status; out["format"] = json.loads(r.read())["format"]
+p = http.client.HTTPConnection(u.hostname, u.port, timeout=10)
+try:
+    p.request("GET", "/api/me"); p.getresponse().read(); out["plain_http"] = "answered"
+except Exception as e:
+    out["plain_http"] = "refused: " + type(e).__name__
+print(json.dumps(out))
+"#,
+        cert = cert.display()
+    );
+    let s = python(&[OsStr::new("-c"), OsStr::new(&script)], None);
+    eprintln!("{s:#}");
+    assert_eq!(s["login"], 200);
+    assert_eq!(s["secure"], true, "the session cookie over TLS is Secure");
+    assert_eq!(s["state"], 200);
+    assert_eq!(s["format"], 4);
+    assert!(s["tls"].as_str().unwrap().starts_with("TLSv1."), "{s}");
+    assert!(
+        s["plain_http"].as_str().unwrap().starts_with("refused"),
+        "{s}"
+    );
+    stop(&mut live);
+
+    // A file that is not a certificate: refused at start, naming it.
+    let users = dir.join("users.toml");
+    let out = Command::new(LIVE)
+        .args(["--twin", "--state"])
+        .arg(dir.join("state2"))
+        .args(["--http", "127.0.0.1:0", "--users"])
+        .arg(&users)
+        .arg("--tls-cert")
+        .arg(&users)
+        .arg("--tls-key")
+        .arg(&key)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("--tls-cert") && err.contains("users.toml") && err.contains("CERTIFICATE"),
+        "{err}"
     );
 }

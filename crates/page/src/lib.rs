@@ -14,7 +14,8 @@
 //! Everything needs a login (users, roles and argon2 hashes in a users file: [`users`]);
 //! only an operator approves or aborts. Wrong passwords are slowed ([`throttle`]). The
 //! HTML, script and style are compiled into the binary (no CDN, no internet). The default
-//! bind is loopback. Protocol: docs/page.md.
+//! bind is loopback; with a certificate the page speaks TLS only ([`tls`]). Protocol:
+//! docs/page.md.
 //!
 //! ```no_run
 //! use std::sync::Arc;
@@ -30,7 +31,7 @@
 //!     band_under_m: 0.05, band_over_m: 0.1, name: "example".into(),
 //! }));
 //! let users = Users::load("users.toml".as_ref()).unwrap();
-//! let page = Page::start("127.0.0.1:8080".parse().unwrap(), users, board.clone(), Arc::new(Nothing)).unwrap();
+//! let page = Page::start("127.0.0.1:8080".parse().unwrap(), users, None, board.clone(), Arc::new(Nothing)).unwrap();
 //! board.publish_state(r#"{"format":3}"#.into());
 //! page.stop();
 //! ```
@@ -41,6 +42,7 @@ pub mod board;
 pub mod routes;
 pub mod sessions;
 pub mod throttle;
+pub mod tls;
 pub mod users;
 
 use std::net::SocketAddr;
@@ -50,6 +52,7 @@ use std::thread::JoinHandle;
 use anyhow::{Context, Result};
 
 pub use board::{Board, Geometry};
+pub use rustls;
 pub use users::{hash_password, Role, Users};
 
 /// What the operator may ask of the live process. Each returns a line for the operator,
@@ -69,7 +72,11 @@ pub const MAX_CONNECTIONS: usize = 64;
 pub const HEADER_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// The accept loop: axum's router over hyper's HTTP/1 connections, capped and timed.
-async fn serve(listener: tokio::net::TcpListener, router: axum::Router) {
+async fn serve(
+    listener: tokio::net::TcpListener,
+    router: axum::Router,
+    tls: Option<tokio_rustls::TlsAcceptor>,
+) {
     use hyper_util::rt::{TokioIo, TokioTimer};
     use tower::Service;
     let slots = Arc::new(tokio::sync::Semaphore::new(MAX_CONNECTIONS));
@@ -93,6 +100,7 @@ async fn serve(listener: tokio::net::TcpListener, router: axum::Router) {
             continue;
         };
         let router = router.clone();
+        let tls = tls.clone();
         tokio::spawn(async move {
             let svc = hyper::service::service_fn(
                 move |mut req: hyper::Request<hyper::body::Incoming>| {
@@ -102,11 +110,27 @@ async fn serve(listener: tokio::net::TcpListener, router: axum::Router) {
                     router.clone().call(req)
                 },
             );
-            let conn = hyper::server::conn::http1::Builder::new()
-                .timer(TokioTimer::new())
-                .header_read_timeout(HEADER_TIMEOUT)
-                .serve_connection(TokioIo::new(stream), svc);
-            let _ = conn.await;
+            let mut http = hyper::server::conn::http1::Builder::new();
+            http.timer(TokioTimer::new())
+                .header_read_timeout(HEADER_TIMEOUT);
+            match tls {
+                None => {
+                    let _ = http.serve_connection(TokioIo::new(stream), svc).await;
+                }
+                Some(acceptor) => {
+                    match tokio::time::timeout(HEADER_TIMEOUT, acceptor.accept(stream)).await {
+                        Ok(Ok(s)) => {
+                            let _ = http.serve_connection(TokioIo::new(s), svc).await;
+                        }
+                        Ok(Err(e)) => {
+                            tracing::debug!(target: "cutmap::page", "TLS handshake with {peer} failed: {e}")
+                        }
+                        Err(_) => {
+                            tracing::debug!(target: "cutmap::page", "TLS handshake with {peer} timed out")
+                        }
+                    }
+                }
+            }
             drop(slot);
         });
     }
@@ -124,6 +148,7 @@ impl Page {
     pub fn start(
         addr: SocketAddr,
         users: Users,
+        tls: Option<Arc<rustls::ServerConfig>>,
         board: Arc<Board>,
         control: Arc<dyn Control>,
     ) -> Result<Page> {
@@ -148,7 +173,10 @@ impl Page {
             verifying: tokio::sync::Semaphore::new(1),
             control,
             hosts: routes::allowed_hosts(addr),
+            secure: tls.is_some(),
         });
+        let acceptor = tls.map(tokio_rustls::TlsAcceptor::from);
+        let app_secure = app.secure;
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();
         let thread = std::thread::Builder::new()
             .name("cutmap-page".into())
@@ -164,13 +192,14 @@ impl Page {
                     let router = routes::router(app);
                     // Not a graceful shutdown: open event streams never end by themselves.
                     tokio::select! {
-                        _ = serve(listener, router) => {}
+                        _ = serve(listener, router, acceptor) => {}
                         _ = rx => {}
                     }
                 });
                 rt.shutdown_timeout(std::time::Duration::from_millis(200));
             })?;
-        tracing::info!(target: "cutmap::page", "operator's page on http://{addr}/");
+        let scheme = if app_secure { "https" } else { "http" };
+        tracing::info!(target: "cutmap::page", "operator's page on {scheme}://{addr}/");
         Ok(Page {
             addr,
             stop: Some(tx),

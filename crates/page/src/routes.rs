@@ -53,6 +53,8 @@ pub struct App {
     /// the address itself and `localhost` with its port: a web page elsewhere that makes
     /// its own name resolve to 127.0.0.1 (DNS rebinding) is refused.
     pub hosts: Option<Vec<String>>,
+    /// Served over TLS: the session cookie is `Secure`.
+    pub secure: bool,
 }
 
 /// The `Host` values a page bound to `addr` answers to.
@@ -237,8 +239,9 @@ async fn login(
             let (token, s) = app.sessions.start(&name, role, app.users.session);
             tracing::info!(target: "cutmap::page", "login: {name:?} ({role:?}) from {}", peer.ip());
             let cookie = format!(
-                "{COOKIE}={token}; HttpOnly; SameSite=Strict; Path=/; Max-Age={}",
-                app.users.session.as_secs()
+                "{COOKIE}={token}; HttpOnly; SameSite=Strict; Path=/; Max-Age={}{}",
+                app.users.session.as_secs(),
+                if app.secure { "; Secure" } else { "" }
             );
             let mut r = Json(serde_json::json!({ "user": s.user, "role": s.role, "csrf": s.csrf }))
                 .into_response();
