@@ -577,15 +577,23 @@ impl LiveMap {
             &self.map,
             &self.design.name,
         )));
-        let cols = self.map.columns();
-        board.publish_columns(
-            0,
-            self.map.grid().slices(),
-            cols.iter().map(|c| (c.i as u32, c.u_bin, c.delta)),
-        );
         self.board = Some(board.clone());
+        self.publish_whole_map();
         self.flush_state();
         board
+    }
+
+    /// Sends the page every column of the map (at start and at each snapshot: a scan can
+    /// change columns outside the window it re-reports; only changed slices go out).
+    fn publish_whole_map(&self) {
+        if let Some(b) = &self.board {
+            let cols = self.map.columns();
+            b.publish_columns(
+                0,
+                self.map.grid().slices(),
+                cols.iter().map(|c| (c.i as u32, c.u_bin, c.delta)),
+            );
+        }
     }
 
     /// Writes `state.json` (by rename) and publishes it to the page.
@@ -692,6 +700,7 @@ impl LiveMap {
         self.last_snapshot = Instant::now();
         self.state.snapshot_scans = self.meta.scans.len();
         tracing::info!(target: "cutmap::live", "snapshot: {} scans in {}", self.meta.scans.len(), self.paths.map().display());
+        self.publish_whole_map();
         // Only now may recording files recovery no longer needs go (`retention.rs`).
         let last = self.last_mapped_position().and_then(|p| p.file_number());
         if let (Some(n), Some(stamp)) = (last, self.record_stamp) {

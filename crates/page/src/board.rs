@@ -92,7 +92,7 @@ impl Board {
 
     /// Replaces slices `[from, to)` of the unrolled map by `columns` (slice, column, δ in
     /// m); a column of those slices not given becomes unseen. Columns outside the range or
-    /// the grid are ignored.
+    /// the grid are ignored. Only the slices whose millimetres changed are marked new.
     pub fn publish_columns(
         &self,
         from: u32,
@@ -106,17 +106,29 @@ impl Board {
             return;
         }
         let nu = g.u_bins;
-        g.cells[from as usize * nu..to as usize * nu].fill(UNSEEN);
+        let mut rows = vec![UNSEEN; (to - from) as usize * nu];
         for (i, u, delta) in columns {
             if i < from || i >= to || u as usize >= nu || !delta.is_finite() {
                 continue;
             }
             let mm = (delta * 1000.0).round().clamp(-32767.0, 32767.0) as i16;
-            g.cells[i as usize * nu + u as usize] = mm;
+            rows[(i - from) as usize * nu + u as usize] = mm;
         }
-        g.version = g.version.wrapping_add(1).max(1);
-        let v = g.version;
-        g.slice_version[from as usize..to as usize].fill(v);
+        // Only rows that differ get the new version: a page fetches what changed.
+        let v = g.version.wrapping_add(1).max(1);
+        let mut any = false;
+        for (k, row) in rows.chunks_exact(nu).enumerate() {
+            let i = from as usize + k;
+            let old = &mut g.cells[i * nu..(i + 1) * nu];
+            if old != row {
+                old.copy_from_slice(row);
+                g.slice_version[i] = v;
+                any = true;
+            }
+        }
+        if any {
+            g.version = v;
+        }
     }
 
     /// The slices changed after version `since`, encoded for the page: little-endian
