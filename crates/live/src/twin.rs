@@ -81,7 +81,15 @@ pub fn publish(
         if *ty == MsgType::PointCloud2 {
             published += 1;
             tracing::info!(target: "cutmap::twin", "published scan {published} ({} bytes) on {key}", bytes.len());
-            std::thread::sleep(period);
+            // The period in short steps: a stop does not wait for a long period's end.
+            let until = std::time::Instant::now() + period;
+            while !stop() {
+                let left = until.saturating_duration_since(std::time::Instant::now());
+                if left.is_zero() {
+                    break;
+                }
+                std::thread::sleep(left.min(Duration::from_millis(100)));
+            }
         }
     }
     let _ = session.close().wait();

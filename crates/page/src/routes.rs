@@ -330,10 +330,16 @@ async fn events(State(app): State<Arc<App>>, headers: HeaderMap) -> Response {
     };
     let rx = app.board.subscribe();
     let app2 = app.clone();
-    // The stream ends with the session (logout or expiry) at its next state.
-    let stream = tokio_stream::wrappers::WatchStream::new(rx)
+    // The stream ends with the session (logout or expiry): checked at every state and
+    // every 5 s, so an idle machine does not keep a dead session's stream open.
+    let states = tokio_stream::wrappers::WatchStream::new(rx).map(Some);
+    let ticks =
+        tokio_stream::wrappers::IntervalStream::new(tokio::time::interval(Duration::from_secs(5)))
+            .map(|_| None);
+    let stream = states
+        .merge(ticks)
         .take_while(move |_| app2.sessions.get(&token).is_some())
-        .map(|s| Ok::<_, Infallible>(Event::default().event("state").data(&*s)));
+        .filter_map(|s| s.map(|s| Ok::<_, Infallible>(Event::default().event("state").data(&*s))));
     Sse::new(stream)
         .keep_alive(KeepAlive::new().interval(Duration::from_secs(10)))
         .into_response()

@@ -148,6 +148,23 @@ expect(200, req("GET", "/api/state", cookie=tc), "session after a refused logout
 expect(204, req("POST", "/api/logout", cookie=tc, headers={"X-Cutmap-Csrf": tme["csrf"]}), "logout")
 expect(401, req("GET", "/api/state", cookie=tc), "session after logout")
 
+# An event stream ends with its session.
+ec, eme = login(viu, vip)
+sc = http.client.HTTPConnection(HOST, PORT, timeout=20)
+sc.request("GET", "/api/events", headers={"Cookie": ec})
+er = sc.getresponse()
+if er.status != 200 or "text/event-stream" not in (er.getheader("Content-Type") or ""):
+    fail(f"events: {er.status} {er.getheader('Content-Type')}")
+expect(204, req("POST", "/api/logout", cookie=ec, headers={"X-Cutmap-Csrf": eme["csrf"]}),
+       "logout of a streaming session")
+t0 = time.time()
+try:
+    er.read()
+except socket.timeout:
+    fail("the event stream of a logged-out session stayed open")
+summary["stream_ended_after_logout_s"] = round(time.time() - t0, 1)
+sc.close()
+
 # Bad input: each refused with a reason, the process answers on.
 bad = {}
 r = req("POST", "/api/login", b"not json", headers={"Content-Type": "application/json"})
