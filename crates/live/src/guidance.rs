@@ -48,39 +48,26 @@ pub fn guidance(
     let heading = dot(fwd, ty).atan2(dot(fwd, tx)).to_degrees();
     let pitch = dot(fwd, tz).clamp(-1.0, 1.0).asin().to_degrees();
     let roll = dot(left, tz).atan2(dot(up, tz)).to_degrees();
-    let mut todo = Vec::new();
-    if at.y.abs() > 0.05 {
-        todo.push(format!(
-            "move {:.0} cm {}",
-            at.y.abs() * 100.0,
-            if at.y > 0.0 { "right" } else { "left" }
-        ));
-    }
-    if heading.abs() > 0.5 {
-        todo.push(format!(
-            "turn {:.1}° {}",
-            heading.abs(),
-            if heading > 0.0 { "right" } else { "left" }
-        ));
-    }
-    if pitch.abs() > 0.5 {
-        todo.push(format!(
-            "pitch {:.1}° {}",
-            pitch.abs(),
-            if pitch > 0.0 { "down" } else { "up" }
-        ));
-    }
-    if roll.abs() > 0.5 {
-        todo.push(format!(
-            "roll {:.1}° {}",
-            roll.abs(),
-            if roll > 0.0 {
-                "right side up"
-            } else {
-                "left side up"
-            }
-        ));
-    }
+    // (value, dead band, what it is, unit scale, unit, the way to go when positive, negative)
+    let checks = [
+        (at.y, 0.05, "move", 100.0, " cm", "right", "left"),
+        (heading, 0.5, "turn", 1.0, "°", "right", "left"),
+        (pitch, 0.5, "pitch", 1.0, "°", "down", "up"),
+        (roll, 0.5, "roll", 1.0, "°", "right side up", "left side up"),
+    ];
+    let todo: Vec<String> = checks
+        .iter()
+        .filter(|c| c.0.abs() > c.1)
+        .map(|&(v, _, what, scale, unit, pos, neg)| {
+            let digits = if unit == " cm" { 0 } else { 1 };
+            format!(
+                "{what} {:.*}{unit} {}",
+                digits,
+                v.abs() * scale,
+                if v > 0.0 { pos } else { neg }
+            )
+        })
+        .collect();
     Guidance {
         chainage_m: at.chainage,
         lateral_offset_m: at.y,

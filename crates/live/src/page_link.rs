@@ -1,8 +1,6 @@
 //! The live process behind the operator's page (`--http ADDR --users FILE`): the page's
 //! geometry from the map, the operator's actions into the plan's [`Release`].
 
-use std::sync::Arc;
-
 use cutmap_core::engine::RoadwayMap;
 use cutmap_page::{Control, Geometry};
 
@@ -31,15 +29,13 @@ pub fn geometry(map: &RoadwayMap, name: &str) -> Geometry {
     }
 }
 
-/// The operator's actions, as the release takes them.
-pub struct PageControl(pub Arc<Release>);
-
-impl Control for PageControl {
+/// The operator's actions go to the release as they are.
+impl Control for Release {
     fn approve(&self, user: &str, plan_id: u64) -> Result<String, String> {
-        self.0.approve(user, plan_id)
+        Release::approve(self, user, plan_id)
     }
 
     fn abort(&self, user: &str) -> Result<String, String> {
-        self.0.abort(user)
+        Release::abort(self, user)
     }
 }

@@ -155,7 +155,7 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
                 po.users.clone(),
                 po.tls.clone(),
                 board,
-                Arc::new(crate::page_link::PageControl(release)),
+                release,
             )?)
         }
         None => None,

@@ -605,7 +605,7 @@ impl LiveMap {
                 return;
             }
         };
-        if let Err(err) = state::write_state_text(&self.paths.dir, &text) {
+        if let Err(err) = state::write_state(&self.paths.dir, &text) {
             tracing::error!("cannot write {}: {err}", state::STATE_FILE);
         }
         if let Some(b) = &self.board {

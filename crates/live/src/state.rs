@@ -289,13 +289,8 @@ pub fn unix_now() -> f64 {
 
 /// Writes `state.json` by rename (a reader never sees half a file). No fsync: the state is
 /// rewritten every scan and rebuilt from the snapshot and the recording after a crash.
-pub fn write_state(dir: &Path, s: &LiveState) -> std::io::Result<()> {
-    let text = serde_json::to_string(s).map_err(std::io::Error::other)?;
-    write_state_text(dir, &text)
-}
-
-/// [`write_state`] of a state already encoded (the page is sent the same text).
-pub fn write_state_text(dir: &Path, text: &str) -> std::io::Result<()> {
+/// `text` is the state encoded once: the page is sent the same text.
+pub fn write_state(dir: &Path, text: &str) -> std::io::Result<()> {
     let tmp = dir.join(".state.json.tmp");
     std::fs::write(&tmp, text)?;
     std::fs::rename(&tmp, dir.join(STATE_FILE))

@@ -207,10 +207,8 @@ async fn login(
         return refuse(StatusCode::BAD_REQUEST, "user or password too long");
     }
     let keys = [Key::address(peer.ip()), Key::user(&req.user)];
-    let wait = app.throttle.wait(&keys);
-    if !wait.is_zero() {
-        tracing::warn!(target: "cutmap::page", "login for {:?} from {} refused unchecked: too many wrong passwords, {:.0} s to wait", req.user, peer.ip(), wait.as_secs_f64().ceil());
-        return slowed(wait);
+    if let Some(r) = slowed(&app, &keys, &req.user, peer) {
+        return r;
     }
     // One verification at a time, off the async threads.
     let Ok(_permit) = app.verifying.acquire().await else {
@@ -218,10 +216,8 @@ async fn login(
     };
     // Asked again now: guesses sent at once queue here, and those behind the failures
     // that started a wait are refused unchecked.
-    let wait = app.throttle.wait(&keys);
-    if !wait.is_zero() {
-        tracing::warn!(target: "cutmap::page", "login for {:?} from {} refused unchecked: too many wrong passwords, {:.0} s to wait", req.user, peer.ip(), wait.as_secs_f64().ceil());
-        return slowed(wait);
+    if let Some(r) = slowed(&app, &keys, &req.user, peer) {
+        return r;
     }
     let checked = {
         let app = app.clone();
@@ -258,7 +254,13 @@ async fn login(
     }
 }
 
-fn slowed(wait: Duration) -> Response {
+/// The refusal of a login whose address or name must still wait, if it must.
+fn slowed(app: &App, keys: &[Key], user: &str, peer: SocketAddr) -> Option<Response> {
+    let wait = app.throttle.wait(keys);
+    if wait.is_zero() {
+        return None;
+    }
+    tracing::warn!(target: "cutmap::page", "login for {user:?} from {} refused unchecked: too many wrong passwords, {:.0} s to wait", peer.ip(), wait.as_secs_f64().ceil());
     let mut r = refuse(
         StatusCode::TOO_MANY_REQUESTS,
         format!(
@@ -269,7 +271,7 @@ fn slowed(wait: Duration) -> Response {
     if let Ok(v) = HeaderValue::from_str(&format!("{}", wait.as_secs().max(1))) {
         r.headers_mut().insert(header::RETRY_AFTER, v);
     }
-    r
+    Some(r)
 }
 
 async fn logout(State(app): State<Arc<App>>, headers: HeaderMap) -> Response {
