@@ -41,9 +41,10 @@
 pub mod board;
 pub mod routes;
 pub mod sessions;
-pub mod throttle;
 pub mod tls;
-pub mod users;
+
+/// The users file and the login throttle (shared with the OPC UA interface).
+pub use cutmap_access::{throttle, users};
 
 use std::net::SocketAddr;
 use std::sync::Arc;

@@ -159,6 +159,11 @@ impl Users {
         });
         user.filter(|_| ok)
     }
+
+    /// The role of user `name` (after a login: sessions keep the name).
+    pub fn role_of(&self, name: &str) -> Option<Role> {
+        self.users.iter().find(|u| u.name == name).map(|u| u.role)
+    }
 }
 
 fn dummy_hash() -> &'static str {
