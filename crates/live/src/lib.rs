@@ -13,10 +13,16 @@
 //! → the [`planner`]'s thread (re-plan, safety re-check) → `plan.json`, `plans.jsonl`, and
 //! back into the state. At start [`recover::recover`] maps what the recording holds beyond
 //! the snapshot.
+//!
+//! The operator's page (`--http`, [`page_link`]) and the controller's OPC UA interface
+//! (`--opcua`, [`controller_link`]) show that same state; their approvals, the
+//! controller's acknowledgements and its heartbeat go through the plan's
+//! [`release::Release`].
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 pub mod config;
+pub mod controller_link;
 pub mod guidance;
 pub mod intake;
 pub mod mailbox;

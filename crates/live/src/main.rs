@@ -64,8 +64,25 @@ struct Args {
     /// Serve the operator's page on ADDR (default 127.0.0.1:8080); needs --users.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8080", requires = "users")]
     http: Option<std::net::SocketAddr>,
-    /// Who may log in to the page: names, roles, argon2 password hashes (docs/page.md).
-    #[arg(long, value_name = "FILE", requires = "http")]
+    /// Serve the controller's OPC UA interface on ADDR (default 127.0.0.1:4840); needs
+    /// --users (docs/opcua.md).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:4840", requires = "users")]
+    opcua: Option<std::net::SocketAddr>,
+    /// What anonymous OPC UA sessions may do: off, or read (also without security).
+    #[arg(
+        long,
+        value_name = "off|read",
+        default_value = "off",
+        requires = "opcua"
+    )]
+    opcua_anonymous: String,
+    /// Seconds the controller's heartbeat may stay unchanged before a released plan is
+    /// withdrawn.
+    #[arg(long, value_name = "S", default_value_t = 2.0, requires = "opcua")]
+    heartbeat_timeout: f64,
+    /// Who may log in to the page and the OPC UA server: names, roles, argon2 password
+    /// hashes (docs/page.md).
+    #[arg(long, value_name = "FILE")]
     users: Option<PathBuf>,
     /// The page's TLS certificate chain (PEM): with it the page speaks HTTPS only.
     #[arg(long, value_name = "FILE", requires_all = ["http", "tls_key"])]
@@ -150,10 +167,40 @@ fn real_main() -> Result<()> {
     } else {
         Source::Zenoh
     };
-    let page = match (a.http, &a.users) {
+    if a.users.is_some() && a.http.is_none() && a.opcua.is_none() {
+        bail!("--users is for the page (--http) or the OPC UA interface (--opcua): give one");
+    }
+    let users = a
+        .users
+        .as_deref()
+        .map(cutmap_page::Users::load)
+        .transpose()?;
+    let opcua = match (a.opcua, &users) {
+        (Some(addr), Some(u)) => Some(cutmap_live::run::OpcuaOptions {
+            addr,
+            users: u.clone(),
+            anonymous: match a.opcua_anonymous.as_str() {
+                "off" => cutmap_opcua::Anonymous::Off,
+                "read" => cutmap_opcua::Anonymous::Read,
+                x => bail!("--opcua-anonymous {x}: expected off or read"),
+            },
+            heartbeat_timeout: if a.heartbeat_timeout.is_finite()
+                && (0.1..=3600.0).contains(&a.heartbeat_timeout)
+            {
+                Duration::from_secs_f64(a.heartbeat_timeout)
+            } else {
+                bail!(
+                    "--heartbeat-timeout {}: expected seconds from 0.1 to 3600",
+                    a.heartbeat_timeout
+                )
+            },
+        }),
+        _ => None,
+    };
+    let page = match (a.http, &users) {
         (Some(addr), Some(u)) => Some(cutmap_live::run::PageOptions {
             addr,
-            users: cutmap_page::Users::load(u)?,
+            users: u.clone(),
             tls: match (&a.tls_cert, &a.tls_key) {
                 (Some(c), Some(k)) => Some(cutmap_page::tls::load(c, k)?),
                 _ => None,
@@ -177,6 +224,7 @@ fn real_main() -> Result<()> {
             exit_when_idle: a.exit_when_idle.map(Duration::from_secs_f64),
             exit_after_scans: a.exit_after_scans,
             page,
+            opcua,
         },
         stop,
     )?;

@@ -84,6 +84,9 @@ pub struct PlanJob {
     pub pose_rec: [f64; 6],
     /// When the scan arrived.
     pub received: Instant,
+    /// The boom's state as the controller's stroke sensors last read it (fresh), if a
+    /// controller writes them: the plan's first move is checked and timed from it.
+    pub start: Option<cutmap_core::kinematics::CylinderStrokes>,
 }
 
 /// The inputs a plan depends on, to tell when a re-plan would give the same plan.
@@ -343,7 +346,11 @@ enum LivePlan {
 }
 
 fn make(ctx: &PlanContext, job: &PlanJob) -> Result<(LivePlan, SafetyChecks), String> {
-    let (design, model, config) = (&ctx.design, &ctx.model, &ctx.config);
+    let config = PlanConfig {
+        start_strokes: job.start,
+        ..ctx.config
+    };
+    let (design, model, config) = (&ctx.design, &ctx.model, &config);
     if ctx.stations() {
         // Where to stand and what to cut, as `plan --stations auto`, from here.
         let targets = PlanTargets::new(design, &job.under, model, job.face, config)

@@ -1,16 +1,21 @@
-//! A plan's release to the controller: made → approved by an operator → (later: sent,
-//! acknowledged, done), or withdrawn.
+//! A plan's release to the controller: made (planned) → approved by an operator (released)
+//! → sent (the controller acknowledged its first setpoint) → done (every setpoint
+//! acknowledged); or withdrawn.
 //!
 //! Nothing leaves cutmap for the machine unless an operator approved that very plan (by
-//! its id) while it was the newest plan and no newer one was being made. A scan that
-//! changes what the plan was made of (the worker submits a new plan) withdraws it, as
-//! does an operator's abort; a withdrawn plan is never approved again — the new plan is.
+//! its id) while it was the newest plan, no newer one was being made and — with the OPC
+//! UA interface on — the controller's heartbeat was alive. A scan that changes what the
+//! plan was made of (the worker submits a new plan) withdraws it, as do an operator's
+//! abort and a lost heartbeat; a withdrawn plan is never approved again — the new plan
+//! is. The controller takes setpoints one at a time, in order, by acknowledging each
+//! ([`Release::acknowledge`]): a withdrawn plan's next setpoint is refused, so a
+//! controller that follows the handshake never moves to a setpoint of a withdrawn plan.
 //! Approvals do not survive the process: after a restart every plan is new.
 //!
-//! The worker owns the state; the page (and later the controller interface) call
-//! [`Release::approve`] and [`Release::abort`] from their threads, and the worker copies
-//! the phase into the state at its next turn ([`Release::apply`]), woken by `on_change`.
-//! Every change is a line of `releases.jsonl` (who, what, when).
+//! The worker owns the state; the page and the controller interface call in from their
+//! threads, and the worker copies the phase into the state at its next turn
+//! ([`Release::apply`]), woken by `on_change`. Every change is a line of
+//! `releases.jsonl` (who, what, when).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -27,6 +32,8 @@ struct Current {
     phase: Phase,
     note: Option<String>,
     commands: usize,
+    /// Setpoints the controller acknowledged.
+    acknowledged: usize,
 }
 
 #[derive(Default)]
@@ -35,6 +42,14 @@ struct Inner {
     /// A newer plan is being made.
     pending: Option<u64>,
     changed: bool,
+    /// Why the controller is not there (OPC UA on, heartbeat missing); `None` without
+    /// a controller interface or with a live heartbeat.
+    controller_lost: Option<String>,
+    /// A plan was asked for (RequestPlan).
+    requested: bool,
+    /// Why the worker cannot make a plan now (no planner, no scan in the map); `None`:
+    /// it can.
+    cannot_plan: Option<String>,
 }
 
 type Notify = Box<dyn Fn() + Send + Sync>;
@@ -105,7 +120,7 @@ impl Release {
         let mut g = self.lock();
         g.pending = Some(plan_id);
         let Some(c) = g.current.as_mut() else { return };
-        if matches!(c.phase, Phase::Planned | Phase::Approved) {
+        if matches!(c.phase, Phase::Planned | Phase::Approved | Phase::Sent) {
             let was = c.phase;
             c.phase = Phase::Withdrawn;
             c.note = Some(format!(
@@ -114,7 +129,7 @@ impl Release {
             let c = c.clone();
             g.changed = true;
             drop(g);
-            if was == Phase::Approved {
+            if matches!(was, Phase::Approved | Phase::Sent) {
                 tracing::warn!(target: "cutmap::live", "approved plan {} withdrawn: map scan {scan} changed it", c.plan_id);
             }
             self.record(&c, "cutmap");
@@ -137,9 +152,11 @@ impl Release {
             },
             note: None,
             commands: p.commands,
+            acknowledged: 0,
         };
         p.phase = c.phase;
         p.phase_note = None;
+        p.acknowledged = 0;
         g.current = Some(c.clone());
         drop(g);
         self.record(&c, "cutmap");
@@ -148,6 +165,9 @@ impl Release {
     /// Releases plan `plan_id` (operator `user`).
     pub fn approve(&self, user: &str, plan_id: u64) -> Result<String, String> {
         let mut g = self.lock();
+        if let Some(why) = &g.controller_lost {
+            return Err(format!("nothing is released while {why}"));
+        }
         if let Some(n) = g.pending {
             return Err(format!(
                 "plan {n} is being made from a newer scan: approve it when it is shown"
@@ -165,7 +185,9 @@ impl Release {
         match c.phase {
             Phase::Planned if c.commands > 0 => {}
             Phase::Planned => return Err(format!("plan {plan_id} has no setpoint")),
-            Phase::Approved => return Err(format!("plan {plan_id} is approved already")),
+            Phase::Approved | Phase::Sent | Phase::Done => {
+                return Err(format!("plan {plan_id} is approved already"))
+            }
             Phase::Withdrawn => return Err(format!("plan {plan_id} was withdrawn")),
             Phase::Refused => {
                 return Err(format!(
@@ -190,8 +212,11 @@ impl Release {
         let Some(c) = g.current.as_mut() else {
             return Err("there is no plan".into());
         };
-        if !matches!(c.phase, Phase::Planned | Phase::Approved) {
-            return Err(format!("plan {} is not waiting or approved", c.plan_id));
+        if !matches!(c.phase, Phase::Planned | Phase::Approved | Phase::Sent) {
+            return Err(format!(
+                "plan {} is not waiting, approved or sent",
+                c.plan_id
+            ));
         }
         c.phase = Phase::Withdrawn;
         c.note = Some(format!("aborted by {user}"));
@@ -219,18 +244,121 @@ impl Release {
             if p.plan_id == c.plan_id {
                 p.phase = c.phase;
                 p.phase_note = c.note.clone();
+                p.acknowledged = c.acknowledged;
             }
         }
         changed
     }
 
-    /// The plan released to the controller, if any: its id.
-    pub fn approved(&self) -> Option<u64> {
+    /// The plan released to the controller (approved or sent), if any: its id.
+    pub fn released(&self) -> Option<u64> {
         let g = self.lock();
         g.current
             .as_ref()
-            .filter(|c| c.phase == Phase::Approved && g.pending.is_none())
+            .filter(|c| {
+                matches!(c.phase, Phase::Approved | Phase::Sent)
+                    && g.pending.is_none()
+                    && g.controller_lost.is_none()
+            })
             .map(|c| c.plan_id)
+    }
+
+    /// The controller takes setpoint `index` of plan `plan_id` (controller user `user`):
+    /// only the released newest plan's next setpoint, in order from 0.
+    pub fn acknowledge(&self, user: &str, plan_id: u64, index: u32) -> Result<String, String> {
+        let mut g = self.lock();
+        if let Some(why) = &g.controller_lost {
+            return Err(format!("nothing is released while {why}"));
+        }
+        if let Some(n) = g.pending {
+            return Err(format!("plan {n} is being made from a newer scan: stop"));
+        }
+        let Some(c) = g.current.as_mut() else {
+            return Err("there is no plan".into());
+        };
+        if c.plan_id != plan_id {
+            return Err(format!(
+                "plan {plan_id} is not the newest plan (that is plan {}): stop",
+                c.plan_id
+            ));
+        }
+        if !matches!(c.phase, Phase::Approved | Phase::Sent) {
+            return Err(format!(
+                "plan {plan_id} is not released (it is {}): stop",
+                c.phase.word()
+            ));
+        }
+        if index as usize != c.acknowledged {
+            return Err(format!(
+                "setpoint {index} is not the next one of plan {plan_id}: that is {} of {}",
+                c.acknowledged, c.commands
+            ));
+        }
+        c.acknowledged += 1;
+        let was = c.phase;
+        c.phase = if c.acknowledged >= c.commands {
+            Phase::Done
+        } else {
+            Phase::Sent
+        };
+        c.note = Some(format!(
+            "setpoint {index} of {} taken by the controller ({user})",
+            c.commands
+        ));
+        let c = c.clone();
+        g.changed = true;
+        drop(g);
+        if c.phase != was || c.phase == Phase::Done {
+            tracing::info!(target: "cutmap::live", "plan {plan_id} {} ({user:?})", c.phase.word());
+        }
+        self.record(&c, user);
+        self.wake();
+        Ok(format!(
+            "setpoint {index} of plan {plan_id} is yours ({} of {} taken)",
+            c.acknowledged, c.commands
+        ))
+    }
+
+    /// With the OPC UA interface: the heartbeat was lost (`Some(why)`: a released plan is
+    /// withdrawn, none is released until it is back) or is back (`None`).
+    pub fn controller(&self, lost: Option<String>) {
+        let mut g = self.lock();
+        g.controller_lost = lost.clone();
+        let Some(why) = lost else { return };
+        let Some(c) = g.current.as_mut() else { return };
+        if matches!(c.phase, Phase::Approved | Phase::Sent) {
+            c.phase = Phase::Withdrawn;
+            c.note = Some(format!("withdrawn: {why}"));
+            let c = c.clone();
+            g.changed = true;
+            drop(g);
+            tracing::warn!(target: "cutmap::live", "released plan {} withdrawn: {why}", c.plan_id);
+            self.record(&c, "cutmap");
+            self.wake();
+        }
+    }
+
+    /// Whether the worker can make a plan now (`Err`: why not).
+    pub fn set_can_plan(&self, can: Result<(), String>) {
+        self.lock().cannot_plan = can.err();
+    }
+
+    /// A new plan from the current map (RequestPlan, by `user`); the worker makes it.
+    pub fn request_plan(&self, user: &str) -> Result<String, String> {
+        let mut g = self.lock();
+        if let Some(why) = &g.cannot_plan {
+            return Err(format!("no plan can be made: {why}"));
+        }
+        g.requested = true;
+        drop(g);
+        tracing::info!(target: "cutmap::live", "a new plan requested by {user:?}");
+        self.wake();
+        Ok("a new plan is being made from the current map".into())
+    }
+
+    /// Whether a plan was requested since the last call (the worker).
+    pub fn take_request(&self) -> bool {
+        std::mem::take(&mut self.lock().requested)
     }
 }
 
@@ -245,6 +373,77 @@ mod tests {
     }
 
     #[test]
+    fn the_controller_takes_setpoints_in_order_and_a_lost_heartbeat_withdraws_the_plan() {
+        let d = tempfile::tempdir().unwrap();
+        let r = Release::new(d.path().join(RELEASES_FILE));
+        // With the OPC UA interface on, nothing is released before the first heartbeat.
+        r.controller(Some("no heartbeat from the controller yet".into()));
+        let mut p = planned(1, 3);
+        r.plan_made(&mut p);
+        assert!(r.approve("ana", 1).unwrap_err().contains("heartbeat"));
+        assert!(r
+            .acknowledge("plc", 1, 0)
+            .unwrap_err()
+            .contains("heartbeat"));
+        r.controller(None);
+        assert!(r
+            .acknowledge("plc", 1, 0)
+            .unwrap_err()
+            .contains("not released"));
+        r.approve("ana", 1).unwrap();
+        assert_eq!(r.released(), Some(1));
+        assert!(r
+            .acknowledge("plc", 2, 0)
+            .unwrap_err()
+            .contains("not the newest"));
+        assert!(r
+            .acknowledge("plc", 1, 1)
+            .unwrap_err()
+            .contains("not the next"));
+        r.acknowledge("plc", 1, 0).unwrap();
+        r.apply(Some(&mut p));
+        assert_eq!((p.phase, p.acknowledged), (Phase::Sent, 1));
+        assert_eq!(r.released(), Some(1), "a sent plan stays released");
+        r.acknowledge("plc", 1, 1).unwrap();
+        r.acknowledge("plc", 1, 2).unwrap();
+        r.apply(Some(&mut p));
+        assert_eq!((p.phase, p.acknowledged), (Phase::Done, 3));
+        assert!(r
+            .acknowledge("plc", 1, 3)
+            .unwrap_err()
+            .contains("not released"));
+        assert_eq!(r.released(), None);
+        // A done plan is not withdrawn by the next scan; a sent one is.
+        r.newer_plan_coming(2, 2);
+        r.apply(Some(&mut p));
+        assert_eq!(p.phase, Phase::Done);
+        let mut p2 = planned(2, 2);
+        r.plan_made(&mut p2);
+        r.approve("ana", 2).unwrap();
+        r.acknowledge("plc", 2, 0).unwrap();
+        r.controller(Some(
+            "the controller's heartbeat has not changed for 2.1 s".into(),
+        ));
+        r.apply(Some(&mut p2));
+        assert_eq!(p2.phase, Phase::Withdrawn);
+        assert!(p2.phase_note.as_deref().unwrap().contains("heartbeat"));
+        assert!(r.acknowledge("plc", 2, 1).is_err());
+        r.controller(None);
+        assert!(r
+            .acknowledge("plc", 2, 1)
+            .unwrap_err()
+            .contains("not released"));
+        assert!(r.approve("ana", 2).unwrap_err().contains("withdrawn"));
+        // A plan requested: refused until the worker can plan, then taken once.
+        r.set_can_plan(Err("no scan is in the map yet".into()));
+        assert!(r.request_plan("plc").unwrap_err().contains("no scan"));
+        r.set_can_plan(Ok(()));
+        r.request_plan("plc").unwrap();
+        assert!(r.take_request());
+        assert!(!r.take_request());
+    }
+
+    #[test]
     fn only_the_newest_waiting_plan_is_approved_and_a_new_scan_withdraws_it() {
         let d = tempfile::tempdir().unwrap();
         let r = Release::new(d.path().join(RELEASES_FILE));
@@ -254,16 +453,16 @@ mod tests {
         r.plan_made(&mut p1);
         assert_eq!(p1.phase, Phase::Planned);
         assert!(r.approve("ana", 2).unwrap_err().contains("not the newest"));
-        assert_eq!(r.approved(), None);
+        assert_eq!(r.released(), None);
         r.approve("ana", 1).unwrap();
         assert!(r.approve("ana", 1).unwrap_err().contains("already"));
-        assert_eq!(r.approved(), Some(1));
+        assert_eq!(r.released(), Some(1));
         assert!(r.apply(Some(&mut p1)));
         assert_eq!(p1.phase, Phase::Approved);
         assert!(!r.apply(Some(&mut p1)), "nothing new");
         // A newer scan: withdrawn, and nothing is approved while plan 2 is made.
         r.newer_plan_coming(2, 2);
-        assert_eq!(r.approved(), None);
+        assert_eq!(r.released(), None);
         r.apply(Some(&mut p1));
         assert_eq!(p1.phase, Phase::Withdrawn);
         assert!(r.approve("ana", 1).unwrap_err().contains("being made"));
@@ -278,7 +477,7 @@ mod tests {
         r.plan_made(&mut p4);
         r.approve("bob", 4).unwrap();
         r.abort("bob").unwrap();
-        assert_eq!(r.approved(), None);
+        assert_eq!(r.released(), None);
         assert!(r.approve("bob", 4).unwrap_err().contains("withdrawn"));
         let log = std::fs::read_to_string(d.path().join(RELEASES_FILE)).unwrap();
         let phases: Vec<String> = log

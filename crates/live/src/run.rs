@@ -57,6 +57,21 @@ pub struct RunOptions {
     pub exit_after_scans: Option<u64>,
     /// The operator's page.
     pub page: Option<PageOptions>,
+    /// The controller's OPC UA interface.
+    pub opcua: Option<OpcuaOptions>,
+}
+
+/// `--opcua ADDR --users FILE`.
+#[derive(Clone, Debug)]
+pub struct OpcuaOptions {
+    /// Where the server listens.
+    pub addr: std::net::SocketAddr,
+    /// Who may log in.
+    pub users: cutmap_page::Users,
+    /// What anonymous sessions may do.
+    pub anonymous: cutmap_opcua::Anonymous,
+    /// A heartbeat unchanged for this long withdraws a released plan.
+    pub heartbeat_timeout: Duration,
 }
 
 /// `--http ADDR --users FILE`.
@@ -160,6 +175,30 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         }
         None => None,
     };
+    // The controller's interface: before the source, like the page.
+    let _opcua = match &opts.opcua {
+        Some(o) => {
+            let release = live.release();
+            let m = mailbox.clone();
+            release.on_change(move || m.nudge());
+            let pki = opts.state.join("opcua");
+            tracing::info!(target: "cutmap::opcua", "a controller's certificate is trusted once it is in {}/trusted (an unknown one is put in {}/rejected)", pki.display(), pki.display());
+            let link = live.controller_link();
+            let c = Arc::new(cutmap_opcua::Controller::start(
+                cutmap_opcua::Options {
+                    addr: o.addr,
+                    pki_dir: pki,
+                    users: o.users.clone(),
+                    anonymous: o.anonymous,
+                    heartbeat_timeout: o.heartbeat_timeout,
+                },
+                link.clone(),
+            )?);
+            live.attach_controller(c.clone(), link);
+            Some(c)
+        }
+        None => None,
+    };
     let pose_topic = match &cfg.ros.pose {
         PoseSource::Topic { topic, ty } => Some((topic.clone(), *ty)),
         PoseSource::Fixed { .. } | PoseSource::List(_) => None,
@@ -249,6 +288,7 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         sync_counters(&mut live, &intake, &mailbox);
         live.collect_plan();
         live.collect_release();
+        live.collect_plan_request();
         match taken {
             Taken::Item(msg) => {
                 last_activity = Instant::now();

@@ -24,6 +24,7 @@ use cutmap_io::mapfile::{self, MapIdentity, MapMeta, ScanRecord};
 use cutmap_io::ros2::{decode_point_cloud2, LogPosition, PointCloud2};
 
 use crate::config::{LiveConfig, PoseSource};
+use crate::controller_link::ControllerLink;
 use crate::planner::{PlanContext, PlanJob, PlanKey, Planner};
 use crate::poses::PoseMatch;
 use crate::release::Release;
@@ -115,6 +116,10 @@ pub struct LiveMap {
     release: Arc<Release>,
     /// The operator's page, if it is on.
     board: Option<Arc<Board>>,
+    /// The controller's OPC UA interface, and the live side of it.
+    controller: Option<(Arc<cutmap_opcua::Controller>, Arc<ControllerLink>)>,
+    /// The last window's inputs (chainage, pose and its record), for a requested plan.
+    last_window: Option<(f64, Transform<Body, Roadway>, [f64; 6])>,
 }
 
 impl LiveMap {
@@ -223,6 +228,14 @@ impl LiveMap {
             ),
             _ => None,
         };
+        let release = Arc::new(Release::new(state_dir.join(crate::release::RELEASES_FILE)));
+        release.set_can_plan(if planner.is_some() {
+            Err("no scan is in the map yet".into())
+        } else if !cfg.plan.enabled {
+            Err("planning is off ([plan] enabled = false)".into())
+        } else {
+            Err("the machine file has no [boom]: nothing to plan".into())
+        });
         Ok(LiveMap {
             design,
             machine,
@@ -241,8 +254,10 @@ impl LiveMap {
             since_snapshot: 0,
             last_snapshot: Instant::now(),
             seq: 0,
-            release: Arc::new(Release::new(state_dir.join(crate::release::RELEASES_FILE))),
+            release,
             board: None,
+            controller: None,
+            last_window: None,
         })
     }
 
@@ -469,6 +484,10 @@ impl LiveMap {
         if !self.cfg.plan.enabled || !replan {
             return;
         }
+        self.last_window = Some((chainage, *pose, pose_rec));
+        if self.planner.is_some() {
+            self.release.set_can_plan(Ok(()));
+        }
         // The scan's number in the map (it is in the map's records by now), unless an
         // earlier process on this folder gave that number already (recovery maps the
         // scans the run skipped, so numbers after the snapshot can shift).
@@ -515,6 +534,10 @@ impl LiveMap {
             pose: *pose,
             pose_rec,
             received,
+            start: self
+                .controller
+                .as_ref()
+                .and_then(|(_, link)| link.fresh_strokes()),
         });
     }
 
@@ -565,6 +588,41 @@ impl LiveMap {
         true
     }
 
+    /// The live side of the controller interface (to start the OPC UA server with).
+    pub fn controller_link(&self) -> Arc<ControllerLink> {
+        Arc::new(ControllerLink::new(
+            self.release.clone(),
+            self.machine.machine_model(),
+        ))
+    }
+
+    /// Starts publishing to the controller's OPC UA interface.
+    pub fn attach_controller(
+        &mut self,
+        controller: Arc<cutmap_opcua::Controller>,
+        link: Arc<ControllerLink>,
+    ) {
+        self.controller = Some((controller, link));
+        self.flush_state();
+    }
+
+    /// Makes a new plan from the last window now (RequestPlan), if one was asked for.
+    /// Returns whether one was.
+    pub fn collect_plan_request(&mut self) -> bool {
+        if !self.release.take_request() {
+            return false;
+        }
+        let Some((chainage, pose, rec)) = self.last_window else {
+            tracing::warn!(target: "cutmap::live", "a plan was requested, but no scan is in the map yet");
+            return false;
+        };
+        // Forget the last plan's inputs: the same map gives a new plan (a new id).
+        self.last_plan = None;
+        self.update_window(chainage, &pose, rec, Instant::now(), true);
+        self.flush_state();
+        true
+    }
+
     /// The newest plan's release, for the page and the controller.
     pub fn release(&self) -> Arc<Release> {
         self.release.clone()
@@ -610,6 +668,13 @@ impl LiveMap {
         }
         if let Some(b) = &self.board {
             b.publish_state(text);
+        }
+        if let Some((c, link)) = &self.controller {
+            c.publish(&crate::controller_link::outputs(
+                &self.state,
+                self.release.released(),
+                link.strokes_age_ms(),
+            ));
         }
     }
 

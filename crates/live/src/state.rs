@@ -19,7 +19,7 @@ pub const STATE_FILE: &str = "state.json";
 /// The event log's name.
 pub const EVENTS_FILE: &str = "events.jsonl";
 /// The version of `state.json`'s and `events.jsonl`'s layout (docs/live.md).
-pub const STATE_FORMAT: u32 = 4;
+pub const STATE_FORMAT: u32 = 5;
 
 /// What happened to one scan.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -145,9 +145,11 @@ pub struct PlanState {
     pub stations: Option<usize>,
     /// The first station's chainage, m.
     pub first_station_chainage_m: Option<f64>,
-    /// Where the plan is in its release (`release.rs`): planned, approved, withdrawn or
-    /// refused.
+    /// Where the plan is in its release (`release.rs`): planned, approved, sent, done,
+    /// withdrawn or refused.
     pub phase: Phase,
+    /// Setpoints the controller acknowledged (took) so far.
+    pub acknowledged: usize,
     /// Who approved or withdrew it and why, when.
     pub phase_note: Option<String>,
     /// Every setpoint, in order (over all stations).
@@ -162,10 +164,28 @@ pub enum Phase {
     Planned,
     /// An operator released it to the controller.
     Approved,
+    /// The controller took its first setpoint (and is taking the others in order).
+    Sent,
+    /// The controller took every setpoint.
+    Done,
     /// Withdrawn: aborted, or a newer scan changed what it was made of.
     Withdrawn,
     /// There is no plan (see `refused`).
     Refused,
+}
+
+impl Phase {
+    /// Its name, as `state.json` spells it.
+    pub fn word(self) -> &'static str {
+        match self {
+            Phase::Planned => "planned",
+            Phase::Approved => "approved",
+            Phase::Sent => "sent",
+            Phase::Done => "done",
+            Phase::Withdrawn => "withdrawn",
+            Phase::Refused => "refused",
+        }
+    }
 }
 
 /// One setpoint of a plan, as the page and the controller show it.
@@ -212,6 +232,7 @@ impl PlanState {
             stations: None,
             first_station_chainage_m: None,
             phase: Phase::Planned,
+            acknowledged: 0,
             phase_note: None,
             setpoints: Vec::new(),
         }

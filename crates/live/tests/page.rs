@@ -11,38 +11,6 @@ use std::time::Duration;
 
 use common::*;
 
-const OPERATOR: &str = "ana:op-pass-1";
-const VIEWER: &str = "vic:view-pass-2";
-
-/// A users file with the two test users, hashed by `cutmap-live --hash-password`.
-fn users_file(dir: &Path) -> PathBuf {
-    let hash = |pw: &str| {
-        let mut c = Command::new(LIVE)
-            .arg("--hash-password")
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .spawn()
-            .unwrap();
-        use std::io::Write;
-        writeln!(c.stdin.take().unwrap(), "{pw}").unwrap();
-        let out = c.wait_with_output().unwrap();
-        assert!(out.status.success());
-        String::from_utf8(out.stdout).unwrap().trim().to_string()
-    };
-    let mut text = String::from("session_hours = 1\n");
-    for (who, role) in [(OPERATOR, "operator"), (VIEWER, "viewer")] {
-        let (name, pw) = who.split_once(':').unwrap();
-        let h = hash(pw);
-        assert!(h.starts_with("$argon2id$"), "{h}");
-        text.push_str(&format!(
-            "\n[[user]]\nname = \"{name}\"\nrole = \"{role}\"\npassword = \"{h}\"\n"
-        ));
-    }
-    let p = dir.join("users.toml");
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
 /// `cutmap-live --twin` with the page on a free port; its URL.
 fn twin_with_page(dir: &Path, scans: usize, period: f64) -> (LiveProc, String, PathBuf) {
     twin_with_page_and(dir, scans, period, &[])

@@ -319,12 +319,13 @@ function showPlan(p, pending) {
   let sum = p.refused ? "No plan: " + p.refused
     : p.commands + " setpoints, " + p.regions + " regions, " + p.unreachable + " unreachable, " + fmt(p.total_time_s, 1) + " s"
       + (p.stations ? ", " + p.stations + " stations" : "") + "; current at map scan " + p.current_at_scan;
+  if (p.phase === "sent" || p.phase === "done") sum += "; the controller took " + p.acknowledged + " of " + p.commands;
   if (p.phase_note) sum += " — " + p.phase_note;
   if (pending) sum += " (a newer plan is being made)";
   text("plan-summary", sum);
   const operator = me && me.role === "operator";
   $("approve").disabled = !(operator && p.phase === "planned" && !pending && p.commands > 0);
-  $("abort").disabled = !(operator && (p.phase === "planned" || p.phase === "approved"));
+  $("abort").disabled = !(operator && ["planned", "approved", "sent"].includes(p.phase));
   $("setpoints").tBodies[0].replaceChildren(...(p.setpoints || []).map((x) => {
     const tr = document.createElement("tr");
     const st = x.strokes;

@@ -227,6 +227,49 @@ impl LiveProc {
     }
 }
 
+/// A failed test must not leave its process behind.
+impl Drop for LiveProc {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// The page's and the OPC UA server's test users: an operator and a viewer.
+pub const OPERATOR: &str = "ana:op-pass-1";
+pub const VIEWER: &str = "vic:view-pass-2";
+
+/// A users file with the two test users, hashed by `cutmap-live --hash-password`.
+pub fn users_file(dir: &Path) -> PathBuf {
+    let hash = |pw: &str| {
+        let mut c = Command::new(LIVE)
+            .arg("--hash-password")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
+        use std::io::Write;
+        writeln!(c.stdin.take().unwrap(), "{pw}").unwrap();
+        let out = c.wait_with_output().unwrap();
+        assert!(out.status.success());
+        String::from_utf8(out.stdout).unwrap().trim().to_string()
+    };
+    let mut text = String::from("session_hours = 1\n");
+    for (who, role) in [(OPERATOR, "operator"), (VIEWER, "viewer")] {
+        let (name, pw) = who.split_once(':').unwrap();
+        let h = hash(pw);
+        assert!(h.starts_with("$argon2id$"), "{h}");
+        text.push_str(&format!(
+            "\n[[user]]\nname = \"{name}\"\nrole = \"{role}\"\npassword = \"{h}\"\n"
+        ));
+    }
+    let p = dir.join("users.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
 /// The cells and scan summaries of two map files are the same, to the bit.
 pub fn assert_same_map(a: &Path, b: &Path) {
     let x = cutmap_io::mapfile::read_map(a).unwrap_or_else(|e| panic!("{e}"));
