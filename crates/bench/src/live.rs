@@ -47,6 +47,11 @@ struct LiveArgs {
     /// the changed map after each (what publishing to the page adds).
     #[arg(long)]
     page: bool,
+    /// Serve the controller's OPC UA interface (anonymous read-only) with a client
+    /// subscribed to every output (Python asyncua from `target/py-opcua`, installed from
+    /// PyPI on first use): what publishing to OPC UA adds.
+    #[arg(long)]
+    opcua: bool,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -122,6 +127,7 @@ pub fn main(args: Vec<String>) -> Result<()> {
         exit_when_idle: None,
         exit_after_scans: None,
         page: None,
+        opcua: None,
     };
     let mut opts = opts;
     let page_addr: std::net::SocketAddr = format!(
@@ -141,6 +147,26 @@ pub fn main(args: Vec<String>) -> Result<()> {
             users,
             tls: None,
         });
+    }
+    let opcua_addr: std::net::SocketAddr = format!(
+        "127.0.0.1:{}",
+        std::net::TcpListener::bind("127.0.0.1:0")?
+            .local_addr()?
+            .port()
+    )
+    .parse()?;
+    let mut subscriber = None;
+    if a.opcua {
+        let users = cutmap_page::Users::parse("")?;
+        opts.opcua = Some(cutmap_live::run::OpcuaOptions {
+            addr: opcua_addr,
+            users,
+            anonymous: cutmap_opcua::Anonymous::Read,
+            heartbeat_timeout: Duration::from_secs(2),
+        });
+        subscriber = Some(crate::opcua_watch::start(&format!(
+            "opc.tcp://{opcua_addr}/"
+        ))?);
     }
     let live_stop = stop.clone();
     let live = std::thread::spawn(move || run(opts, live_stop));
@@ -230,6 +256,11 @@ pub fn main(args: Vec<String>) -> Result<()> {
         ),
         None => None,
     };
+    let subscribed = subscriber.map(crate::opcua_watch::finish).transpose()?;
+    let mut opcua_delay = subscribed
+        .as_ref()
+        .map(|s| s.scan_delays_ms.clone())
+        .unwrap_or_default();
     let mut page_delay = watched
         .as_ref()
         .map(|w| w.delays_ms.clone())
@@ -322,6 +353,12 @@ pub fn main(args: Vec<String>) -> Result<()> {
         "page_state_to_event_ms_p99": watched.as_ref().map(|_| pct(&mut page_delay, 0.99)),
         "page_first_map_bytes": watched.as_ref().map(|w| w.first_map_bytes),
         "page_map_bytes_per_fetch": watched.as_ref().map(|w| w.map_bytes as f64 / (w.map_fetches.max(1)) as f64),
+        "opcua": a.opcua,
+        "opcua_nodes_subscribed": subscribed.as_ref().map(|s| s.nodes),
+        "opcua_notifications": subscribed.as_ref().map(|s| s.notifications),
+        "opcua_scan_notifications": subscribed.as_ref().map(|s| s.scan_delays_ms.len()),
+        "opcua_state_to_client_ms_p50": subscribed.as_ref().map(|_| pct(&mut opcua_delay, 0.5)),
+        "opcua_state_to_client_ms_p99": subscribed.as_ref().map(|_| pct(&mut opcua_delay, 0.99)),
         "rss_kib_last": rss.last().map(|r| r.1),
         "rss_slope_kib_per_min": slope,
     });
@@ -383,6 +420,16 @@ pub fn main(args: Vec<String>) -> Result<()> {
                 out["page_state_to_event_ms_p99"].as_f64().unwrap_or(f64::NAN),
                 w.first_map_bytes / 1000,
                 out["page_map_bytes_per_fetch"].as_f64().unwrap_or(f64::NAN) / 1000.0
+            );
+        }
+        if let Some(o) = &subscribed {
+            println!(
+                "  OPC UA client subscribed to {} nodes: {} notifications, {} of Detection.Scan; published → at the client p50 {:.1} ms  p99 {:.1} ms",
+                o.nodes,
+                o.notifications,
+                o.scan_delays_ms.len(),
+                out["opcua_state_to_client_ms_p50"].as_f64().unwrap_or(f64::NAN),
+                out["opcua_state_to_client_ms_p99"].as_f64().unwrap_or(f64::NAN),
             );
         }
         println!(

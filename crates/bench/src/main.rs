@@ -11,6 +11,7 @@
 #![forbid(unsafe_code)]
 
 mod live;
+mod opcua_watch;
 mod page_watch;
 
 use std::collections::{HashMap, HashSet};
