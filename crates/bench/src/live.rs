@@ -88,7 +88,7 @@ pub fn main(args: Vec<String>) -> Result<()> {
     let dir = PathBuf::from("target/bench").join(format!("live-{}", a.lidar));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)?;
-    let sc = twin::scenario(lidar, 3)?;
+    let sc = twin::scenario(lidar, 3, None)?;
     let (design, machine) = twin::write_files(&sc, &dir)?;
     let sim = sc.run()?;
     let clouds: Vec<Vec<[f32; 3]>> = sim
@@ -157,7 +157,10 @@ pub fn main(args: Vec<String>) -> Result<()> {
     .parse()?;
     let mut subscriber = None;
     if a.opcua {
-        let users = cutmap_page::Users::parse("")?;
+        let users = cutmap_page::Users::parse(&format!(
+            "[[user]]\nname = \"bench\"\nrole = \"viewer\"\npassword = \"{}\"\n",
+            cutmap_page::hash_password("bench")?
+        ))?;
         opts.opcua = Some(cutmap_live::run::OpcuaOptions {
             addr: opcua_addr,
             users,

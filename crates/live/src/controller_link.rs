@@ -259,7 +259,18 @@ pub fn outputs(state: &LiveState, released: Option<u64>, strokes_age_ms: Option<
         "Cut",
         Value::Bools(sp.iter().map(|s| s.kind == CommandKind::Cut).collect()),
     )
-    .set("Released", "Time_s", col(&|s| s.time_s));
+    .set("Released", "Time_s", col(&|s| s.time_s))
+    .set(
+        "Released",
+        "Station",
+        Value::UInt32s(sp.iter().map(|s| s.station as u32).collect()),
+    )
+    .set(
+        "Released",
+        "StationChainage_m",
+        col(&|s| s.station_chainage_m),
+    )
+    .set("Released", "StationLeft_m", col(&|s| s.station_left_m));
     o
 }
 

@@ -48,6 +48,9 @@ struct Args {
     /// The twin's scans (stops one metre apart from chainage 5 m).
     #[arg(long, default_value_t = 3, requires = "twin")]
     twin_scans: usize,
+    /// The chainage of the twin's first stop, m (default: the twin's own, 5 m).
+    #[arg(long, value_name = "M", requires = "twin")]
+    twin_from: Option<f64>,
     /// Seconds between the twin's scans.
     #[arg(long, default_value_t = 1.0, requires = "twin")]
     twin_period: f64,
@@ -159,8 +162,12 @@ fn real_main() -> Result<()> {
         if !(a.twin_period.is_finite() && a.twin_period >= 0.0) {
             bail!("--twin-period {}: expected seconds >= 0", a.twin_period);
         }
+        if let Some(c) = a.twin_from.filter(|c| !(c.is_finite() && *c >= 0.0)) {
+            bail!("--twin-from {c}: expected a chainage >= 0 m");
+        }
         Source::Twin {
             lidar,
+            from_m: a.twin_from,
             scans: a.twin_scans,
             period: Duration::from_secs_f64(a.twin_period),
         }

@@ -285,7 +285,11 @@ fn worker(
                 let doc = serde_json::json!({
                     "plan_id": job.plan_id, "state": "planned", "pose": job.pose_rec, "plan": p
                 });
-                (p.summary(job.plan_id, &c), doc)
+                let g = crate::guidance::guidance(&ctx.design.alignment, &job.pose, None);
+                (
+                    p.summary(job.plan_id, &c, [g.chainage_m, g.lateral_offset_m]),
+                    doc,
+                )
             }
             Err(why) => {
                 let doc = serde_json::json!({
@@ -384,13 +388,15 @@ fn make(ctx: &PlanContext, job: &PlanJob) -> Result<(LivePlan, SafetyChecks), St
 }
 
 impl LivePlan {
-    fn summary(&self, plan_id: u64, c: &SafetyChecks) -> PlanState {
+    /// `here`: the chainage and lateral offset (m) of the pose a plan from the machine's
+    /// pose was made from.
+    fn summary(&self, plan_id: u64, c: &SafetyChecks, here: [f64; 2]) -> PlanState {
         let clearance = c.min_clearance_m.is_finite().then_some(c.min_clearance_m);
         let mut s = PlanState::new(plan_id);
         s.min_clearance_m = clearance;
         match self {
             LivePlan::Here(p) => {
-                s.setpoints = p.commands.iter().map(|c| setpoint(0, c)).collect();
+                s.setpoints = p.commands.iter().map(|c| setpoint(0, here, c)).collect();
                 s.commands = p.commands.len();
                 s.regions = p.regions.len();
                 s.unreachable = p.unreachable.len();
@@ -400,7 +406,13 @@ impl LivePlan {
                 s.setpoints = sp
                     .stations
                     .iter()
-                    .flat_map(|r| r.plan.commands.iter().map(|c| setpoint(r.station, c)))
+                    .flat_map(|r| {
+                        let spot = [r.spot.chainage_m, r.spot.left_m];
+                        r.plan
+                            .commands
+                            .iter()
+                            .map(move |c| setpoint(r.station, spot, c))
+                    })
                     .enumerate()
                     .map(|(k, mut x)| {
                         x.index = k;
@@ -419,10 +431,12 @@ impl LivePlan {
     }
 }
 
-fn setpoint(station: usize, c: &cutmap_core::plan::Command) -> Setpoint {
+fn setpoint(station: usize, spot: [f64; 2], c: &cutmap_core::plan::Command) -> Setpoint {
     Setpoint {
         index: c.index,
         station,
+        station_chainage_m: spot[0],
+        station_left_m: spot[1],
         kind: c.kind,
         theta1_deg: c.theta1_deg,
         theta2_deg: c.theta2_deg,

@@ -23,6 +23,10 @@ use std::sync::{Mutex, OnceLock};
 
 use crate::state::{unix_now, Phase, PlanState};
 
+/// How far (m, along and across) the machine may stand from a setpoint's station for
+/// the controller to take it: the stations plan's own pose tolerance.
+pub const STATION_TOLERANCE_M: f64 = crate::planner::STATION_POSE_M;
+
 /// The release log's name in `--state DIR`.
 pub const RELEASES_FILE: &str = "releases.jsonl";
 
@@ -34,6 +38,8 @@ struct Current {
     commands: usize,
     /// Setpoints the controller acknowledged.
     acknowledged: usize,
+    /// Where the body must stand for each setpoint: chainage, lateral offset (m).
+    spots: Vec<[f64; 2]>,
 }
 
 #[derive(Default)]
@@ -47,6 +53,8 @@ struct Inner {
     controller_lost: Option<String>,
     /// A plan was asked for (RequestPlan).
     requested: bool,
+    /// Where the last mapped scan put the machine: chainage, lateral offset (m).
+    machine_at: Option<[f64; 2]>,
     /// Why the worker cannot make a plan now (no planner, no scan in the map); `None`:
     /// it can.
     cannot_plan: Option<String>,
@@ -153,6 +161,11 @@ impl Release {
             note: None,
             commands: p.commands,
             acknowledged: 0,
+            spots: p
+                .setpoints
+                .iter()
+                .map(|s| [s.station_chainage_m, s.station_left_m])
+                .collect(),
         };
         p.phase = c.phase;
         p.phase_note = None;
@@ -294,6 +307,27 @@ impl Release {
                 c.acknowledged, c.commands
             ));
         }
+        // A setpoint is cut from its station: only while the machine stands there.
+        let Some(spot) = c.spots.get(index as usize).copied() else {
+            return Err(format!("plan {plan_id} has no setpoint {index}"));
+        };
+        let at = g.machine_at;
+        let here = at.is_some_and(|m| {
+            (m[0] - spot[0]).abs() <= STATION_TOLERANCE_M
+                && (m[1] - spot[1]).abs() <= STATION_TOLERANCE_M
+        });
+        if !here {
+            let seen = at.map_or("not seen yet".to_string(), |m| {
+                format!("last seen at chainage {:.2} m, {:.2} m left", m[0], m[1])
+            });
+            return Err(format!(
+                "setpoint {index} of plan {plan_id} is cut with the machine at chainage {:.2} m, {:.2} m left; the machine is {seen}: tram there and scan first",
+                spot[0], spot[1]
+            ));
+        }
+        let Some(c) = g.current.as_mut() else {
+            return Err("there is no plan".into());
+        };
         c.acknowledged += 1;
         let was = c.phase;
         c.phase = if c.acknowledged >= c.commands {
@@ -338,6 +372,11 @@ impl Release {
         }
     }
 
+    /// Where the last mapped scan put the machine (chainage, lateral offset, m).
+    pub fn machine_at(&self, chainage_m: f64, left_m: f64) {
+        self.lock().machine_at = Some([chainage_m, left_m]);
+    }
+
     /// Whether the worker can make a plan now (`Err`: why not).
     pub fn set_can_plan(&self, can: Result<(), String>) {
         self.lock().cannot_plan = can.err();
@@ -366,9 +405,27 @@ impl Release {
 mod tests {
     use super::*;
 
+    /// A plan of `commands` setpoints, all cut standing at chainage 10 m on the centre line.
     fn planned(id: u64, commands: usize) -> PlanState {
         let mut p = PlanState::new(id);
         p.commands = commands;
+        p.setpoints = (0..commands)
+            .map(|index| crate::state::Setpoint {
+                index,
+                station: 0,
+                station_chainage_m: 10.0,
+                station_left_m: 0.0,
+                kind: cutmap_core::plan::CommandKind::Cut,
+                theta1_deg: 0.0,
+                theta2_deg: 0.0,
+                d_m: 0.0,
+                strokes: Default::default(),
+                time_s: 0.0,
+                target_chainage_m: 12.0,
+                target_y_m: 2.0,
+                target_z_m: 1.0,
+            })
+            .collect();
         p
     }
 
@@ -392,6 +449,17 @@ mod tests {
             .contains("not released"));
         r.approve("ana", 1).unwrap();
         assert_eq!(r.released(), Some(1));
+        // The machine must stand at the setpoint's station.
+        assert!(r
+            .acknowledge("plc", 1, 0)
+            .unwrap_err()
+            .contains("not seen yet"));
+        r.machine_at(10.6, 0.0);
+        assert!(r
+            .acknowledge("plc", 1, 0)
+            .unwrap_err()
+            .contains("tram there"));
+        r.machine_at(10.1, -0.2);
         assert!(r
             .acknowledge("plc", 2, 0)
             .unwrap_err()

@@ -33,6 +33,8 @@ pub enum Source {
         lidar: TwinLidar,
         /// Scans (stops one metre apart).
         scans: usize,
+        /// The first stop's chainage, m (the twin's own: 5 m).
+        from_m: Option<f64>,
         /// Wall time between scans.
         period: Duration,
     },
@@ -100,9 +102,19 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
     let cfg = opts.config.clone();
     let (design, machine) = match (&opts.design, &opts.machine, &opts.source) {
         (Some(d), Some(m), _) => (d.clone(), m.clone()),
-        (None, None, Source::Twin { lidar, scans, .. }) => {
-            crate::twin::write_files(&crate::twin::scenario(*lidar, *scans)?, &opts.state)?
-        }
+        (
+            None,
+            None,
+            Source::Twin {
+                lidar,
+                scans,
+                from_m,
+                ..
+            },
+        ) => crate::twin::write_files(
+            &crate::twin::scenario(*lidar, *scans, *from_m)?,
+            &opts.state,
+        )?,
         _ => {
             bail!("give --design DESIGN.toml and --machine MACHINE.toml (only --twin has its own)")
         }
@@ -246,9 +258,10 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
                 lidar,
                 scans,
                 period,
+                from_m,
             } = &opts.source
             {
-                let run = crate::twin::scenario(*lidar, *scans)?.run()?;
+                let run = crate::twin::scenario(*lidar, *scans, *from_m)?.run()?;
                 let (cloud, pose) = match &cfg.ros.pose {
                     PoseSource::Topic { topic, .. } => (cfg.ros.cloud_topic.clone(), topic.clone()),
                     PoseSource::Fixed { .. } | PoseSource::List(_) => {

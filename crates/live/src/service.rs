@@ -469,11 +469,16 @@ impl LiveMap {
         self.state.map_cells = self.map.counts();
         self.state.face_chainage_m = self.map.face_chainage_m();
         self.state.map_scans = self.meta.scans.len();
-        self.state.guidance = Some(crate::guidance::guidance(
+        let g = crate::guidance::guidance(
             &self.design.design.alignment,
             pose,
             self.state.face_chainage_m,
-        ));
+        );
+        if replan {
+            // A mapped scan: where the machine stands for the controller's setpoints.
+            self.release.machine_at(g.chainage_m, g.lateral_offset_m);
+        }
+        self.state.guidance = Some(g);
         if let Some(b) = &self.board {
             b.publish_columns(
                 i0,

@@ -195,6 +195,11 @@ pub struct Setpoint {
     pub index: usize,
     /// Station, from 0 (0 for a plan from the machine's pose).
     pub station: usize,
+    /// Where the body origin must stand for this setpoint: the station's chainage, m …
+    pub station_chainage_m: f64,
+    /// … and lateral offset from the centre line, m (left +). For a plan from the
+    /// machine's pose, the pose it was planned from.
+    pub station_left_m: f64,
     /// Cut or retreat.
     pub kind: CommandKind,
     /// θ1, slewing, degrees.

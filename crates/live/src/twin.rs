@@ -27,8 +27,11 @@ pub enum TwinLidar {
 }
 
 /// The twin's scenario: the paper's roadway and machine, `scans` stops one metre apart.
-pub fn scenario(lidar: TwinLidar, scans: usize) -> Result<Scenario> {
+pub fn scenario(lidar: TwinLidar, scans: usize, from_m: Option<f64>) -> Result<Scenario> {
     let mut s = Scenario::paper_rig()?;
+    if let Some(c) = from_m {
+        s.advance.start_chainage_m = c;
+    }
     if let TwinLidar::Beams(n) = lidar {
         s.scanner = Scanner::MultiBeam(MultiBeamLidar::with_beams(n)?);
     }

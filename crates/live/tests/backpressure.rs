@@ -28,7 +28,7 @@ fn run_and_peak(
 #[test]
 fn the_newest_scan_is_mapped_the_skipped_counted_memory_flat() {
     let dir = scratch("backpressure");
-    let sc = twin::scenario(TwinLidar::Beams(32), 3).unwrap();
+    let sc = twin::scenario(TwinLidar::Beams(32), 3, None).unwrap();
     let (design, machine) = twin::write_files(&sc, &dir).unwrap();
     let run = sc.run().unwrap();
     let config = live_toml(&dir, free_port(), 50, "");

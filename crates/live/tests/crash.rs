@@ -48,7 +48,7 @@ fn recorded_scans(state: &Path) -> usize {
 #[test]
 fn kill_9_at_random_moments_loses_no_received_scan() {
     let dir = scratch("crash");
-    let mut sc = twin::scenario(TwinLidar::Beams(16), 8).unwrap();
+    let mut sc = twin::scenario(TwinLidar::Beams(16), 8, None).unwrap();
     sc.advance.step_m = 0.25;
     let (design, machine) = twin::write_files(&sc, &dir).unwrap();
     let as_log = twin_log(&sc, 700);
@@ -139,7 +139,7 @@ fn assert_map_of_first_scans(
 #[test]
 fn a_deleted_recording_does_not_make_a_later_crash_lose_scans() {
     let dir = scratch("crash-deleted-log");
-    let sc = twin::scenario(TwinLidar::Beams(16), 6).unwrap();
+    let sc = twin::scenario(TwinLidar::Beams(16), 6, None).unwrap();
     let (design, machine) = twin::write_files(&sc, &dir).unwrap();
     let as_log = twin_log(&sc, 600);
     let rec = dir.join("rec.mcap");
@@ -187,7 +187,7 @@ fn a_deleted_recording_does_not_make_a_later_crash_lose_scans() {
 #[test]
 fn a_capped_recording_deletes_old_files_but_not_what_recovery_needs() {
     let dir = scratch("crash-capped-log");
-    let mut sc = twin::scenario(TwinLidar::Beams(16), 24).unwrap();
+    let mut sc = twin::scenario(TwinLidar::Beams(16), 24, None).unwrap();
     sc.advance.step_m = 0.2;
     let (design, machine) = twin::write_files(&sc, &dir).unwrap();
     let as_log = twin_log(&sc, 300);

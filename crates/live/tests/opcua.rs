@@ -15,7 +15,7 @@ const PY_ASYNCUA: &str = "asyncua==2.1.0";
 
 /// `cutmap-live --twin` (3 scans) with the OPC UA server; its URL, state folder, and the
 /// process, once the twin's scans are mapped and the first plan is made.
-fn twin_with_opcua(dir: &Path, extra: &[&str]) -> (LiveProc, String, PathBuf) {
+fn twin_with_opcua(dir: &Path, extra: &[&OsStr]) -> (LiveProc, String, PathBuf) {
     let config = live_toml(dir, free_port(), 1000, "");
     let users = users_file(dir);
     let state = dir.join("state");
@@ -37,7 +37,7 @@ fn twin_with_opcua(dir: &Path, extra: &[&str]) -> (LiveProc, String, PathBuf) {
         OsStr::new("--heartbeat-timeout"),
         OsStr::new("2"),
     ];
-    args.extend(extra.iter().map(OsStr::new));
+    args.extend_from_slice(extra);
     let mut live = LiveProc::start(&args);
     live.wait_for("OPC UA server at", 1, Duration::from_secs(120));
     live.wait_for("Mapped", 3, Duration::from_secs(300));
@@ -75,9 +75,28 @@ fn stop(live: &mut LiveProc) {
 #[test]
 fn a_plc_reads_the_state_writes_strokes_and_takes_only_an_approved_plan_while_its_heartbeat_beats()
 {
+    // The twin's machine trams between stations: its plans start at a station the
+    // machine is not at, so the controller may take no setpoint of them.
     let dir = scratch("opcua");
+    let s = plc_session(&dir, &[]);
+    assert_eq!(s["gated"], true, "{s:#}");
+    assert_eq!(s["ack_elsewhere"], "BadInvalidState");
+    assert!(s["stations"].as_array().unwrap().len() > 1);
+    // The twin stopping where its plan's first station is (chainage 4 m): the controller
+    // takes that station's setpoints one by one.
+    let dir2 = scratch("opcua-here");
+    let s = plc_session(&dir2, &[OsStr::new("--twin-from"), OsStr::new("2")]);
+    assert_eq!(s["gated"], false, "{s:#}");
+    assert!(s["stations"].as_array().unwrap().len() > 1, "{s:#}");
+    assert_eq!(s["after_ack"], "sent");
+    assert_eq!(s["acknowledged"], 2);
+}
+
+/// One controller session against a fresh twin (`extra` flags): the client's summary,
+/// checked against the state folder.
+fn plc_session(dir: &Path, extra: &[&OsStr]) -> serde_json::Value {
     let (py, site) = python_with(PY_ASYNCUA, "asyncua", "py-opcua");
-    let (mut live, url, state) = twin_with_opcua(&dir, &[]);
+    let (mut live, url, state) = twin_with_opcua(dir, extra);
     let work = dir.join("client");
     std::fs::create_dir_all(&work).unwrap();
     let pki = state.join("opcua");
@@ -127,6 +146,9 @@ fn a_plc_reads_the_state_writes_strokes_and_takes_only_an_approved_plan_while_it
         ("out_of_range", "BadOutOfRange"),
         ("string_strokes", "BadTypeMismatch"),
         ("ack_out_of_order", "BadInvalidState"),
+        ("disagreeing_slew", "BadOutOfRange"),
+        ("nan_stroke", "BadOutOfRange"),
+        ("bad_status", "BadOutOfRange"),
         ("ack_after_loss", "BadInvalidState"),
         ("approve_withdrawn", "BadInvalidState"),
     ] {
@@ -162,7 +184,8 @@ fn a_plc_reads_the_state_writes_strokes_and_takes_only_an_approved_plan_while_it
             .collect::<Vec<_>>()
     };
     assert_eq!(of("approved")[0]["by"], "ana");
-    assert_eq!(of("sent").len(), 2, "two setpoints taken: {rel}");
+    let taken = if s["gated"] == true { 0 } else { 2 };
+    assert_eq!(of("sent").len(), taken, "setpoints taken: {rel}");
     assert!(of("withdrawn")[0]["note"]
         .as_str()
         .unwrap()
@@ -177,15 +200,27 @@ fn a_plc_reads_the_state_writes_strokes_and_takes_only_an_approved_plan_while_it
         !live.log.iter().any(|l| l.contains("not published")),
         "every output is in the model"
     );
-    // The process kept its certificate for the next start.
+    // The process kept its certificate for the next start; its key is private.
     assert!(pki.join("own/cert.der").is_file());
+    use std::os::unix::fs::PermissionsExt;
+    let mode = std::fs::metadata(pki.join("private/private.pem"))
+        .unwrap()
+        .permissions()
+        .mode();
+    assert_eq!(
+        mode & 0o077,
+        0,
+        "the server's key is readable by others: {mode:o}"
+    );
+    s
 }
 
 #[test]
 fn anonymous_sessions_read_without_security_and_nothing_else_when_allowed() {
     let dir = scratch("opcua-anonymous");
     let (py, site) = python_with(PY_ASYNCUA, "asyncua", "py-opcua");
-    let (mut live, url, _) = twin_with_opcua(&dir, &["--opcua-anonymous", "read"]);
+    let (mut live, url, _) =
+        twin_with_opcua(&dir, &[OsStr::new("--opcua-anonymous"), OsStr::new("read")]);
     let dash = OsStr::new("-");
     let s = client(
         &[OsStr::new(&url), dash, dash, dash, dash, dash, dash],

@@ -126,6 +126,8 @@ impl Controller {
             .port(opts.addr.port())
             .discovery_urls(vec![url.clone()])
             .max_sessions(16)
+            // Sessions a client made and left (even unactivated) hold a slot this long.
+            .max_session_timeout_ms(30_000)
             .diagnostics_enabled(false)
             .with_authenticator(gate)
             .with_node_manager(InMemoryNodeManagerBuilder::new(NodesBuilder {
@@ -161,6 +163,7 @@ impl Controller {
         let (server, handle) = b
             .build()
             .map_err(|e| anyhow!("the OPC UA server's configuration is invalid: {e}"))?;
+        keep_key_private(&opts.pki_dir.join("private/private.pem"));
         let nodes = handle
             .node_managers()
             .get_of_type::<InMemoryNodeManager<Nodes>>()
@@ -173,12 +176,13 @@ impl Controller {
         tracing::info!(target: "cutmap::opcua", "OPC UA server at {url} (Basic256Sha256 Sign and SignAndEncrypt{}), PKI in {}", if opts.anonymous == Anonymous::Read { "; anonymous read-only, also without security" } else { "" }, opts.pki_dir.display());
         handler.heartbeat(heartbeat.fault());
         let (n2, h2, hb) = (nodes.clone(), handle.clone(), heartbeat);
+        let rejected = opts.pki_dir.join("rejected");
         let thread = std::thread::Builder::new()
             .name("cutmap-opcua".into())
             .spawn(move || {
                 rt.block_on(async move {
                     let token = h2.token().clone();
-                    let watch = tokio::spawn(watchdog(n2, hb, handler, token.clone()));
+                    let watch = tokio::spawn(watchdog(n2, hb, handler, token.clone(), rejected));
                     if let Err(e) = server.run_with(listener).await {
                         tracing::error!(target: "cutmap::opcua", "the OPC UA server stopped: {e}");
                     }
@@ -228,12 +232,47 @@ impl Drop for Controller {
     }
 }
 
+/// The server's private key is for this user only (the crate writes it with the umask).
+fn keep_key_private(key: &std::path::Path) {
+    use std::os::unix::fs::PermissionsExt;
+    if key.is_file() {
+        if let Err(e) = std::fs::set_permissions(key, std::fs::Permissions::from_mode(0o600)) {
+            tracing::warn!(target: "cutmap::opcua", "cannot make {} private: {e}", key.display());
+        }
+    }
+}
+
+/// Rejected client certificates kept at most (the newest): unknown clients cannot fill
+/// the disk.
+pub const KEEP_REJECTED: usize = 32;
+
+/// Deletes all but the newest [`KEEP_REJECTED`] files of `dir`.
+fn prune_rejected(dir: &std::path::Path) {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let mut files: Vec<(std::time::SystemTime, PathBuf)> = rd
+        .filter_map(|e| e.ok())
+        .filter_map(|e| Some((e.metadata().ok()?.modified().ok()?, e.path())))
+        .collect();
+    if files.len() <= KEEP_REJECTED {
+        return;
+    }
+    files.sort();
+    let n = files.len() - KEEP_REJECTED;
+    for (_, p) in files.into_iter().take(n) {
+        let _ = std::fs::remove_file(p);
+    }
+    tracing::warn!(target: "cutmap::opcua", "{n} older rejected client certificates deleted from {} (kept {KEEP_REJECTED})", dir.display());
+}
+
 /// Watches the heartbeat (every 100 ms) and tells the handler and the model.
 async fn watchdog(
     nodes: Arc<InMemoryNodeManager<Nodes>>,
     hb: Arc<Heartbeat>,
     handler: Arc<dyn Handler>,
     token: tokio_util::sync::CancellationToken,
+    rejected: PathBuf,
 ) {
     let mut tick = tokio::time::interval(Duration::from_millis(100));
     let show = |lost: Option<&str>| {
@@ -261,10 +300,16 @@ async fn watchdog(
         }
     }
     show(hb.fault().as_deref());
+    let mut ticks = 0u64;
     loop {
         tokio::select! {
             _ = token.cancelled() => return,
             _ = tick.tick() => {}
+        }
+        ticks += 1;
+        if ticks.is_multiple_of(50) {
+            let dir = rejected.clone();
+            let _ = tokio::task::spawn_blocking(move || prune_rejected(&dir)).await;
         }
         match hb.check(Instant::now()) {
             Some(Change::Lost(why)) => {

@@ -99,7 +99,7 @@ pub const VARIABLES: &[Var] = &[
     input("Controller", "Heartbeat", UInt32, false,
         "a counter the PLC changes at least every heartbeat period; a value that stops changing for longer than the timeout withdraws a released plan and raises Faults.HeartbeatLost"),
     // What cutmap makes of the strokes.
-    v("Boom", "Valid", Boolean, "the last strokes written were accepted"),
+    v("Boom", "Valid", Boolean, "the last strokes written were accepted (false after a refused write: the values below are then the last good ones)"),
     v("Boom", "Theta1_deg", Double, "slewing angle θ1 from the slewing strokes, degrees (left +)"),
     v("Boom", "Theta2_deg", Double, "lifting angle θ2 from the lift stroke, degrees (up +)"),
     v("Boom", "Extension_m", Double, "telescopic extension d, m"),
@@ -143,6 +143,9 @@ pub const VARIABLES: &[Var] = &[
     a("Released", "Telescopic_m", Double, "telescopic cylinder stroke of each setpoint, m"),
     a("Released", "Cut", Boolean, "true: a cutting setpoint; false: a retreat"),
     a("Released", "Time_s", Double, "each setpoint's arrival time from the plan's start, s"),
+    a("Released", "Station", UInt32, "each setpoint's station, from 0 (a plan over several stations: tram between them)"),
+    a("Released", "StationChainage_m", Double, "where the body origin must stand for each setpoint: chainage, m"),
+    a("Released", "StationLeft_m", Double, "… and lateral offset from the centre line, m (left +); AcknowledgeSetpoint refuses a setpoint unless the last scan put the machine within 0.25 m of both"),
     // Where the machine stands against the design alignment.
     v("Guidance", "Chainage_m", Double, "the machine's chainage, m"),
     v("Guidance", "LateralOffset_m", Double, "the body's offset from the alignment, m (left +)"),

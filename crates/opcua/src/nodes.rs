@@ -197,11 +197,18 @@ impl Nodes {
         who: &str,
         folder: &str,
         name: &str,
-        value: Option<&Variant>,
+        data: &DataValue,
     ) -> Result<Vec<(NodeId, Variant)>, (StatusCode, String)> {
-        let Some(value) = value else {
+        let Some(value) = data.value.as_ref() else {
             return Err((StatusCode::BadTypeMismatch, "no value".into()));
         };
+        // A reading the PLC itself marks bad (a failed sensor) is not the machine's state.
+        if let Some(st) = data.status.filter(|s| !s.is_good()) {
+            return Err((
+                StatusCode::BadOutOfRange,
+                format!("the value's own status is {st}: only good readings are taken"),
+            ));
+        }
         match (folder, name) {
             ("Controller", "Strokes_m") => {
                 let s = doubles(value).ok_or_else(|| {
@@ -286,9 +293,10 @@ impl Nodes {
     }
 }
 
+/// A one-dimensional array of Doubles (a matrix is not four strokes).
 fn doubles(v: &Variant) -> Option<Vec<f64>> {
     match v {
-        Variant::Array(a) => a
+        Variant::Array(a) if a.dimensions.as_ref().is_none_or(|d| d.len() <= 1) => a
             .values
             .iter()
             .map(|x| match x {
@@ -360,7 +368,7 @@ impl InMemoryNodeManagerImpl for Nodes {
                 w.set_status(StatusCode::BadNotWritable);
                 continue;
             };
-            match self.input(&who, var.folder, var.name, w.value().value.value.as_ref()) {
+            match self.input(&who, var.folder, var.name, &w.value().value) {
                 Ok(u) => {
                     updates.extend(u);
                     w.set_status(StatusCode::Good);
@@ -371,6 +379,10 @@ impl InMemoryNodeManagerImpl for Nodes {
                         &format!("write of {}.{}", var.folder, var.name),
                         &why,
                     ));
+                    if var.name == "Strokes_m" {
+                        // The boom's state is unknown until good strokes come again.
+                        updates.push((self.var_id("Boom", "Valid"), Variant::Boolean(false)));
+                    }
                     w.set_status(code);
                 }
             }

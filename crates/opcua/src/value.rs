@@ -24,6 +24,8 @@ pub enum Value {
     Doubles(Vec<f64>),
     /// Boolean[].
     Bools(Vec<bool>),
+    /// UInt32[].
+    UInt32s(Vec<u32>),
 }
 
 impl Value {
@@ -38,6 +40,7 @@ impl Value {
                 | (Value::Str(_), Ty::String, false)
                 | (Value::Doubles(_), Ty::Double, true)
                 | (Value::Bools(_), Ty::Boolean, true)
+                | (Value::UInt32s(_), Ty::UInt32, true)
         )
     }
 
@@ -51,6 +54,7 @@ impl Value {
             Value::Str(s) => Variant::from(s.as_str()),
             Value::Doubles(x) => Variant::from((VariantScalarTypeId::Double, x.clone())),
             Value::Bools(x) => Variant::from((VariantScalarTypeId::Boolean, x.clone())),
+            Value::UInt32s(x) => Variant::from((VariantScalarTypeId::UInt32, x.clone())),
         }
     }
 }
@@ -68,6 +72,7 @@ pub(crate) fn initial(v: &Var) -> Variant {
     match (v.ty, v.array) {
         (Ty::Double, true) => Value::Doubles(Vec::new()).variant(),
         (Ty::Boolean, true) => Value::Bools(Vec::new()).variant(),
+        (Ty::UInt32, true) => Value::UInt32s(Vec::new()).variant(),
         (t, _) => scalar(t).variant(),
     }
 }

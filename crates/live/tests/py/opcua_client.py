@@ -207,9 +207,18 @@ async def main():
     summary["string_strokes"] = await refused(
         strokes.write_value(ua.DataValue(ua.Variant("garbage", ua.VariantType.String))),
         "BadTypeMismatch")
+    # A reading the PLC marks bad, and a matrix instead of four strokes.
+    bad = ua.DataValue(ua.Variant(list(s), ua.VariantType.Double),
+                       StatusCode=ua.StatusCode(ua.StatusCodes.BadSensorFailure))
+    summary["bad_status"] = await refused(strokes.write_value(bad), "BadOutOfRange")
+    matrix = ua.Variant([[0.0, 0.0], [0.0, 0.0]], ua.VariantType.Double, Dimensions=[2, 2])
+    summary["matrix"] = await refused(strokes.write_value(ua.DataValue(matrix)), "BadTypeMismatch", "BadOutOfRange")
+    assert await rd("Cutmap.Boom.Valid") is False, "a refused write leaves the boom state invalid"
     assert max(abs(a - b) for a, b in zip(await rd("Cutmap.Controller.Strokes_m"), s)) < 1e-12
     assert max(abs(a - b) for a, b in zip(await rd("Cutmap.Boom.HeadPosition_m"), want)) < 1e-9
     assert await rd("Cutmap.Plan.PlanId") == plan_id, "a refused write changed the plan"
+    await write(s)
+    assert await rd("Cutmap.Boom.Valid") is True
     summary["output_write"] = await refused(
         node(c, "Cutmap.Detection.UnderCells").write_value(ua.DataValue(ua.Variant(0, ua.VariantType.UInt64))),
         "BadNotWritable", "BadUserAccessDenied")
@@ -276,14 +285,31 @@ async def main():
     ack = lambda k: cutmap.call_method(ua.QualifiedName("AcknowledgeSetpoint", ns),
                                       ua.Variant(new_id, ua.VariantType.UInt64), ua.Variant(k, ua.VariantType.UInt32))
     summary["ack_out_of_order"] = await refused(ack(1), "BadInvalidState")
-    await ack(0)
-    await ack(1)
-    deadline = time.time() + 5
-    while await rd("Cutmap.Plan.Phase") != "sent" and time.time() < deadline:
-        await asyncio.sleep(0.1)
-    summary["after_ack"] = await rd("Cutmap.Plan.Phase")
-    summary["acknowledged"] = await rd("Cutmap.Plan.Acknowledged")
-    assert summary["after_ack"] == "sent" and summary["acknowledged"] == 2, summary
+    # A setpoint is taken only with the machine at its station (the last scan's pose).
+    st_ch = await rd("Cutmap.Released.StationChainage_m")
+    st_left = await rd("Cutmap.Released.StationLeft_m")
+    at_ch = await rd("Cutmap.Guidance.Chainage_m")
+    at_left = await rd("Cutmap.Guidance.LateralOffset_m")
+    assert len(st_ch) == n_set and len(await rd("Cutmap.Released.Station")) == n_set
+    summary["stations"] = sorted(set(await rd("Cutmap.Released.Station")))
+    summary["station0"] = [st_ch[0], st_left[0]]
+    summary["machine_at"] = [at_ch, at_left]
+    here = abs(st_ch[0] - at_ch) <= 0.25 and abs(st_left[0] - at_left) <= 0.25
+    summary["gated"] = not here
+    if here:
+        await ack(0)
+        await ack(1)
+        deadline = time.time() + 5
+        while await rd("Cutmap.Plan.Phase") != "sent" and time.time() < deadline:
+            await asyncio.sleep(0.1)
+        summary["after_ack"] = await rd("Cutmap.Plan.Phase")
+        summary["acknowledged"] = await rd("Cutmap.Plan.Acknowledged")
+        assert summary["after_ack"] == "sent" and summary["acknowledged"] == 2, summary
+    else:
+        summary["ack_elsewhere"] = await refused(ack(0), "BadInvalidState")
+        why = await rd("Cutmap.Faults.LastRefusal")
+        assert "tram there" in why, why
+        summary["ack_elsewhere_reason"] = why
 
     # 13. The heartbeat stops: the released plan is withdrawn, nothing more is taken.
     beating["on"] = False
@@ -297,7 +323,7 @@ async def main():
     assert "heartbeat" in await rd("Cutmap.Plan.Note")
     assert await rd("Cutmap.Released.PlanId") == 0
     assert await rd("Cutmap.Released.Theta1_deg") in ([], None)
-    summary["ack_after_loss"] = await refused(ack(2), "BadInvalidState")
+    summary["ack_after_loss"] = await refused(ack(2 if here else 0), "BadInvalidState")
     # Back: the withdrawn plan stays withdrawn.
     beating["on"] = True
     await asyncio.sleep(1.0)
@@ -308,7 +334,7 @@ async def main():
     summary["refusals"] = await rd("Cutmap.Faults.Refusals")
     await asyncio.sleep(0.3)
     summary["phases_seen"] = phases
-    assert "sent" in phases and "withdrawn" in phases, phases
+    assert ("sent" in phases or not here) and "withdrawn" in phases, phases
     hb_task.cancel()
     await c.disconnect()
 
