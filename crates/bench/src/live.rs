@@ -211,6 +211,8 @@ pub fn main(args: Vec<String>) -> Result<()> {
     let period = Duration::from_secs_f64(1.0 / a.rate_hz);
     let start = Instant::now();
     let mut rss = Vec::new();
+    // The worker's time publishing one state to the page and OPC UA, sampled each second.
+    let mut publish_ms: Vec<f64> = Vec::new();
     let mut published = 0usize;
     let mut next = Instant::now();
     while start.elapsed().as_secs_f64() < a.seconds {
@@ -238,6 +240,9 @@ pub fn main(args: Vec<String>) -> Result<()> {
                 if let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) {
                     if let Some(r) = v["rss_kib"].as_u64() {
                         rss.push((start.elapsed().as_secs_f64(), r as f64));
+                    }
+                    if let Some(p) = v["publish_ms"].as_f64() {
+                        publish_ms.push(p);
                     }
                 }
             }
@@ -356,6 +361,9 @@ pub fn main(args: Vec<String>) -> Result<()> {
         "page_state_to_event_ms_p99": watched.as_ref().map(|_| pct(&mut page_delay, 0.99)),
         "page_first_map_bytes": watched.as_ref().map(|w| w.first_map_bytes),
         "page_map_bytes_per_fetch": watched.as_ref().map(|w| w.map_bytes as f64 / (w.map_fetches.max(1)) as f64),
+        "publish_ms_samples": publish_ms.len(),
+        "publish_ms_p50": pct(&mut publish_ms.clone(), 0.5),
+        "publish_ms_max": publish_ms.iter().cloned().fold(f64::NAN, f64::max),
         "opcua": a.opcua,
         "opcua_nodes_subscribed": subscribed.as_ref().map(|s| s.nodes),
         "opcua_notifications": subscribed.as_ref().map(|s| s.notifications),
@@ -423,6 +431,14 @@ pub fn main(args: Vec<String>) -> Result<()> {
                 out["page_state_to_event_ms_p99"].as_f64().unwrap_or(f64::NAN),
                 w.first_map_bytes / 1000,
                 out["page_map_bytes_per_fetch"].as_f64().unwrap_or(f64::NAN) / 1000.0
+            );
+        }
+        if a.page || a.opcua {
+            println!(
+                "  publishing a state (page, OPC UA) p50 {:.2} ms  max {:.2} ms over {} samples",
+                out["publish_ms_p50"].as_f64().unwrap_or(f64::NAN),
+                out["publish_ms_max"].as_f64().unwrap_or(f64::NAN),
+                publish_ms.len()
             );
         }
         if let Some(o) = &subscribed {

@@ -205,6 +205,7 @@ impl LiveMap {
             last_faults: Vec::new(),
             peak_rss_kib: 0,
             rss_kib: 0,
+            publish_ms: 0.0,
         };
         let planner = match (model, cfg.plan.enabled) {
             (Some(model), true) => Some(
@@ -671,6 +672,7 @@ impl LiveMap {
         if let Err(err) = state::write_state(&self.paths.dir, &text) {
             tracing::error!("cannot write {}: {err}", state::STATE_FILE);
         }
+        let t0 = Instant::now();
         if let Some(b) = &self.board {
             b.publish_state(text);
         }
@@ -681,6 +683,7 @@ impl LiveMap {
                 link.strokes_age_ms(),
             ));
         }
+        self.state.publish_ms = t0.elapsed().as_secs_f64() * 1e3;
     }
 
     /// The planning thread, to be woken by (the worker's mailbox).

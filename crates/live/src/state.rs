@@ -291,6 +291,9 @@ pub struct LiveState {
     pub peak_rss_kib: u64,
     /// Its resident memory now, KiB (`VmRSS`).
     pub rss_kib: u64,
+    /// How long the previous state write took to publish to the operator's page and the
+    /// OPC UA server, ms (0 with neither): what publishing adds to the worker's turn.
+    pub publish_ms: f64,
 }
 
 /// (peak, current) resident memory of this process, KiB, from `/proc/self/status`.
