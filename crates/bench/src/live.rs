@@ -137,14 +137,15 @@ pub fn main(args: Vec<String>) -> Result<()> {
             .port()
     )
     .parse()?;
+    // One user for the page's login (the OPC UA client reads anonymously).
+    let users = cutmap_page::Users::parse(&format!(
+        "[[user]]\nname = \"bench\"\nrole = \"operator\"\npassword = \"{}\"\n",
+        cutmap_page::hash_password("bench")?
+    ))?;
     if a.page {
-        let users = cutmap_page::Users::parse(&format!(
-            "[[user]]\nname = \"bench\"\nrole = \"operator\"\npassword = \"{}\"\n",
-            cutmap_page::hash_password("bench")?
-        ))?;
         opts.page = Some(cutmap_live::run::PageOptions {
             addr: page_addr,
-            users,
+            users: users.clone(),
             tls: None,
         });
     }
@@ -157,13 +158,9 @@ pub fn main(args: Vec<String>) -> Result<()> {
     .parse()?;
     let mut subscriber = None;
     if a.opcua {
-        let users = cutmap_page::Users::parse(&format!(
-            "[[user]]\nname = \"bench\"\nrole = \"viewer\"\npassword = \"{}\"\n",
-            cutmap_page::hash_password("bench")?
-        ))?;
         opts.opcua = Some(cutmap_live::run::OpcuaOptions {
             addr: opcua_addr,
-            users,
+            users: users.clone(),
             anonymous: cutmap_opcua::Anonymous::Read,
             heartbeat_timeout: Duration::from_secs(2),
         });

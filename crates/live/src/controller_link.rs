@@ -3,13 +3,17 @@
 //! the state as the information model's values (docs/opcua.md) — the same `state.json`
 //! the page shows, mapped name by name, nothing computed again.
 
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 use cutmap_core::kinematics::{forward, CylinderStrokes};
 use cutmap_core::plan::{CommandKind, MachineModel};
 use cutmap_opcua::{Boom, Handler, Outputs, Value};
 
+use cutmap_core::frames::{Body, Roadway, RotationConvention, Transform};
+use cutmap_io::ros2::{MsgType, Stamp};
+
+use crate::intake::{Intake, Received};
 use crate::release::Release;
 use crate::state::{LiveState, Outcome, Phase};
 
@@ -25,16 +29,33 @@ pub struct ControllerLink {
     release: Arc<Release>,
     model: Option<MachineModel>,
     boom: Mutex<Option<(CylinderStrokes, Instant)>>,
+    /// The machine file's navigation angle convention (for the PLC's pose).
+    rotation: RotationConvention,
+    /// Where the PLC's poses go: the intake (recorded, then matched to scans) and the
+    /// configured pose topic; unset until the intake runs, or without a pose topic.
+    poses: OnceLock<(Arc<Intake>, String)>,
 }
 
 impl ControllerLink {
     /// For the machine `model` (None: the machine file has no boom; strokes are refused).
-    pub fn new(release: Arc<Release>, model: Option<MachineModel>) -> ControllerLink {
+    pub fn new(
+        release: Arc<Release>,
+        model: Option<MachineModel>,
+        rotation: RotationConvention,
+    ) -> ControllerLink {
         ControllerLink {
             release,
             model,
             boom: Mutex::new(None),
+            rotation,
+            poses: OnceLock::new(),
         }
+    }
+
+    /// The PLC's poses go to `intake` as PoseStamped messages on `topic` (the configured
+    /// pose topic): recorded and matched to scans by stamp like a driver's.
+    pub fn take_poses_into(&self, intake: Arc<Intake>, topic: String) {
+        let _ = self.poses.set((intake, topic));
     }
 
     /// The boom's strokes as the controller last wrote them, if fresh.
@@ -102,6 +123,30 @@ impl Handler for ControllerLink {
         let (boom, st) = self.boom_of(s)?;
         *self.boom.lock().unwrap_or_else(|e| e.into_inner()) = Some((st, Instant::now()));
         Ok(boom)
+    }
+
+    fn pose(&self, _user: &str, p: [f64; 6], stamp_ns: i64) -> Result<(), String> {
+        let Some((intake, topic)) = self.poses.get() else {
+            return Err(
+                "the live configuration takes no poses from a topic (ros.pose_topic, PoseStamped): the controller's pose has nowhere to go".into(),
+            );
+        };
+        if let Some(x) = p.iter().find(|x| !x.is_finite()) {
+            return Err(format!("pose value {x}: expected finite numbers"));
+        }
+        let t = Transform::<Body, Roadway>::assume_pose(
+            self.rotation,
+            [p[3], p[4], p[5]].map(f64::to_radians),
+            [p[0], p[1], p[2]],
+        );
+        let payload = cutmap_sim::ros2::pose_message(Stamp::from_ns(stamp_ns), &t);
+        intake.receive(Received {
+            topic: topic.clone(),
+            ty: MsgType::PoseStamped,
+            log_time_ns: (crate::state::unix_now() * 1e9) as u64,
+            payload,
+        });
+        Ok(())
     }
 
     fn request_plan(&self, user: &str) -> Result<String, String> {
@@ -285,6 +330,7 @@ mod tests {
         ControllerLink::new(
             Arc::new(Release::new(d.path().join("r.jsonl"))),
             Some(MachineModel::new(g, l, c)),
+            RotationConvention::YawPitchRoll,
         )
     }
 
@@ -328,7 +374,11 @@ mod tests {
         );
         l.strokes("plc", [0.0; 4]).unwrap();
         assert_eq!(l.fresh_strokes(), Some(CylinderStrokes::default()));
-        let none = ControllerLink::new(l.release.clone(), None);
+        let none = ControllerLink::new(l.release.clone(), None, RotationConvention::YawPitchRoll);
+        assert!(none
+            .pose("plc", [0.0; 6], 0)
+            .unwrap_err()
+            .contains("pose_topic"));
         assert!(none
             .strokes("plc", [0.0; 4])
             .unwrap_err()

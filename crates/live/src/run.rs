@@ -206,8 +206,8 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
                 },
                 link.clone(),
             )?);
-            live.attach_controller(c.clone(), link);
-            Some(c)
+            live.attach_controller(c.clone(), link.clone());
+            Some((c, link))
         }
         None => None,
     };
@@ -233,6 +233,19 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         pose_topic,
         live.pose_files(),
     )?);
+
+    // The controller's poses (if the configuration reads a PoseStamped topic) go in as
+    // that topic's messages: recorded and matched like a driver's.
+    if let (
+        Some((_, link)),
+        PoseSource::Topic {
+            topic,
+            ty: cutmap_io::ros2::MsgType::PoseStamped,
+        },
+    ) = (&_opcua, &cfg.ros.pose)
+    {
+        link.take_poses_into(intake.clone(), topic.clone());
+    }
 
     // The source.
     let mut zenoh = None;

@@ -599,6 +599,7 @@ impl LiveMap {
         Arc::new(ControllerLink::new(
             self.release.clone(),
             self.machine.machine_model(),
+            self.machine.pose_rotation,
         ))
     }
 

@@ -65,13 +65,6 @@ fn client(args: &[&OsStr], site: &Path, py: &str) -> serde_json::Value {
     serde_json::from_str(so.trim()).unwrap_or_else(|e| panic!("{e}: {so}"))
 }
 
-fn stop(live: &mut LiveProc) {
-    let _ = Command::new("kill")
-        .args(["-TERM", &live.child.id().to_string()])
-        .status();
-    assert!(live.finish(Duration::from_secs(120)).success());
-}
-
 #[test]
 fn a_plc_reads_the_state_writes_strokes_and_takes_only_an_approved_plan_while_its_heartbeat_beats()
 {
@@ -123,6 +116,13 @@ fn plc_session(dir: &Path, extra: &[&OsStr]) -> serde_json::Value {
     // RequestPlan changed it: the window's figures stay, only the plan moves on).
     let st = common::state(&state);
     let w = &st["window"];
+    // The PLC's three poses were received (and recorded) with the twin's three.
+    assert_eq!(
+        st["counters"]["poses_received"],
+        3 + 3,
+        "{}",
+        st["counters"]
+    );
     assert_eq!(s["scan"], st["last_scan"]["map_scan"]);
     assert_eq!(s["under_cells"], w["cells"]["under"]);
     assert_eq!(s["under_volume_m3"], w["volume_m3"]["under"]);
@@ -149,6 +149,8 @@ fn plc_session(dir: &Path, extra: &[&OsStr]) -> serde_json::Value {
         ("disagreeing_slew", "BadOutOfRange"),
         ("nan_stroke", "BadOutOfRange"),
         ("bad_status", "BadOutOfRange"),
+        ("pose_nan", "BadOutOfRange"),
+        ("pose_short", "BadOutOfRange"),
         ("ack_after_loss", "BadInvalidState"),
         ("approve_withdrawn", "BadInvalidState"),
     ] {

@@ -70,13 +70,6 @@ fn python(args: &[&OsStr], site: Option<&Path>) -> serde_json::Value {
     serde_json::from_str(so.trim()).unwrap_or_else(|e| panic!("{e}: {so}"))
 }
 
-fn stop(live: &mut LiveProc) {
-    let _ = Command::new("kill")
-        .args(["-TERM", &live.child.id().to_string()])
-        .status();
-    assert!(live.finish(Duration::from_secs(120)).success());
-}
-
 #[test]
 fn the_page_refuses_what_it_must_and_a_password_guesser_does_not_stall_the_scans() {
     let dir = scratch("page-http");

@@ -63,6 +63,9 @@ pub struct Boom {
 pub trait Handler: Send + Sync + 'static {
     /// The PLC wrote the strokes `[slew_left, slew_right, lift, telescopic]` (m).
     fn strokes(&self, user: &str, strokes: [f64; 4]) -> Result<Boom, String>;
+    /// The PLC wrote the machine's pose: position (m, roadway frame) and the machine
+    /// file's three navigation angles (degrees), at `stamp_ns` (ns since 1970).
+    fn pose(&self, user: &str, pose: [f64; 6], stamp_ns: i64) -> Result<(), String>;
     /// A new plan from the current map, now.
     fn request_plan(&self, user: &str) -> Result<String, String>;
     /// Release plan `plan_id`.

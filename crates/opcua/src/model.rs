@@ -96,6 +96,8 @@ pub const VARIABLES: &[Var] = &[
     // What the PLC writes.
     input("Controller", "Strokes_m", Double, true,
         "the four cylinder displacement sensors, m, as [slew_left, slew_right, lift, telescopic] (each relative to its length at θ = 0, as the machine file's stroke limits); written as one array"),
+    input("Controller", "Pose", Double, true,
+        "the machine's pose, if the PLC has one: [x, y, z] m in the roadway frame and the machine file's three navigation angles, degrees; stamped with the write's source timestamp (the lidar's clock; the server's time if none). It becomes a PoseStamped on the configured pose topic, recorded and matched to scans like a driver's"),
     input("Controller", "Heartbeat", UInt32, false,
         "a counter the PLC changes at least every heartbeat period; a value that stops changing for longer than the timeout withdraws a released plan and raises Faults.HeartbeatLost"),
     // What cutmap makes of the strokes.

@@ -242,6 +242,38 @@ impl Nodes {
                 }
                 Ok(out)
             }
+            ("Controller", "Pose") => {
+                let p = doubles(value).ok_or_else(|| {
+                    (
+                        StatusCode::BadTypeMismatch,
+                        format!(
+                            "expected Double[6] [x, y, z, angle1, angle2, angle3], found {value:?}"
+                        ),
+                    )
+                })?;
+                let p: [f64; 6] = p.try_into().map_err(|p: Vec<f64>| {
+                    (
+                        StatusCode::BadOutOfRange,
+                        format!(
+                            "expected 6 values [x, y, z, angle1, angle2, angle3], found {}",
+                            p.len()
+                        ),
+                    )
+                })?;
+                let stamp = data
+                    .source_timestamp
+                    .unwrap_or_else(opcua::types::DateTime::now)
+                    .as_chrono()
+                    .timestamp_nanos_opt()
+                    .ok_or((
+                        StatusCode::BadOutOfRange,
+                        "a source timestamp beyond 2262".to_string(),
+                    ))?;
+                self.handler
+                    .pose(who, p, stamp)
+                    .map_err(|why| (StatusCode::BadOutOfRange, why))?;
+                Ok(vec![(self.var_id(folder, name), value.clone())])
+            }
             ("Controller", "Heartbeat") => match value {
                 Variant::UInt32(n) => {
                     self.heartbeat.beat(*n);

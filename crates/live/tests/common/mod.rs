@@ -227,6 +227,14 @@ impl LiveProc {
     }
 }
 
+/// Stops a running process with SIGTERM (as systemd would) and expects a clean exit.
+pub fn stop(live: &mut LiveProc) {
+    let _ = Command::new("kill")
+        .args(["-TERM", &live.child.id().to_string()])
+        .status();
+    assert!(live.finish(Duration::from_secs(120)).success());
+}
+
 /// A failed test must not leave its process behind.
 impl Drop for LiveProc {
     fn drop(&mut self) {

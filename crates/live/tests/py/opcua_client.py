@@ -223,6 +223,15 @@ async def main():
         node(c, "Cutmap.Detection.UnderCells").write_value(ua.DataValue(ua.Variant(0, ua.VariantType.UInt64))),
         "BadNotWritable", "BadUserAccessDenied")
 
+    # 8b. The PLC's pose: into the recording and the pose buffer, as a driver's would be.
+    pose = node(c, "Cutmap.Controller.Pose")
+    wpose = lambda p: pose.write_value(ua.DataValue(ua.Variant(list(p), ua.VariantType.Double)))
+    for k in range(3):
+        await wpose([7.0 + 0.01 * k, 0.01, 0.0, 0.0, 0.0, 0.0])
+    summary["poses_written"] = 3
+    summary["pose_nan"] = await refused(wpose([float("nan")] + [0.0] * 5), "BadOutOfRange")
+    summary["pose_short"] = await refused(wpose([1.0, 2.0, 3.0]), "BadOutOfRange")
+
     # 9. Garbage on the socket: the server drops it and keeps serving.
     host, port = URL.split("//")[1].rstrip("/").rsplit(":", 1)
 
@@ -300,7 +309,9 @@ async def main():
         await ack(0)
         await ack(1)
         deadline = time.time() + 5
-        while await rd("Cutmap.Plan.Phase") != "sent" and time.time() < deadline:
+        # The state follows the release at the worker's next turn.
+        while (await rd("Cutmap.Plan.Phase"), await rd("Cutmap.Plan.Acknowledged")) != ("sent", 2) \
+                and time.time() < deadline:
             await asyncio.sleep(0.1)
         summary["after_ack"] = await rd("Cutmap.Plan.Phase")
         summary["acknowledged"] = await rd("Cutmap.Plan.Acknowledged")
