@@ -255,7 +255,7 @@ print(json.dumps(out))
     assert_eq!(s["login"], 200);
     assert_eq!(s["secure"], true, "the session cookie over TLS is Secure");
     assert_eq!(s["state"], 200);
-    assert_eq!(s["format"], 4);
+    assert_eq!(s["format"], 5);
     assert!(s["tls"].as_str().unwrap().starts_with("TLSv1."), "{s}");
     assert!(
         s["plain_http"].as_str().unwrap().starts_with("refused"),

@@ -8,7 +8,6 @@
 //! - Wrong passwords are counted per user name and slowed like the page's logins; each
 //!   is logged. Argon2 runs on a blocking thread, one at a time.
 
-use std::sync::Arc;
 use std::time::Duration;
 
 use async_trait::async_trait;
@@ -172,6 +171,3 @@ impl AuthManager for Gate {
         p
     }
 }
-
-/// Shared between the server and the node manager (which asks who is calling).
-pub type SharedGate = Arc<Gate>;

@@ -171,7 +171,6 @@ impl Controller {
             .node_managers()
             .get_of_type::<InMemoryNodeManager<Nodes>>()
             .ok_or_else(|| anyhow!("the OPC UA server has no cutmap node manager"))?;
-        let _ = nodes.inner().space.set(nodes.address_space().clone());
         drop(entered);
         let listener = rt
             .block_on(tokio::net::TcpListener::bind(opts.addr))

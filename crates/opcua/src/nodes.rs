@@ -7,7 +7,7 @@
 //! (browse, read, subscriptions, access checks) is the crate's in-memory manager.
 
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, OnceLock};
+use std::sync::Arc;
 
 use async_trait::async_trait;
 use opcua::server::address_space::{
@@ -63,7 +63,6 @@ impl InMemoryNodeManagerImplBuilder for NodesBuilder {
             heartbeat: self.heartbeat,
             refusals: AtomicU64::new(0),
             subscriptions: context.subscriptions.clone(),
-            space: OnceLock::new(),
         }
     }
 }
@@ -75,8 +74,6 @@ pub struct Nodes {
     heartbeat: Arc<Heartbeat>,
     refusals: AtomicU64,
     subscriptions: Arc<SubscriptionCache>,
-    /// The address space (set once the server built it), for publishing.
-    pub(crate) space: OnceLock<Arc<RwLock<AddressSpace>>>,
 }
 
 impl Nodes {

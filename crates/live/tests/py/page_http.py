@@ -118,7 +118,7 @@ vc, vme = login(viu, vip)
 if vme["role"] != "viewer":
     fail(f"viewer's role {vme}")
 s = json.loads(expect(200, req("GET", "/api/state", cookie=vc), "viewer state")[2])
-if s.get("format") != 4:
+if s.get("format") != 5:
     fail(f"state format {s.get('format')}")
 g = json.loads(expect(200, req("GET", "/api/geometry", cookie=vc), "viewer geometry")[2])
 m = expect(200, req("GET", "/api/map?since=0", cookie=vc), "viewer map")[2]
