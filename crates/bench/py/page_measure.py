@@ -49,7 +49,6 @@ fetch('/api/map?since=0').then(r => r.arrayBuffer()).then(b => done([performance
 time.sleep(20)
 t = d.execute_script("return window.__t")
 geo = d.execute_script("return [geo.slices, geo.u_bins]")
-lt = d.execute_script("return performance.getEntriesByType('longtask').length")
 logs = [l for l in d.get_log("browser") if l["level"] in ("SEVERE", "WARNING")]
 d.save_screenshot("target/page-measure.png")
 print(json.dumps({"slices_ubins": geo, "full_map_fetch_ms_bytes": full, "fetch_ms": t["fetch"], "show_ms": t["show"], "map_bytes": t["bytes"], "console": logs}))
