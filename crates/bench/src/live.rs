@@ -65,6 +65,11 @@ fn pct(v: &mut [f64], p: f64) -> f64 {
     v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
+/// A loopback address with a port nothing listens on now.
+fn free_loopback() -> Result<std::net::SocketAddr> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?)
+}
+
 fn now_ns() -> i64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -130,13 +135,7 @@ pub fn main(args: Vec<String>) -> Result<()> {
         opcua: None,
     };
     let mut opts = opts;
-    let page_addr: std::net::SocketAddr = format!(
-        "127.0.0.1:{}",
-        std::net::TcpListener::bind("127.0.0.1:0")?
-            .local_addr()?
-            .port()
-    )
-    .parse()?;
+    let page_addr = free_loopback()?;
     // One user for the page's login (the OPC UA client reads anonymously).
     let users = cutmap_page::Users::parse(&format!(
         "[[user]]\nname = \"bench\"\nrole = \"operator\"\npassword = \"{}\"\n",
@@ -149,13 +148,7 @@ pub fn main(args: Vec<String>) -> Result<()> {
             tls: None,
         });
     }
-    let opcua_addr: std::net::SocketAddr = format!(
-        "127.0.0.1:{}",
-        std::net::TcpListener::bind("127.0.0.1:0")?
-            .local_addr()?
-            .port()
-    )
-    .parse()?;
+    let opcua_addr = free_loopback()?;
     let mut subscriber = None;
     if a.opcua {
         opts.opcua = Some(cutmap_live::run::OpcuaOptions {

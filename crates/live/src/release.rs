@@ -178,23 +178,7 @@ impl Release {
     /// Releases plan `plan_id` (operator `user`).
     pub fn approve(&self, user: &str, plan_id: u64) -> Result<String, String> {
         let mut g = self.lock();
-        if let Some(why) = &g.controller_lost {
-            return Err(format!("nothing is released while {why}"));
-        }
-        if let Some(n) = g.pending {
-            return Err(format!(
-                "plan {n} is being made from a newer scan: approve it when it is shown"
-            ));
-        }
-        let Some(c) = g.current.as_mut() else {
-            return Err("there is no plan".into());
-        };
-        if c.plan_id != plan_id {
-            return Err(format!(
-                "plan {plan_id} is not the newest plan (that is plan {})",
-                c.plan_id
-            ));
-        }
+        let c = newest(&mut g, plan_id, ": approve it when it is shown", "")?;
         match c.phase {
             Phase::Planned if c.commands > 0 => {}
             Phase::Planned => return Err(format!("plan {plan_id} has no setpoint")),
@@ -280,21 +264,8 @@ impl Release {
     /// only the released newest plan's next setpoint, in order from 0.
     pub fn acknowledge(&self, user: &str, plan_id: u64, index: u32) -> Result<String, String> {
         let mut g = self.lock();
-        if let Some(why) = &g.controller_lost {
-            return Err(format!("nothing is released while {why}"));
-        }
-        if let Some(n) = g.pending {
-            return Err(format!("plan {n} is being made from a newer scan: stop"));
-        }
-        let Some(c) = g.current.as_mut() else {
-            return Err("there is no plan".into());
-        };
-        if c.plan_id != plan_id {
-            return Err(format!(
-                "plan {plan_id} is not the newest plan (that is plan {}): stop",
-                c.plan_id
-            ));
-        }
+        let at = g.machine_at;
+        let c = newest(&mut g, plan_id, ": stop", ": stop")?;
         if !matches!(c.phase, Phase::Approved | Phase::Sent) {
             return Err(format!(
                 "plan {plan_id} is not released (it is {}): stop",
@@ -311,7 +282,6 @@ impl Release {
         let Some(spot) = c.spots.get(index as usize).copied() else {
             return Err(format!("plan {plan_id} has no setpoint {index}"));
         };
-        let at = g.machine_at;
         let here = at.is_some_and(|m| {
             (m[0] - spot[0]).abs() <= STATION_TOLERANCE_M
                 && (m[1] - spot[1]).abs() <= STATION_TOLERANCE_M
@@ -325,9 +295,6 @@ impl Release {
                 spot[0], spot[1]
             ));
         }
-        let Some(c) = g.current.as_mut() else {
-            return Err("there is no plan".into());
-        };
         c.acknowledged += 1;
         let was = c.phase;
         c.phase = if c.acknowledged >= c.commands {
@@ -399,6 +366,34 @@ impl Release {
     pub fn take_request(&self) -> bool {
         std::mem::take(&mut self.lock().requested)
     }
+}
+
+/// The newest plan if it is `plan_id` and may be acted on: the controller is there and no
+/// newer plan is being made. `pending_hint` and `stale_hint` end the two refusals.
+fn newest<'a>(
+    g: &'a mut Inner,
+    plan_id: u64,
+    pending_hint: &str,
+    stale_hint: &str,
+) -> Result<&'a mut Current, String> {
+    if let Some(why) = &g.controller_lost {
+        return Err(format!("nothing is released while {why}"));
+    }
+    if let Some(n) = g.pending {
+        return Err(format!(
+            "plan {n} is being made from a newer scan{pending_hint}"
+        ));
+    }
+    let Some(c) = g.current.as_mut() else {
+        return Err("there is no plan".into());
+    };
+    if c.plan_id != plan_id {
+        return Err(format!(
+            "plan {plan_id} is not the newest plan (that is plan {}){stale_hint}",
+            c.plan_id
+        ));
+    }
+    Ok(c)
 }
 
 #[cfg(test)]
