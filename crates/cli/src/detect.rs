@@ -1,21 +1,20 @@
 //! `cutmap detect`: scans in, classified raster and reports out.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use cutmap_core::classes::ClassRule;
-use cutmap_core::engine::{Report, RoadwayMap, ScanFault};
-use cutmap_core::filter::FaceRule;
-use cutmap_core::frames::{Body, Cloud, Lidar, Mine, Roadway, Transform};
+use cutmap_core::design::Design;
+use cutmap_core::engine::{Report, RoadwayMap, ScanFault, ScanSummary};
+use cutmap_core::filter::{FaceRule, ScanFilter};
+use cutmap_core::frames::{Body, Cloud, Lidar, Roadway, Transform};
 use cutmap_core::raster::CellSize;
-use cutmap_io::config::{
-    entry_pose, load_design, load_machine, load_scan_list_with, DesignConfig, MachineConfig,
-};
+use cutmap_io::config::{load_design, DesignConfig, MachineConfig};
 use cutmap_io::manifest::RunId;
-use cutmap_io::mapfile::{self, MapIdentity, MapMeta, ScanRecord};
 use cutmap_io::outdir::OutDir;
+use cutmap_pipeline::{build_map, Job, MapSettings, Observer, ScanList, Scans};
 
 use cutmap_render::section::PointSample;
 
@@ -23,51 +22,36 @@ use crate::args::{DetectArgs, RuleArg, ScanFrame};
 use crate::outputs;
 use crate::report::Pictures;
 
-/// Builds the detector from the design file and the flags that override it.
-pub fn detector_from_args(a: &DetectArgs, cfg: &DesignConfig) -> Result<RoadwayMap> {
-    let mut detect = cfg.detect.clone();
-    let mut cell = cfg.cell;
+/// The map settings the flags override.
+pub fn settings_from_args(a: &DetectArgs, cfg: &DesignConfig) -> Result<MapSettings> {
+    let mut s = MapSettings::default();
     if let Some(e) = a.cell {
-        cell = CellSize::cube(e).context("--cell")?;
+        s.cell = Some(CellSize::cube(e).context("--cell")?);
     }
-    if let Some(n) = a.min_hits {
-        detect.min_hits = n;
-    }
+    s.min_hits = a.min_hits;
     if let Some(f) = &a.face {
-        detect.filter.face = match f.as_str() {
+        s.face = Some(match f.as_str() {
             "auto" => FaceRule::Auto,
             "none" => FaceRule::None,
             s => FaceRule::Given(s.parse().with_context(|| {
                 format!("--face {s}: expected auto, none, or a chainage in metres")
             })?),
-        };
+        });
     }
-    if let Some(v) = a.face_setback {
-        detect.filter.face_setback_m = v;
-    }
-    if let Some(v) = a.section_step {
-        detect.section_step_m = v;
-    }
-    if let Some(r) = a.rule {
-        detect.rule = match r {
-            RuleArg::Points => ClassRule::Points,
-            RuleArg::Centre => ClassRule::Centre,
-        };
-    }
+    s.face_setback_m = a.face_setback;
+    s.section_step_m = a.section_step;
+    s.rule = a.rule.map(|r| match r {
+        RuleArg::Points => ClassRule::Points,
+        RuleArg::Centre => ClassRule::Centre,
+    });
     if let Some(v) = a.margin {
-        detect.margin_m = v;
+        s.margin_m = Some(v);
         crate::prepare::check_margin(&cfg.design, v)?;
     }
-    if let Some(v) = a.min_range {
-        detect.filter.min_range_m = v;
-    }
-    if a.no_scan_checks {
-        detect.faults.reject = false;
-    }
-    if let Some(v) = a.max_range {
-        detect.filter.max_range_m = v;
-    }
-    RoadwayMap::new(&cfg.design, cell, detect).context("invalid detection settings")
+    s.min_range_m = a.min_range;
+    s.no_scan_checks = a.no_scan_checks;
+    s.max_range_m = a.max_range;
+    Ok(s)
 }
 
 fn progress(n: usize, what: &str) -> ProgressBar {
@@ -116,21 +100,19 @@ pub fn run(a: &DetectArgs) -> Result<Report> {
     Ok(report)
 }
 
-/// Loads the design and every scan into a detector. After each scan the map so far is
-/// saved to `map.cutmap` in the run's staging folder `od` (published as `--out` at the
-/// end); with `--resume` the run starts from a saved map and skips the scans already in
-/// it. Inputs inside `--out` are refused.
+/// Loads the design and every scan into a map through the pipeline
+/// (`cutmap_pipeline::run`). After each scan the map so far is saved to `map.cutmap` in
+/// the run's staging folder `od` (published as `--out` at the end); with `--resume` the
+/// run starts from a saved map and skips the scans already in it. Inputs inside `--out`
+/// are refused.
 pub fn build(a: &DetectArgs, od: &OutDir) -> Result<Mapped> {
     outputs::refuse_inputs_inside(od, a)?;
     let what = format!("reading and checking the design {}", a.design.display());
     let cfg = crate::prepare::announced(&what, || load_design(&a.design))?;
-    let mut last_pose = None;
-    let mut machine_cfg = None;
-    let mut det = crate::prepare::announced("building the raster's section table", || {
-        detector_from_args(a, &cfg)
+    let settings = settings_from_args(a, &cfg)?;
+    let map = crate::prepare::announced("building the raster's section table", || {
+        build_map(&cfg, &settings, None)
     })?;
-    let mut points = (!a.no_pictures)
-        .then(|| PointSample::new(det.grid().cell().along, crate::report::POINTS_PER_SLICE));
     if a.scans.is_empty() && a.scan_list.is_none() && a.resume.is_none() {
         bail!("no scans: give scan files, or --scan-list LIST with --machine MACHINE.toml");
     }
@@ -142,172 +124,148 @@ pub fn build(a: &DetectArgs, od: &OutDir) -> Result<Mapped> {
         (ScanFrame::Mine, Some(p)) => Some(*p),
         (ScanFrame::Roadway, _) => None,
     };
-    // The machine file's settings go into the detector before any scan is mapped (and
-    // into the map's identity).
-    let mut listed = None;
-    if let Some(list) = &a.scan_list {
-        let machine_path = a
-            .machine
-            .as_ref()
-            .context("--scan-list needs --machine MACHINE.toml (lidar mounting and navigation)")?;
-        let machine = load_machine(machine_path)?;
-        let entries = load_scan_list_with(list, a.allow_outside)?;
-        for e in &entries {
-            od.refuse_inside(&e.file, "a scan")
-                .with_context(|| format!("{}:{}", list.display(), e.line))?;
+    let list = match &a.scan_list {
+        Some(list) => {
+            let machine = a.machine.as_ref().context(
+                "--scan-list needs --machine MACHINE.toml (lidar mounting and navigation)",
+            )?;
+            Some(ScanList::load(list, machine, a.allow_outside, od)?)
         }
-        let cfg2 = machine.map_config(det.config(), a.min_range.is_some(), a.max_range.is_some());
-        if &cfg2 != det.config() {
-            if !a.scans.is_empty() {
-                bail!("give either positional scans or --scan-list, not both");
-            }
-            det = RoadwayMap::new(det.design(), det.grid().cell(), cfg2)
-                .context("machine file settings")?;
-        }
-        listed = Some((list, machine, entries));
-    }
-    let total = a.scans.len() + listed.as_ref().map_or(0, |l| l.2.len());
+        None => None,
+    };
     let resume = a
         .resume
         .as_ref()
         .map(|d| outputs::resume_map(od, d))
         .transpose()?;
-    let mut saver = MapSaver::new(a, &det, od.path(), resume)?;
-    saver.resume(&mut det, total)?;
-    let pb = progress(a.scans.len(), "scans");
-    for path in &a.scans {
-        pb.set_message(path.display().to_string());
-        // The format first: a device or an unknown file must not be hashed (or read).
-        cutmap_io::detect_format(path)?;
-        let fresh = saver.begin(path, None)?;
-        if !fresh && points.is_none() {
-            pb.inc(1);
-            pb.println(format!("{}: already in the map", path.display()));
-            continue;
+    let job = Job {
+        design_file: a.design.clone(),
+        settings,
+        scans: Scans {
+            files: a.scans.clone(),
+            mine_to_roadway,
+            list,
+        },
+        machine_file: a.machine.clone(),
+        save_dir: od.path().to_path_buf(),
+        resume,
+    };
+    let mut shown = Shown {
+        points: (!a.no_pictures)
+            .then(|| PointSample::new(map.grid().cell().along, crate::report::POINTS_PER_SLICE)),
+        scans: None,
+        points_bar: None,
+    };
+    let m = cutmap_pipeline::run(job, map, &mut shown)?;
+    Ok(Mapped {
+        detector: m.map,
+        machine: m.machine,
+        last_pose: m.last_pose,
+        points: shown.points,
+    })
+}
+
+/// What the user sees of a run: a bar of scans, a bar of points per file, a line per
+/// scan and its faults and warnings on stderr; and the sample of points for the
+/// pictures.
+struct Shown {
+    points: Option<PointSample>,
+    scans: Option<ProgressBar>,
+    points_bar: Option<ProgressBar>,
+}
+
+impl Shown {
+    fn println(&self, line: String) {
+        match &self.scans {
+            Some(pb) => pb.println(line),
+            None => println!("{line}"),
         }
-        // Read in chunks: a survey file larger than memory never has to be loaded
-        // whole (with --no-scan-checks and a face rule other than auto the points go
-        // straight into the map).
-        let bar = ProgressBar::new(
-            cutmap_io::point_count_hint(path)
-                .ok()
-                .flatten()
-                .unwrap_or(0),
-        );
+    }
+}
+
+impl Observer for Shown {
+    fn wants_points(&self) -> bool {
+        self.points.is_some()
+    }
+
+    fn group_begins(&mut self, n: usize) {
+        self.scans = Some(progress(n, "scans"));
+    }
+
+    fn group_ends(&mut self) {
+        if let Some(pb) = self.scans.take() {
+            pb.finish_and_clear();
+        }
+    }
+
+    fn scan_begins(&mut self, file: &Path, points_hint: u64) {
+        if let Some(pb) = &self.scans {
+            pb.set_message(file.display().to_string());
+        }
+        let bar = ProgressBar::new(points_hint);
         bar.set_style(
             ProgressStyle::with_template("  {msg} [{bar:30}] {pos}/{len} points")
                 .unwrap_or_else(|_| ProgressStyle::default_bar())
                 .progress_chars("=> "),
         );
-        bar.set_message(path.display().to_string());
-        let mut pending = det.begin_roadway_scan(None);
-        let read = cutmap_io::read_points_chunked_with_progress(
-            path,
-            1 << 20,
-            &mut |chunk| {
-                let c = match &mine_to_roadway {
-                    Some(t) => t.apply_cloud(&Cloud::<Mine>::assume_frame(chunk.xyz)),
-                    None => Cloud::<Roadway>::assume_frame(chunk.xyz),
-                };
-                if let Some(p) = points.as_mut() {
-                    p.add_roadway(det.design(), c.as_slice());
-                }
-                if fresh {
-                    det.add_points(&mut pending, &c);
-                }
-                Ok(())
-            },
-            &|n| bar.set_position(n),
-        )?;
-        bar.finish_and_clear();
-        if read == 0 {
-            bail!("{}: no points: expected at least one point", path.display());
+        bar.set_message(file.display().to_string());
+        self.points_bar = Some(bar);
+    }
+
+    fn points_read(&mut self, n: u64) {
+        if let Some(b) = &self.points_bar {
+            b.set_position(n);
         }
-        pb.inc(1);
-        if !fresh {
-            pb.println(format!("{}: already in the map", path.display()));
-            continue;
+    }
+
+    fn scan_read(&mut self, _file: &Path) {
+        if let Some(b) = self.points_bar.take() {
+            b.finish_and_clear();
         }
-        let s = det.finish_scan(pending);
-        saver.save(&det)?;
-        pb.println(format!(
+        if let Some(pb) = &self.scans {
+            pb.inc(1);
+        }
+    }
+
+    fn roadway_points(&mut self, design: &Design, points: &[[f64; 3]]) {
+        if let Some(p) = self.points.as_mut() {
+            p.add_roadway(design, points);
+        }
+    }
+
+    fn lidar_points(
+        &mut self,
+        design: &Design,
+        cloud: &Cloud<Lidar>,
+        mount: &Transform<Lidar, Body>,
+        pose: &Transform<Body, Roadway>,
+        filter: &ScanFilter,
+    ) {
+        if let Some(p) = self.points.as_mut() {
+            p.add_lidar(design, cloud, mount, pose, filter);
+        }
+    }
+
+    fn already_in_map(&mut self, file: &Path) {
+        self.println(format!("{}: already in the map", file.display()));
+    }
+
+    fn mapped(&mut self, file: &Path, s: &ScanSummary) {
+        self.println(format!(
             "{}: {} points, {} in the raster",
-            path.display(),
+            file.display(),
             s.points,
             s.points_in_raster
         ));
-        warn_scan(&pb, path, &s);
+        let pb = self.scans.clone().unwrap_or_else(ProgressBar::hidden);
+        warn_scan(&pb, file, s);
     }
-    pb.finish_and_clear();
-    if let Some((list, machine, entries)) = listed {
-        let pb = progress(entries.len(), "scans");
-        for e in &entries {
-            pb.set_message(e.file.display().to_string());
-            let pose_rec = [
-                e.position_m[0],
-                e.position_m[1],
-                e.position_m[2],
-                e.angles_deg[0],
-                e.angles_deg[1],
-                e.angles_deg[2],
-            ];
-            cutmap_io::detect_format(&e.file)
-                .with_context(|| format!("{}:{}", list.display(), e.line))?;
-            let fresh = saver
-                .begin(&e.file, Some(pose_rec))
-                .with_context(|| format!("{}:{}", list.display(), e.line))?;
-            if !fresh && points.is_none() {
-                pb.inc(1);
-                pb.println(format!("{}: already in the map", e.file.display()));
-                continue;
-            }
-            let table = cutmap_io::read_points(&e.file)
-                .with_context(|| format!("{}:{}", list.display(), e.line))?;
-            let pose = entry_pose(e, machine.pose_rotation);
-            let cloud = Cloud::<Lidar>::assume_frame(table.xyz);
-            if let Some(p) = points.as_mut() {
-                p.add_lidar(
-                    det.design(),
-                    &cloud,
-                    &machine.mount,
-                    &pose,
-                    &det.config().filter,
-                );
-            }
-            pb.inc(1);
-            if !fresh {
-                pb.println(format!("{}: already in the map", e.file.display()));
-                continue;
-            }
-            let s = det.add_lidar_scan(&cloud, &machine.mount, &pose);
-            saver.save(&det)?;
-            pb.println(format!(
-                "{}: {} points, {} in the raster",
-                e.file.display(),
-                s.points,
-                s.points_in_raster
-            ));
-            warn_scan(&pb, &e.file, &s);
-        }
-        pb.finish_and_clear();
-        last_pose = entries.last().map(|e| entry_pose(e, machine.pose_rotation));
-        machine_cfg = Some(machine);
-    } else if let Some(p) = &a.machine {
-        machine_cfg = Some(load_machine(p)?);
-    }
-    saver.finish(&det)?;
-    Ok(Mapped {
-        detector: det,
-        machine: machine_cfg,
-        last_pose,
-        points,
-    })
 }
 
 /// Says on stderr what is wrong with a scan: the faults that kept it out of the map, and
 /// the warnings of one that was taken (most of it outside the raster or far from the
 /// design, whatever its frame). The report lists both per scan.
-fn warn_scan(pb: &ProgressBar, file: &Path, s: &cutmap_core::engine::ScanSummary) {
+fn warn_scan(pb: &ProgressBar, file: &Path, s: &ScanSummary) {
     for (what, list) in [("kept out of the map", &s.faults), ("warning", &s.warnings)] {
         for f in list {
             let text = match f {
@@ -333,161 +291,6 @@ fn warn_scan(pb: &ProgressBar, file: &Path, s: &cutmap_core::engine::ScanSummary
             };
             pb.suspend(|| eprintln!("cutmap: {}: {what}: {text}", file.display()));
         }
-    }
-}
-
-/// The map file of a run (`--out/map.cutmap`): saved after each scan, loaded by
-/// `--resume`, matched scan by scan against the run's scans.
-struct MapSaver {
-    /// Where this run saves its map.
-    path: PathBuf,
-    /// Design file, as named (for messages).
-    design_file: PathBuf,
-    meta: MapMeta,
-    /// Scans of the resumed map, in order.
-    done: Vec<ScanRecord>,
-    /// Scans of this run seen so far (done or mapped).
-    seen: usize,
-    /// The record of the scan being mapped.
-    pending: Option<ScanRecord>,
-    /// The map file `--resume` continues.
-    resume: Option<PathBuf>,
-    /// Scans in the map last saved.
-    saved: usize,
-}
-
-impl MapSaver {
-    fn new(
-        a: &DetectArgs,
-        det: &RoadwayMap,
-        dir: &Path,
-        resume: Option<PathBuf>,
-    ) -> Result<MapSaver> {
-        let design_bytes = std::fs::read(&a.design)
-            .with_context(|| format!("cannot read {}", a.design.display()))?;
-        let machine_hash = match (&a.scan_list, &a.machine) {
-            (Some(_), Some(m)) => Some(mapfile::file_fingerprint(m)?.1),
-            _ => None,
-        };
-        let frame = match a.frame {
-            ScanFrame::Roadway => "roadway",
-            ScanFrame::Mine => "mine",
-        };
-        let settings = mapfile::run_settings(det, frame, machine_hash);
-        Ok(MapSaver {
-            path: dir.join(mapfile::MAP_FILE_NAME),
-            design_file: a.design.clone(),
-            meta: MapMeta {
-                identity: MapIdentity::new(&design_bytes, settings),
-                scans: Vec::new(),
-            },
-            done: Vec::new(),
-            seen: 0,
-            pending: None,
-            resume,
-            saved: 0,
-        })
-    }
-
-    /// With `--resume`, replaces `det` by the saved map (checked against this run's design
-    /// and settings). `total`: the scans of this run.
-    fn resume(&mut self, det: &mut RoadwayMap, total: usize) -> Result<()> {
-        let Some(dir) = self.resume.clone() else {
-            return Ok(());
-        };
-        let dir = &dir;
-        let (loaded, meta) = mapfile::load_map(
-            dir,
-            det.design(),
-            &self.design_file,
-            det.grid().cell(),
-            det.config(),
-            &self.meta.identity,
-        )?;
-        // No scans at all: use the map as it was saved (plan --map).
-        if meta.scans.len() > total && total > 0 {
-            bail!(
-                "{}: the map holds {} scans, this run gives only {total}; resume with the \
-                 same scans (and more), in the same order",
-                dir.display(),
-                meta.scans.len()
-            );
-        }
-        eprintln!(
-            "resuming from {}: {} of {total} scans already in the map",
-            dir.display(),
-            meta.scans.len()
-        );
-        *det = loaded;
-        if total == 0 {
-            // The map as saved is this run's map (written again into the run's folder).
-            self.meta.scans = meta.scans.clone();
-        }
-        self.done = meta.scans;
-        Ok(())
-    }
-
-    /// The next scan of the run: `Ok(false)` if the resumed map already holds it (same
-    /// path, size, content and pose), `Ok(true)` if it is to be mapped; an error if the
-    /// run's scans diverge from the map's.
-    fn begin(&mut self, file: &Path, pose: Option<[f64; 6]>) -> Result<bool> {
-        let (size, hash) = mapfile::file_fingerprint(file)?;
-        let path = std::fs::canonicalize(file)
-            .unwrap_or_else(|_| file.to_path_buf())
-            .display()
-            .to_string();
-        let rec = ScanRecord {
-            path,
-            size,
-            hash,
-            pose,
-        };
-        let n = self.seen;
-        self.seen += 1;
-        if let Some(d) = self.done.get(n) {
-            if *d != rec {
-                let what = if d.path != rec.path {
-                    format!("file {} in the map, {} now", d.path, rec.path)
-                } else if d.size != rec.size || d.hash != rec.hash {
-                    format!(
-                        "{} was {} bytes (hash {:016x}) when mapped, is {} bytes (hash {:016x}) now",
-                        rec.path, d.size, d.hash, rec.size, rec.hash
-                    )
-                } else {
-                    format!("pose {:?} in the map, {:?} now", d.pose, rec.pose)
-                };
-                bail!(
-                    "cannot resume: scan {} of this run differs from scan {} of the map: {what}; \
-                     resume with the same scans in the same order, or start a new map without --resume",
-                    n + 1,
-                    n + 1
-                );
-            }
-            self.meta.scans.push(rec);
-            return Ok(false);
-        }
-        self.pending = Some(rec);
-        Ok(true)
-    }
-
-    /// The scan begun last is in `det`: saves the map with it.
-    fn save(&mut self, det: &RoadwayMap) -> Result<()> {
-        if let Some(r) = self.pending.take() {
-            self.meta.scans.push(r);
-        }
-        mapfile::save_map(&self.path, det, &self.meta)
-            .with_context(|| format!("cannot save the map {}", self.path.display()))?;
-        self.saved = self.meta.scans.len();
-        Ok(())
-    }
-
-    /// All scans are in: saves the map if the last save does not hold them all (a resumed
-    /// run with no new scan).
-    fn finish(&mut self, det: &RoadwayMap) -> Result<()> {
-        if self.meta.scans.len() != self.saved {
-            self.save(det)?;
-        }
-        Ok(())
     }
 }
 

@@ -20,8 +20,9 @@ use cutmap_core::engine::RoadwayMap;
 use cutmap_core::frames::{Body, Cloud, Lidar, Roadway, Transform};
 use cutmap_core::plan::PlanConfig;
 use cutmap_io::config::{load_design, load_machine, DesignConfig, MachineConfig};
-use cutmap_io::mapfile::{self, MapIdentity, MapMeta, ScanRecord};
+use cutmap_io::mapfile::{self, MapMeta, ScanRecord};
 use cutmap_io::ros2::{decode_point_cloud2, LogPosition, PointCloud2};
+use cutmap_pipeline::{store, MapSettings};
 
 use crate::config::{LiveConfig, PoseSource};
 use crate::controller_link::ControllerLink;
@@ -136,9 +137,7 @@ impl LiveMap {
         let design = load_design(design_path)?;
         let machine = load_machine(machine_path)?;
         let model = machine.machine_model();
-        let map_cfg = machine.map_config(&design.detect, false, false);
-        let mut map = RoadwayMap::new(&design.design, design.cell, map_cfg)
-            .context("invalid detection settings")?;
+        let mut map = cutmap_pipeline::build_map(&design, &MapSettings::default(), Some(&machine))?;
         // The one engine, on one thread: the live loop's latency is measured on one core.
         map.set_threads(1);
         std::fs::create_dir_all(state_dir)
@@ -146,13 +145,7 @@ impl LiveMap {
         let paths = StatePaths {
             dir: state_dir.to_path_buf(),
         };
-        let design_bytes = std::fs::read(design_path)
-            .with_context(|| format!("cannot read {}", design_path.display()))?;
-        let (_, machine_hash) = mapfile::file_fingerprint(machine_path)?;
-        let identity = MapIdentity::new(
-            &design_bytes,
-            mapfile::run_settings(&map, "roadway", Some(machine_hash)),
-        );
+        let identity = store::identity(design_path, &map, "roadway", Some(machine_path))?;
         let mut meta = MapMeta {
             identity: identity.clone(),
             scans: Vec::new(),
