@@ -7,12 +7,22 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use cutmap_io::ros2::{decode_odometry, decode_pose_stamped, MsgType, Recorder};
+use cutmap_io::ros2::{decode_odometry, decode_pose_stamped, LogPosition, MsgType, Recorder};
 
 use crate::mailbox::Mailbox;
 use crate::poses::{Pose, PoseHub};
 use crate::retention::PoseFiles;
-use crate::service::ScanMsg;
+
+/// A scan as received: its place in the recording, its bytes, when it arrived.
+#[derive(Clone, Debug)]
+pub struct ScanMsg {
+    /// Where the recorder put it.
+    pub log: LogPosition,
+    /// The CDR-encoded PointCloud2.
+    pub payload: Vec<u8>,
+    /// When it arrived.
+    pub at: Instant,
+}
 
 /// A message as a source delivers it.
 #[derive(Clone, Debug)]

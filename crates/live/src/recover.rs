@@ -12,8 +12,9 @@ use cutmap_io::ros2::{decode_point_cloud2, read_log, LogPosition, MsgType, Recor
 
 use crate::config::PoseSource;
 use crate::intake::route_pose;
+use crate::intake::ScanMsg;
 use crate::poses::{PoseHub, PoseMatch};
-use crate::service::{Decoded, LiveMap, ScanMsg, LOG_PREFIX};
+use crate::service::{Decoded, LiveMap, LOG_PREFIX};
 
 /// Scans decoded but waiting for the pose after them: more than this, and the oldest is
 /// matched with what there is (a pose stream that stopped must not hold every scan).

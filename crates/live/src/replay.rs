@@ -9,9 +9,9 @@ use anyhow::{Context, Result};
 
 use cutmap_io::ros2::{read_log, MsgType};
 
+use crate::intake::ScanMsg;
 use crate::intake::{Intake, Received};
 use crate::mailbox::Mailbox;
-use crate::service::ScanMsg;
 
 /// How fast to replay.
 #[derive(Clone, Copy, Debug, PartialEq)]

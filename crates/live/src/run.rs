@@ -10,12 +10,13 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Result};
 
 use crate::config::{LiveConfig, PoseSource};
+use crate::intake::ScanMsg;
 use crate::intake::{Intake, LogSpec};
 use crate::mailbox::{Mailbox, Taken};
 use crate::poses::PoseHub;
 use crate::recover::recover;
 use crate::replay::{replay, Pace};
-use crate::service::{lock_state, LiveMap, ScanMsg, LOG_PREFIX};
+use crate::service::{lock_state, LiveMap, LOG_PREFIX};
 use crate::twin::TwinLidar;
 
 /// Where scans come from.

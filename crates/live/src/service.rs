@@ -26,22 +26,12 @@ use cutmap_pipeline::{store, MapSettings};
 
 use crate::config::{LiveConfig, PoseSource};
 use crate::controller_link::ControllerLink;
+use crate::intake::ScanMsg;
 use crate::planner::{PlanContext, PlanJob, PlanKey, Planner};
 use crate::poses::PoseMatch;
 use crate::release::Release;
 use crate::state::{self, Counters, LiveState, Outcome, PlanState, ScanEvent, Window};
 use cutmap_page::Board;
-
-/// A scan as received: its place in the recording, its bytes, when it arrived.
-#[derive(Clone, Debug)]
-pub struct ScanMsg {
-    /// Where the recorder put it.
-    pub log: LogPosition,
-    /// The CDR-encoded PointCloud2.
-    pub payload: Vec<u8>,
-    /// When it arrived.
-    pub at: Instant,
-}
 
 /// A scan decoded, before its pose is known.
 pub struct Decoded {

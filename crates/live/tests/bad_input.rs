@@ -10,8 +10,9 @@ use std::time::Instant;
 use common::*;
 use cutmap_io::ros2::{encode_point_cloud2, LogPosition, Stamp};
 use cutmap_live::config::LiveConfig;
+use cutmap_live::intake::ScanMsg;
 use cutmap_live::poses::{Pose, PoseHub, PoseMatch};
-use cutmap_live::service::{LiveMap, ScanMsg};
+use cutmap_live::service::LiveMap;
 use cutmap_live::state::Outcome;
 use cutmap_live::twin::{self, TwinLidar, TWIN_EPOCH_NS};
 

@@ -57,6 +57,7 @@
 mod machine;
 mod path;
 mod reach;
+mod refusal_words;
 mod safety;
 mod stations;
 mod target_set;
@@ -952,7 +953,7 @@ pub fn check_command_safety_with(
         Failure::Limits(e) => SafetyViolation::Limits {
             index,
             fraction,
-            message: reach::describe_kinematics(&e),
+            message: refusal_words::describe_kinematics(&e),
         },
     };
     let mut prev: Option<JointState> = None;

@@ -218,7 +218,7 @@ impl Failure {
                 "the head ball would cut {:.3} m too far beyond the working face",
                 -b.face_clearance_m.unwrap_or(0.0)
             ),
-            Failure::Limits(e) => super::reach::describe_kinematics(e),
+            Failure::Limits(e) => super::refusal_words::describe_kinematics(e),
         }
     }
 }
