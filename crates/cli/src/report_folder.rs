@@ -7,7 +7,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+use serde::Deserialize;
 use serde_json::Value;
+
+use cutmap_core::engine::Report;
 
 use cutmap_io::manifest::{Manifest, MANIFEST_FILE_NAME};
 use cutmap_render::html::{page_from, render_html, FolderFiles, PartFiles};
@@ -39,7 +42,7 @@ pub fn write_html(dir: &Path, name: &str, manifest: &Manifest) -> Result<PathBuf
 pub fn gather(dir: &Path, name: &str, m: &Manifest) -> Result<FolderFiles> {
     let mut budget = MAX_PICTURES_BYTES;
     let root = part(dir, m, "", &mut budget)?;
-    let summary = json(dir, m, "summary.json")?;
+    let summary = json(dir, m, "summary.json")?.map(|(v, _)| v);
     let mut subs = Vec::new();
     if root.report.is_none() {
         let mut names: Vec<&str> = m
@@ -94,15 +97,25 @@ fn part(dir: &Path, m: &Manifest, prefix: &str, budget: &mut u64) -> Result<Part
         *budget -= png.len() as u64;
         pictures.push((file.to_string(), png));
     }
+    let report = match json(dir, m, &format!("{prefix}report.json"))? {
+        Some((v, path)) => Some(Report::deserialize(v).map_err(|err| {
+            anyhow::anyhow!(
+                "{}: expected the report of cutmap detect (docs/report.md), found: {err}",
+                path.display()
+            )
+        })?),
+        None => None,
+    };
     Ok(PartFiles {
-        report: json(dir, m, &format!("{prefix}report.json"))?,
-        plan: json(dir, m, &format!("{prefix}plan.json"))?,
+        report,
+        plan: json(dir, m, &format!("{prefix}plan.json"))?.map(|(v, _)| v),
         pictures,
     })
 }
 
-/// A listed JSON file, parsed, with the manifest's run id; `None` if not listed.
-fn json(dir: &Path, m: &Manifest, rel: &str) -> Result<Option<Value>> {
+/// A listed JSON file, parsed, with the manifest's run id, and its path; `None` if not
+/// listed.
+fn json(dir: &Path, m: &Manifest, rel: &str) -> Result<Option<(Value, PathBuf)>> {
     let Some(e) = m.entry(rel) else {
         return Ok(None);
     };
@@ -129,7 +142,7 @@ fn json(dir: &Path, m: &Manifest, rel: &str) -> Result<Option<Value>> {
             }
         );
     }
-    Ok(Some(v))
+    Ok(Some((v, path)))
 }
 
 /// Runs `cutmap report DIR`.

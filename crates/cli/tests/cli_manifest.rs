@@ -155,6 +155,22 @@ fn report_refuses_a_mixed_folder_and_reads_only_the_runs_pictures() {
     let e = failed(&run(&["report", "a"], d));
     assert!(e.contains("expected run_id"), "{e}");
     restore();
+    // The run's own report with a key renamed (the run id and the listing kept): the page
+    // reads a typed report, so it is refused naming the key, never shown as "—".
+    let text = std::fs::read_to_string(a.join("report.json")).unwrap();
+    assert!(text.contains("\"points_in\""));
+    std::fs::write(
+        a.join("report.json"),
+        text.replace("\"points_in\"", "\"points_read\""),
+    )
+    .unwrap();
+    relist(&a, "report.json");
+    let e = failed(&run(&["report", "a"], d));
+    assert!(
+        e.contains("report.json") && e.contains("expected the report") && e.contains("points_in"),
+        "{e}"
+    );
+    restore();
     // No manifest.
     std::fs::remove_file(a.join("manifest.json")).unwrap();
     let e = failed(&run(&["report", "a"], d));

@@ -31,7 +31,7 @@ pub enum ClassRule {
 }
 
 /// Cell counts per class.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct ClassCounts {
     /// Under-excavated cells.
     pub under: u64,

@@ -14,6 +14,8 @@ use std::path::PathBuf;
 use base64::Engine;
 use serde_json::Value;
 
+use cutmap_core::engine::{Extreme, Report};
+
 use crate::{RenderError, Result};
 
 /// A picture of the report.
@@ -30,8 +32,8 @@ pub struct Picture {
 pub struct ReportPart {
     /// Heading of the part.
     pub heading: String,
-    /// The parsed `report.json`, if any.
-    pub report: Option<Value>,
+    /// The `report.json`, if any.
+    pub report: Option<Report>,
     /// The parsed `plan.json`, if any.
     pub plan: Option<Value>,
     /// Its pictures.
@@ -52,8 +54,8 @@ pub struct ReportPage {
 /// The files of one folder of a report, as gathered by the caller.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct PartFiles {
-    /// `report.json`, parsed.
-    pub report: Option<Value>,
+    /// `report.json`, read as the report it is.
+    pub report: Option<Report>,
     /// `plan.json`, parsed.
     pub plan: Option<Value>,
     /// The pictures: file name (e.g. `section_4.00.png`) and PNG bytes, in any order.
@@ -233,59 +235,69 @@ fn row(out: &mut String, k: &str, v: String) {
     out.push_str(&format!("<tr><th>{}</th><td>{}</td></tr>\n", escape(k), v));
 }
 
-fn summary_table(r: &Value) -> String {
+/// A float with `digits` decimals.
+fn f(v: f64, digits: usize) -> String {
+    format!("{v:.digits$}")
+}
+
+/// An optional float with `digits` decimals, "—" for none.
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "—".into(), |v| f(v, digits))
+}
+
+/// A share as a percentage with one decimal.
+fn share(v: f64) -> String {
+    format!("{:.1} %", 100.0 * v)
+}
+
+fn summary_table(r: &Report) -> String {
     let mut t = String::from("<table class=\"kv\">\n");
-    row(&mut t, "points read", num(r, "points_in", 0));
-    row(&mut t, "points mapped", num(r, "points_mapped", 0));
+    row(&mut t, "points read", r.points_in.to_string());
+    row(&mut t, "points mapped", r.points_mapped.to_string());
+    let rm = &r.removed;
     row(
         &mut t,
         "points removed",
         format!(
             "non-finite {}, range {}, machine body {}, outside raster {}, isolated {}",
-            num(r, "removed.non_finite", 0),
-            num(r, "removed.out_of_range", 0),
-            num(r, "removed.body_mask", 0),
-            num(r, "removed.outside_raster", 0),
-            num(r, "removed.isolated", 0)
+            rm.non_finite, rm.out_of_range, rm.body_mask, rm.outside_raster, rm.isolated
         ),
     );
+    let c = r.cell_size_m;
     row(
         &mut t,
         "cell size (m)",
-        format!(
-            "{} × {} × {}",
-            num(r, "cell_size_m.along", 3),
-            num(r, "cell_size_m.across", 3),
-            num(r, "cell_size_m.up", 3)
-        ),
+        format!("{} × {} × {}", f(c.along, 3), f(c.across, 3), f(c.up, 3)),
     );
-    row(&mut t, "occupied cells", num(r, "occupied_cells", 0));
-    row(&mut t, "data reduction", pct(r, "data_reduction"));
-    row(&mut t, "class rule", num(r, "rule", 0));
+    row(&mut t, "occupied cells", r.occupied_cells.to_string());
+    row(&mut t, "data reduction", share(r.data_reduction));
+    let rule = serde_json::to_value(r.rule)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default();
+    row(&mut t, "class rule", escape(&rule));
     row(
         &mut t,
         "cells",
         format!(
             "<span class=\"under\">under {}</span>, <span class=\"over\">over {}</span>, within {}, not yet excavated {}",
-            num(r, "cells.under", 0),
-            num(r, "cells.over", 0),
-            num(r, "cells.within", 0),
-            num(r, "cells.not_excavated", 0)
+            r.cells.under, r.cells.over, r.cells.within, r.cells.not_excavated
         ),
     );
     row(
         &mut t,
         "rule disagreements (cells)",
-        num(r, "rule_disagreements", 0),
+        r.rule_disagreements.to_string(),
     );
+    let v = &r.volume_m3;
     row(
         &mut t,
         "under-excavation volume",
         format!(
             "{} m³ ({} m³/m; beyond tolerance {} m³)",
-            num(r, "volume_m3.under", 3),
-            num(r, "volume_m3.under_per_m", 3),
-            num(r, "volume_m3.under_beyond_tolerance", 3)
+            f(v.under, 3),
+            f(v.under_per_m, 3),
+            f(v.under_beyond_tolerance, 3)
         ),
     );
     row(
@@ -293,65 +305,66 @@ fn summary_table(r: &Value) -> String {
         "over-excavation volume",
         format!(
             "{} m³ ({} m³/m; beyond tolerance {} m³)",
-            num(r, "volume_m3.over", 3),
-            num(r, "volume_m3.over_per_m", 3),
-            num(r, "volume_m3.over_beyond_tolerance", 3)
+            f(v.over, 3),
+            f(v.over_per_m, 3),
+            f(v.over_beyond_tolerance, 3)
         ),
     );
     row(
         &mut t,
-        "evaluated length (m)",
-        num(r, "evaluated_length_m", 2),
+        "observed share of the surface",
+        share(v.observed_share),
     );
+    row(&mut t, "evaluated length (m)", f(r.evaluated_length_m, 2));
     row(
         &mut t,
         "working face (chainage, m)",
-        num(r, "face_chainage_m", 2),
+        opt(r.face_chainage_m, 2),
     );
-    if let Some(Value::Array(scans)) = get(r, "scans") {
-        row(&mut t, "scans", scans.len().to_string());
-    }
+    row(&mut t, "scans", r.scans.len().to_string());
     t.push_str("</table>\n");
     t
 }
 
-fn sections_table(r: &Value) -> String {
-    let Some(Value::Array(rows)) = get(r, "sections") else {
+fn sections_table(r: &Report) -> String {
+    if r.sections.is_empty() {
         return "<p>No section windows.</p>\n".into();
-    };
+    }
     let mut t = String::from(
         "<table class=\"grid\">\n<thead><tr><th>from (m)</th><th>to (m)</th><th>design area (m²)</th><th>as-built area (m²)</th><th>under area (m²)</th><th>over area (m²)</th><th>deviation (%)</th><th>max under (m)</th><th>at chainage, y, z (m)</th><th>max over (m)</th><th>at chainage, y, z (m)</th><th>cells under</th><th>cells over</th><th>cells within</th><th>coverage</th></tr></thead>\n<tbody>\n",
     );
-    for s in rows {
-        let at = |k: &str| {
-            format!(
-                "{}, {}, {}",
-                num(s, &format!("{k}.chainage_m"), 2),
-                num(s, &format!("{k}.y_m"), 2),
-                num(s, &format!("{k}.z_m"), 2)
-            )
-        };
-        let under_cells = get(s, "cells_under").and_then(Value::as_u64).unwrap_or(0);
-        let over_cells = get(s, "cells_over").and_then(Value::as_u64).unwrap_or(0);
+    let at = |e: &Extreme| format!("{}, {}, {}", f(e.chainage_m, 2), f(e.y_m, 2), f(e.z_m, 2));
+    let class = |n: u64, c: &str| {
+        if n > 0 {
+            format!(" class=\"{c}\"")
+        } else {
+            String::new()
+        }
+    };
+    for s in &r.sections {
         t.push_str(&format!(
             "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td{}>{}</td><td{}>{}</td><td>{}</td><td>{}</td></tr>\n",
-            num(s, "chainage_from_m", 2),
-            num(s, "chainage_to_m", 2),
-            num(s, "design_area_m2", 3),
-            num(s, "as_built_area_m2", 3),
-            num(s, "under_area_m2", 3),
-            num(s, "over_area_m2", 3),
-            num(s, "deviation_percent", 2),
-            num(s, "max_under.deviation_m", 3),
-            at("max_under"),
-            num(s, "max_over.deviation_m", 3),
-            at("max_over"),
-            if under_cells > 0 { " class=\"under\"" } else { "" },
-            num(s, "cells_under", 0),
-            if over_cells > 0 { " class=\"over\"" } else { "" },
-            num(s, "cells_over", 0),
-            num(s, "cells_within", 0),
-            pct(s, "coverage"),
+            f(s.chainage_from_m, 2),
+            f(s.chainage_to_m, 2),
+            f(s.design_area_m2, 3),
+            opt(s.as_built_area_m2, 3),
+            f(s.under_area_m2, 3),
+            f(s.over_area_m2, 3),
+            opt(s.deviation_percent, 2),
+            f(s.max_under.deviation_m, 3),
+            at(&s.max_under),
+            f(s.max_over.deviation_m, 3),
+            at(&s.max_over),
+            class(s.cells_under, "under"),
+            s.cells_under,
+            class(s.cells_over, "over"),
+            s.cells_over,
+            s.cells_within,
+            if s.low_coverage {
+                format!("{} (low)", share(s.coverage))
+            } else {
+                share(s.coverage)
+            },
         ));
     }
     t.push_str("</tbody>\n</table>\n");

@@ -466,9 +466,8 @@ fn html_report_is_self_contained_and_well_formed() {
     let sections = collect_dir(dir.path()).unwrap().parts[0]
         .report
         .as_ref()
-        .unwrap()["sections"]
-        .as_array()
         .unwrap()
+        .sections
         .len();
     assert!(
         html.matches("<tr>").count() > sections,

@@ -63,7 +63,7 @@ pub struct ScanSummary {
 
 /// Volumes between the as-built surface and the design outline, over the observed
 /// columns.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Volumes {
     /// Rock left inside the design outline, m³.
     pub under: f64,
@@ -82,7 +82,7 @@ pub struct Volumes {
 }
 
 /// A place with its deviation.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Extreme {
     /// Deviation magnitude, m (≥ 0).
     pub deviation_m: f64,
@@ -95,7 +95,7 @@ pub struct Extreme {
 }
 
 /// The quantities of one section window `[from, to)`, over its observed columns.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SectionReport {
     /// Window start chainage, m.
     pub chainage_from_m: f64,
@@ -131,7 +131,7 @@ pub struct SectionReport {
 }
 
 /// The report; the schema of `report.json` (documented in `docs/report.md`).
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Report {
     /// Points read from all scans.
     pub points_in: u64,

@@ -31,8 +31,10 @@ pub use occupancy::{
     OCC_MISS, OCC_SCORE_MAX, PAR_MIN_POINTS,
 };
 
-/// Cell edges, metres.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+/// Cell edges, metres. Read back (a report's `cell_size_m`) through [`CellSize::new`]'s
+/// checks.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(try_from = "CellEdges")]
 pub struct CellSize {
     /// e1: along the chainage, m.
     pub along: f64,
@@ -40,6 +42,21 @@ pub struct CellSize {
     pub across: f64,
     /// e3: up (section z), m.
     pub up: f64,
+}
+
+/// A [`CellSize`] as written, before its checks.
+#[derive(serde::Deserialize)]
+struct CellEdges {
+    along: f64,
+    across: f64,
+    up: f64,
+}
+
+impl TryFrom<CellEdges> for CellSize {
+    type Error = crate::error::CoreError;
+    fn try_from(e: CellEdges) -> Result<CellSize> {
+        CellSize::new(e.along, e.across, e.up)
+    }
 }
 
 impl CellSize {
