@@ -13,6 +13,7 @@
 mod live;
 mod opcua_watch;
 mod page_watch;
+mod whole;
 
 use std::collections::{HashMap, HashSet};
 use std::path::PathBuf;
@@ -209,6 +210,9 @@ struct Out {
     /// Setting up an empty map of the file's design (design raster, section table, δ
     /// field): what every `detect` pays once before its first point, median ms.
     map_setup_ms: f64,
+    /// The whole `cutmap detect` process and the peers, same run (`whole.rs`).
+    #[serde(flatten)]
+    whole: whole::Figures,
 }
 
 /// The latency figure: the third scan of the paper rig into a live map of two,
@@ -560,6 +564,22 @@ fn main() -> Result<()> {
             })
             .collect(),
     );
+    let sides = whole::Sides::find();
+    sides.say_missing();
+    let whole = whole::measure(
+        &sides,
+        &a.prefix,
+        all.as_slice(),
+        length,
+        a.cell,
+        a.runs,
+        &mut || {
+            let d0 = run_batch(&design, cell, &all, map_config(false, step_deg, 1))?.0;
+            let cfg = map_config(true, step_deg, 1);
+            let d2 = run_scans(&design, cell, &clouds, &scans, cfg, false)?.0;
+            Ok((n / d0, n / d2))
+        },
+    )?;
     let m: Vec<f64> = t.iter().map(|v| median(v.clone())).collect();
     // Speed-ups from the runs in pairs: one thread, then all threads straight after,
     // so that a slow spell of this shared machine falls on both sides of a ratio.
@@ -596,6 +616,7 @@ fn main() -> Result<()> {
         paper_scan_update_classify_plan_ms: lat.0,
         paper_scan_update_ms: lat.1,
         map_setup_ms: setup_ms,
+        whole,
     };
     if a.json {
         println!("{}", serde_json::to_string(&out)?);
@@ -651,6 +672,30 @@ fn main() -> Result<()> {
         println!(
             "setting up the map (design raster, δ field): {:.1} ms",
             out.map_setup_ms
+        );
+        let w = &out.whole;
+        let fig = |v: Option<f64>, k: f64, d: usize| {
+            v.map_or_else(|| "—".to_string(), |v| format!("{:.d$}", v / k))
+        };
+        println!(
+            "whole `cutmap detect --no-pictures` process: {} s, {} M points/s",
+            fig(w.detect_cli_s, 1.0, 3),
+            fig(w.detect_cli_points_per_s, 1e6, 2)
+        );
+        println!(
+            "peers, same rounds: Bonxai setValue native {} M/s (-O3 {}), insertPointCloud {} M/s; CloudCompare -C2M_DIST {} s",
+            fig(w.bonxai_set_value_native_points_per_s, 1e6, 1),
+            fig(w.bonxai_set_value_points_per_s, 1e6, 1),
+            fig(w.bonxai_insert_point_cloud_points_per_s, 1e6, 2),
+            fig(w.cloudcompare_c2m_s, 1.0, 2)
+        );
+        println!(
+            "ratios (paired by round): map + classify {} M/s = {}× setValue native; with clearing {} M/s = {}× insertPointCloud; CloudCompare's process / ours {}×",
+            fig(w.map_classify_points_per_s, 1e6, 1),
+            fig(w.ratio_map_classify_to_bonxai_set_value_native, 1.0, 2),
+            fig(w.clearing_points_per_s, 1e6, 2),
+            fig(w.ratio_clearing_to_bonxai_insert, 1.0, 2),
+            fig(w.ratio_detect_cli_to_cloudcompare, 1.0, 2)
         );
     }
     if !matches {
