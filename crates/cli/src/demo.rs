@@ -86,8 +86,8 @@ pub fn run(a: &DemoArgs) -> Result<()> {
 
     let det10 = map(&scenario, &run.scans, 0.10)?;
     let det5 = map(&scenario, &run.scans, 0.05)?;
-    let r10 = det10.report();
-    let r5 = det5.report();
+    let (r10, cells10) = det10.report_and_cells();
+    let (r5, cells5) = det5.report_and_cells();
     // Scanned points for the cross-section pictures, as the detector sees them.
     let sample = |scans: &[SimScan]| -> Option<PointSample> {
         (!a.no_pictures).then(|| {
@@ -112,11 +112,19 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         points: before_points.as_ref(),
         caption: "before compensation",
     };
-    write_outputs(&out.join("before"), &det10, &r10, &pics_before, &run_id)?;
+    write_outputs(
+        &out.join("before"),
+        &det10,
+        &r10,
+        &cells10,
+        &pics_before,
+        &run_id,
+    )?;
     write_outputs(
         &out.join("before_5cm"),
         &det5,
         &r5,
+        &cells5,
         &Pictures::off(),
         &run_id,
     )?;
@@ -176,13 +184,20 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             .collect::<Result<_, _>>()?;
         after_points = sample(&rescans);
     }
-    let after = current.report();
+    let (after, after_cells) = current.report_and_cells();
     let pics_after = Pictures {
         enabled: !a.no_pictures,
         points: after_points.as_ref(),
         caption: "after compensation",
     };
-    write_outputs(&out.join("after"), &current, &after, &pics_after, &run_id)?;
+    write_outputs(
+        &out.join("after"),
+        &current,
+        &after,
+        &after_cells,
+        &pics_after,
+        &run_id,
+    )?;
     cutmap_io::report::write_json(&out.join("commands.json"), &all_commands)?;
     println!();
     println!(

@@ -5,7 +5,7 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use cutmap_core::classes::ClassRule;
+use cutmap_core::classes::{ClassRule, ClassifiedCell};
 use cutmap_core::design::Design;
 use cutmap_core::engine::{Report, RoadwayMap, ScanFault, ScanSummary};
 use cutmap_core::filter::{FaceRule, ScanFilter};
@@ -82,14 +82,14 @@ pub struct Mapped {
 pub fn run(a: &DetectArgs) -> Result<Report> {
     let od = outputs::begin(&a.out)?;
     let m = build(a, &od)?;
-    let report = m.detector.report();
+    let (report, cells) = m.detector.report_and_cells();
     let pics = Pictures {
         enabled: !a.no_pictures,
         points: m.points.as_ref(),
         caption: "",
     };
     let run_id = outputs::detect_run_id(od.path(), a)?;
-    write_outputs(od.path(), &m.detector, &report, &pics, &run_id)?;
+    write_outputs(od.path(), &m.detector, &report, &cells, &pics, &run_id)?;
     outputs::commit(od, &run_id, "detect")?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -300,14 +300,15 @@ pub fn write_outputs(
     out: &Path,
     det: &RoadwayMap,
     report: &Report,
+    cells: &[ClassifiedCell],
     pics: &Pictures<'_>,
     run_id: &RunId,
 ) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     cutmap_io::report::write_report_json(&out.join("report.json"), report, run_id)?;
     cutmap_io::report::write_sections_csv(&out.join("sections.csv"), report, run_id)?;
-    cutmap_io::report::write_classified_cells_ply(&out.join("cells.ply"), &det.classified_cells())?;
-    crate::report::write_detect_pictures(out, det, report, pics)?;
+    cutmap_io::report::write_classified_cells_ply(&out.join("cells.ply"), cells)?;
+    crate::report::write_detect_pictures(out, det, report, cells, pics)?;
     Ok(())
 }
 

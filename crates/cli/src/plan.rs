@@ -68,7 +68,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     let machine: MachineModel = machine_cfg
         .machine_model()
         .context("the machine file has no boom")?;
-    let report = m.detector.report();
+    let (report, cells) = m.detector.report_and_cells();
     let config = PlanConfig {
         safety_margin_m: a.safety_margin,
         pose_uncertainty: machine_cfg
@@ -84,7 +84,6 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         None => m.last_pose,
     };
     let design = m.detector.design();
-    let cells = m.detector.classified_cells();
     let face = report.face_chainage_m;
     let outcome = if a.stations.is_some() {
         machine_cfg.require_tram_speed("--stations auto times the tramming between stations")?;
@@ -134,7 +133,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         points: m.points.as_ref(),
         caption: "",
     };
-    write_outputs(out, &m.detector, &report, &pics, &run_id)?;
+    write_outputs(out, &m.detector, &report, &cells, &pics, &run_id)?;
     print_summary(&report);
     let (checks, commands) = match &outcome {
         Outcome::One(p, c) => {

@@ -6,6 +6,7 @@ use std::path::Path;
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 
+use cutmap_core::classes::ClassifiedCell;
 use cutmap_core::engine::{Report, RoadwayMap};
 use cutmap_core::plan::Command;
 use cutmap_render::commands::{render_commands, COMMANDS_SIZE};
@@ -56,6 +57,7 @@ pub fn write_detect_pictures(
     out: &Path,
     det: &RoadwayMap,
     report: &Report,
+    cells: &[ClassifiedCell],
     pics: &Pictures<'_>,
 ) -> Result<()> {
     if !pics.enabled {
@@ -63,7 +65,6 @@ pub fn write_detect_pictures(
     }
     let design = det.design();
     let cell = det.grid().cell();
-    let cells = det.classified_cells();
     let columns = det.columns();
     let stations = default_stations(&columns, cell.along, &report.sections);
     let pb = bar(stations.len() + 2);
@@ -79,7 +80,7 @@ pub fn write_detect_pictures(
                 geometry: &geometry,
                 chainage_m: *s,
                 cell,
-                cells: &cells,
+                cells,
                 points: &points,
                 points_half_width_m: half,
                 caption: pics.caption,
@@ -112,7 +113,7 @@ pub fn write_detect_pictures(
     };
     let img = render_view3d(
         &View3dInput {
-            cells: &cells,
+            cells,
             cell,
             title: &title,
         },

@@ -639,32 +639,43 @@ impl RoadwayMap {
         let (from, to) = self.slices_between(from_m, to_m);
         // On a straight design the roadway point of a station is one rigid map.
         let back = self.straight.map(|s| s.inverse());
-        let mut out = Vec::new();
+        // The cells come chunk by chunk, block by block: sorted first as 16-byte records
+        // by (slice, table index) — the cell-key order, as the key grows with both — and
+        // only then built (a sort of the 120-byte cells took a fifth of `detect`).
+        let mut found: Vec<(u64, CellPoints, u8, CellClass, CellClass)> = Vec::new();
         self.for_each_counted(from, to, |i, t, score, pts, (class, other)| {
-            let (j, k) = self.grid.jk_of(t);
-            let key = self.occ.key(i, j, k);
-            let sc = self.grid.section_cell_at(t);
-            let centre = self.grid.centre(key);
-            out.push(ClassifiedCell {
-                key,
-                centre,
-                centre_roadway: match &back {
-                    Some(b) => Point::from_array(b.apply([centre.chainage, centre.y, centre.z])),
-                    None => self.design.alignment.place(centre),
-                },
-                zone: sc.zone,
-                class,
-                other_rule_class: other,
-                score,
-                points: pts.points(),
-                centre_delta_m: sc.delta as f64,
-                mean_delta_m: pts.mean_delta_m(sc.delta),
-                under_point: pts.under_point(),
-                over_point: pts.over_point(),
-            });
+            found.push((((i as u64) << 32) | t as u64, pts, score, class, other));
         });
-        out.sort_unstable_by_key(|c| c.key);
-        out
+        found.sort_unstable_by_key(|c| c.0);
+        found
+            .into_iter()
+            .map(|(it, pts, score, class, other)| {
+                let (i, t) = ((it >> 32) as u32, it as u32);
+                let (j, k) = self.grid.jk_of(t);
+                let key = self.occ.key(i, j, k);
+                let sc = self.grid.section_cell_at(t);
+                let centre = self.grid.centre(key);
+                ClassifiedCell {
+                    key,
+                    centre,
+                    centre_roadway: match &back {
+                        Some(b) => {
+                            Point::from_array(b.apply([centre.chainage, centre.y, centre.z]))
+                        }
+                        None => self.design.alignment.place(centre),
+                    },
+                    zone: sc.zone,
+                    class,
+                    other_rule_class: other,
+                    score,
+                    points: pts.points(),
+                    centre_delta_m: sc.delta as f64,
+                    mean_delta_m: pts.mean_delta_m(sc.delta),
+                    under_point: pts.under_point(),
+                    over_point: pts.over_point(),
+                }
+            })
+            .collect()
     }
 
     /// The slices `[from, to)` whose centre lies in `[from_m, to_m)` (what
@@ -698,6 +709,14 @@ impl RoadwayMap {
     /// Classifies the map and measures it.
     pub fn report(&self) -> Report {
         self.report_between(f64::NEG_INFINITY, f64::INFINITY)
+    }
+
+    /// [`RoadwayMap::report`] and the [`RoadwayMap::classified_cells`] it was made from,
+    /// listed once (a command that writes both lists them once).
+    pub fn report_and_cells(&self) -> (Report, Vec<ClassifiedCell>) {
+        let cells = self.classified_cells();
+        let r = self.report_of_window(&cells, f64::NEG_INFINITY, f64::INFINITY);
+        (r, cells)
     }
 
     /// [`RoadwayMap::report`] of the slices whose centre lies in `[from_m, to_m)`: the
