@@ -165,9 +165,14 @@ fn plc_session(dir: &Path, extra: &[&OsStr]) -> serde_json::Value {
         .as_str()
         .unwrap()
         .contains("No matching endpoints"));
-    // The heartbeat withdrew the released plan within the timeout and a tick or two.
-    let after = s["withdrawn_after_s"].as_f64().unwrap();
-    assert!((1.9..6.0).contains(&after), "withdrawn after {after} s");
+    // The heartbeat withdrew the released plan within the timeout and a tick or two of
+    // the last beat sent (not of the client's decision to stop: a beat may have gone out
+    // up to one beat period before it).
+    let after = s["withdrawn_after_last_beat_s"].as_f64().unwrap();
+    assert!(
+        (1.9..6.0).contains(&after),
+        "withdrawn {after} s after the last beat"
+    );
     // The guesser was slowed: at the end even the right password waited, unchecked.
     assert_eq!(s["right_password_while_throttled"], "BadUserAccessDenied");
     live.wait_for("wrong user name or password", 20, Duration::from_secs(10));

@@ -169,6 +169,8 @@ async def main():
         while True:
             if beating["on"]:
                 beating["n"] += 1
+                # When the last beat was sent: the server cannot have taken it earlier.
+                beating["last"] = time.time()
                 await hb.write_value(ua.DataValue(ua.Variant(beating["n"], ua.VariantType.UInt32)))
             await asyncio.sleep(min(0.3, HB_TIMEOUT / 4))
 
@@ -329,6 +331,7 @@ async def main():
     while await rd("Cutmap.Plan.Phase") != "withdrawn" and time.time() < deadline:
         await asyncio.sleep(0.1)
     summary["withdrawn_after_s"] = time.time() - t_stop
+    summary["withdrawn_after_last_beat_s"] = time.time() - beating["last"]
     assert await rd("Cutmap.Plan.Phase") == "withdrawn"
     assert await rd("Cutmap.Faults.HeartbeatLost") is True
     assert "heartbeat" in await rd("Cutmap.Plan.Note")
