@@ -61,10 +61,12 @@ pub enum ConfigError {
     #[error(transparent)]
     Input(Box<crate::IoError>),
     /// A file named by this one could not be read.
-    #[error("{path}: {field}: {source}")]
+    #[error("{path}:{line}: {field}: {source}")]
     Referenced {
         /// The configuration file.
         path: PathBuf,
+        /// 1-based line of the field (0 if unknown).
+        line: usize,
         /// The field naming the other file.
         field: String,
         /// Why it failed.
@@ -344,6 +346,12 @@ struct SectionFile {
     file: Option<PathBuf>,
     /// Custom: inline vertices `[y, z]` or `[y, z, bulge]`.
     vertices: Option<Vec<Vec<f64>>>,
+    /// Custom: a DXF drawing holding the outline, relative to the design file.
+    dxf: Option<PathBuf>,
+    /// Custom, with `dxf`: the layer holding the outline (case-insensitive).
+    layer: Option<String>,
+    /// Custom, with `dxf`: the drawing's unit, overriding its `$INSUNITS`.
+    dxf_units: Option<String>,
     /// Custom: sort the file's points by angle about their centroid.
     #[serde(default)]
     sort_by_angle: bool,
@@ -683,57 +691,162 @@ fn load_custom(
     lines: &HashMap<String, usize>,
     s: &SectionFile,
 ) -> Result<Section, ConfigError> {
-    let (vertices, source): (Vec<([f64; 2], f64)>, String) = match (&s.file, &s.vertices) {
-        (Some(f), None) => {
-            let full = path.parent().unwrap_or(Path::new(".")).join(f);
-            let pts = crate::read_yz_profile(&full).map_err(|e| ConfigError::Referenced {
-                path: path.into(),
-                field: "section.file".into(),
-                source: Box::new(e),
-            })?;
-            let (pts, _) = if s.place || s.sort_by_angle {
-                place_profile(&pts, s.sort_by_angle)
-            } else {
-                (pts, [0.0, 0.0])
-            };
-            (
-                pts.into_iter().map(|p| (p, 0.0)).collect(),
-                f.display().to_string(),
-            )
+    if s.dxf.is_none() {
+        for (key, set) in [
+            ("layer", s.layer.is_some()),
+            ("dxf_units", s.dxf_units.is_some()),
+        ] {
+            if set {
+                return Err(invalid(
+                    path,
+                    lines,
+                    &format!("section.{key}"),
+                    "only used with dxf = \"…\"".into(),
+                ));
+            }
         }
-        (None, Some(v)) => {
-            let mut out = Vec::new();
-            for (i, row) in v.iter().enumerate() {
-                match row.as_slice() {
-                    [y, z] => out.push(([*y, *z], 0.0)),
-                    [y, z, b] => out.push(([*y, *z], *b)),
-                    _ => {
-                        return Err(invalid(
-                            path,
-                            lines,
-                            "section.vertices",
-                            format!(
+    }
+    let (vertices, source): (Vec<([f64; 2], f64)>, String) =
+        match (&s.file, &s.vertices, &s.dxf) {
+            (None, None, Some(f)) => return load_dxf(path, lines, s, f),
+            (Some(f), None, None) => {
+                let full = path.parent().unwrap_or(Path::new(".")).join(f);
+                let pts = crate::read_yz_profile(&full).map_err(|e| ConfigError::Referenced {
+                    path: path.into(),
+                    line: line_of(lines, "section.file"),
+                    field: "section.file".into(),
+                    source: Box::new(e),
+                })?;
+                let (pts, _) = if s.place || s.sort_by_angle {
+                    place_profile(&pts, s.sort_by_angle)
+                } else {
+                    (pts, [0.0, 0.0])
+                };
+                (
+                    pts.into_iter().map(|p| (p, 0.0)).collect(),
+                    f.display().to_string(),
+                )
+            }
+            (None, Some(v), None) => {
+                let mut out = Vec::new();
+                for (i, row) in v.iter().enumerate() {
+                    match row.as_slice() {
+                        [y, z] => out.push(([*y, *z], 0.0)),
+                        [y, z, b] => out.push(([*y, *z], *b)),
+                        _ => {
+                            return Err(invalid(
+                                path,
+                                lines,
+                                "section.vertices",
+                                format!(
                             "vertex {i} has {} numbers: expected [y_m, z_m] or [y_m, z_m, bulge]",
                             row.len()
                         ),
-                        ))
+                            ))
+                        }
                     }
                 }
+                (out, "inline vertices".into())
             }
-            (out, "inline vertices".into())
-        }
-        _ => {
-            return Err(invalid(
+            _ => return Err(invalid(
                 path,
                 lines,
                 "section.shape",
-                "custom needs exactly one of file = \"…\" or vertices = [[y, z], …]".into(),
-            ))
-        }
-    };
+                "custom needs exactly one of file = \"…\", vertices = [[y, z], …] or dxf = \"…\""
+                    .into(),
+            )),
+        };
     let outline = Outline::from_bulged("section.vertices", &vertices)
         .map_err(|e| core_error(path, lines, e))?;
     let section = Section::custom(source, outline);
+    check_plausible(path, lines, &section)?;
+    Ok(section)
+}
+
+/// `[section] shape = "custom", dxf = "…"`: the one closed outline on `layer` (or in the
+/// whole drawing when no layer is named), in the drawing's units or `dxf_units`.
+fn load_dxf(
+    path: &Path,
+    lines: &HashMap<String, usize>,
+    s: &SectionFile,
+    f: &Path,
+) -> Result<Section, ConfigError> {
+    if s.sort_by_angle {
+        return Err(invalid(
+            path,
+            lines,
+            "section.sort_by_angle",
+            "not used with dxf = \"…\" (a drawing's curves are joined end to end)".into(),
+        ));
+    }
+    let units = match &s.dxf_units {
+        None => None,
+        Some(u) => Some(crate::DxfUnit::from_name(u).ok_or_else(|| {
+            invalid(
+                path,
+                lines,
+                "section.dxf_units",
+                format!(
+                    "= {u:?}: expected \"mm\", \"cm\", \"dm\", \"m\", \"in\", \"ft\" or \"yd\""
+                ),
+            )
+        })?),
+    };
+    if s.layer.as_deref().is_some_and(|l| l.trim().is_empty()) {
+        return Err(invalid(
+            path,
+            lines,
+            "section.layer",
+            "is empty: name the layer holding the outline, or leave the key out".into(),
+        ));
+    }
+    let full = path.parent().unwrap_or(Path::new(".")).join(f);
+    let request = crate::DxfRequest {
+        layer: s.layer.as_deref(),
+        units,
+    };
+    let profile =
+        crate::read_dxf_profile(&full, &request).map_err(|e| ConfigError::Referenced {
+            path: path.into(),
+            line: line_of(lines, "section.dxf"),
+            field: "section.dxf".into(),
+            source: Box::new(e),
+        })?;
+    let outline = if s.place {
+        let b = profile.extent();
+        let shift = [-(b[0] + b[2]) / 2.0, -b[1]];
+        let moved: Vec<([f64; 2], f64)> = profile
+            .vertices
+            .iter()
+            .map(|&(p, bulge)| ([p[0] + shift[0], p[1] + shift[1]], bulge))
+            .collect();
+        Outline::from_bulged("section.dxf", &moved)
+    } else {
+        Outline::from_bulged("section.dxf", &profile.vertices)
+    }
+    .map_err(|e| core_error(path, lines, e))?;
+    let source = format!(
+        "{} layer {:?} ({})",
+        f.display(),
+        profile.layer,
+        profile.entities
+    );
+    let section = Section::custom(source, outline);
+    if profile.unit_source == crate::UnitSource::AssumedMetres
+        && !(0.5..=50.0).contains(&section.width())
+    {
+        return Err(invalid(
+            path,
+            lines,
+            "section.dxf",
+            format!(
+                "the drawing has no units ($INSUNITS), so it was taken as metres, and its outline \
+                 is {} m wide: a roadway is 0.5 to 50 m (set dxf_units = \"mm\" or the unit it \
+                 is drawn in)",
+                crate::num(section.width())
+            ),
+        ));
+    }
     check_plausible(path, lines, &section)?;
     Ok(section)
 }

@@ -10,6 +10,8 @@
 //!   [`write_classified_points_pcd`];
 //! - XYZ / CSV / TXT text columns: [`read_xyz`], and two-column section profiles:
 //!   [`read_yz_profile`];
+//! - section profiles drawn in DXF (the one closed outline on a layer, through the `dxf`
+//!   crate): [`read_dxf_profile`];
 //! - raw polar records `range_m alpha_deg beta_deg` of a two-axis scanner: [`read_polar`];
 //! - LAS / LAZ through the `las` crate: [`read_las`], [`write_las`], [`write_classified_las`];
 //! - E57 through the `e57` crate: [`read_e57`];
@@ -36,6 +38,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 pub mod config;
+mod dxf_profile;
 mod e57io;
 mod guard;
 mod lasio;
@@ -52,6 +55,9 @@ pub mod ros2;
 mod sink;
 mod text;
 
+pub use dxf_profile::{
+    read_dxf_profile, DxfProfile, DxfRequest, DxfUnit, UnitSource, MAX_DXF_BYTES,
+};
 pub use e57io::read_e57;
 pub use guard::{check_regular, memory_limit, num, set_memory_limit, DEFAULT_MEMORY_LIMIT};
 pub use lasio::{read_las, write_classified_las, write_las, LAS_CLASS_BASE};
@@ -185,6 +191,19 @@ pub enum IoError {
         bytes: u64,
         /// The memory limit, bytes.
         limit: u64,
+    },
+    /// A DXF section profile could not be read or holds no single closed outline.
+    #[error("{path}: {at}: expected {expected}, found {found}")]
+    Dxf {
+        /// File concerned.
+        path: PathBuf,
+        /// Where: `line N` or `byte offset N` for a parse fault, the entity (`ARC #2F`),
+        /// the layer (`layer "SECTION"`) or `header $INSUNITS`.
+        at: String,
+        /// What was expected.
+        expected: String,
+        /// What was found.
+        found: String,
     },
     /// The file is empty or holds zero points.
     #[error("no points in {path}: expected at least one point, found none")]

@@ -298,6 +298,7 @@ fn every_example_design_loads() {
     for want in [
         "circle.toml",
         "curved.toml",
+        "custom_dxf.toml",
         "custom_maoliling.toml",
         "rectangle.toml",
         "segmental_arch.toml",
@@ -379,4 +380,129 @@ fn alignment_that_comes_back_within_the_raster_names_element_and_chainages() {
     );
     let (_, r) = load("hairpin_narrow", &narrow);
     assert!(r.is_ok(), "{:?}", r.err());
+}
+
+// ---------------------------------------------------------------- DXF profiles (issue 18)
+
+const EXAMPLE_DXF: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../examples/designs/custom_dxf.dxf"
+);
+
+/// A design with `[section]` `keys`, beside a copy of the example DXF as `profile.dxf`.
+fn dxf_design(case: &str, keys: &str) -> (String, PathBuf, Result<DesignConfig, ConfigError>) {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("config_design")
+        .join(case);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(EXAMPLE_DXF, dir.join("profile.dxf")).unwrap();
+    let t = format!("{STRAIGHT}\n[section]\nshape = \"custom\"\n{keys}\n");
+    let (path, r) = load(case, &t);
+    (t, path, r)
+}
+
+fn dxf_err(case: &str, keys: &str) -> (String, String) {
+    let (t, path, r) = dxf_design(case, keys);
+    let e = match r {
+        Ok(_) => panic!("{case}: loaded, expected an error"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains(&path.display().to_string()), "{case}: {e}");
+    (t, e)
+}
+
+#[test]
+fn dxf_profile_loads_relative_to_the_design_file() {
+    let (_, _, r) = dxf_design("dxf_ok", "dxf = \"profile.dxf\"\nlayer = \"section\"");
+    let cfg = r.unwrap();
+    let s = &cfg.design.section;
+    let want = 4.2 * 2.6 + std::f64::consts::PI * 4.2 * 4.2 / 8.0;
+    assert!((s.outline().area() - want).abs() < 1e-9 * want);
+    match s.shape() {
+        Shape::Custom { source } => {
+            assert!(
+                source.starts_with("profile.dxf layer \"SECTION\" (LWPOLYLINE #"),
+                "{source}"
+            )
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn dxf_needs_to_be_the_only_outline_source() {
+    let (t, e) = dxf_err("dxf_and_file", "file = \"p.txt\"\ndxf = \"profile.dxf\"");
+    assert!(
+        e.contains(&format!(
+            "design.toml:{}: section.shape: custom needs exactly one of file",
+            line_of(&t, "shape =")
+        )),
+        "{e}"
+    );
+    assert!(e.contains("or dxf = \"…\""), "{e}");
+    let (t, e) = dxf_err(
+        "layer_alone",
+        "vertices = [[0,0],[1,0],[1,1]]\nlayer = \"SECTION\"",
+    );
+    assert!(
+        e.contains(&format!(
+            "design.toml:{}: section.layer: only used with dxf",
+            line_of(&t, "layer =")
+        )),
+        "{e}"
+    );
+    let (t, e) = dxf_err("dxf_sorted", "dxf = \"profile.dxf\"\nsort_by_angle = true");
+    assert!(
+        e.contains(&format!(
+            "design.toml:{}: section.sort_by_angle: not used with dxf",
+            line_of(&t, "sort_by_angle")
+        )),
+        "{e}"
+    );
+}
+
+#[test]
+fn bad_dxf_units_name_their_line() {
+    let (t, e) = dxf_err(
+        "dxf_units",
+        "dxf = \"profile.dxf\"\nlayer = \"SECTION\"\ndxf_units = \"furlong\"",
+    );
+    assert!(
+        e.contains(&format!(
+            "design.toml:{}: section.dxf_units = \"furlong\": expected \"mm\"",
+            line_of(&t, "dxf_units")
+        )),
+        "{e}"
+    );
+    // The caller's unit overrides the header: millimetres taken as metres are 4200 m.
+    let (t, e) = dxf_err(
+        "dxf_units_m",
+        "dxf = \"profile.dxf\"\nlayer = \"SECTION\"\ndxf_units = \"m\"",
+    );
+    assert!(
+        e.contains(&format!("design.toml:{}:", line_of(&t, "[section]"))),
+        "{e}"
+    );
+    assert!(e.contains("4200.000 m in width"), "{e}");
+}
+
+#[test]
+fn dxf_faults_name_the_design_line_and_the_drawing() {
+    // Two closed outlines in the drawing and no layer named.
+    let (t, e) = dxf_err("dxf_no_layer", "dxf = \"profile.dxf\"");
+    let want = format!("design.toml:{}: section.dxf: ", line_of(&t, "dxf ="));
+    assert!(e.contains(&want), "{e}\nexpected …{want}…");
+    assert!(e.contains("profile.dxf: the drawing: expected exactly one closed outline (name its layer with layer = \"…\"), found 2"), "{e}");
+    // A layer that does not exist.
+    let (_, e) = dxf_err("dxf_wrong_layer", "dxf = \"profile.dxf\"\nlayer = \"AXIS\"");
+    assert!(
+        e.contains("profile.dxf: layer \"AXIS\": expected a closed outline of LINE"),
+        "{e}"
+    );
+    // A missing file.
+    let (_, e) = dxf_err("dxf_missing", "dxf = \"nothere.dxf\"\nlayer = \"SECTION\"");
+    assert!(
+        e.contains("section.dxf: ") && e.contains("nothere.dxf"),
+        "{e}"
+    );
 }
