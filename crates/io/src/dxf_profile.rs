@@ -20,6 +20,10 @@
 //! units (`$INSUNITS` 0 or absent, as in R12 files) is taken as metres unless the caller
 //! says otherwise ([`DxfRequest::units`], which also overrides the header).
 //!
+//! **Text.** R2007 and later are UTF-8; before that, text (layer names) is in the
+//! drawing's `$DWGCODEPAGE` (`ANSI_936` = GBK for Chinese drawings, other ANSI code pages
+//! likewise); `\U+XXXX` escapes are decoded by the `dxf` crate.
+//!
 //! **Input.** The file is read whole within [`MAX_DXF_BYTES`] and the memory budget, then
 //! parsed by the `dxf` crate (text and binary DXF). The crate accepts a file that simply
 //! stops, so the end (`0`/`EOF`) is checked here; its parse errors become [`IoError::Dxf`]
@@ -202,14 +206,20 @@ pub fn read_dxf_profile(path: &Path, request: &DxfRequest<'_>) -> Result<DxfProf
         expected: expected.to_string(),
         found,
     };
-    let binary =
+    let (binary, codepage) =
         check_envelope(&bytes).map_err(|(at, expected, found)| err(at, expected, found))?;
+    // Before R2007 text is in the drawing's code page ($DWGCODEPAGE); the dxf crate reads
+    // windows-1252 unless told (and switches to UTF-8 itself from R2007 on).
+    let encoding = codepage
+        .as_deref()
+        .and_then(encoding_of)
+        .unwrap_or(encoding_rs::WINDOWS_1252);
     // The text checks above keep the values the dxf crate is known to panic on (dates out
     // of chrono's range) from reaching it; a binary file is not checked value by value, and
     // the crate is 16,000 lines: any other panic is caught here as the last resort, so a
     // bad file is an error and not a crash (the default hook still prints the panic line).
     let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        Drawing::load(&mut Cursor::new(&bytes[..]))
+        Drawing::load_with_encoding(&mut Cursor::new(&bytes[..]), encoding)
     }));
     let drawing = match loaded {
         Ok(Ok(d)) => d,
@@ -271,8 +281,31 @@ const MAX_DATE_DAYS: f64 = 1e7;
 
 const BINARY_SENTINEL: &[u8] = b"AutoCAD Binary DXF\r\n\x1a\0";
 
-/// Checks that the bytes start and end like a DXF file; `true` for binary DXF.
-fn check_envelope(bytes: &[u8]) -> Result<bool, Fault> {
+/// The text encoding of a `$DWGCODEPAGE` (`ANSI_936`: GBK, the code page of Chinese
+/// drawings before R2007).
+fn encoding_of(codepage: &str) -> Option<&'static encoding_rs::Encoding> {
+    use encoding_rs::*;
+    Some(match codepage.to_ascii_uppercase().as_str() {
+        "ANSI_936" | "GB2312" | "GBK" => GBK,
+        "ANSI_950" | "BIG5" => BIG5,
+        "ANSI_932" | "DOS932" => SHIFT_JIS,
+        "ANSI_949" => EUC_KR,
+        "ANSI_874" => WINDOWS_874,
+        "ANSI_1250" => WINDOWS_1250,
+        "ANSI_1251" => WINDOWS_1251,
+        "ANSI_1253" => WINDOWS_1253,
+        "ANSI_1254" => WINDOWS_1254,
+        "ANSI_1255" => WINDOWS_1255,
+        "ANSI_1256" => WINDOWS_1256,
+        "ANSI_1257" => WINDOWS_1257,
+        "ANSI_1258" => WINDOWS_1258,
+        _ => return None,
+    })
+}
+
+/// Checks that the bytes start and end like a DXF file: (`true` for binary DXF, the
+/// text file's `$DWGCODEPAGE`).
+fn check_envelope(bytes: &[u8]) -> Result<(bool, Option<String>), Fault> {
     if bytes.is_empty() {
         return Err(("byte offset 0".into(), "a DXF file", "an empty file".into()));
     }
@@ -288,7 +321,7 @@ fn check_envelope(bytes: &[u8]) -> Result<bool, Fault> {
                 "the file ending without it (truncated?)".into(),
             ));
         }
-        return Ok(true);
+        return Ok((true, None));
     }
     if bytes.starts_with(b"AutoCAD DXB") {
         return Err((
@@ -314,6 +347,7 @@ fn check_envelope(bytes: &[u8]) -> Result<bool, Fault> {
     // The last 0/<type> and 9/<$VARIABLE>: the dates the dxf crate converts (header $TD…,
     // LAYER_INDEX time stamps) make it panic when out of chrono's range.
     let (mut kind, mut var): (Vec<u8>, Vec<u8>) = (Vec::new(), Vec::new());
+    let mut codepage = None;
     loop {
         let Some((i, code)) = lines.next() else {
             return Err(truncated());
@@ -340,7 +374,7 @@ fn check_envelope(bytes: &[u8]) -> Result<bool, Fault> {
             return Err(truncated());
         };
         if c == 0 && trim(value) == b"EOF" {
-            return Ok(false);
+            return Ok((false, codepage));
         }
         // The dxf crate may pass over a value it cannot parse and read on out of step:
         // numbers are checked here, with their line.
@@ -353,6 +387,9 @@ fn check_envelope(bytes: &[u8]) -> Result<bool, Fault> {
         match c {
             0 => kind = trim(value).to_vec(),
             9 => var = trim(value).to_vec(),
+            3 if var == b"$DWGCODEPAGE" && kind == b"SECTION" => {
+                codepage = Some(String::from_utf8_lossy(trim(value)).into_owned());
+            }
             _ => {}
         }
         let date = c == 40 && (var.starts_with(b"$TD") || kind == b"LAYER_INDEX");

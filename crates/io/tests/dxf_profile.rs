@@ -131,6 +131,18 @@ fn layer_names_match_case_insensitively() {
 }
 
 #[test]
+fn a_layer_named_in_chinese_matches_escaped_or_in_the_gbk_code_page() {
+    let gbk = std::fs::read(case("arch_cjk_gbk.dxf")).unwrap();
+    // 断 in GBK is B6 CF: the file really holds GBK bytes.
+    assert!(gbk.windows(2).any(|w| w == [0xb6, 0xcf]));
+    for f in ["arch_cjk_escaped.dxf", "arch_cjk_gbk.dxf"] {
+        let p = read(&case(f), Some("断面")).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert_eq!(p.layer, "断面", "{f}");
+        assert_is_arch(&outline(&p), f);
+    }
+}
+
+#[test]
 fn line_arc_chain_in_random_order_and_directions_is_the_same_outline() {
     // The entities are on layer "section"; the roof is two arcs, the floor two lines.
     let order = std::fs::read_to_string(case("arch_chain_order.txt")).unwrap();
@@ -143,6 +155,33 @@ fn line_arc_chain_in_random_order_and_directions_is_the_same_outline() {
         p.entities
     );
     assert_is_arch(&outline(&p), "line/arc chain");
+}
+
+#[test]
+fn an_arc_seen_from_below_is_mirrored_into_place() {
+    let p = read(&case("arch_chain_ocs.dxf"), Some("SECTION")).unwrap();
+    let e = p.extent();
+    for (got, want) in e
+        .iter()
+        .zip([5.0 - W / 2.0, 0.0, 5.0 + W / 2.0, H + W / 2.0])
+    {
+        assert!((got - want).abs() < 1e-12, "{e:?}");
+    }
+    let moved: Vec<([f64; 2], f64)> = p
+        .vertices
+        .iter()
+        .map(|&(q, b)| ([q[0] - 5.0, q[1]], b))
+        .collect();
+    assert_is_arch(&Outline::from_bulged("dxf", &moved).unwrap(), "ocs arc");
+}
+
+#[test]
+fn a_branch_is_named() {
+    let m = message(read(&case("bad_branch.dxf"), Some("SECTION")));
+    assert!(
+        m.contains("layer \"SECTION\": expected curves joined end to end, two ends at each point, found 3 curve ends at (2.1, 2.6) m: LWPOLYLINE #"),
+        "{m}"
+    );
 }
 
 #[test]

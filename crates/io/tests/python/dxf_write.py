@@ -127,6 +127,24 @@ msp.add_lwpolyline([(r, H), (r, 0.0), (-r, 0.0), (-r, H)], dxfattribs={"layer": 
 msp.add_arc((0.0, H), r, 0.0, 180.0, dxfattribs={"layer": "SECTION"})
 doc.saveas(OUT / "arch_mixed_unitless.dxf")
 
+# The same chain 5 m to the right, its roof ARC with extrusion direction (0, 0, -1): its
+# centre is given in its own coordinate system, whose X is the drawing's -X.
+doc, msp = new(units.M)
+msp.add_line((5 - r, 0.0), (5 + r, 0.0), dxfattribs={"layer": "SECTION"})
+msp.add_line((5 + r, 0.0), (5 + r, H), dxfattribs={"layer": "SECTION"})
+msp.add_line((5 - r, H), (5 - r, 0.0), dxfattribs={"layer": "SECTION"})
+msp.add_arc(
+    (-5.0, H), r, 0.0, 180.0, dxfattribs={"layer": "SECTION", "extrusion": (0, 0, -1)}
+)
+doc.saveas(OUT / "arch_chain_ocs.dxf")
+
+# Bad: a branch, a third line leaving the right wall's top, where the roof starts.
+doc, msp = new(units.M)
+msp.add_lwpolyline([(r, H), (r, 0.0), (-r, 0.0), (-r, H)], dxfattribs={"layer": "SECTION"})
+msp.add_arc((0.0, H), r, 0.0, 180.0, dxfattribs={"layer": "SECTION"})
+msp.add_line((r, H), (r + 1.0, H), dxfattribs={"layer": "SECTION"})
+doc.saveas(OUT / "bad_branch.dxf")
+
 # Bad: no closed outline on the layer (an open U and a label).
 doc, msp = new(units.M)
 msp.add_lwpolyline([(-r, H), (-r, 0.0), (r, 0.0), (r, H)], dxfattribs={"layer": "SECTION"})
@@ -158,5 +176,18 @@ doc, msp = new(units.M)
 msp.add_lwpolyline(arch_xyb(1.0), format="xyb", close=True, dxfattribs={"layer": "SECTION"})
 msp.add_spline([(-r, 0.0), (0.0, 1.0), (r, 0.0)], dxfattribs={"layer": "SECTION"})
 doc.saveas(OUT / "bad_spline.dxf")
+
+# A layer named in Chinese, before R2007: ezdxf's default escapes it as \U+65AD\U+9762,
+# and a drawing in the GBK code page ($DWGCODEPAGE ANSI_936, as Chinese AutoCAD writes
+# R2000-R2004 files) holds the GBK bytes.
+for name, encoding in [("arch_cjk_escaped.dxf", None), ("arch_cjk_gbk.dxf", "gbk")]:
+    doc, msp = new(units.MM, version="R2000")
+    if encoding:
+        doc.encoding = encoding
+    doc.layers.add("断面")
+    msp.add_lwpolyline(
+        arch_xyb(0.001), format="xyb", close=True, dxfattribs={"layer": "断面"}
+    )
+    doc.saveas(OUT / name)
 
 print("written", len(list(OUT.glob("*.dxf"))), "files to", OUT)
