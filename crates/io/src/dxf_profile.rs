@@ -24,7 +24,8 @@
 //! drawing's `$DWGCODEPAGE` (`ANSI_936` = GBK for Chinese drawings, other ANSI code pages
 //! likewise); `\U+XXXX` escapes are decoded by the `dxf` crate.
 //!
-//! **Input.** The file is read whole within [`MAX_DXF_BYTES`] and the memory budget, then
+//! **Input.** The file is read whole within [`MAX_DXF_BYTES`] and the memory budget (the
+//! parsed drawing takes about 24 × the file), then
 //! parsed by the `dxf` crate (text and binary DXF). The crate accepts a file that simply
 //! stops, so the end (`0`/`EOF`) is checked here; its parse errors become [`IoError::Dxf`]
 //! with the line (text) or byte offset (binary).
@@ -39,8 +40,14 @@ use dxf::{Drawing, DxfError};
 use crate::IoError;
 
 /// Largest DXF file read, bytes: a section drawing is kilobytes, a mine's whole survey plan
-/// tens of megabytes; the `dxf` crate holds the file and its parsed entities in memory.
+/// tens of megabytes. The `dxf` crate holds the file and its parsed entities in memory,
+/// about [`PARSED_PER_BYTE`] bytes a byte of file, which must also fit the memory budget
+/// (`--memory-limit`, default 1 GiB: files up to about 44 MiB).
 pub const MAX_DXF_BYTES: u64 = 64 << 20;
+
+/// Peak memory per byte of DXF file while the `dxf` crate parses it (measured: a 50 MiB
+/// file of 600,000 LINEs peaked at 1.1 GB, 22 ×; rounded up).
+const PARSED_PER_BYTE: u64 = 24;
 
 /// A length unit of a DXF drawing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -199,6 +206,15 @@ fn extent(v: &[([f64; 2], f64)]) -> [f64; 4] {
 
 /// Reads the closed section outline of `path` (see the module documentation).
 pub fn read_dxf_profile(path: &Path, request: &DxfRequest<'_>) -> Result<DxfProfile, IoError> {
+    let len = crate::guard::check_regular(path)?;
+    if len <= MAX_DXF_BYTES {
+        crate::guard::check_budget(
+            path,
+            "its size",
+            format!("the dxf crate's parsed drawing (about {PARSED_PER_BYTE} × the file)"),
+            len.saturating_mul(PARSED_PER_BYTE),
+        )?;
+    }
     let bytes = crate::guard::read_all(path, MAX_DXF_BYTES)?;
     let err = |at: String, expected: &str, found: String| IoError::Dxf {
         path: path.to_path_buf(),
@@ -206,8 +222,8 @@ pub fn read_dxf_profile(path: &Path, request: &DxfRequest<'_>) -> Result<DxfProf
         expected: expected.to_string(),
         found,
     };
-    let (binary, codepage) =
-        check_envelope(&bytes).map_err(|(at, expected, found)| err(at, expected, found))?;
+    let fault = |(at, expected, found): Fault| err(at, expected, found);
+    let (binary, codepage) = check_envelope(&bytes).map_err(fault)?;
     // Before R2007 text is in the drawing's code page ($DWGCODEPAGE); the dxf crate reads
     // windows-1252 unless told (and switches to UTF-8 itself from R2007 on).
     let encoding = codepage
@@ -250,12 +266,9 @@ pub fn read_dxf_profile(path: &Path, request: &DxfRequest<'_>) -> Result<DxfProf
             n,
         ));
     }
-    let shapes = collect(&drawing, request.layer)
-        .map_err(|(at, expected, found)| err(at, expected, found))?;
-    let loops =
-        closed_loops(&shapes, unit).map_err(|(at, expected, found)| err(at, expected, found))?;
-    let chosen = choose(loops, &shapes, request.layer, unit)
-        .map_err(|(at, expected, found)| err(at, expected, found))?;
+    let shapes = collect(&drawing, request.layer).map_err(fault)?;
+    let loops = closed_loops(&shapes, unit).map_err(fault)?;
+    let chosen = choose(loops, &shapes, request.layer, unit).map_err(fault)?;
     let k = unit.metres();
     Ok(DxfProfile {
         vertices: chosen

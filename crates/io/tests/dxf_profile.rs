@@ -404,6 +404,17 @@ fn a_bad_value_names_its_line() {
     );
 }
 
+#[test]
+fn a_drawing_too_big_for_the_memory_budget_is_refused_before_it_is_read() {
+    let f = common::file("big.dxf", &vec![b' '; 1 << 20]);
+    let old = cutmap_io::memory_limit();
+    cutmap_io::set_memory_limit(16 << 20);
+    let r = read(&f, Some("SECTION"));
+    cutmap_io::set_memory_limit(old);
+    let m = message(r);
+    assert!(m.contains("big.dxf: its size: expected the dxf crate's parsed drawing (about 24 × the file) within the memory limit of 16777216 bytes"), "{m}");
+}
+
 /// Deterministic mutations of the example (bytes flipped, lines dropped or repeated, cut
 /// short): every one is read or refused, none panics.
 #[test]
