@@ -193,6 +193,13 @@ fn old_style_polyline_in_cm_is_the_same_outline() {
 }
 
 #[test]
+fn r12_polyline_drawn_clockwise_is_the_same_outline() {
+    let p = read(&case("arch_polyline_r12.dxf"), Some("SECTION")).unwrap();
+    assert_eq!(p.unit_source, UnitSource::AssumedMetres);
+    assert_is_arch(&outline(&p), "R12 polyline, clockwise");
+}
+
+#[test]
 fn inches_and_feet_from_the_header() {
     for (f, u) in [
         ("arch_lw_in.dxf", DxfUnit::Inch),

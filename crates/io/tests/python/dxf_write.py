@@ -22,8 +22,9 @@ OUT.mkdir(parents=True, exist_ok=True)
 
 def new(insunits, version="R2010"):
     doc = ezdxf.new(version)
-    # None: no units (ezdxf's own default would be metres).
-    doc.header["$INSUNITS"] = 0 if insunits is None else insunits
+    # None: no units (ezdxf's own default would be metres); R12 has no $INSUNITS.
+    if version != "R12":
+        doc.header["$INSUNITS"] = 0 if insunits is None else insunits
     doc.layers.add("SECTION")
     doc.layers.add("FRAME")
     return doc, doc.modelspace()
@@ -89,6 +90,13 @@ pl = msp.add_polyline2d(
 for v, (_, _, b) in zip(pl.vertices, arch_xyb(0.01)):
     v.dxf.bulge = b
 doc.saveas(OUT / "arch_polyline_cm.dxf")
+
+# The same POLYLINE in an R12 file (no $INSUNITS: taken as metres), drawn clockwise.
+doc, msp = new(None, version="R12")
+cw = [(x, y) for x, y, _ in arch_xyb(1.0)][::-1]  # (-r, H), (r, H), (r, 0), (-r, 0)
+pl = msp.add_polyline2d(cw, close=True, dxfattribs={"layer": "SECTION"})
+pl.vertices[0].dxf.bulge = -1.0  # the roof, clockwise from the left wall's top
+doc.saveas(OUT / "arch_polyline_r12.dxf")
 
 # The same outline as LINE and ARC entities, split into more pieces than needed (the roof
 # as two arcs, the floor as two lines), in a random order and with random directions,
