@@ -208,14 +208,38 @@ fn extent(v: &[([f64; 2], f64)]) -> [f64; 4] {
 pub fn read_dxf_profile(path: &Path, request: &DxfRequest<'_>) -> Result<DxfProfile, IoError> {
     let len = crate::guard::check_regular(path)?;
     if len <= MAX_DXF_BYTES {
-        crate::guard::check_budget(
-            path,
-            "its size",
-            format!("the dxf crate's parsed drawing (about {PARSED_PER_BYTE} × the file)"),
-            len.saturating_mul(PARSED_PER_BYTE),
-        )?;
+        check_parse_budget(path, len)?;
     }
     let bytes = crate::guard::read_all(path, MAX_DXF_BYTES)?;
+    read_dxf_profile_from_bytes(path, &bytes, request)
+}
+
+/// The parse of a `len`-byte drawing must fit the memory budget.
+fn check_parse_budget(path: &Path, len: u64) -> Result<(), IoError> {
+    crate::guard::check_budget(
+        path,
+        "its size",
+        format!("the dxf crate's parsed drawing (about {PARSED_PER_BYTE} × the file)"),
+        len.saturating_mul(PARSED_PER_BYTE),
+    )
+}
+
+/// [`read_dxf_profile`] on a drawing in memory (fuzzing, tests); `path` only names it in
+/// errors.
+pub fn read_dxf_profile_from_bytes(
+    path: &Path,
+    bytes: &[u8],
+    request: &DxfRequest<'_>,
+) -> Result<DxfProfile, IoError> {
+    let len = bytes.len() as u64;
+    if len > MAX_DXF_BYTES {
+        return Err(IoError::TooLarge {
+            path: path.to_path_buf(),
+            size: len,
+            limit: MAX_DXF_BYTES,
+        });
+    }
+    check_parse_budget(path, len)?;
     let err = |at: String, expected: &str, found: String| IoError::Dxf {
         path: path.to_path_buf(),
         at,
@@ -223,7 +247,7 @@ pub fn read_dxf_profile(path: &Path, request: &DxfRequest<'_>) -> Result<DxfProf
         found,
     };
     let fault = |(at, expected, found): Fault| err(at, expected, found);
-    let (binary, codepage) = check_envelope(&bytes).map_err(fault)?;
+    let (binary, codepage) = check_envelope(bytes).map_err(fault)?;
     // Before R2007 text is in the drawing's code page ($DWGCODEPAGE); the dxf crate reads
     // windows-1252 unless told (and switches to UTF-8 itself from R2007 on).
     let encoding = codepage
@@ -235,7 +259,7 @@ pub fn read_dxf_profile(path: &Path, request: &DxfRequest<'_>) -> Result<DxfProf
     // the crate is 16,000 lines: any other panic is caught here as the last resort, so a
     // bad file is an error and not a crash (the default hook still prints the panic line).
     let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        Drawing::load_with_encoding(&mut Cursor::new(&bytes[..]), encoding)
+        Drawing::load_with_encoding(&mut Cursor::new(bytes), encoding)
     }));
     let drawing = match loaded {
         Ok(Ok(d)) => d,

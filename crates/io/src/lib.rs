@@ -11,7 +11,7 @@
 //! - XYZ / CSV / TXT text columns: [`read_xyz`], and two-column section profiles:
 //!   [`read_yz_profile`];
 //! - section profiles drawn in DXF (the one closed outline on a layer, through the `dxf`
-//!   crate): [`read_dxf_profile`];
+//!   crate): [`read_dxf_profile`], [`read_dxf_profile_from_bytes`];
 //! - raw polar records `range_m alpha_deg beta_deg` of a two-axis scanner: [`read_polar`];
 //! - LAS / LAZ through the `las` crate: [`read_las`], [`write_las`], [`write_classified_las`];
 //! - E57 through the `e57` crate: [`read_e57`];
@@ -56,7 +56,8 @@ mod sink;
 mod text;
 
 pub use dxf_profile::{
-    read_dxf_profile, DxfProfile, DxfRequest, DxfUnit, UnitSource, MAX_DXF_BYTES,
+    read_dxf_profile, read_dxf_profile_from_bytes, DxfProfile, DxfRequest, DxfUnit, UnitSource,
+    MAX_DXF_BYTES,
 };
 pub use e57io::read_e57;
 pub use guard::{check_regular, memory_limit, num, set_memory_limit, DEFAULT_MEMORY_LIMIT};
