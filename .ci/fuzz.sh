@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Runs every fuzz target of fuzz/ for a short time on the committed corpus (FUZZ_SECONDS
-# each, default 20; 10 targets, so about 3.5 minutes of fuzzing after the build). New inputs
+# each, default 20; 11 targets, so about 4 minutes of fuzzing after the build). New inputs
 # go to a scratch corpus under target/, never into fuzz/corpus. A crash, a panic that
 # escapes cutmap-io, an allocation over 2 GB or a leak fails the step (libFuzzer exits
 # non-zero and leaves the input in fuzz/artifacts/).
@@ -15,7 +15,7 @@ if ! cargo fuzz --version >/dev/null 2>&1; then
 fi
 # target → corpus folder (cli_paths takes the mixed corpus: its first byte picks the
 # extension, the rest is the file).
-targets="ply:ply pcd:pcd xyz:xyz polar:polar las:las e57:e57 mcap:mcap ros2:ros2 auto:auto cli_paths:auto"
+targets="ply:ply pcd:pcd xyz:xyz polar:polar las:las e57:e57 mcap:mcap ros2:ros2 dxf:dxf auto:auto cli_paths:auto"
 (cd fuzz && cargo fuzz build -O)
 start=$SECONDS
 for pair in $targets; do
