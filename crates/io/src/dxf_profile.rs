@@ -292,7 +292,17 @@ pub fn read_dxf_profile_from_bytes(
     }
     let shapes = collect(&drawing, request.layer).map_err(fault)?;
     let loops = closed_loops(&shapes, unit).map_err(fault)?;
-    let chosen = choose(loops, &shapes, request.layer, unit).map_err(fault)?;
+    let chosen = choose(loops, &shapes, request.layer, unit).map_err(|mut f| {
+        // No outline: perhaps it is inside a block.
+        let blocks = inserts(&drawing, request.layer);
+        if f.1.starts_with("a closed outline") && !blocks.is_empty() {
+            f.2.push_str(&format!(
+                "; block references are not followed: explode {}",
+                blocks.join(", ")
+            ));
+        }
+        fault(f)
+    })?;
     let k = unit.metres();
     Ok(DxfProfile {
         vertices: chosen
@@ -647,6 +657,25 @@ fn collect(drawing: &Drawing, layer: Option<&str>) -> Result<Vec<Path2>, Fault> 
         }
     }
     Ok(out)
+}
+
+/// The block references (`INSERT #2A`, at most five) in model space on `layer`.
+fn inserts(drawing: &Drawing, layer: Option<&str>) -> Vec<String> {
+    let mut out: Vec<String> = drawing
+        .entities()
+        .enumerate()
+        .filter(|(_, e)| {
+            matches!(e.specific, EntityType::Insert(_))
+                && !e.common.is_in_paper_space
+                && layer.is_none_or(|l| same_layer(&e.common.layer, l))
+        })
+        .map(|(i, e)| entity_name(e, "INSERT", i))
+        .take(6)
+        .collect();
+    if out.len() == 6 {
+        out[5] = "…".into();
+    }
+    out
 }
 
 /// The bulged vertices of one entity and whether it is closed; `None` for an entity that

@@ -287,6 +287,15 @@ fn a_layer_with_no_closed_outline_is_refused() {
 }
 
 #[test]
+fn an_outline_inside_a_block_is_not_followed_and_the_message_says_so() {
+    let m = message(read(&case("bad_block.dxf"), Some("SECTION")));
+    assert!(
+        m.contains("layer \"SECTION\": expected a closed outline of LINE, ARC, CIRCLE, LWPOLYLINE or POLYLINE entities, found no such entity (model space); block references are not followed: explode INSERT #"),
+        "{m}"
+    );
+}
+
+#[test]
 fn an_open_chain_names_its_gap() {
     let m = message(read(&case("bad_gap.dxf"), Some("SECTION")));
     assert!(m.contains("bad_gap.dxf: layer \"SECTION\": expected a closed outline, found 1 open chain (4 curves from LINE #"), "{m}");

@@ -160,6 +160,13 @@ msp.add_text("U", dxfattribs={"layer": "SECTION"})
 msp.add_lwpolyline(arch_xyb(1.0), format="xyb", close=True, dxfattribs={"layer": "FRAME"})
 doc.saveas(OUT / "bad_open.dxf")
 
+# Bad: the outline inside a block, inserted on the layer.
+doc, msp = new(units.M)
+blk = doc.blocks.new(name="ARCH")
+blk.add_lwpolyline(arch_xyb(1.0), format="xyb", close=True)
+msp.add_blockref("ARCH", (0.0, 0.0), dxfattribs={"layer": "SECTION"})
+doc.saveas(OUT / "bad_block.dxf")
+
 # Bad: a 5 mm gap between the left wall's top and the roof arc.
 doc, msp = new(units.M)
 msp.add_line((-r, 0.0), (r, 0.0), dxfattribs={"layer": "SECTION"})
