@@ -7,10 +7,17 @@
 //! onto the centreline perpendicular to the tangent; the inverse places it back.
 
 mod clearance;
+mod geometry;
+mod profile;
+mod spiral;
 mod station_index;
 
 use crate::error::{positive, within, CoreError, Result};
 use crate::frames::{Point, Roadway};
+use geometry::{Horizontal, Piece};
+pub use geometry::{PlanElement, StationEquation, Stationing};
+pub use profile::{Pvi, VerticalCurve, PROFILE_SHORT_M};
+pub use spiral::fresnel;
 use station_index::StationIndex;
 
 /// One element of the alignment as designed.
@@ -48,11 +55,17 @@ struct Element {
     grade_cos: f64,
     start: [f64; 3],
     azimuth0: f64,
+    /// A piece of a geometric alignment (clothoids, vertical curves): then its own
+    /// geometry holds and `kappa`, `grade_*`, `start`, `azimuth0` only describe its start.
+    piece: Option<Piece>,
 }
 
 impl Element {
     /// Local chainage `t` (m from element start) → (centre, tangent, left, up).
     fn frame(&self, t: f64) -> ([f64; 3], [f64; 3], [f64; 3], [f64; 3]) {
+        if let Some(p) = &self.piece {
+            return p.frame(t);
+        }
         let h = t * self.grade_cos; // horizontal distance
         let (psi, x, y) = if self.kappa == 0.0 {
             let (s, c) = self.azimuth0.sin_cos();
@@ -81,6 +94,9 @@ impl Element {
 
     /// Local chainage of the section plane through `p` (may fall outside `[0, length]`).
     fn project(&self, p: [f64; 3]) -> f64 {
+        if let Some(piece) = &self.piece {
+            return piece.project(p, self.length);
+        }
         if self.kappa == 0.0 {
             let (_, t, _, _) = self.frame(0.0);
             return (0..3).map(|i| (p[i] - self.start[i]) * t[i]).sum();
@@ -116,6 +132,14 @@ impl Element {
         }
         t
     }
+
+    /// Plan heading change from the start to local chainage `t`, rad.
+    fn turn(&self, t: f64) -> f64 {
+        match &self.piece {
+            Some(p) => p.turn(t),
+            None => self.kappa * self.grade_cos * t,
+        }
+    }
 }
 
 fn wrap_pi(a: f64) -> f64 {
@@ -133,6 +157,9 @@ pub struct Alignment {
     /// alignment (as [`Alignment::frame_at`] gives them).
     joints: Vec<[f64; 3]>,
     index: StationIndex,
+    /// The horizontal distance and stationing of a geometric alignment; `None` for one of
+    /// TOML elements (chainage is then the station).
+    horizontal: Option<Horizontal>,
 }
 
 /// Most a curve element may turn, rad: the station search addresses a curve's plan angle
@@ -208,6 +235,7 @@ impl Alignment {
                 grade_cos: gradient.cos(),
                 start,
                 azimuth0: azimuth,
+                piece: None,
             };
             let (end, tan, _, _) = e.frame(length);
             start = end;
@@ -231,18 +259,29 @@ impl Alignment {
                 });
             }
         }
+        Ok(Alignment::assemble(elements, specs.to_vec(), None))
+    }
+
+    /// The alignment of laid-out elements: joints and the station index.
+    fn assemble(
+        elements: Vec<Element>,
+        specs: Vec<ElementSpec>,
+        horizontal: Option<Horizontal>,
+    ) -> Alignment {
+        let length = elements.last().map_or(0.0, |e| e.s0 + e.length);
         let mut a = Alignment {
             elements,
-            specs: specs.to_vec(),
-            length: s0,
+            specs,
+            length,
             joints: Vec::new(),
             index: StationIndex::default(),
+            horizontal,
         };
         let mut chainages: Vec<f64> = a.elements.iter().map(|e| e.s0).collect();
         chainages.push(a.length);
         a.joints = chainages.iter().map(|&s| a.frame_at(s).0).collect();
         a.index = StationIndex::build(&a.elements, &a.joints);
-        Ok(a)
+        a
     }
 
     /// Chainage of joint `j` (start of element `j`, or the end of the alignment).
@@ -254,7 +293,9 @@ impl Alignment {
     pub fn length(&self) -> f64 {
         self.length
     }
-    /// The elements as specified.
+    /// The elements as specified in a TOML design; empty for a geometric alignment
+    /// ([`Alignment::from_geometry`]), whose pieces are not straights or arcs of one
+    /// gradient.
     pub fn specs(&self) -> &[ElementSpec] {
         &self.specs
     }
@@ -441,7 +482,10 @@ impl Alignment {
             return 0.0;
         }
         let e = self.element_at(s);
-        e.kappa * e.grade_cos
+        match &e.piece {
+            Some(p) => p.plan_rate(s - e.s0),
+            None => e.kappa * e.grade_cos,
+        }
     }
 
     /// Whether the map from a roadway point to its section coordinates (y, z) is
@@ -452,10 +496,10 @@ impl Alignment {
     /// projection about a level curve's vertical axis, continuous across the joints — and
     /// a bound on how far δ can grow along a segment holds (`plan::safety`).
     pub fn sections_are_one_lipschitz(&self) -> bool {
-        let level_curves = self
-            .elements
-            .iter()
-            .all(|e| e.kappa == 0.0 || e.grade_sin == 0.0);
+        let level_curves = self.elements.iter().all(|e| match &e.piece {
+            Some(p) => p.is_simple(),
+            None => e.kappa == 0.0 || e.grade_sin == 0.0,
+        });
         let tangent_joints = self.elements.windows(2).all(|w| {
             let (_, x0, _, z0) = w[0].frame(w[0].length);
             let (_, x1, _, z1) = w[1].frame(0.0);

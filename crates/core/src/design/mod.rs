@@ -5,7 +5,10 @@ mod outline;
 mod section;
 mod tolerance;
 
-pub use alignment::{Alignment, ElementSpec, Station};
+pub use alignment::{
+    fresnel, Alignment, ElementSpec, PlanElement, Pvi, Station, StationEquation, Stationing,
+    VerticalCurve, PROFILE_SHORT_M,
+};
 pub use outline::{Deviation, Outline, Piece, SectionXy, Surface};
 pub use section::{place_profile, Section, Shape};
 pub use tolerance::{Band, Tolerance};

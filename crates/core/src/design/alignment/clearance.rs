@@ -50,14 +50,14 @@ impl Alignment {
         let mut acc = 0.0;
         for e in &self.elements {
             before.push(acc);
-            acc += e.kappa * e.grade_cos * e.length;
+            acc += e.turn(e.length);
         }
         let turn: Vec<f64> = chain
             .iter()
             .map(|&s| {
                 let i = self.element_index(s);
                 let e = &self.elements[i];
-                before[i] + e.kappa * e.grade_cos * (s - e.s0).clamp(0.0, e.length)
+                before[i] + e.turn((s - e.s0).clamp(0.0, e.length))
             })
             .collect();
         // A path that wanders this long inside the ball without leaving or turning around

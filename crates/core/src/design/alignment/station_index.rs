@@ -94,6 +94,25 @@ fn element_box(e: &Element) -> Rectangle<[f64; 3]> {
     };
     add(0.0);
     add(e.length);
+    if let Some(p) = &e.piece {
+        // Samples every length/32, and the most the centreline can bow between two
+        // samples (the sagitta, step² · curvature / 8) as padding.
+        let n = 32;
+        let step = e.length / n as f64;
+        for k in 1..n {
+            add(k as f64 * step);
+        }
+        let bow = step * step * p.max_curvature() / 8.0 * (1.0 + 1e-9);
+        let extent = lo
+            .iter()
+            .chain(hi.iter())
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        let d = pad(extent) + bow;
+        return Rectangle::from_corners(
+            [lo[0] - d, lo[1] - d, lo[2] - d],
+            [hi[0] + d, hi[1] + d, hi[2] + d],
+        );
+    }
     if e.kappa != 0.0 {
         let rate = e.kappa * e.grade_cos; // plan azimuth per metre of chainage
         let (a0, a1) = (e.azimuth0, e.azimuth0 + rate * e.length);
