@@ -38,6 +38,7 @@ use std::path::{Path, PathBuf};
 pub mod config;
 mod e57io;
 mod guard;
+pub mod landxml;
 mod lasio;
 pub mod manifest;
 pub mod mapfile;
