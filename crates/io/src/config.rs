@@ -287,7 +287,14 @@ struct PlacementFile {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct AlignmentFile {
+    #[serde(default)]
     element: Vec<ElementFile>,
+    /// A LandXML 1.2 file holding the alignment, relative to the design file.
+    file: Option<PathBuf>,
+    /// The alignment's `name` in that file (needed when it has several).
+    name: Option<String>,
+    /// The `ProfAlign`'s name (needed when the alignment has several profiles).
+    profile: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -440,6 +447,9 @@ pub struct DesignConfig {
     /// Where the roadway frame lies in the mine survey frame (`[placement]`): the
     /// opening point and the azimuth of the roadway's X axis (from mine X towards mine Y).
     pub placement: Option<Transform<Mine, Roadway>>,
+    /// For an alignment from a LandXML file: the unit its stations are stated in and
+    /// metres per unit (`Alignment::file_station` gives metres).
+    pub station_unit: Option<(String, f64)>,
 }
 
 /// Loads and validates a design file.
@@ -448,77 +458,117 @@ pub fn load_design(path: &Path) -> Result<DesignConfig, ConfigError> {
     let raw: DesignFile = parse(path, &text)?;
     let lines = key_lines(&text);
     let ce = |e| core_error(path, &lines, e);
-    let mut specs = Vec::new();
-    for (i, e) in raw.alignment.element.iter().enumerate() {
-        let f = format!("alignment.element[{i}]");
-        let radius = match e.kind {
-            ElementKind::Straight => {
-                if e.radius_m.is_some() || e.turn.is_some() {
-                    return Err(invalid(
-                        path,
-                        &lines,
-                        &format!("{f}.radius_m"),
-                        "a straight has no radius_m or turn".into(),
-                    ));
-                }
-                None
-            }
-            ElementKind::Curve => {
-                let r = e.radius_m.ok_or_else(|| {
-                    invalid(
-                        path,
-                        &lines,
-                        &f,
-                        "a curve needs radius_m (m, > 0) and turn = \"left\" or \"right\"".into(),
-                    )
-                })?;
-                if !(r.is_finite() && r > 0.0) {
-                    return Err(invalid(
-                        path,
-                        &lines,
-                        &format!("{f}.radius_m"),
-                        format!(
-                            "{}: must be > 0 m (give the direction with turn)",
-                            crate::num(r)
-                        ),
-                    ));
-                }
-                match e.turn {
-                    Some(Turn::Left) => Some(r),
-                    Some(Turn::Right) => Some(-r),
-                    None => {
-                        return Err(invalid(
-                            path,
-                            &lines,
-                            &format!("{f}.turn"),
-                            "missing: expected \"left\" or \"right\"".into(),
-                        ))
-                    }
-                }
-            }
-        };
-        if !(e.gradient_deg.is_finite() && e.gradient_deg.abs() <= 35.0) {
+    let al = &raw.alignment;
+    let landxml = match (&al.file, al.element.is_empty()) {
+        (Some(_), false) => {
             return Err(invalid(
                 path,
                 &lines,
-                &format!("{f}.gradient_deg"),
-                format!(
-                    "= {}: must be within ±35° (degrees)",
-                    crate::num(e.gradient_deg)
-                ),
-            ));
+                "alignment.file",
+                "give either file (a LandXML alignment) or [[alignment.element]], not both".into(),
+            ))
         }
-        specs.push(ElementSpec {
-            length_m: e.length_m,
-            radius_m: radius,
-            gradient: e.gradient_deg.to_radians(),
-            azimuth: e.azimuth_deg.map(f64::to_radians),
-        });
-    }
-    let alignment = Alignment::new("alignment.element", &specs).map_err(|e| {
+        (Some(f), true) => {
+            let full = path.parent().unwrap_or(Path::new(".")).join(f);
+            let x = crate::landxml::read_landxml_alignment(
+                &full,
+                al.name.as_deref(),
+                al.profile.as_deref(),
+            )
+            .map_err(|e| invalid(path, &lines, "alignment.file", e.to_string()))?;
+            Some(x)
+        }
+        (None, _) => {
+            if al.name.is_some() || al.profile.is_some() {
+                return Err(invalid(
+                    path,
+                    &lines,
+                    if al.name.is_some() {
+                        "alignment.name"
+                    } else {
+                        "alignment.profile"
+                    },
+                    "names an alignment in a LandXML file: give the file with alignment.file"
+                        .into(),
+                ));
+            }
+            None
+        }
+    };
+    let alignment = if let Some(x) = &landxml {
+        x.alignment.clone()
+    } else {
+        let mut specs = Vec::new();
+        for (i, e) in raw.alignment.element.iter().enumerate() {
+            let f = format!("alignment.element[{i}]");
+            let radius = match e.kind {
+                ElementKind::Straight => {
+                    if e.radius_m.is_some() || e.turn.is_some() {
+                        return Err(invalid(
+                            path,
+                            &lines,
+                            &format!("{f}.radius_m"),
+                            "a straight has no radius_m or turn".into(),
+                        ));
+                    }
+                    None
+                }
+                ElementKind::Curve => {
+                    let r = e.radius_m.ok_or_else(|| {
+                        invalid(
+                            path,
+                            &lines,
+                            &f,
+                            "a curve needs radius_m (m, > 0) and turn = \"left\" or \"right\""
+                                .into(),
+                        )
+                    })?;
+                    if !(r.is_finite() && r > 0.0) {
+                        return Err(invalid(
+                            path,
+                            &lines,
+                            &format!("{f}.radius_m"),
+                            format!(
+                                "{}: must be > 0 m (give the direction with turn)",
+                                crate::num(r)
+                            ),
+                        ));
+                    }
+                    match e.turn {
+                        Some(Turn::Left) => Some(r),
+                        Some(Turn::Right) => Some(-r),
+                        None => {
+                            return Err(invalid(
+                                path,
+                                &lines,
+                                &format!("{f}.turn"),
+                                "missing: expected \"left\" or \"right\"".into(),
+                            ))
+                        }
+                    }
+                }
+            };
+            if !(e.gradient_deg.is_finite() && e.gradient_deg.abs() <= 35.0) {
+                return Err(invalid(
+                    path,
+                    &lines,
+                    &format!("{f}.gradient_deg"),
+                    format!(
+                        "= {}: must be within ±35° (degrees)",
+                        crate::num(e.gradient_deg)
+                    ),
+                ));
+            }
+            specs.push(ElementSpec {
+                length_m: e.length_m,
+                radius_m: radius,
+                gradient: e.gradient_deg.to_radians(),
+                azimuth: e.azimuth_deg.map(f64::to_radians),
+            });
+        }
         // Core names the field in radians' terms for gradients; the file has degrees.
-        ce(e)
-    })?;
+        Alignment::new("alignment.element", &specs).map_err(ce)?
+    };
     let section = load_section(path, &lines, &raw.section)?;
     let t = &raw.tolerance;
     let d = Tolerance::default();
@@ -589,7 +639,11 @@ pub fn load_design(path: &Path) -> Result<DesignConfig, ConfigError> {
     design
         .alignment
         .check_clearance(
-            "alignment.element",
+            if landxml.is_some() {
+                "alignment.file"
+            } else {
+                "alignment.element"
+            },
             design.section.outline().half_diagonal(),
             detect.margin_m,
         )
@@ -599,9 +653,25 @@ pub fn load_design(path: &Path) -> Result<DesignConfig, ConfigError> {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default()
     });
-    let placement = match &raw.placement {
-        None => None,
-        Some(p) => {
+    let placement = match (&raw.placement, &landxml) {
+        (Some(_), Some(_)) => {
+            return Err(invalid(
+                path,
+                &lines,
+                "placement.origin_m",
+                "the LandXML alignment places the roadway (its first point, its initial tangent): leave [placement] out".into(),
+            ))
+        }
+        (None, Some(x)) => Some(
+            Transform::<Roadway, Mine>::assume_pose(
+                RotationConvention::YawPitchRoll,
+                [x.azimuth, 0.0, 0.0],
+                x.origin_m,
+            )
+            .inverse(),
+        ),
+        (None, None) => None,
+        (Some(p), None) => {
             if !(p.origin_m.iter().all(|v| v.is_finite()) && p.azimuth_deg.is_finite()) {
                 return Err(invalid(
                     path,
@@ -619,12 +689,14 @@ pub fn load_design(path: &Path) -> Result<DesignConfig, ConfigError> {
             Some(to_mine.inverse())
         }
     };
+    let station_unit = landxml.as_ref().map(|x| (x.unit.clone(), x.unit_m));
     Ok(DesignConfig {
         name,
         design,
         cell,
         detect,
         placement,
+        station_unit,
     })
 }
 

@@ -380,3 +380,95 @@ fn alignment_that_comes_back_within_the_raster_names_element_and_chainages() {
     let (_, r) = load("hairpin_narrow", &narrow);
     assert!(r.is_ok(), "{:?}", r.err());
 }
+
+/// Issue #18: `[alignment] file = "road.xml"` — a LandXML alignment in the design file.
+mod landxml {
+    use super::*;
+
+    const SECTION: &str = "[section]\nshape = \"rectangle\"\nwidth_m = 4\nheight_m = 3\n";
+
+    fn with_xml(case: &str, toml: &str, xml: &str) -> (PathBuf, Result<DesignConfig, ConfigError>) {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+            .join("config_design")
+            .join(case);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("road.xml"), xml).unwrap();
+        load(case, toml)
+    }
+
+    fn example_xml() -> String {
+        std::fs::read_to_string(Path::new(EXAMPLES).join("landxml.xml")).unwrap()
+    }
+
+    #[test]
+    fn the_example_loads_with_its_placement_and_stations() {
+        let c = load_design(&Path::new(EXAMPLES).join("landxml.toml")).unwrap();
+        let a = &c.design.alignment;
+        assert!(a.specs().is_empty());
+        assert!((a.horizontal_at(a.length()) - 100.0).abs() < 1e-9);
+        assert!((a.file_station(0.0) - 1000.0).abs() < 1e-9);
+        assert_eq!(c.station_unit, Some(("meter".to_string(), 1.0)));
+        // The placement puts the opening point at E 2000, N 5000, 100 m, X at 30°.
+        let p = c.placement.expect("placement from the file");
+        let to_mine = p.inverse();
+        let o = to_mine.apply(cutmap_core::frames::Point::new(0.0, 0.0, 0.0));
+        assert!(
+            (o.x() - 2000.0).abs() < 1e-9
+                && (o.y() - 5000.0).abs() < 1e-9
+                && (o.z() - 100.0).abs() < 1e-9,
+            "{o:?}"
+        );
+        let ahead = to_mine.apply(cutmap_core::frames::Point::new(10.0, 0.0, 0.0));
+        let az = (ahead.y() - o.y()).atan2(ahead.x() - o.x()).to_degrees();
+        assert!((az - 30.0).abs() < 1e-9, "{az}");
+        // The end of the roadway in mine coordinates is the file's last End (N E order).
+        let (c_end, _, _, _) = a.frame_at(a.length());
+        let end = to_mine.apply(cutmap_core::frames::Point::new(
+            c_end[0], c_end[1], c_end[2],
+        ));
+        assert!(
+            (end.x() - 2034.2744479741956).abs() < 1e-9
+                && (end.y() - 5_080.822_923_974_52).abs() < 1e-9,
+            "{end:?}"
+        );
+    }
+
+    #[test]
+    fn file_and_elements_are_exclusive_and_errors_name_both_files() {
+        let xml = example_xml();
+        let both = format!("[alignment]\nfile = \"road.xml\"\n[[alignment.element]]\nkind = \"straight\"\nlength_m = 5\n{SECTION}");
+        let (_, r) = with_xml("lx-both", &both, &xml);
+        let e = r.unwrap_err().to_string();
+        assert!(
+            e.contains("design.toml:2:") && e.contains("not both"),
+            "{e}"
+        );
+        let placed = format!("[alignment]\nfile = \"road.xml\"\n{SECTION}[placement]\norigin_m = [0, 0, 0]\nazimuth_deg = 0\n");
+        let (_, r) = with_xml("lx-placed", &placed, &xml);
+        let e = r.unwrap_err().to_string();
+        assert!(
+            e.contains("design.toml:8:") && e.contains("leave [placement] out"),
+            "{e}"
+        );
+        let named = format!("[alignment]\nname = \"x\"\n[[alignment.element]]\nkind = \"straight\"\nlength_m = 5\n{SECTION}");
+        let e = err("lx-name", &named);
+        assert!(e.contains("alignment.file"), "{e}");
+        // An error inside the LandXML: the design's line, then the XML's file:line.
+        let bad = xml.replacen("spiType=\"clothoid\"", "spiType=\"cubic\"", 1);
+        let toml = format!("name = \"t\"\n[alignment]\nfile = \"road.xml\"\n{SECTION}");
+        let (_, r) = with_xml("lx-cubic", &toml, &bad);
+        let e = r.unwrap_err().to_string();
+        assert!(
+            e.contains("design.toml:3: alignment.file:")
+                && e.contains("road.xml:8: Spiral[1]")
+                && e.contains("\"cubic\""),
+            "{e}"
+        );
+        let (_, r) = with_xml("lx-missing", &toml.replace("road.xml", "nowhere.xml"), &xml);
+        let e = r.unwrap_err().to_string();
+        assert!(
+            e.contains("nowhere.xml") && e.contains("cannot read"),
+            "{e}"
+        );
+    }
+}
