@@ -198,6 +198,7 @@ fn synthetic() -> Alignment {
             ahead: 1055.0,
             decreasing: false,
         }],
+        unit_m: None,
     };
     Alignment::from_geometry("alignment", &plan, &profile, st).unwrap()
 }

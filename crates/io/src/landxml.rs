@@ -659,6 +659,7 @@ pub fn parse_landxml_alignment(
     let mut stationing = Stationing {
         start: sta_start,
         equations: Vec::new(),
+        unit_m: Some(unit),
     };
     for (i, n) in al
         .children()

@@ -103,14 +103,39 @@ pub fn write_report_json(path: &Path, report: &Report, run_id: &RunId) -> Result
 /// Writes the per-section table as CSV, one row per section window; the last column,
 /// `run_id`, is the run's id on every row.
 pub fn write_sections_csv(path: &Path, report: &Report, run_id: &RunId) -> Result<(), IoError> {
-    let mut s = String::from(
-        "chainage_from_m,chainage_to_m,design_area_m2,as_built_area_m2,under_area_m2,over_area_m2,deviation_percent,max_over_m,max_over_chainage_m,max_over_y_m,max_over_z_m,max_under_m,max_under_chainage_m,max_under_y_m,max_under_z_m,cells_within,cells_out_of_tolerance,cells_under,cells_over,coverage,low_coverage,run_id\n",
+    write_sections_csv_stations(path, report, run_id, None)
+}
+
+/// [`write_sections_csv`], and for an alignment with a stationing of its own (LandXML:
+/// [`cutmap_core::design::Alignment::stationing`]) two more columns after the chainages,
+/// `station_from,station_to`: the file's stations at the window's ends, in the file's
+/// unit, through its station equations. The chainage stays the 3D length.
+pub fn write_sections_csv_stations(
+    path: &Path,
+    report: &Report,
+    run_id: &RunId,
+    alignment: Option<&cutmap_core::design::Alignment>,
+) -> Result<(), IoError> {
+    let stations = alignment.and_then(|a| a.stationing().map(|st| (a, st.unit_m.unwrap_or(1.0))));
+    let mut s = String::from(if stations.is_some() {
+        "chainage_from_m,chainage_to_m,station_from,station_to,"
+    } else {
+        "chainage_from_m,chainage_to_m,"
+    });
+    s.push_str(
+        "design_area_m2,as_built_area_m2,under_area_m2,over_area_m2,deviation_percent,max_over_m,max_over_chainage_m,max_over_y_m,max_over_z_m,max_under_m,max_under_chainage_m,max_under_y_m,max_under_z_m,cells_within,cells_out_of_tolerance,cells_under,cells_over,coverage,low_coverage,run_id\n",
     );
     for r in &report.sections {
+        s.push_str(&format!("{:.3},{:.3},", r.chainage_from_m, r.chainage_to_m));
+        if let Some((a, unit)) = stations {
+            s.push_str(&format!(
+                "{:.3},{:.3},",
+                a.file_station(r.chainage_from_m) / unit,
+                a.file_station(r.chainage_to_m) / unit
+            ));
+        }
         s.push_str(&format!(
-            "{:.3},{:.3},{:.4},{},{:.4},{:.4},{},{:.4},{:.3},{:.3},{:.3},{:.4},{:.3},{:.3},{:.3},{},{},{},{},{:.4},{},{}\n",
-            r.chainage_from_m,
-            r.chainage_to_m,
+            "{:.4},{},{:.4},{:.4},{},{:.4},{:.3},{:.3},{:.3},{:.4},{:.3},{:.3},{:.3},{},{},{},{},{:.4},{},{}\n",
             r.design_area_m2,
             opt(r.as_built_area_m2, 4),
             r.under_area_m2,

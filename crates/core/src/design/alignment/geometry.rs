@@ -65,6 +65,10 @@ pub struct Stationing {
     pub start: f64,
     /// Station equations, in increasing internal station.
     pub equations: Vec<StationEquation>,
+    /// Metres per unit of the file the stations come from (0.3048 for feet), for reports
+    /// that give stations in the file's own unit; `None`: metres. Stations here are
+    /// always in metres.
+    pub unit_m: Option<f64>,
 }
 
 impl Stationing {
