@@ -383,3 +383,45 @@ fn bad_input_names_file_element_line_and_reason() {
     );
     assert!(e.contains("Units"), "{e}");
 }
+
+mod search {
+    use super::*;
+    use cutmap_core::design::Station;
+    use cutmap_core::frames::Point;
+    use proptest::prelude::*;
+    use std::sync::OnceLock;
+
+    /// Aplitop's alignment: arcs down to R 22 m between clothoids, on a parabolic profile.
+    fn aplitop() -> &'static LandXmlAlignment {
+        static A: OnceLock<LandXmlAlignment> = OnceLock::new();
+        A.get_or_init(|| {
+            read_landxml_alignment(&data("UT-Alignment-Aplitop-1.xml"), None, None).unwrap()
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        /// Stations placed on the real file's roadway (a 4.5 m × 4 m section's reach) are
+        /// found again, and the indexed search agrees with trying every piece.
+        #[test]
+        fn stations_round_trip_on_a_real_alignment(s in 0.0f64..515.0, y in -2.5f64..2.5, z in -0.3f64..4.0) {
+            let a = &aplitop().alignment;
+            let s = s.min(a.length());
+            let p = a.place(Station { chainage: s, y, z });
+            let st = a.locate(p);
+            prop_assert!((st.chainage - s).abs() < 1e-7, "s {} -> {:?}", s, st);
+            prop_assert!((st.y - y).abs() < 1e-7 && (st.z - z).abs() < 1e-7, "{:?}", st);
+            prop_assert_eq!(st, a.locate_brute(p));
+        }
+
+        #[test]
+        fn locate_equals_brute_near_a_real_alignment(s in -10.0f64..530.0, y in -12.0f64..12.0, z in -6.0f64..10.0) {
+            let a = &aplitop().alignment;
+            // Points around the centreline (not only on section planes).
+            let c = a.frame_at(s).0;
+            let p = Point::new(c[0] + y, c[1] - 0.7 * y, c[2] + z);
+            prop_assert_eq!(a.locate(p), a.locate_brute(p));
+        }
+    }
+}
