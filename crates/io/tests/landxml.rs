@@ -425,3 +425,33 @@ mod search {
         }
     }
 }
+
+#[test]
+fn points_by_reference_and_a_circular_vertical_curve() {
+    // A line whose ends are CgPoints (pntRef), then an arc; a sag CircCurve of R 800 m.
+    let text = r#"<?xml version="1.0"?>
+<LandXML xmlns="http://www.landxml.org/schema/LandXML-1.2" version="1.2">
+<Units><Metric linearUnit="meter"/></Units>
+<CgPoints><CgPoint name="A">1000 500 12</CgPoint><CgPoint name="B">1030 500</CgPoint></CgPoints>
+<Alignments><Alignment name="ref" staStart="0"><CoordGeom>
+<Line><Start pntRef="A"/><End pntRef="B"/></Line>
+<Curve rot="cw"><Start>1030 500</Start><Center>1030 540</Center><End>1058.2842712474619 511.7157287525381</End></Curve>
+</CoordGeom>
+<Profile><ProfAlign name="p"><PVI>0 10</PVI><CircCurve radius="800" length="32">30 9.4</CircCurve><PVI>61.41592653589793 10.0283185307</PVI></ProfAlign></Profile>
+</Alignment></Alignments></LandXML>"#;
+    let a = parse_landxml_alignment(Path::new("ref.xml"), text, None, None).unwrap();
+    // Northing first: A is N 1000, E 500; the line runs north.
+    assert_eq!(a.origin_m[..2], [500.0, 1000.0]);
+    assert!((a.azimuth - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    let al = &a.alignment;
+    // The arc turns right (cw) by 45° over R 40 m.
+    assert!((al.horizontal_at(al.length()) - (30.0 + 10.0 * std::f64::consts::PI)).abs() < 1e-9);
+    let (_, x, _, _) = al.frame_at(al.length());
+    let turn = x[1].atan2(x[0]);
+    assert!((turn + std::f64::consts::FRAC_PI_4).abs() < 1e-9, "{turn}");
+    // The sag curve: the grade angle rises through it at 1/R per metre of chainage.
+    let s = al.chainage_at_horizontal(30.0);
+    let th = |s: f64| al.frame_at(s).1[2].asin();
+    let rate = (th(s + 0.5) - th(s - 0.5)) / 1.0;
+    assert!((rate - 1.0 / 800.0).abs() < 1e-9, "{rate}");
+}
