@@ -455,3 +455,61 @@ fn points_by_reference_and_a_circular_vertical_curve() {
     let rate = (th(s + 0.5) - th(s - 0.5)) / 1.0;
     assert!((rate - 1.0 / 800.0).abs() < 1e-9, "{rate}");
 }
+
+/// Hostile LandXML: every prefix of a good file, and every number in it replaced by
+/// extreme values, ends in an alignment or an error naming the file — never a panic or a
+/// runaway (a tiny vertical radius would cut the roadway into millions of pieces: refused).
+#[test]
+fn truncated_and_mutated_files_end_in_alignments_or_errors() {
+    let (_, good) = synthetic("m");
+    let path = Path::new("hostile.xml");
+    for cut in (0..good.len()).step_by(13) {
+        if !good.is_char_boundary(cut) {
+            continue;
+        }
+        if let Err(e) = parse_landxml_alignment(path, &good[..cut], None, None) {
+            assert!(e.to_string().starts_with("hostile.xml:"), "{e}");
+        }
+    }
+    // Every numeric token (in text and attributes) replaced, one at a time.
+    let spans: Vec<(usize, usize)> = {
+        let b = good.as_bytes();
+        let mut v = Vec::new();
+        let mut i = 0;
+        while i < b.len() {
+            if b[i].is_ascii_digit() && (i == 0 || !b[i - 1].is_ascii_alphanumeric()) {
+                let j = (i..b.len())
+                    .find(|&j| !(b[j].is_ascii_digit() || b[j] == b'.'))
+                    .unwrap_or(b.len());
+                v.push((i, j));
+                i = j;
+            } else {
+                i += 1;
+            }
+        }
+        v
+    };
+    assert!(spans.len() > 40, "{}", spans.len());
+    let mut errors = 0;
+    for (i, j) in spans {
+        for bad in [
+            "1e308",
+            "-1e308",
+            "0",
+            "NaN",
+            "-0.000001",
+            "1e-300",
+            "99999999",
+        ] {
+            let t = format!("{}{bad}{}", &good[..i], &good[j..]);
+            match parse_landxml_alignment(path, &t, None, None) {
+                Ok(a) => assert!(a.alignment.length().is_finite() && a.alignment.length() > 0.0),
+                Err(e) => {
+                    errors += 1;
+                    assert!(e.to_string().starts_with("hostile.xml:"), "{e}");
+                }
+            }
+        }
+    }
+    assert!(errors > 100, "{errors}");
+}

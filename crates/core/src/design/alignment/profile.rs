@@ -165,6 +165,10 @@ impl Segment {
     }
 }
 
+/// Tightest vertical curve, m (as a plan curve's radius): bounds how finely the
+/// alignment is cut into pieces.
+const MIN_VERTICAL_RADIUS_M: f64 = 5.0;
+
 /// Largest grade angle a profile may have, rad (±35°, as a TOML element's gradient).
 const MAX_GRADE: f64 = 0.61;
 
@@ -228,6 +232,16 @@ pub(super) fn segments(field: &str, pvis: &[Pvi], h_end: f64) -> Result<Vec<Segm
                 if !(l.is_finite() && l > 0.0) {
                     return Err(err(i, format!("parabola length {l} m: must be > 0")));
                 }
+                if l < MIN_VERTICAL_RADIUS_M * (g2 - g1).abs() {
+                    return Err(err(
+                        i,
+                        format!(
+                            "a parabola of {l} m for a grade change of {:.2} % bends on a radius of {:.2} m: at least {MIN_VERTICAL_RADIUS_M} m",
+                            (g2 - g1) * 100.0,
+                            l / (g2 - g1).abs()
+                        ),
+                    ));
+                }
                 let h0 = p.h_m - l / 2.0;
                 curves.push((
                     i,
@@ -241,8 +255,11 @@ pub(super) fn segments(field: &str, pvis: &[Pvi], h_end: f64) -> Result<Vec<Segm
                 ));
             }
             VerticalCurve::Circle { radius_m: r } => {
-                if !(r.is_finite() && r > 0.0) {
-                    return Err(err(i, format!("circular curve radius {r} m: must be > 0")));
+                if !(r.is_finite() && r >= MIN_VERTICAL_RADIUS_M) {
+                    return Err(err(
+                        i,
+                        format!("circular curve radius {r} m: must be at least {MIN_VERTICAL_RADIUS_M} m"),
+                    ));
                 }
                 let (t1, t2) = (g1.atan(), g2.atan());
                 let d = t2 - t1;
