@@ -17,11 +17,15 @@
 //!   [`read_mcap_scans`]; ROS 2 messages (CDR), rmw_zenoh keys and MCAP logs for
 //!   `cutmap live`: [`ros2`].
 //!
+//! Besides points: LandXML 1.2 alignments (a survey office's design geometry) through
+//! `roxmltree`: [`landxml`], with its own error ([`landxml::LandXmlError`]) naming the
+//! file, the element and its line; the design file reads them (`[alignment] file`).
+//!
 //! Large files are streamed with [`read_points_chunked`] (bounded memory for PLY, PCD
 //! ascii/binary, XYZ, polar and LAS/LAZ). Fuzzing and in-memory use go through
 //! [`read_points_from_bytes`].
 //!
-//! All errors are [`IoError`]; no input can make these functions panic, and no reader
+//! The point readers' errors are [`IoError`]; no input can make these functions panic, and no reader
 //! allocates what a header merely claims before the file shows it holds that much.
 
 #![forbid(unsafe_code)]

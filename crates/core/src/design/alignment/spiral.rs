@@ -69,9 +69,11 @@ pub(crate) fn plan_offset(k0: f64, kd: f64, u: f64) -> [f64; 2] {
         if k0 == 0.0 {
             return [u, 0.0];
         }
+        // 1 − cos a = 2 sin²(a/2): no cancellation on flat arcs.
         let r = 1.0 / k0;
-        let (s, c) = (k0 * u).sin_cos();
-        return [r * s, r * (1.0 - c)];
+        let a = k0 * u;
+        let h = (0.5 * a).sin();
+        return [r * a.sin(), 2.0 * r * h * h];
     }
     let kmax = k0.abs().max((k0 + kd * u).abs());
     let panels = ((kmax * u.abs()) / PANEL_RATE).ceil().clamp(1.0, 1.0e6) as usize;
