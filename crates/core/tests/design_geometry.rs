@@ -425,3 +425,28 @@ proptest! {
         prop_assert_eq!(a.locate(p), a.locate_brute(p));
     }
 }
+
+#[test]
+fn profile_height_on_a_curve_spanning_the_start() {
+    // A parabola from h = −20 to +20 (PVI at 0): the height at h = 0 is on the curve,
+    // z_pvi + (g2 − g1)·L/8 below the PVI for a crest.
+    let pvis = [
+        Pvi {
+            h_m: -50.0,
+            z_m: 9.0,
+            curve: None,
+        },
+        Pvi {
+            h_m: 0.0,
+            z_m: 10.0,
+            curve: Some(VerticalCurve::Parabola { length_m: 40.0 }),
+        },
+        Pvi {
+            h_m: 50.0,
+            z_m: 9.0,
+            curve: None,
+        },
+    ];
+    let z = cutmap_core::design::profile_height_at(&pvis, 0.0).unwrap();
+    assert!((z - (10.0 - 0.04 * 40.0 / 8.0)).abs() < 1e-12, "{z}");
+}

@@ -892,9 +892,10 @@ fn read_profile(
     }
     let list: Vec<Pvi> = pvis.iter().map(|p| p.2).collect();
     let at = pvis.iter().map(|p| (ctx.line(p.0), p.1.clone())).collect();
-    let z0 = match list.as_slice() {
+    // The opening point's height: on a vertical curve if one spans h = 0.
+    let z0 = cutmap_core::design::profile_height_at(&list, 0.0).unwrap_or(match list.as_slice() {
         [a, b, ..] => a.z_m + (b.z_m - a.z_m) / (b.h_m - a.h_m) * (0.0 - a.h_m),
         _ => 0.0,
-    };
+    });
     Ok((Some(list), at, pa.attribute("name").map(str::to_string), z0))
 }

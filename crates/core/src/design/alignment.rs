@@ -16,7 +16,7 @@ use crate::error::{positive, within, CoreError, Result};
 use crate::frames::{Point, Roadway};
 use geometry::{Horizontal, Piece};
 pub use geometry::{PlanElement, StationEquation, Stationing};
-pub use profile::{Pvi, VerticalCurve, PROFILE_SHORT_M};
+pub use profile::{profile_height_at, Pvi, VerticalCurve, PROFILE_SHORT_M};
 pub use spiral::fresnel;
 use station_index::StationIndex;
 

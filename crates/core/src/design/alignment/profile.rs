@@ -41,6 +41,14 @@ pub struct Pvi {
 /// continued along its end grade (exported files round the first PVI's station).
 pub const PROFILE_SHORT_M: f64 = 0.01;
 
+/// The profile's height at horizontal distance `h` (on its vertical curves where they
+/// are), m; `None` if the PVIs do not form a profile reaching `h`.
+pub fn profile_height_at(pvis: &[Pvi], h: f64) -> Option<f64> {
+    let segs = segments("profile", pvis, h.max(0.0)).ok()?;
+    let i = segs.partition_point(|s| s.h0 <= h).checked_sub(1)?;
+    (h <= segs[i].h1 + 1e-9).then(|| segs[i].z_at(h))
+}
+
 /// The shape of a stretch of profile, relative to its start (u = 0, z = 0).
 #[derive(Clone, Copy, Debug)]
 pub(super) enum Vertical {
