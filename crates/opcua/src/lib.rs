@@ -154,6 +154,12 @@ impl Controller {
                 endpoint(SecurityPolicy::None, MessageSecurityMode::None),
             );
         }
+        // Every value is set when the live state is written (a few times a second), so a
+        // client asking for a sampling interval of 0 gets each change as it is set. With
+        // the library's floor of 100 ms, a change within 100 ms of the one before is held
+        // for a later tick, and a test client that saw the plan's phase go to `sent` by
+        // reading it sometimes never got `sent` on its subscription.
+        b.limits_mut().subscriptions.min_sampling_interval_ms = 0.0;
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
             .max_blocking_threads(2)
