@@ -155,10 +155,8 @@ impl Controller {
             );
         }
         // Every value is set when the live state is written (a few times a second), so a
-        // client asking for a sampling interval of 0 gets each change as it is set. With
-        // the library's floor of 100 ms, a change within 100 ms of the one before is held
-        // for a later tick, and a test client that saw the plan's phase go to `sent` by
-        // reading it sometimes never got `sent` on its subscription.
+        // client asking for a sampling interval of 0 gets each change as it is set; one
+        // asking for more gets the held changes from the sampler (`Nodes::resample`).
         b.limits_mut().subscriptions.min_sampling_interval_ms = 0.0;
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
@@ -190,12 +188,15 @@ impl Controller {
             .spawn(move || {
                 rt.block_on(async move {
                     let token = h2.token().clone();
-                    let watch = tokio::spawn(watchdog(n2, hb, handler, token.clone(), rejected));
+                    let watch =
+                        tokio::spawn(watchdog(n2.clone(), hb, handler, token.clone(), rejected));
+                    let sample = tokio::spawn(sampler(n2, token.clone()));
                     if let Err(e) = server.run_with(listener).await {
                         tracing::error!(target: "cutmap::opcua", "the OPC UA server stopped: {e}");
                     }
                     token.cancel();
                     let _ = watch.await;
+                    let _ = sample.await;
                 });
             })
             .context("cannot start the OPC UA thread")?;
@@ -272,6 +273,26 @@ fn prune_rejected(dir: &std::path::Path) {
         let _ = std::fs::remove_file(p);
     }
     tracing::warn!(target: "cutmap::opcua", "{n} older rejected client certificates deleted from {} (kept {KEEP_REJECTED})", dir.display());
+}
+
+/// How often every variable is sampled for the subscriptions (`Nodes::resample`).
+pub const SAMPLE_PERIOD: Duration = Duration::from_millis(25);
+
+/// Samples every variable each [`SAMPLE_PERIOD`] until the server stops.
+async fn sampler(
+    nodes: Arc<InMemoryNodeManager<Nodes>>,
+    token: tokio_util::sync::CancellationToken,
+) {
+    let ids = nodes.inner().variable_ids();
+    let mut tick = tokio::time::interval(SAMPLE_PERIOD);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tokio::select! {
+            _ = token.cancelled() => return,
+            _ = tick.tick() => {}
+        }
+        nodes.inner().resample(&nodes.address_space().read(), &ids);
+    }
 }
 
 /// Watches the heartbeat (every 100 ms) and tells the handler and the model.

@@ -165,8 +165,40 @@ impl Nodes {
                 changed.push((id, AttributeId::Value));
             }
         }
+        self.notify(space, changed.into_iter());
+    }
+
+    /// Every variable of the model, for [`Nodes::resample`].
+    pub(crate) fn variable_ids(&self) -> Vec<NodeId> {
+        VARIABLES
+            .iter()
+            .map(|v| self.var_id(v.folder, v.name))
+            .collect()
+    }
+
+    /// Samples `ids` again (their values unchanged), so that a change a subscription held
+    /// back reaches it.
+    ///
+    /// Why: a monitored item with a sampling interval above 0 (asyncua's default is 50 ms)
+    /// holds a change that comes within the interval of the one before until its time is
+    /// due. async-opcua 0.19 ticks an item only while it is in the subscription's set of
+    /// notified items, and a tick before the held change is due takes it out of that set
+    /// (`subscription.rs`, `tick_monitored_items`): the change then waited for the next
+    /// one, and the queue of one dropped it. A plan's phase that went `approved` → `sent`
+    /// within 50 ms showed `approved` to such a client until the heartbeat withdrew the
+    /// plan. Each sample puts an item holding a change back in the set, so it goes out on
+    /// the first tick after it is due; an unchanged value sends nothing.
+    pub(crate) fn resample(&self, space: &AddressSpace, ids: &[NodeId]) {
+        self.notify(space, ids.iter().map(|id| (id, AttributeId::Value)));
+    }
+
+    fn notify<'a>(
+        &self,
+        space: &AddressSpace,
+        ids: impl Iterator<Item = (&'a NodeId, AttributeId)>,
+    ) {
         self.subscriptions
-            .maybe_notify(changed.into_iter(), |id, attribute, range, encoding| {
+            .maybe_notify(ids, |id, attribute, range, encoding| {
                 space.find(id)?.as_node().get_attribute(
                     TimestampsToReturn::Both,
                     attribute,

@@ -260,6 +260,16 @@ async def main():
 
     sub = await c.create_subscription(100, Handler())
     await sub.subscribe_data_change(node(c, "Cutmap.Plan.Phase"))
+    # And an HMI sampling once a second: a change held for its sample must still come
+    # (async-opcua 0.19 alone lost one that came within the interval of the one before).
+    slow_phases = []
+
+    class SlowHandler:
+        def datachange_notification(self, n, val, data):
+            slow_phases.append(val)
+
+    slow = await c.create_subscription(100, SlowHandler())
+    await slow.subscribe_data_change(node(c, "Cutmap.Plan.Phase"), sampling_interval=1000)
 
     # 11. RequestPlan → a new plan from the current map and these strokes.
     msg = await cutmap.call_method(ua.QualifiedName("RequestPlan", ns))
@@ -349,6 +359,13 @@ async def main():
     await asyncio.sleep(0.3)
     summary["phases_seen"] = phases
     assert ("sent" in phases or not here) and "withdrawn" in phases, phases
+    # The slow one: the phases in order (some coalesced), ending with the current one.
+    deadline = time.time() + 5
+    while slow_phases[-1:] != ["withdrawn"] and time.time() < deadline:
+        await asyncio.sleep(0.1)
+    summary["slow_phases_seen"] = slow_phases
+    assert slow_phases[-1:] == ["withdrawn"], slow_phases
+    assert "sent" in slow_phases or not here, slow_phases
     hb_task.cancel()
     await c.disconnect()
 
