@@ -111,6 +111,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         enabled: !a.no_pictures,
         points: before_points.as_ref(),
         caption: "before compensation",
+        range_m: None,
     };
     write_outputs(
         &out.join("before"),
@@ -189,6 +190,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         enabled: !a.no_pictures,
         points: after_points.as_ref(),
         caption: "after compensation",
+        range_m: None,
     };
     write_outputs(
         &out.join("after"),
@@ -247,7 +249,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     };
     cutmap_io::report::write_json_with_run_id(&out.join("summary.json"), &run_id, &summary)?;
     if !a.no_pictures {
-        crate::report::write_commands_picture(out, &all_commands, "all compensation rounds")?;
+        crate::report::write_commands_picture(out, &all_commands, &[], "all compensation rounds")?;
         let name = od
             .out()
             .file_name()

@@ -87,6 +87,7 @@ pub fn run(a: &DetectArgs) -> Result<Report> {
         enabled: !a.no_pictures,
         points: m.points.as_ref(),
         caption: "",
+        range_m: None,
     };
     let run_id = outputs::detect_run_id(od.path(), a)?;
     write_outputs(od.path(), &m.detector, &report, &cells, &pics, &run_id)?;

@@ -8,6 +8,7 @@ use cutmap_core::plan::{
     Command, MachineModel, Plan, PlanConfig, PlanTargets, SafetyChecks, StationConfig,
     StationsPlan,
 };
+use cutmap_render::commands::TimeMark;
 
 use cutmap_io::manifest::RunId;
 
@@ -132,17 +133,18 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         enabled: !a.detect.no_pictures,
         points: m.points.as_ref(),
         caption: "",
+        range_m: None,
     };
     write_outputs(out, &m.detector, &report, &cells, &pics, &run_id)?;
     print_summary(&report);
-    let (checks, commands) = match &outcome {
+    let (checks, commands, trams) = match &outcome {
         Outcome::One(p, c) => {
             print_plan(p);
-            (c, p.commands.clone())
+            (c, p.commands.clone(), Vec::new())
         }
         Outcome::Stations(sp, c) => {
             print_stations(sp);
-            (c, all_commands(sp))
+            (c, all_commands(sp), tram_marks(sp))
         }
     };
     println!(
@@ -157,7 +159,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
             Outcome::Stations(sp, _) => write_stations_plan(out, sp, &run_id)?,
         }
         if !a.detect.no_pictures {
-            crate::report::write_commands_picture(out, &commands, "")?;
+            crate::report::write_commands_picture(out, &commands, &trams, "")?;
         }
     }
     crate::outputs::commit(od, &run_id, "plan")?;
@@ -185,6 +187,19 @@ fn all_commands(sp: &StationsPlan) -> Vec<Command> {
         }
     }
     out
+}
+
+/// The tramming of `sp` for the command plot: from leaving a station to arriving at the
+/// next, numbered as [`print_stations`] numbers them.
+pub fn tram_marks(sp: &StationsPlan) -> Vec<TimeMark> {
+    sp.trams
+        .iter()
+        .map(|t| TimeMark {
+            start_s: t.arrive_s - t.time_s,
+            end_s: t.arrive_s,
+            label: format!("tram {:.2} m → station {}", t.distance_m, t.to_station),
+        })
+        .collect()
 }
 
 /// Prints the stations, each station's plan, and the summary line.

@@ -9,7 +9,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use cutmap_core::classes::ClassifiedCell;
 use cutmap_core::engine::{Report, RoadwayMap};
 use cutmap_core::plan::Command;
-use cutmap_render::commands::{render_commands, COMMANDS_SIZE};
+use cutmap_render::commands::{render_commands, TimeMark, COMMANDS_SIZE};
 use cutmap_render::section::{
     default_stations, render_section, section_file_name, PointSample, SectionGeometry,
     SectionInput, SECTION_SIZE,
@@ -28,6 +28,9 @@ pub struct Pictures<'a> {
     pub points: Option<&'a PointSample>,
     /// Caption put before each title (e.g. "before compensation"), or empty.
     pub caption: &'a str,
+    /// The unrolled map's colour bar, ± m: `None` for the map's own
+    /// ([`cutmap_render::unrolled::colour_range`]); maps to be compared share one.
+    pub range_m: Option<f64>,
 }
 
 impl Pictures<'_> {
@@ -99,6 +102,7 @@ pub fn write_detect_pictures(
                 columns: &columns,
                 face_chainage_m: report.face_chainage_m,
                 caption: pics.caption,
+                range_m: pics.range_m,
             },
             UNROLLED_SIZE,
         )?;
@@ -128,11 +132,16 @@ pub fn write_detect_pictures(
 
 /// Writes `commands.png` (θ1, θ2, d and the strokes over time) into `out`, if there are
 /// commands.
-pub fn write_commands_picture(out: &Path, commands: &[Command], caption: &str) -> Result<()> {
+pub fn write_commands_picture(
+    out: &Path,
+    commands: &[Command],
+    trams: &[TimeMark],
+    caption: &str,
+) -> Result<()> {
     if commands.is_empty() {
         return Ok(());
     }
-    let plot = render_commands(commands, caption, COMMANDS_SIZE)?;
+    let plot = render_commands(commands, trams, caption, COMMANDS_SIZE)?;
     plot.image.save_png(&out.join("commands.png"))?;
     Ok(())
 }

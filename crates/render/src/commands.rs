@@ -1,6 +1,7 @@
 //! The command plot (the paper's Fig. 14): the cutting-head setpoints θ1 (slewing,
 //! positive left), θ2 (lifting, positive up), the telescopic extension d and the four
-//! cylinder strokes over time, from the plan's [`Command`]s.
+//! cylinder strokes over time, from the plan's [`Command`]s, with the machine's tramming
+//! between stations shaded across the panels ([`TimeMark`]).
 
 use cutmap_core::plan::Command;
 use plotters::prelude::*;
@@ -24,6 +25,24 @@ pub struct CommandsPlot {
     pub strokes: PixelMap,
 }
 
+/// Colour of a tramming band.
+pub const TRAM_COLOUR: [u8; 3] = [255, 224, 150];
+/// Colour of the line where the machine arrives at a station.
+pub const STATION_COLOUR: [u8; 3] = [120, 90, 20];
+
+/// A span of the plan's time when the boom does not cut: the machine trams from `start_s`
+/// to `end_s` (equal: a station change with no tram time) and cuts from a new station
+/// after; `label` names it (e.g. "tram 1.50 m → station 2"), written from its start.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TimeMark {
+    /// When the tram starts, s.
+    pub start_s: f64,
+    /// When the machine is at its new station, s.
+    pub end_s: f64,
+    /// What is written at the top of the first panel.
+    pub label: String,
+}
+
 type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
 
 fn range(series: &[Series<'_>]) -> (f64, f64) {
@@ -41,18 +60,30 @@ fn range(series: &[Series<'_>]) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-/// Draws the commands, `size` pixels. `caption` goes before the title (or empty).
+/// Draws the commands and the tramming `marks`, `size` pixels. `caption` goes before the
+/// title (or empty).
 pub fn render_commands(
     commands: &[Command],
+    marks: &[TimeMark],
     caption: &str,
     size: (u32, u32),
 ) -> Result<CommandsPlot> {
     if commands.is_empty() {
         return Err(RenderError::Empty("no commands to plot".into()));
     }
+    if let Some(m) = marks
+        .iter()
+        .find(|m| !(m.start_s.is_finite() && m.end_s.is_finite() && m.start_s <= m.end_s))
+    {
+        return Err(RenderError::Draw(format!(
+            "tram mark '{}' from {} s to {} s: expected finite times, start <= end",
+            m.label, m.start_s, m.end_s
+        )));
+    }
     let t_end = commands
         .iter()
         .map(|c| c.time_s)
+        .chain(marks.iter().map(|m| m.end_s))
         .fold(0.0, f64::max)
         .max(1e-3);
     let pts = |f: &dyn Fn(&Command) -> f64| -> Vec<(f64, f64)> {
@@ -148,6 +179,33 @@ pub fn render_commands(
                 mesh.x_desc("time (s)");
             }
             mesh.draw().map_err(draw_err)?;
+            let [r, g, b] = TRAM_COLOUR;
+            chart
+                .draw_series(marks.iter().filter(|m| m.end_s > m.start_s).map(|m| {
+                    Rectangle::new([(m.start_s, y0), (m.end_s, y1)], RGBColor(r, g, b).filled())
+                }))
+                .map_err(draw_err)?;
+            let [r, g, b] = STATION_COLOUR;
+            chart
+                .draw_series(marks.iter().map(|m| {
+                    PathElement::new(
+                        vec![(m.end_s, y0), (m.end_s, y1)],
+                        RGBColor(r, g, b).stroke_width(1),
+                    )
+                }))
+                .map_err(draw_err)?;
+            if k == 0 {
+                let top = y1 - (y1 - y0) * 0.02;
+                chart
+                    .draw_series(marks.iter().map(|m| {
+                        Text::new(
+                            m.label.clone(),
+                            (m.start_s, top),
+                            ("sans-serif", 12).into_font().color(&RGBColor(r, g, b)),
+                        )
+                    }))
+                    .map_err(draw_err)?;
+            }
             for (name, colour, v) in series {
                 let c = *colour;
                 chart

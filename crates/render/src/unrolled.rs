@@ -37,6 +37,29 @@ pub struct UnrolledInput<'a> {
     pub face_chainage_m: Option<f64>,
     /// A caption put before the title, or empty.
     pub caption: &'a str,
+    /// The colour bar's half range, m: `None` for [`colour_range`] of these columns. Two
+    /// maps to be compared (before and after a re-cut) take the same value.
+    pub range_m: Option<f64>,
+}
+
+/// The colour bar's half range for `columns` of `design`: twice the largest tolerance or
+/// the 98th percentile of |δ|, whichever is larger, at least 5 cm, rounded up to 5 cm.
+/// For one scale over several maps, take the largest of theirs.
+pub fn colour_range(design: &Design, columns: &[Column]) -> f64 {
+    let t = design.tolerance;
+    let tmax = t
+        .over_m
+        .max(t.under_m)
+        .max(t.floor_over_m)
+        .max(t.floor_under_m);
+    let mut mags: Vec<f64> = columns.iter().map(|c| c.delta.abs()).collect();
+    mags.sort_by(f64::total_cmp);
+    let p98 = mags
+        .get(((mags.len().max(1) - 1) as f64 * 0.98) as usize)
+        .copied()
+        .unwrap_or(0.0);
+    let r = (2.0 * tmax).max(p98).max(0.05);
+    (r / 0.05).ceil() * 0.05
 }
 
 /// A drawn unrolled map with its pixel mapping.
@@ -107,17 +130,14 @@ pub fn render_unrolled(input: &UnrolledInput<'_>, size: (u32, u32)) -> Result<Un
     let i1 = cols.iter().map(|c| c.i).max().unwrap_or(0);
     let (s0, s1) = (i0 as f64 * e1, (i1 + 1) as f64 * e1);
     let t = input.design.tolerance;
-    let tmax = t
-        .over_m
-        .max(t.under_m)
-        .max(t.floor_over_m)
-        .max(t.floor_under_m);
-    let mut mags: Vec<f64> = cols.iter().map(|c| c.delta.abs()).collect();
-    mags.sort_by(f64::total_cmp);
-    let p98 = mags[((mags.len() - 1) as f64 * 0.98) as usize];
-    let range = {
-        let r = (2.0 * tmax).max(p98).max(0.05);
-        (r / 0.05).ceil() * 0.05
+    let range = match input.range_m {
+        Some(r) if r.is_finite() && r > 0.0 => r,
+        Some(r) => {
+            return Err(RenderError::Draw(format!(
+                "colour range {r} m: expected a positive number"
+            )))
+        }
+        None => colour_range(input.design, cols),
     };
 
     // Surfaces along u: runs of the same name.

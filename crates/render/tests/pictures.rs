@@ -17,15 +17,19 @@ use cutmap_core::frames::{Cloud, Roadway};
 use cutmap_core::kinematics::CylinderStrokes;
 use cutmap_core::plan::{Command, CommandKind};
 use cutmap_core::raster::CellSize;
-use cutmap_render::commands::{render_commands, COMMANDS_SIZE};
+use cutmap_render::commands::{
+    render_commands, TimeMark, COMMANDS_SIZE, STATION_COLOUR, TRAM_COLOUR,
+};
 use cutmap_render::html::{page_from, render_html, FolderFiles, PartFiles, ReportPage};
 use cutmap_render::section::{
     default_stations, render_section, section_file_name, PointSample, SectionGeometry,
     SectionInput, SECTION_SIZE,
 };
-use cutmap_render::unrolled::{is_over_colour, is_under_colour, render_unrolled, UnrolledInput};
+use cutmap_render::unrolled::{
+    colour_range, delta_colour, is_over_colour, is_under_colour, render_unrolled, UnrolledInput,
+};
 use cutmap_render::view3d::{render_view3d, View3dInput, Viewpoint, VIEW3D_SIZE};
-use cutmap_render::{class_colour, Image, OUTLINE_COLOUR};
+use cutmap_render::{class_colour, Image, PixelMap, OUTLINE_COLOUR};
 
 const W: f64 = 4.5;
 const WALL: f64 = 2.0;
@@ -214,6 +218,7 @@ fn unrolled_map_shows_the_hump_at_its_chainage_and_outline_position() {
             columns: &columns,
             face_chainage_m: None,
             caption: "",
+            range_m: None,
         },
         (1400, 700),
     )
@@ -312,7 +317,7 @@ fn commands() -> Vec<Command> {
 #[test]
 fn command_plot_draws_theta1_where_it_is() {
     let cmds = commands();
-    let plot = render_commands(&cmds, "test", COMMANDS_SIZE).unwrap();
+    let plot = render_commands(&cmds, &[], "test", COMMANDS_SIZE).unwrap();
     keep("commands.png", &plot.image);
     assert_eq!((plot.image.width, plot.image.height), COMMANDS_SIZE);
     // θ1's line (red) passes through its setpoints.
@@ -327,7 +332,134 @@ fn command_plot_draws_theta1_where_it_is() {
     let c = &cmds[20];
     let px = plot.extension.to_pixel(c.time_s, c.d_m);
     assert!(near_colour(&plot.image, px, [44, 160, 44], 2));
-    assert!(render_commands(&[], "", COMMANDS_SIZE).is_err());
+    assert!(render_commands(&[], &[], "", COMMANDS_SIZE).is_err());
+}
+
+#[test]
+fn command_plot_shades_the_tramming_across_its_panels() {
+    let cmds = commands();
+    let last = cmds.last().unwrap().time_s;
+    let marks = [
+        TimeMark {
+            start_s: 20.0,
+            end_s: 27.0,
+            label: "tram 0.50 m → station 2".into(),
+        },
+        // A tram after the last setpoint: the time axis runs on to it.
+        TimeMark {
+            start_s: last + 2.0,
+            end_s: last + 12.0,
+            label: "tram → station 3".into(),
+        },
+    ];
+    let plot = render_commands(&cmds, &marks, "", COMMANDS_SIZE).unwrap();
+    keep("commands_tram.png", &plot.image);
+    let shaded = |map: &PixelMap, t: f64| {
+        let r = map.data_range().1;
+        let (y0, y1) = (r.start, r.end);
+        // Of 11 heights in the panel's lower part (the legend is at the upper right), the
+        // lines cover a few at most.
+        (1..12)
+            .filter(|k| {
+                let px = map.to_pixel(t, y0 + (y1 - y0) * *k as f64 / 20.0);
+                plot.image.pixel(px.0, px.1) == Some(TRAM_COLOUR)
+            })
+            .count()
+    };
+    for (name, map) in [
+        ("angles", &plot.angles),
+        ("extension", &plot.extension),
+        ("strokes", &plot.strokes),
+    ] {
+        assert!(shaded(map, 23.5) >= 8, "{name}: inside the first tram");
+        assert!(
+            shaded(map, last + 7.0) >= 8,
+            "{name}: the tram after the end"
+        );
+        assert_eq!(shaded(map, 10.0), 0, "{name}: while cutting");
+        assert!(map.data_range().0.end >= last + 12.0, "{name}: the axis");
+    }
+    // The arrival at the station is a line.
+    let ys = plot.angles.data_range().1;
+    let px = plot.angles.to_pixel(27.0, (ys.start + ys.end) / 2.0);
+    assert!(near_colour(&plot.image, px, STATION_COLOUR, 1));
+    let bad = TimeMark {
+        start_s: 5.0,
+        end_s: 4.0,
+        label: "backwards".into(),
+    };
+    let e = render_commands(&cmds, &[bad], "", COMMANDS_SIZE).unwrap_err();
+    assert!(e.to_string().contains("backwards"), "{e}");
+}
+
+#[test]
+fn unrolled_maps_drawn_on_one_scale_colour_a_deviation_alike() {
+    let f = fixture();
+    let columns = f.det.columns();
+    let auto = colour_range(&f.design, &columns);
+    let t = f.design.tolerance;
+    assert!(auto >= 2.0 * t.over_m.max(t.under_m) - 1e-12, "{auto}");
+    assert!(
+        ((auto / 0.05) - (auto / 0.05).round()).abs() < 1e-9,
+        "{auto}"
+    );
+    let draw = |range_m| {
+        render_unrolled(
+            &UnrolledInput {
+                design: &f.design,
+                grid: f.det.grid(),
+                columns: &columns,
+                face_chainage_m: None,
+                caption: "",
+                range_m,
+            },
+            (1400, 700),
+        )
+        .unwrap()
+    };
+    let own = draw(None);
+    assert_eq!(own.range_m, auto);
+    let wide = draw(Some(4.0 * auto));
+    assert_eq!(wide.range_m, 4.0 * auto);
+    // The deepest column: drawn in the colour of its δ on each plot's own bar.
+    let c = columns
+        .iter()
+        .max_by(|a, b| a.delta.abs().total_cmp(&b.delta.abs()))
+        .unwrap();
+    let e = f.det.grid().cell().along;
+    let (s, u) = (
+        (c.i as f64 + 0.5) * e,
+        (c.u_bin as f64 + 0.5) * f.det.grid().u_bin_m(),
+    );
+    for (plot, r) in [(&own, auto), (&wide, 4.0 * auto)] {
+        let px = plot.map.to_pixel(s, u);
+        assert!(
+            near_colour(&plot.image, px, delta_colour(c.delta, r), 1),
+            "δ {} on ±{r}: {:?}",
+            c.delta,
+            plot.image.pixel(px.0, px.1)
+        );
+    }
+    // And the two scales tell apart: the wide plot's pixel is not the own scale's colour.
+    let px = wide.map.to_pixel(s, u);
+    assert!(!near_colour(
+        &wide.image,
+        px,
+        delta_colour(c.delta, auto),
+        0
+    ));
+    let bad = render_unrolled(
+        &UnrolledInput {
+            design: &f.design,
+            grid: f.det.grid(),
+            columns: &columns,
+            face_chainage_m: None,
+            caption: "",
+            range_m: Some(0.0),
+        },
+        (700, 350),
+    );
+    assert!(bad.is_err());
 }
 
 /// Writes a detect-like output folder with report.json and the pictures.
@@ -374,12 +506,13 @@ fn write_folder(dir: &Path) {
             columns: &columns,
             face_chainage_m: None,
             caption: "",
+            range_m: None,
         },
         (700, 350),
     )
     .unwrap();
     plot.image.save_png(&dir.join("unrolled.png")).unwrap();
-    let plot = render_commands(&commands(), "", (600, 450)).unwrap();
+    let plot = render_commands(&commands(), &[], "", (600, 450)).unwrap();
     plot.image.save_png(&dir.join("commands.png")).unwrap();
 }
 
