@@ -44,6 +44,14 @@ pub enum Command {
     /// Write the digital twin's scans (lidar frame, PLY and LAS) with the scan list of
     /// their measured poses, the design and the machine file, ready for `cutmap detect`.
     Simulate(SimulateArgs),
+    /// Compare two surveys of one roadway: how the as-built surface changed between them
+    /// (a sprayed layer's thickness, convergence, spalling), per column and per section.
+    ///
+    /// Each of --before and --after is a map saved by `cutmap detect` (its --out folder or
+    /// the map.cutmap in it) or scan files, all of the same --design. Writes
+    /// compare.json, change_sections.csv, changes.csv, change.png and the two maps
+    /// (before/map.cutmap, after/map.cutmap) into --out.
+    Compare(CompareArgs),
     /// Write one self-contained HTML report (DIR/report.html) from an output folder of
     /// detect, plan or demo: the summary, the per-section table and the pictures inlined.
     Report(ReportArgs),
@@ -70,6 +78,46 @@ pub struct ReportArgs {
     /// sub-folders that do).
     #[arg(value_name = "DIR")]
     pub dir: PathBuf,
+}
+
+/// Flags of `cutmap compare`.
+#[derive(Args, Debug)]
+pub struct CompareArgs {
+    /// The roadway's design file (both surveys are of it).
+    #[arg(long, value_name = "DESIGN.toml")]
+    pub design: PathBuf,
+    /// Output folder.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// The first survey: a saved map (a `cutmap detect` output folder, or its map.cutmap)
+    /// or scan files.
+    #[arg(long, value_name = "MAP|SCAN", num_args = 1.., required = true)]
+    pub before: Vec<PathBuf>,
+    /// The second survey, as --before.
+    #[arg(long, value_name = "MAP|SCAN", num_args = 1.., required = true)]
+    pub after: Vec<PathBuf>,
+    /// Which frame scan files are in (maps are in the roadway's).
+    #[arg(long, value_enum, default_value_t = ScanFrame::Roadway)]
+    pub frame: ScanFrame,
+    /// |Δ| from which a column counts as changed, m (half a layer's thickness gives its
+    /// area unbiased).
+    #[arg(long, value_name = "M", default_value_t = 0.01)]
+    pub threshold: f64,
+    /// Cell edge, m, as the maps were made (default: the design's).
+    #[arg(long, value_name = "M")]
+    pub cell: Option<f64>,
+    /// Hits a cell needs, as the maps were made (default: the design's).
+    #[arg(long, value_name = "N")]
+    pub min_hits: Option<u32>,
+    /// Face, as the maps were made: auto, none or a chainage (default: the design's).
+    #[arg(long, value_name = "auto|none|M")]
+    pub face: Option<String>,
+    /// Length of the section windows, m (default: the design's).
+    #[arg(long, value_name = "M")]
+    pub section_step: Option<f64>,
+    /// Write no change.png.
+    #[arg(long)]
+    pub no_pictures: bool,
 }
 
 /// Flags of `cutmap simulate`.

@@ -107,6 +107,11 @@ pub fn run(a: &DetectArgs) -> Result<Report> {
 /// run starts from a saved map and skips the scans already in it. Inputs inside `--out`
 /// are refused.
 pub fn build(a: &DetectArgs, od: &OutDir) -> Result<Mapped> {
+    build_into(a, od, od.path())
+}
+
+/// [`build`], the map saved in `save_dir` (a folder inside the staging folder).
+pub fn build_into(a: &DetectArgs, od: &OutDir, save_dir: &Path) -> Result<Mapped> {
     outputs::refuse_inputs_inside(od, a)?;
     let what = format!("reading and checking the design {}", a.design.display());
     let cfg = crate::prepare::announced(&what, || load_design(&a.design))?;
@@ -148,7 +153,7 @@ pub fn build(a: &DetectArgs, od: &OutDir) -> Result<Mapped> {
             list,
         },
         machine_file: a.machine.clone(),
-        save_dir: od.path().to_path_buf(),
+        save_dir: save_dir.to_path_buf(),
         resume,
     };
     let mut shown = Shown {

@@ -4,6 +4,7 @@
 #![forbid(unsafe_code)]
 
 mod args;
+mod compare;
 mod demo;
 mod demo_summary;
 mod detect;
@@ -28,6 +29,7 @@ fn main() -> ExitCode {
         args::Command::Plan(a) => plan::run(&a),
         args::Command::Demo(a) => demo::run(&a),
         args::Command::Simulate(a) => simulate::run(&a),
+        args::Command::Compare(a) => compare::run(&a),
         args::Command::Report(a) => report::run(&a),
         args::Command::Live(a) => live::run(&a),
     };

@@ -14,7 +14,7 @@ use cutmap_render::section::{
     default_stations, render_section, section_file_name, PointSample, SectionGeometry,
     SectionInput, SECTION_SIZE,
 };
-use cutmap_render::unrolled::{render_unrolled, UnrolledInput, UNROLLED_SIZE};
+use cutmap_render::unrolled::{render_unrolled, Quantity, UnrolledInput, UNROLLED_SIZE};
 use cutmap_render::view3d::{render_view3d, View3dInput, Viewpoint, VIEW3D_SIZE};
 
 use crate::args::ReportArgs;
@@ -103,6 +103,7 @@ pub fn write_detect_pictures(
                 face_chainage_m: report.face_chainage_m,
                 caption: pics.caption,
                 range_m: pics.range_m,
+                quantity: Quantity::Deviation,
             },
             UNROLLED_SIZE,
         )?;

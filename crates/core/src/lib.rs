@@ -6,7 +6,8 @@
 //! their functional zone; the one map engine ([`engine`]) keeps every cell's occupancy
 //! and points, classifies it as under-excavated, over-excavated or within tolerance
 //! ([`classes`]) and measures the as-built surface; [`plan`] turns the rock left into
-//! cutting commands.
+//! cutting commands; [`compare`] measures how the as-built surface changed between two
+//! maps.
 //!
 //! This crate does no I/O: file formats live in `cutmap-io`, pictures in
 //! `cutmap-render`, the command line in `cutmap`.
@@ -43,6 +44,7 @@
 )]
 
 pub mod classes;
+pub mod compare;
 pub mod design;
 pub mod engine;
 mod error;

@@ -41,6 +41,7 @@
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
+mod change_csv;
 pub mod config;
 mod dxf_profile;
 mod e57io;
@@ -60,6 +61,7 @@ pub mod ros2;
 mod sink;
 mod text;
 
+pub use change_csv::{write_change_sections_csv, write_changes_csv};
 pub use dxf_profile::{
     read_dxf_profile, read_dxf_profile_from_bytes, DxfProfile, DxfRequest, DxfUnit, UnitSource,
     MAX_DXF_BYTES,

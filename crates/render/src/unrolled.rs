@@ -40,6 +40,23 @@ pub struct UnrolledInput<'a> {
     /// The colour bar's half range, m: `None` for [`colour_range`] of these columns. Two
     /// maps to be compared (before and after a re-cut) take the same value.
     pub range_m: Option<f64>,
+    /// What the columns' `delta` is.
+    pub quantity: Quantity,
+}
+
+/// What an unrolled map shows.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum Quantity {
+    /// δ of the as-built surface from the design outline; contours at the tolerance
+    /// (the columns' bands).
+    #[default]
+    Deviation,
+    /// Δ of the as-built surface between two surveys (`cutmap compare`), after − before;
+    /// contours at ±`threshold_m` (give the columns that band).
+    Change {
+        /// |Δ| from which a column counts as changed, m.
+        threshold_m: f64,
+    },
 }
 
 /// The colour bar's half range for `columns` of `design`: twice the largest tolerance or
@@ -52,6 +69,16 @@ pub fn colour_range(design: &Design, columns: &[Column]) -> f64 {
         .max(t.under_m)
         .max(t.floor_over_m)
         .max(t.floor_under_m);
+    range_over(tmax, columns)
+}
+
+/// The colour bar's half range for a change map: as [`colour_range`], with the change
+/// threshold for the tolerance.
+pub fn change_range(threshold_m: f64, columns: &[Column]) -> f64 {
+    range_over(threshold_m, columns)
+}
+
+fn range_over(tmax: f64, columns: &[Column]) -> f64 {
     let mut mags: Vec<f64> = columns.iter().map(|c| c.delta.abs()).collect();
     mags.sort_by(f64::total_cmp);
     let p98 = mags
@@ -137,7 +164,14 @@ pub fn render_unrolled(input: &UnrolledInput<'_>, size: (u32, u32)) -> Result<Un
                 "colour range {r} m: expected a positive number"
             )))
         }
-        None => colour_range(input.design, cols),
+        None => match input.quantity {
+            Quantity::Deviation => colour_range(input.design, cols),
+            Quantity::Change { threshold_m } => change_range(threshold_m, cols),
+        },
+    };
+    let change = match input.quantity {
+        Quantity::Deviation => None,
+        Quantity::Change { threshold_m } => Some(threshold_m),
     };
 
     // Surfaces along u: runs of the same name.
@@ -158,11 +192,16 @@ pub fn render_unrolled(input: &UnrolledInput<'_>, size: (u32, u32)) -> Result<Un
     let mut map = None;
     let image = draw_image(size.0, size.1, |root| {
         let title = format!(
-            "{}Unrolled deviation map: δ of the as-built surface from the design outline ({:.0} cm cells)",
+            "{}{} ({:.0} cm cells)",
             if input.caption.is_empty() {
                 String::new()
             } else {
                 format!("{} — ", input.caption)
+            },
+            if change.is_some() {
+                "Unrolled change map: Δ of the as-built surface, after − before"
+            } else {
+                "Unrolled deviation map: δ of the as-built surface from the design outline"
             },
             e1 * 100.0
         );
@@ -303,16 +342,36 @@ pub fn render_unrolled(input: &UnrolledInput<'_>, size: (u32, u32)) -> Result<Un
                 .map_err(draw_err)?;
             d += step;
         }
-        let mut marks = vec![
-            (-t.under_m, UNDER_CONTOUR_COLOUR),
-            (t.over_m, OVER_CONTOUR_COLOUR),
-        ];
-        if t.floor_under_m != t.under_m {
+        let mut marks = match change {
+            Some(thr) => vec![(-thr, UNDER_CONTOUR_COLOUR), (thr, OVER_CONTOUR_COLOUR)],
+            None => vec![
+                (-t.under_m, UNDER_CONTOUR_COLOUR),
+                (t.over_m, OVER_CONTOUR_COLOUR),
+            ],
+        };
+        if change.is_none() && t.floor_under_m != t.under_m {
             marks.push((-t.floor_under_m, UNDER_CONTOUR_COLOUR));
         }
-        if t.floor_over_m != t.over_m {
+        if change.is_none() && t.floor_over_m != t.over_m {
             marks.push((t.floor_over_m, OVER_CONTOUR_COLOUR));
         }
+        let (symbol, top, bottom, lo, hi) = if change.is_some() {
+            (
+                "Δ (m)",
+                "outward (more cut, spalling)",
+                "inward (a layer, convergence)",
+                "contour Δ = −threshold",
+                "contour Δ = +threshold",
+            )
+        } else {
+            (
+                "δ (m)",
+                "over (beyond outline)",
+                "under (rock left inside)",
+                "contour δ = −t_neg",
+                "contour δ = +t_pos",
+            )
+        };
         for (d, c) in marks {
             let py = to_py(d);
             root.draw(&PathElement::new(
@@ -322,25 +381,17 @@ pub fn render_unrolled(input: &UnrolledInput<'_>, size: (u32, u32)) -> Result<Un
             .map_err(draw_err)?;
         }
         let small = ("sans-serif", 13).into_font();
-        root.draw(&Text::new("δ (m)", (bx0 - 4, by0 - 42), ("sans-serif", 15)))
+        root.draw(&Text::new(symbol, (bx0 - 4, by0 - 42), ("sans-serif", 15)))
             .map_err(draw_err)?;
-        root.draw(&Text::new(
-            "over (beyond outline)",
-            (rx + 40, by0 - 20),
-            small.clone(),
-        ))
-        .map_err(draw_err)?;
-        root.draw(&Text::new(
-            "under (rock left inside)",
-            (rx + 34, by1 + 6),
-            small.clone(),
-        ))
-        .map_err(draw_err)?;
+        root.draw(&Text::new(top, (rx + 40, by0 - 20), small.clone()))
+            .map_err(draw_err)?;
+        root.draw(&Text::new(bottom, (rx + 34, by1 + 6), small.clone()))
+            .map_err(draw_err)?;
         // Legend of the lines.
         let ly = by1 + 36;
         for (k, (c, text)) in [
-            (UNDER_CONTOUR_COLOUR, "contour δ = −t_neg"),
-            (OVER_CONTOUR_COLOUR, "contour δ = +t_pos"),
+            (UNDER_CONTOUR_COLOUR, lo),
+            (OVER_CONTOUR_COLOUR, hi),
             (NO_DATA_COLOUR, "not observed"),
         ]
         .into_iter()

@@ -26,7 +26,8 @@ use cutmap_render::section::{
     SectionInput, SECTION_SIZE,
 };
 use cutmap_render::unrolled::{
-    colour_range, delta_colour, is_over_colour, is_under_colour, render_unrolled, UnrolledInput,
+    colour_range, delta_colour, is_over_colour, is_under_colour, render_unrolled, Quantity,
+    UnrolledInput,
 };
 use cutmap_render::view3d::{render_view3d, View3dInput, Viewpoint, VIEW3D_SIZE};
 use cutmap_render::{class_colour, Image, PixelMap, OUTLINE_COLOUR};
@@ -219,6 +220,7 @@ fn unrolled_map_shows_the_hump_at_its_chainage_and_outline_position() {
             face_chainage_m: None,
             caption: "",
             range_m: None,
+            quantity: Quantity::Deviation,
         },
         (1400, 700),
     )
@@ -412,6 +414,7 @@ fn unrolled_maps_drawn_on_one_scale_colour_a_deviation_alike() {
                 face_chainage_m: None,
                 caption: "",
                 range_m,
+                quantity: Quantity::Deviation,
             },
             (1400, 700),
         )
@@ -456,6 +459,7 @@ fn unrolled_maps_drawn_on_one_scale_colour_a_deviation_alike() {
             face_chainage_m: None,
             caption: "",
             range_m: Some(0.0),
+            quantity: Quantity::Deviation,
         },
         (700, 350),
     );
@@ -507,6 +511,7 @@ fn write_folder(dir: &Path) {
             face_chainage_m: None,
             caption: "",
             range_m: None,
+            quantity: Quantity::Deviation,
         },
         (700, 350),
     )
