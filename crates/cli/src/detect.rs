@@ -312,12 +312,7 @@ pub fn write_outputs(
 ) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     cutmap_io::report::write_report_json(&out.join("report.json"), report, run_id)?;
-    cutmap_io::report::write_sections_csv_stations(
-        &out.join("sections.csv"),
-        report,
-        run_id,
-        Some(&det.design().alignment),
-    )?;
+    cutmap_io::report::write_sections_csv(&out.join("sections.csv"), report, run_id)?;
     cutmap_io::report::write_classified_cells_ply(&out.join("cells.ply"), cells)?;
     crate::report::write_detect_pictures(out, det, report, cells, pics)?;
     Ok(())

@@ -161,4 +161,26 @@ fn detect_on_a_landxml_roadway_is_all_within_tolerance_with_file_stations() {
         }
     }
     assert_eq!(jumps, 1);
+    // report.json holds the same stations, in the file's unit (metres here).
+    assert_eq!(report["station_unit_m"].as_f64(), Some(1.0), "{report:#}");
+    let sections = report["sections"].as_array().unwrap();
+    assert_eq!(sections.len(), rows.len());
+    for (s, r) in sections.iter().zip(&rows) {
+        let st = s["station_from"].as_f64().unwrap();
+        assert!((st - r[2]).abs() < 1e-3, "{s} against {r:?}");
+        assert!((s["station_to"].as_f64().unwrap() - r[3]).abs() < 1e-3);
+    }
+    // And the page shows them.
+    let o = Command::new(BIN)
+        .args(["report", "out"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(
+        html.contains("<th>station from (m)</th>"),
+        "no stations on the page"
+    );
+    assert!(html.contains(&format!("<td>{:.3}</td>", rows[0][2])));
 }

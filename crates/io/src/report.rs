@@ -101,23 +101,13 @@ pub fn write_report_json(path: &Path, report: &Report, run_id: &RunId) -> Result
 }
 
 /// Writes the per-section table as CSV, one row per section window; the last column,
-/// `run_id`, is the run's id on every row.
-pub fn write_sections_csv(path: &Path, report: &Report, run_id: &RunId) -> Result<(), IoError> {
-    write_sections_csv_stations(path, report, run_id, None)
-}
-
-/// [`write_sections_csv`], and for an alignment with a stationing of its own (LandXML:
-/// [`cutmap_core::design::Alignment::stationing`]) two more columns after the chainages,
+/// `run_id`, is the run's id on every row. For an alignment with a stationing of its own
+/// (LandXML: the report's `station_unit_m`) two more columns after the chainages,
 /// `station_from,station_to`: the file's stations at the window's ends, in the file's
 /// unit, through its station equations. The chainage stays the 3D length.
-pub fn write_sections_csv_stations(
-    path: &Path,
-    report: &Report,
-    run_id: &RunId,
-    alignment: Option<&cutmap_core::design::Alignment>,
-) -> Result<(), IoError> {
-    let stations = alignment.and_then(|a| a.stationing().map(|st| (a, st.unit_m.unwrap_or(1.0))));
-    let mut s = String::from(if stations.is_some() {
+pub fn write_sections_csv(path: &Path, report: &Report, run_id: &RunId) -> Result<(), IoError> {
+    let stations = report.station_unit_m.is_some();
+    let mut s = String::from(if stations {
         "chainage_from_m,chainage_to_m,station_from,station_to,"
     } else {
         "chainage_from_m,chainage_to_m,"
@@ -127,11 +117,11 @@ pub fn write_sections_csv_stations(
     );
     for r in &report.sections {
         s.push_str(&format!("{:.3},{:.3},", r.chainage_from_m, r.chainage_to_m));
-        if let Some((a, unit)) = stations {
+        if stations {
             s.push_str(&format!(
-                "{:.3},{:.3},",
-                a.file_station(r.chainage_from_m) / unit,
-                a.file_station(r.chainage_to_m) / unit
+                "{},{},",
+                opt(r.station_from, 3),
+                opt(r.station_to, 3)
             ));
         }
         s.push_str(&format!(

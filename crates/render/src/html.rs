@@ -330,8 +330,23 @@ fn sections_table(r: &Report) -> String {
     if r.sections.is_empty() {
         return "<p>No section windows.</p>\n".into();
     }
-    let mut t = String::from(
-        "<table class=\"grid\">\n<thead><tr><th>from (m)</th><th>to (m)</th><th>design area (m²)</th><th>as-built area (m²)</th><th>under area (m²)</th><th>over area (m²)</th><th>deviation (%)</th><th>max under (m)</th><th>at chainage, y, z (m)</th><th>max over (m)</th><th>at chainage, y, z (m)</th><th>cells under</th><th>cells over</th><th>cells within</th><th>coverage</th></tr></thead>\n<tbody>\n",
+    // A design with its own stationing (LandXML) gets the file's stations beside the
+    // chainages.
+    let unit = r.station_unit_m.map(|u| match u {
+        u if (u - 1.0).abs() < 1e-12 => "m".to_string(),
+        u if (u - 0.3048).abs() < 1e-9 => "ft".to_string(),
+        u if (u - 1200.0 / 3937.0).abs() < 1e-9 => "US ft".to_string(),
+        u => format!("× {u} m"),
+    });
+    let mut t = String::from("<table class=\"grid\">\n<thead><tr><th>from (m)</th><th>to (m)</th>");
+    if let Some(u) = &unit {
+        t.push_str(&format!(
+            "<th>station from ({0})</th><th>station to ({0})</th>",
+            escape(u)
+        ));
+    }
+    t.push_str(
+        "<th>design area (m²)</th><th>as-built area (m²)</th><th>under area (m²)</th><th>over area (m²)</th><th>deviation (%)</th><th>max under (m)</th><th>at chainage, y, z (m)</th><th>max over (m)</th><th>at chainage, y, z (m)</th><th>cells under</th><th>cells over</th><th>cells within</th><th>coverage</th></tr></thead>\n<tbody>\n",
     );
     let at = |e: &Extreme| format!("{}, {}, {}", f(e.chainage_m, 2), f(e.y_m, 2), f(e.z_m, 2));
     let class = |n: u64, c: &str| {
@@ -343,9 +358,19 @@ fn sections_table(r: &Report) -> String {
     };
     for s in &r.sections {
         t.push_str(&format!(
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td{}>{}</td><td{}>{}</td><td>{}</td><td>{}</td></tr>\n",
+            "<tr><td>{}</td><td>{}</td>",
             f(s.chainage_from_m, 2),
-            f(s.chainage_to_m, 2),
+            f(s.chainage_to_m, 2)
+        ));
+        if unit.is_some() {
+            t.push_str(&format!(
+                "<td>{}</td><td>{}</td>",
+                opt(s.station_from, 3),
+                opt(s.station_to, 3)
+            ));
+        }
+        t.push_str(&format!(
+            "<td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td{}>{}</td><td{}>{}</td><td>{}</td><td>{}</td></tr>\n",
             f(s.design_area_m2, 3),
             opt(s.as_built_area_m2, 3),
             f(s.under_area_m2, 3),

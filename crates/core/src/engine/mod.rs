@@ -744,7 +744,7 @@ impl RoadwayMap {
     ) -> (Report, Vec<Column>, (u32, u32)) {
         let (from, to) = self.slices_between(from_m, to_m);
         let columns = self.columns_between(from, to);
-        let r = report::build(&report::Parts {
+        let mut r = report::build(&report::Parts {
             cell: self.grid.cell(),
             u_bins: self.grid.u_bins(),
             u_bin_m: self.grid.u_bin_m(),
@@ -758,6 +758,7 @@ impl RoadwayMap {
             scans: &self.scans,
             face_chainage_m: self.face_chainage_m(),
         });
+        report::add_stations(&mut r, &self.design.alignment);
         (r, columns, (from, to))
     }
 }

@@ -128,6 +128,14 @@ pub struct SectionReport {
     pub coverage: f64,
     /// The coverage is below the design's `min_coverage`.
     pub low_coverage: bool,
+    /// The alignment file's station at `chainage_from_m`, in the file's unit (LandXML,
+    /// through its station equations); absent when the design has no stationing of its
+    /// own (then the station is the chainage).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub station_from: Option<f64>,
+    /// The file's station at `chainage_to_m`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub station_to: Option<f64>,
 }
 
 /// The report; the schema of `report.json` (documented in `docs/report.md`).
@@ -163,6 +171,10 @@ pub struct Report {
     pub scans: Vec<ScanSummary>,
     /// Section windows.
     pub sections: Vec<SectionReport>,
+    /// Metres per unit of the sections' `station_from`/`station_to` (1 for metres, 0.3048
+    /// for feet, 1200/3937 for US survey feet); absent with them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub station_unit_m: Option<f64>,
 }
 
 /// What the report is made of.
@@ -351,5 +363,20 @@ pub(super) fn build(p: &Parts) -> Report {
         face_chainage_m: p.face_chainage_m,
         scans: p.scans.to_vec(),
         sections,
+        station_unit_m: None,
+    }
+}
+
+/// Gives `r`'s sections the alignment's own stations, if it has a stationing (a LandXML
+/// file's, through its station equations); the chainage stays the 3D length.
+pub(super) fn add_stations(r: &mut Report, alignment: &crate::design::Alignment) {
+    let Some(st) = alignment.stationing() else {
+        return;
+    };
+    let unit = st.unit_m.unwrap_or(1.0);
+    r.station_unit_m = Some(unit);
+    for s in &mut r.sections {
+        s.station_from = Some(alignment.file_station(s.chainage_from_m) / unit);
+        s.station_to = Some(alignment.file_station(s.chainage_to_m) / unit);
     }
 }
