@@ -44,6 +44,14 @@ pub enum Command {
     /// Write the digital twin's scans (lidar frame, PLY and LAS) with the scan list of
     /// their measured poses, the design and the machine file, ready for `cutmap detect`.
     Simulate(SimulateArgs),
+    /// Fit a design to a scan: where the roadway frame lies in the scan's coordinates
+    /// (origin, azimuth, gradient) and, with --shape, the section's dimensions — robust to
+    /// pipes, doors, machines and people in the opening.
+    ///
+    /// With --design D.toml --fit-placement only the placement of a known design is fitted,
+    /// from the design file's [placement]. Writes design.toml (the fitted design, with the
+    /// uncertainties as comments), fit.json and fit_sections.csv (residuals per window).
+    Fit(FitArgs),
     /// Compare two surveys of one roadway: how the as-built surface changed between them
     /// (a sprayed layer's thickness, convergence, spalling), per column and per section.
     ///
@@ -78,6 +86,41 @@ pub struct ReportArgs {
     /// sub-folders that do).
     #[arg(value_name = "DIR")]
     pub dir: PathBuf,
+}
+
+/// Flags of `cutmap fit`.
+#[derive(Args, Debug)]
+pub struct FitArgs {
+    /// Scan files, in the survey (mine) frame the design's [placement] is in.
+    #[arg(value_name = "SCAN", required = true)]
+    pub scans: Vec<PathBuf>,
+    /// Output folder.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// The shape to fit: rectangle, trapezoid, semicircular_arch, segmental_arch,
+    /// three_centred_arch or circle (a straight corridor).
+    #[arg(long, value_name = "SHAPE", conflicts_with_all = ["design", "fit_placement"])]
+    pub shape: Option<String>,
+    /// A known design (with --fit-placement).
+    #[arg(long, value_name = "DESIGN.toml", requires = "fit_placement")]
+    pub design: Option<PathBuf>,
+    /// Fit only the placement of --design, from its [placement].
+    #[arg(long, requires = "design")]
+    pub fit_placement: bool,
+    /// A point inside the corridor, `x,y` in the scan's frame (with --shape): for a scan of
+    /// several parallel corridors and rooms, the corridor whose walls stand either side of it.
+    #[arg(long, value_name = "X,Y", allow_hyphen_values = true)]
+    pub near: Option<String>,
+    /// Roughly which way the roadway runs, degrees from the scan's X towards its Y (with
+    /// --shape): the fitted azimuth is within 90° of it (default: in (−90°, 90°]).
+    #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
+    pub azimuth_near: Option<f64>,
+    /// Length of the residual report's windows, m.
+    #[arg(long, value_name = "M", default_value_t = 1.0)]
+    pub section_step: f64,
+    /// Name of the fitted design (default: the first scan's file name).
+    #[arg(long, value_name = "NAME")]
+    pub name: Option<String>,
 }
 
 /// Flags of `cutmap compare`.

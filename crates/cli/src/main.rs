@@ -8,6 +8,7 @@ mod compare;
 mod demo;
 mod demo_summary;
 mod detect;
+mod fit;
 mod live;
 mod outputs;
 mod paper_basis;
@@ -29,6 +30,7 @@ fn main() -> ExitCode {
         args::Command::Plan(a) => plan::run(&a),
         args::Command::Demo(a) => demo::run(&a),
         args::Command::Simulate(a) => simulate::run(&a),
+        args::Command::Fit(a) => fit::run(&a),
         args::Command::Compare(a) => compare::run(&a),
         args::Command::Report(a) => report::run(&a),
         args::Command::Live(a) => live::run(&a),

@@ -49,6 +49,7 @@ pub mod design;
 pub mod engine;
 mod error;
 pub mod filter;
+pub mod fit;
 pub mod frames;
 pub mod plan;
 pub mod raster;
