@@ -115,6 +115,9 @@ pub struct FitArgs {
     /// --shape): the fitted azimuth is within 90° of it (default: in (−90°, 90°]).
     #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
     pub azimuth_near: Option<f64>,
+    /// Fit a horizontal curve too (with --shape): one circular arc, its radius fitted.
+    #[arg(long)]
+    pub curved: bool,
     /// Length of the residual report's windows, m.
     #[arg(long, value_name = "M", default_value_t = 1.0)]
     pub section_step: f64,

@@ -62,8 +62,10 @@ pub fn run(a: &FitArgs) -> Result<()> {
         section_step_m: a.section_step,
         near,
         azimuth_near_deg: a.azimuth_near.filter(|v| v.is_finite()),
+        curved: a.curved,
         ..FitOptions::default()
     };
+    id.part("curved", &[u8::from(a.curved)]);
     if let Some(v) = a.azimuth_near {
         if !v.is_finite() {
             bail!("--azimuth-near {v}: expected a finite angle, degrees");
@@ -158,10 +160,16 @@ fn print_fit(f: &Fitted) {
             .map(|(key, (v, sd))| format!("{key} {v:.4} ± {sd:.4}"))
             .collect();
         println!(
-            "section              {}: {}; length {:.2} m",
+            "section              {}: {}; length {:.2} m{}",
             k.name(),
             dims.join(", "),
-            f.length_m
+            f.length_m,
+            f.radius_m.map_or(String::new(), |r| format!(
+                ", radius {:.2} m ± {:.2} ({})",
+                r.abs(),
+                f.radius_sigma_m.unwrap_or(0.0),
+                if r > 0.0 { "left" } else { "right" }
+            ))
         );
     }
     println!(
@@ -190,13 +198,29 @@ fn section_design(f: &Fitted, kind: ShapeKind, name: &str, scans: &[String]) -> 
         "[placement]\norigin_m = [{:.4}, {:.4}, {:.4}]   # ± {:.4} m left, ± {:.4} m up\nazimuth_deg = {:.5}   # ± {:.5}\n",
         p.origin_m[0], p.origin_m[1], p.origin_m[2], s.left_m, s.up_m, p.azimuth_deg, s.azimuth_deg
     );
-    let _ = writeln!(
-        t,
-        "[[alignment.element]]\nkind = \"straight\"\nlength_m = {:.3}\ngradient_deg = {:.5}   # ± {:.5}\n",
-        f.length_m,
-        p.gradient_deg,
-        s.gradient_deg.unwrap_or(0.0)
-    );
+    match f.radius_m {
+        Some(r) => {
+            let _ = writeln!(
+                t,
+                "[[alignment.element]]\nkind = \"curve\"\nlength_m = {:.3}\nradius_m = {:.3}   # ± {:.3}\nturn = \"{}\"\ngradient_deg = {:.5}   # ± {:.5}\n",
+                f.length_m,
+                r.abs(),
+                f.radius_sigma_m.unwrap_or(0.0),
+                if r > 0.0 { "left" } else { "right" },
+                p.gradient_deg,
+                s.gradient_deg.unwrap_or(0.0)
+            );
+        }
+        None => {
+            let _ = writeln!(
+                t,
+                "[[alignment.element]]\nkind = \"straight\"\nlength_m = {:.3}\ngradient_deg = {:.5}   # ± {:.5}\n",
+                f.length_m,
+                p.gradient_deg,
+                s.gradient_deg.unwrap_or(0.0)
+            );
+        }
+    }
     let _ = writeln!(t, "[section]\nshape = \"{}\"", kind.name());
     for (k, (v, sd)) in kind.keys().iter().zip(f.dims_m.iter().zip(&f.dims_sigma_m)) {
         let _ = writeln!(t, "{k} = {v:.4}   # ± {sd:.4}");

@@ -214,3 +214,95 @@ fn fit_refuses_what_it_cannot_fit() {
         "{se}"
     );
 }
+
+/// A curved corridor (R = 120 m to the right, 25 m, 4.0 × 3.0 m) sampled in survey
+/// coordinates: `fit --curved` writes a curve that `detect` maps the same scan onto
+/// within tolerance everywhere.
+#[test]
+fn a_curved_fit_writes_a_design_detect_finds_the_scan_on() {
+    use cutmap_core::design::{Alignment, Design, ElementSpec, Section, Shape, Station, Tolerance};
+    use cutmap_core::frames::{Mine, Roadway, RotationConvention, Transform};
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let shape = Shape::Rectangle {
+        width: 4.0,
+        height: 3.0,
+    };
+    let alignment = Alignment::new(
+        "alignment",
+        &[ElementSpec {
+            length_m: 25.0,
+            radius_m: Some(-120.0),
+            ..Alignment::straight(1.0).unwrap().specs()[0]
+        }],
+    )
+    .unwrap();
+    let design = Design::new(
+        alignment,
+        Section::new("s", shape).unwrap(),
+        Tolerance::default(),
+    )
+    .unwrap();
+    let to_mine = Transform::<Roadway, Mine>::assume_pose(
+        RotationConvention::YawPitchRoll,
+        [(-20.0f64).to_radians(), 0.0, 0.0],
+        [512_300.0, 4_210_800.0, 310.0],
+    );
+    let outline = design.section.outline();
+    let n = (outline.length() / 0.03) as usize;
+    let mut pts = Vec::new();
+    for k in 0..(25.0 / 0.03) as usize {
+        for j in 0..n {
+            let [y, z] = outline.point_at((j as f64 + 0.5) * 0.03);
+            let q = design.alignment.place(Station {
+                chainage: (k as f64 + 0.5) * 0.03,
+                y,
+                z,
+            });
+            pts.push(to_mine.apply(q).to_array());
+        }
+    }
+    let scan = d.join("curve.ply");
+    cutmap_io::write_points_ply(&scan, &pts).unwrap();
+    let so = ok(&run(
+        &[
+            "fit",
+            "curve.ply",
+            "--shape",
+            "rectangle",
+            "--curved",
+            "--azimuth-near",
+            "-20",
+            "--out",
+            "fit",
+        ],
+        d,
+    ));
+    assert!(so.contains("(right)"), "{so}");
+    let f = fit_json(&d.join("fit"));
+    let r = num(&f["radius_m"]);
+    assert!((r - -120.0).abs() <= 2.0, "radius {r}");
+    ok(&run(
+        &[
+            "detect",
+            "--design",
+            "fit/design.toml",
+            "--frame",
+            "mine",
+            "--no-pictures",
+            "--out",
+            "det",
+            "curve.ply",
+        ],
+        d,
+    ));
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("det/report.json")).unwrap()).unwrap();
+    assert_eq!(num(&rep["cells"]["under"]), 0.0, "{}", rep["cells"]);
+    assert_eq!(num(&rep["cells"]["over"]), 0.0, "{}", rep["cells"]);
+    // Nearly all points in the raster (the ends lie beyond the fitted length's quantiles).
+    assert!(
+        num(&rep["points_mapped"]) > 0.99 * pts.len() as f64 * 0.9,
+        "{rep}"
+    );
+}

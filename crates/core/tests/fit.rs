@@ -238,3 +238,80 @@ fn a_known_design_is_placed_from_a_placement_25_cm_and_1_degree_off() {
     let (st, dev) = design.deviation(q);
     assert!(dev.delta.abs() < 0.01, "{st:?} {dev:?}");
 }
+
+#[test]
+fn a_curved_corridor_is_fitted_with_its_radius() {
+    use cutmap_core::design::ElementSpec;
+    use cutmap_core::design::Station;
+    let radius = 250.0;
+    let alignment = Alignment::new(
+        "alignment",
+        &[ElementSpec {
+            length_m: LENGTH,
+            radius_m: Some(radius),
+            gradient: 0.0,
+            ..Alignment::straight(1.0).unwrap().specs()[0]
+        }],
+    )
+    .unwrap();
+    let shape = Shape::Rectangle {
+        width: 4.6,
+        height: 3.4,
+    };
+    let design = Design::new(
+        alignment,
+        Section::new("s", shape.clone()).unwrap(),
+        Tolerance::default(),
+    )
+    .unwrap();
+    let t = Transform::<Roadway, cutmap_core::frames::Mine>::assume_pose(
+        RotationConvention::YawPitchRoll,
+        [TRUTH.azimuth_deg.to_radians(), 0.0, 0.0],
+        TRUTH.origin_m,
+    );
+    let mut rng = Rng(3);
+    let r = ring(&shape, 0.04);
+    let mut pts = Vec::new();
+    let mut s = 0.0;
+    while s < LENGTH {
+        for p in &r {
+            let q = design.alignment.place(Station {
+                chainage: s,
+                y: p[0] + 0.005 * rng.normal(),
+                z: p[1] + 0.005 * rng.normal(),
+            });
+            pts.push(t.apply(q).to_array());
+        }
+        s += 0.04;
+    }
+    let opts = FitOptions {
+        curved: true,
+        azimuth_near_deg: Some(TRUTH.azimuth_deg),
+        ..FitOptions::default()
+    };
+    let f = fit_section(&pts, ShapeKind::Rectangle, &opts).unwrap();
+    eprintln!(
+        "curved: {:?} R {:?} ± {:?} dims {:?}",
+        f.placement, f.radius_m, f.radius_sigma_m, f.dims_m
+    );
+    let got = f.radius_m.unwrap();
+    assert!((got - radius).abs() <= 0.02 * radius, "radius {got}");
+    assert!(
+        (f.dims_m[0] - 4.6).abs() <= 0.01 && (f.dims_m[1] - 3.4).abs() <= 0.01,
+        "{:?}",
+        f.dims_m
+    );
+    // The opening point: the scan's first ring, on the truth's centreline.
+    let o = f.placement.origin_m;
+    let d = ((o[0] - TRUTH.origin_m[0]).powi(2) + (o[1] - TRUTH.origin_m[1]).powi(2)).sqrt();
+    assert!(
+        d <= 0.06 && (o[2] - TRUTH.origin_m[2]).abs() <= 0.01,
+        "{o:?}"
+    );
+    assert!(
+        (f.placement.azimuth_deg - TRUTH.azimuth_deg).abs() <= 0.1,
+        "{:?}",
+        f.placement
+    );
+    assert!(f.scatter_m < 0.01);
+}

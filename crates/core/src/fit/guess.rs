@@ -311,10 +311,16 @@ pub fn corridor(points: &[[f64; 3]], near: Option<[f64; 2]>) -> Result<Corridor,
     };
     let hc = 0.5 * (hl + hr);
     let width = hl - hr;
+    // Along the axis: the cloud's median, so that a curved corridor's tangent there is
+    // its chord.
+    let mut along: Vec<f64> = points.iter().map(|p| dot(rel(*p), axis)).collect();
+    let mid = along.len() / 2;
+    along.select_nth_unstable_by(mid, f64::total_cmp);
+    let sm = along[mid];
     let fc = [
-        origin[0] + hc * left[0] + floor * up[0],
-        origin[1] + hc * left[1] + floor * up[1],
-        origin[2] + hc * left[2] + floor * up[2],
+        origin[0] + sm * axis[0] + hc * left[0] + floor * up[0],
+        origin[1] + sm * axis[1] + hc * left[1] + floor * up[1],
+        origin[2] + sm * axis[2] + hc * left[2] + floor * up[2],
     ];
     Ok(Corridor {
         axis,

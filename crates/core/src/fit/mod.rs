@@ -64,6 +64,8 @@ pub struct FitOptions {
     /// of its two directions within 90° of it (`fit_section`; else the azimuth is in
     /// (−90°, 90°]).
     pub azimuth_near_deg: Option<f64>,
+    /// Fit a horizontal curvature too (one circular arc; `fit_section`).
+    pub curved: bool,
     /// The solver's settings.
     pub solver: Settings,
 }
@@ -75,6 +77,7 @@ impl Default for FitOptions {
             section_step_m: 1.0,
             near: None,
             azimuth_near_deg: None,
+            curved: false,
             solver: Settings::default(),
         }
     }
@@ -152,6 +155,10 @@ pub struct Fitted {
     /// Length of the roadway the inliers cover, m (`fit_section`; the design's for
     /// `fit_placement`).
     pub length_m: f64,
+    /// Horizontal radius, m, positive turning left (`None`: straight, or not fitted).
+    pub radius_m: Option<f64>,
+    /// Its 1σ, m.
+    pub radius_sigma_m: Option<f64>,
     /// Points given.
     pub points: u64,
     /// Points the solver used.
@@ -184,10 +191,13 @@ struct Straight {
     axis: [f64; 3],
     left: [f64; 3],
     up: [f64; 3],
+    /// Horizontal curvature, 1/m, positive turning left (0: straight).
+    kappa: f64,
+    gradient: f64,
 }
 
 impl Straight {
-    fn new(base: &Corridor, az0: f64, g0: f64, p: &[f64]) -> Straight {
+    fn new(base: &Corridor, az0: f64, g0: f64, p: &[f64], kappa: f64) -> Straight {
         let (az, g) = (az0 + p[2], g0 + p[3]);
         let axis = [g.cos() * az.cos(), g.cos() * az.sin(), g.sin()];
         let left = [-az.sin(), az.cos(), 0.0];
@@ -206,6 +216,8 @@ impl Straight {
             axis,
             left,
             up,
+            kappa,
+            gradient: g,
         }
     }
 
@@ -217,7 +229,23 @@ impl Straight {
             q[2] - self.origin[2],
         ];
         let f = |a: [f64; 3]| d[0] * a[0] + d[1] * a[1] + d[2] * a[2];
-        [f(self.axis), f(self.left), f(self.up)]
+        if self.kappa.abs() < 1e-9 {
+            return [f(self.axis), f(self.left), f(self.up)];
+        }
+        // A circular arc of radius R = 1/κ in plan, starting along the axis: the centre
+        // is R to the left; the chainage is R times the angle turned, the offset the
+        // distance from the arc; the gradient rises along the chainage.
+        let a = self.axis;
+        let h = (a[0] * a[0] + a[1] * a[1]).sqrt();
+        let (x, y) = ((d[0] * a[0] + d[1] * a[1]) / h, f(self.left));
+        let r = 1.0 / self.kappa;
+        let sg = r.signum();
+        let phi = (x * sg).atan2((r - y) * sg);
+        let dist = (x * x + (r - y) * (r - y)).sqrt();
+        let plan = r.abs() * phi;
+        let (sn, cs) = self.gradient.sin_cos();
+        let z = d[2] - plan * sn / cs;
+        [plan / cs, r - sg * dist, z * cs]
     }
 }
 
@@ -227,23 +255,43 @@ struct SectionModel<'a> {
     az0: f64,
     g0: f64,
     kind: ShapeKind,
+    curved: bool,
+}
+
+impl SectionModel<'_> {
+    /// Where the dimensions start in the parameters.
+    fn dims_at(&self) -> usize {
+        if self.curved {
+            5
+        } else {
+            4
+        }
+    }
+
+    fn frame(&self, p: &[f64]) -> Straight {
+        let kappa = if self.curved { p[4] } else { 0.0 };
+        Straight::new(&self.base, self.az0, self.g0, p, kappa)
+    }
 }
 
 impl Residuals for SectionModel<'_> {
     fn params(&self) -> usize {
-        4 + self.kind.keys().len()
+        self.dims_at() + self.kind.keys().len()
     }
     fn points(&self) -> usize {
         self.points.len()
     }
     fn steps(&self) -> Vec<f64> {
         let mut s = vec![1e-3, 1e-3, 1e-5, 1e-5];
+        if self.curved {
+            s.push(1e-6);
+        }
         s.extend(std::iter::repeat_n(1e-3, self.kind.keys().len()));
         s
     }
     fn residuals(&self, p: &[f64], out: &mut [f64]) -> Result<(), FitError> {
-        let section = self.kind.section(&p[4..])?;
-        let f = Straight::new(&self.base, self.az0, self.g0, p);
+        let section = self.kind.section(&p[self.dims_at()..])?;
+        let f = self.frame(p);
         let o = section.outline();
         for (q, r) in self.points.iter().zip(out.iter_mut()) {
             let st = f.station(*q);
@@ -333,13 +381,18 @@ pub fn fit_section(
         az0,
         g0,
         kind,
+        curved: opts.curved,
     };
     let mut p0 = vec![0.0, 0.0, 0.0, 0.0];
+    if opts.curved {
+        p0.push(0.0);
+    }
     p0.extend(kind.guess(base.width_m, base.height_m));
     let s = solve(&model, &p0, &opts.solver)?;
     let p = &s.params;
-    let f = Straight::new(&base, az0, g0, p);
-    let section = kind.section(&p[4..])?;
+    let f = model.frame(p);
+    let at = model.dims_at();
+    let section = kind.section(&p[at..])?;
     // The extent along the axis: the inliers of all points.
     let stations: Vec<(f64, f64)> = points
         .iter()
@@ -361,11 +414,32 @@ pub fn fit_section(
     }
     let inliers = along.len() as u64;
     let (s0, s1) = (percentile(&mut along, 0.002), percentile(&mut along, 0.998));
-    let origin = [
-        f.origin[0] + s0 * f.axis[0],
-        f.origin[1] + s0 * f.axis[1],
-        f.origin[2] + s0 * f.axis[2],
-    ];
+    // The opening point: on the centreline (the arc, if curved) at chainage s0; there
+    // the axis has turned by κ·s0 in plan.
+    let (origin, turn) = if f.kappa.abs() < 1e-9 {
+        (
+            [
+                f.origin[0] + s0 * f.axis[0],
+                f.origin[1] + s0 * f.axis[1],
+                f.origin[2] + s0 * f.axis[2],
+            ],
+            0.0,
+        )
+    } else {
+        let plan = s0 * f.gradient.cos();
+        let (r, phi) = (1.0 / f.kappa, plan * f.kappa);
+        let (x, y) = (r * phi.sin(), r * (1.0 - phi.cos()));
+        let a = f.axis;
+        let h = (a[0] * a[0] + a[1] * a[1]).sqrt();
+        (
+            [
+                f.origin[0] + x * a[0] / h + y * f.left[0],
+                f.origin[1] + x * a[1] / h + y * f.left[1],
+                f.origin[2] + s0 * f.gradient.sin(),
+            ],
+            phi,
+        )
+    };
     let length = s1 - s0;
     let shifted: Vec<(f64, f64)> = stations.iter().map(|(a, d)| (a - s0, *d)).collect();
     let mut win = windows(&shifted, s.cutoff_m, opts.section_step_m, length);
@@ -373,7 +447,7 @@ pub fn fit_section(
     Ok(Fitted {
         placement: Placement {
             origin_m: origin,
-            azimuth_deg: (az0 + p[2]).to_degrees(),
+            azimuth_deg: (az0 + p[2] + turn).to_degrees(),
             gradient_deg: (g0 + p[3]).to_degrees(),
         },
         placement_sigma: PlacementSigma {
@@ -383,9 +457,11 @@ pub fn fit_section(
             gradient_deg: Some(s.sigma[3].to_degrees()),
         },
         shape: Some(kind),
-        dims_m: p[4..].to_vec(),
-        dims_sigma_m: s.sigma[4..].to_vec(),
+        dims_m: p[at..].to_vec(),
+        dims_sigma_m: s.sigma[at..].to_vec(),
         length_m: length,
+        radius_m: opts.curved.then(|| 1.0 / p[4]),
+        radius_sigma_m: opts.curved.then(|| s.sigma[4] / (p[4] * p[4])),
         points: points.len() as u64,
         points_used: used.len() as u64,
         inliers,
@@ -518,6 +594,8 @@ pub fn fit_placement(
         dims_m: Vec::new(),
         dims_sigma_m: Vec::new(),
         length_m: length,
+        radius_m: None,
+        radius_sigma_m: None,
         points: points.len() as u64,
         points_used: used.len() as u64,
         inliers,
