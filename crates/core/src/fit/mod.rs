@@ -324,6 +324,7 @@ fn windows(stations: &[(f64, f64)], cutoff: f64, step: f64, length: f64) -> Vec<
         .enumerate()
         .filter(|(_, (n, _))| *n > 0)
         .map(|(k, (points, mut d))| {
+            let inliers = d.len() as u64;
             let rms = if d.is_empty() {
                 f64::NAN
             } else {
@@ -338,7 +339,7 @@ fn windows(stations: &[(f64, f64)], cutoff: f64, step: f64, length: f64) -> Vec<
                 chainage_from_m: k as f64 * step,
                 chainage_to_m: ((k + 1) as f64 * step).min(length),
                 points,
-                inliers: 0,
+                inliers,
                 rms_m: rms,
                 median_m: median,
             }
@@ -442,8 +443,7 @@ pub fn fit_section(
     };
     let length = s1 - s0;
     let shifted: Vec<(f64, f64)> = stations.iter().map(|(a, d)| (a - s0, *d)).collect();
-    let mut win = windows(&shifted, s.cutoff_m, opts.section_step_m, length);
-    count_inliers(&mut win, &shifted, s.cutoff_m, opts.section_step_m);
+    let win = windows(&shifted, s.cutoff_m, opts.section_step_m, length);
     Ok(Fitted {
         placement: Placement {
             origin_m: origin,
@@ -470,16 +470,6 @@ pub fn fit_section(
         iterations: s.iterations,
         windows: win,
     })
-}
-
-fn count_inliers(win: &mut [WindowResiduals], st: &[(f64, f64)], cutoff: f64, step: f64) {
-    for w in win.iter_mut() {
-        let k = (w.chainage_from_m / step).round();
-        w.inliers = st
-            .iter()
-            .filter(|(s, d)| (s / step).floor() == k && d.abs() < cutoff)
-            .count() as u64;
-    }
 }
 
 struct PlacementModel<'a> {
@@ -573,8 +563,7 @@ pub fn fit_placement(
         .iter()
         .filter(|(c, d)| (0.0..=length).contains(c) && d.abs() < s.cutoff_m)
         .count() as u64;
-    let mut win = windows(&stations, s.cutoff_m, opts.section_step_m, length);
-    count_inliers(&mut win, &stations, s.cutoff_m, opts.section_step_m);
+    let win = windows(&stations, s.cutoff_m, opts.section_step_m, length);
     Ok(Fitted {
         placement: Placement {
             gradient_deg: design
