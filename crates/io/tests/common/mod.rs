@@ -43,46 +43,11 @@ pub fn le_f32_points(pts: &[[f32; 3]]) -> Vec<u8> {
         .collect()
 }
 
-/// A Python that imports `module`: the system one (or `$PYTHON`) with `package` installed
-/// from PyPI into `target/<site>` on first use; (the program, the folder for
-/// `PYTHONPATH`). Fails (never skips) when it cannot be had. (The same helper as
-/// `crates/live/tests/common`.)
+/// A Python that imports `module`, with `package` from PyPI in `target/<site>`
+/// ([`cutmap_testkit::python_with`]).
 pub fn python_with(package: &str, module: &str, site: &str) -> (String, PathBuf) {
-    use std::process::Command;
-    let py = std::env::var("PYTHON").unwrap_or_else(|_| "python3".to_string());
-    let site = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
         .join("..")
         .join(site);
-    let has = |site: &std::path::Path| {
-        Command::new(&py)
-            .args(["-c", &format!("import {module}")])
-            .env("PYTHONPATH", site)
-            .status()
-            .is_ok_and(|s| s.success())
-    };
-    if !has(&site) {
-        let st = Command::new(&py)
-            .args([
-                "-m",
-                "pip",
-                "install",
-                "-q",
-                "--disable-pip-version-check",
-                "--target",
-            ])
-            .arg(&site)
-            .arg(package)
-            .status()
-            .unwrap_or_else(|e| panic!("cannot run {py} -m pip: {e}"));
-        assert!(
-            st.success(),
-            "pip install {package} failed: the test needs the Python package from PyPI"
-        );
-    }
-    assert!(
-        has(&site),
-        "{py} cannot import {module} from {}",
-        site.display()
-    );
-    (py, site)
+    cutmap_testkit::python_with(package, module, &dir)
 }

@@ -63,46 +63,13 @@ pub fn python_with_zenoh() -> (String, PathBuf) {
     python_with(PY_ZENOH, "zenoh", "py-live")
 }
 
-/// A Python that imports `module`: the system one (or `$PYTHON`) with `package` installed
-/// from PyPI into `target/<site>` on first use; (the program, the folder for
-/// `PYTHONPATH`). Fails (never skips) when it cannot be had.
+/// A Python that imports `module`, with `package` from PyPI in `target/<site>`
+/// ([`cutmap_testkit::python_with`]).
 pub fn python_with(package: &str, module: &str, site: &str) -> (String, PathBuf) {
-    let py = std::env::var("PYTHON").unwrap_or_else(|_| "python3".to_string());
-    let site = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
         .join("..")
         .join(site);
-    let has = |site: &Path| {
-        Command::new(&py)
-            .args(["-c", &format!("import {module}")])
-            .env("PYTHONPATH", site)
-            .status()
-            .is_ok_and(|s| s.success())
-    };
-    if !has(&site) {
-        let st = Command::new(&py)
-            .args([
-                "-m",
-                "pip",
-                "install",
-                "-q",
-                "--disable-pip-version-check",
-                "--target",
-            ])
-            .arg(&site)
-            .arg(package)
-            .status()
-            .unwrap_or_else(|e| panic!("cannot run {py} -m pip: {e}"));
-        assert!(
-            st.success(),
-            "pip install {package} failed: the test needs the Python package from PyPI"
-        );
-    }
-    assert!(
-        has(&site),
-        "{py} cannot import {module} from {}",
-        site.display()
-    );
-    (py, site)
+    cutmap_testkit::python_with(package, module, &dir)
 }
 
 /// `--design D --machine M --state S --config C` and `extra`.
