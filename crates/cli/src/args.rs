@@ -142,9 +142,13 @@ pub struct CompareArgs {
     /// The second survey, as --before.
     #[arg(long, value_name = "MAP|SCAN", num_args = 1.., required = true)]
     pub after: Vec<PathBuf>,
-    /// Which frame scan files are in (maps are in the roadway's).
+    /// Which frame scan files are in (a map made from mine-frame scans wants it too).
     #[arg(long, value_enum, default_value_t = ScanFrame::Roadway)]
     pub frame: ScanFrame,
+    /// The machine file the maps were made with (maps from a scan list carry its body
+    /// mask in their settings).
+    #[arg(long, value_name = "MACHINE.toml")]
+    pub machine: Option<PathBuf>,
     /// |Δ| from which a column counts as changed, m (half a layer's thickness gives its
     /// area unbiased).
     #[arg(long, value_name = "M", default_value_t = 0.01)]

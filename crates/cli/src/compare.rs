@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 
 use cutmap_core::compare::{compare, ChangeSummary, Comparison};
 use cutmap_core::engine::{Column, RoadwayMap};
@@ -57,7 +57,7 @@ fn side_args(a: &CompareArgs, side: &[PathBuf]) -> DetectArgs {
         out: a.out.clone(),
         scans: if map { Vec::new() } else { side.to_vec() },
         frame: a.frame,
-        machine: None,
+        machine: a.machine.clone(),
         scan_list: None,
         allow_outside: false,
         cell: a.cell,
@@ -104,11 +104,47 @@ fn describe(side: &[PathBuf], map: &RoadwayMap, name: &str, columns: u64) -> Sur
 
 /// Runs `cutmap compare`.
 pub fn run(a: &CompareArgs) -> Result<()> {
+    if !(a.threshold.is_finite() && (0.0..=1.0).contains(&a.threshold)) {
+        bail!(
+            "--threshold {}: expected a change of 0–1 m (half a layer's thickness gives its area unbiased)",
+            a.threshold
+        );
+    }
+    for (name, side) in [("before", &a.before), ("after", &a.after)] {
+        if side.len() > 1 && side.iter().any(|p| p.is_dir()) {
+            bail!("--{name}: a map folder and scan files together: give one map, or scan files");
+        }
+        let mut seen = std::collections::HashSet::new();
+        for p in side {
+            let key = std::fs::canonicalize(p).unwrap_or_else(|_| p.clone());
+            if !seen.insert(key) {
+                bail!(
+                    "--{name}: {} is given twice (its points would count twice)",
+                    p.display()
+                );
+            }
+        }
+    }
+    // The design first: its errors are its own, not a survey's.
+    cutmap_io::config::load_design(&a.design)?;
     let od = crate::outputs::begin(&a.out)?;
+    // A map inside --out would be replaced by this run before it is read again.
+    for (name, side) in [("before", &a.before), ("after", &a.after)] {
+        if is_map(side) {
+            od.refuse_inside(&side[0], &format!("the --{name} map"))?;
+        }
+    }
     let before = survey(a, &od, "before", &a.before)?;
     let after = survey(a, &od, "after", &a.after)?;
     let step = before.config().section_step_m;
     let c = compare(&before, &after, a.threshold, step)?;
+    if c.columns.is_empty() {
+        bail!(
+            "the two surveys share no column of the roadway ({} columns before, {} after): nothing to compare — are they of the same stretch, in the same frame (--frame)?",
+            c.columns_before,
+            c.columns_after
+        );
+    }
     let out = od.path();
     let mut id = RunIdHasher::new("compare");
     id.file("before", &out.join("before").join(MAP_FILE_NAME))?;

@@ -80,7 +80,9 @@ pub fn run(a: &FitArgs) -> Result<()> {
                 .parse()
                 .map_err(|e: String| anyhow::anyhow!("--shape: {e}"))?;
             id.part("shape", kind.name().as_bytes());
-            let f = fit_section(&points, kind, &opts).context("fitting the corridor")?;
+            let f = fit_section(&points, kind, &opts).with_context(|| {
+                format!("fitting a {} corridor to {}", kind.name(), scans.join(", "))
+            })?;
             let name = a.name.clone().unwrap_or_else(|| {
                 a.scans[0]
                     .file_stem()
@@ -106,8 +108,13 @@ pub fn run(a: &FitArgs) -> Result<()> {
                     design.display()
                 );
             }
-            let f = fit_placement(&points, &cfg.design, &start, &opts)
-                .context("fitting the placement")?;
+            let f = fit_placement(&points, &cfg.design, &start, &opts).with_context(|| {
+                format!(
+                    "fitting the placement of {} to {}",
+                    design.display(),
+                    scans.join(", ")
+                )
+            })?;
             let text = placement_design(design, &f)?;
             (f, text, "placement")
         }
@@ -178,6 +185,14 @@ fn print_fit(f: &Fitted) {
     );
 }
 
+/// `text` for a comment line: control characters (a newline in a file name) shown as
+/// `?`.
+fn comment_safe(text: &str) -> String {
+    text.chars()
+        .map(|c| if c.is_control() { '?' } else { c })
+        .collect()
+}
+
 /// A design file for a fitted straight corridor.
 fn section_design(f: &Fitted, kind: ShapeKind, name: &str, scans: &[String]) -> String {
     let p = &f.placement;
@@ -185,13 +200,13 @@ fn section_design(f: &Fitted, kind: ShapeKind, name: &str, scans: &[String]) -> 
     let mut t = String::new();
     let _ = writeln!(
         t,
-        "# Fitted by cutmap fit to {} ({} points, {} within {:.3} m of the outline, scatter {:.4} m).\n# Uncertainties are 1σ (lower bounds on a rough surface). The opening point is where\n# the scan's corridor begins along the axis.\nname = {:?}\n",
-        scans.join(", "),
+        "# Fitted by cutmap fit to {} ({} points, {} within {:.3} m of the outline, scatter {:.4} m).\n# Uncertainties are 1σ (lower bounds on a rough surface). The opening point is where\n# the scan's corridor begins along the axis.\nname = {}\n",
+        comment_safe(&scans.join(", ")),
         f.points,
         f.inliers,
         f.cutoff_m,
         f.scatter_m,
-        name
+        toml_edit::value(name)
     );
     let _ = writeln!(
         t,
@@ -273,7 +288,7 @@ fn placement_design(design: &Path, f: &Fitted) -> Result<String> {
         f.points,
         f.cutoff_m,
         f.scatter_m,
-        design.display()
+        comment_safe(&design.display().to_string())
     );
     Ok(format!("{head}{doc}"))
 }

@@ -271,5 +271,41 @@ fn maps_that_cannot_be_compared_are_refused_with_the_reason() {
     );
     assert!(!o.status.success());
     let se = String::from_utf8_lossy(&o.stderr);
-    assert!(se.contains("threshold_m = -0.01: expected"), "{se}");
+    assert!(se.contains("--threshold -0.01: expected"), "{se}");
+    // The output folder is an input map: refused, the map left as it was.
+    ok(&cutmap(
+        d,
+        &[
+            "detect",
+            "--design",
+            "design.toml",
+            "--no-pictures",
+            "--out",
+            "mine",
+            "scan.ply",
+        ],
+    ));
+    let before = std::fs::read(d.join("mine/map.cutmap")).unwrap();
+    let o = cutmap(
+        d,
+        &[
+            "compare",
+            "--design",
+            "design.toml",
+            "--before",
+            "mine",
+            "--after",
+            "scan.ply",
+            "--out",
+            "mine",
+        ],
+    );
+    assert!(!o.status.success());
+    let se = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        se.contains("the --before map outside the output folder"),
+        "{se}"
+    );
+    assert_eq!(std::fs::read(d.join("mine/map.cutmap")).unwrap(), before);
+    assert!(d.join("mine/report.json").is_file());
 }

@@ -315,3 +315,62 @@ fn a_curved_corridor_is_fitted_with_its_radius() {
     );
     assert!(f.scatter_m < 0.01);
 }
+
+#[test]
+fn a_three_centred_arch_with_clutter_is_placed_and_sized() {
+    check(
+        ShapeKind::ThreeCentredArch,
+        Shape::ThreeCentredArch {
+            width: 4.4,
+            wall_height: 2.0,
+            rise: 1.3,
+            shoulder_radius: 0.9,
+        },
+        &[4.4, 2.0, 1.3, 0.9],
+        4.4,
+        3.3,
+    );
+}
+
+#[test]
+fn a_placement_a_wall_width_off_is_refused_not_fitted_to_one_wall() {
+    let shape = Shape::Rectangle {
+        width: 4.6,
+        height: 3.4,
+    };
+    let mut rng = Rng(11);
+    let pts = scan(&shape, 4.6, 3.4, &mut rng);
+    let design = Design::new(
+        Alignment::new(
+            "alignment",
+            &[cutmap_core::design::ElementSpec {
+                gradient: TRUTH.gradient_deg.to_radians(),
+                ..Alignment::straight(LENGTH).unwrap().specs()[0]
+            }],
+        )
+        .unwrap(),
+        Section::new("s", shape).unwrap(),
+        Tolerance::default(),
+    )
+    .unwrap();
+    let az = TRUTH.azimuth_deg.to_radians();
+    // 2.5 m to the left: the design's right wall lands near the scan's left wall.
+    let start = Placement {
+        origin_m: [
+            TRUTH.origin_m[0] - 2.5 * az.sin(),
+            TRUTH.origin_m[1] + 2.5 * az.cos(),
+            TRUTH.origin_m[2],
+        ],
+        azimuth_deg: TRUTH.azimuth_deg,
+        gradient_deg: 0.0,
+    };
+    let e = fit_placement(
+        &pts,
+        &design,
+        &start.mine_to_roadway(),
+        &FitOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("wall") || e.contains("settle"), "{e}");
+}

@@ -105,8 +105,9 @@ impl ShapeKind {
                 vec![width, height - rise, rise]
             }
             ShapeKind::ThreeCentredArch => {
+                // The shoulder arcs' radius must stay below the rise.
                 let rise = (0.3 * width).min(0.4 * height);
-                vec![width, height - rise, rise, 0.3 * width]
+                vec![width, height - rise, rise, 0.5 * rise]
             }
             ShapeKind::Circle => vec![0.5 * (width + height)],
         }

@@ -186,7 +186,19 @@ pub fn corridor(points: &[[f64; 3]], near: Option<[f64; 2]>) -> Result<Corridor,
             points.len()
         )));
     }
-    let origin = points[0];
+    // The anchor of the voxels and moments: the cloud's per-axis median (of a sample),
+    // not its first point, which may be a stray return far from the rest.
+    let origin = {
+        let step = (points.len() / 4096).max(1);
+        let mut c = [0.0; 3];
+        for (k, v) in c.iter_mut().enumerate() {
+            let mut xs: Vec<f64> = points.iter().step_by(step).map(|p| p[k]).collect();
+            let m = xs.len() / 2;
+            xs.select_nth_unstable_by(m, f64::total_cmp);
+            *v = xs[m];
+        }
+        c
+    };
     let mut ps = Vec::new();
     for v in VOXELS_M {
         ps = patches(points, origin, v);

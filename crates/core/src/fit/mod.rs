@@ -23,7 +23,7 @@ pub mod robust;
 pub use dims::ShapeKind;
 pub use guess::{corridor, Corridor};
 
-use crate::design::{Design, Section};
+use crate::design::{Design, Deviation, Section};
 use crate::frames::{Mine, Point, Roadway, RotationConvention, Transform};
 
 use robust::{solve, Residuals, Settings};
@@ -48,6 +48,18 @@ pub enum FitError {
     /// Bad input.
     #[error("{0}")]
     Input(String),
+    /// The solver did not settle: the start is too far from any fit, or the scan holds
+    /// no such roadway.
+    #[error("the fit did not settle on a surface ({iterations} iterations, the points' cut-off still {cutoff_m:.3} m): start nearer (a [placement] within about 1 m and 5°), or this scan does not hold that roadway (another shape?)")]
+    NotSettled {
+        /// Iterations made.
+        iterations: usize,
+        /// The last cut-off, m.
+        cutoff_m: f64,
+    },
+    /// The inliers leave a parameter free.
+    #[error("{0}")]
+    NotFixed(String),
 }
 
 /// Settings of the fits.
@@ -155,7 +167,8 @@ pub struct Fitted {
     /// Length of the roadway the inliers cover, m (`fit_section`; the design's for
     /// `fit_placement`).
     pub length_m: f64,
-    /// Horizontal radius, m, positive turning left (`None`: straight, or not fitted).
+    /// Horizontal radius, m, positive turning left, negative right (`None`: straight, not
+    /// fitted, or a curvature within 2σ of none).
     pub radius_m: Option<f64>,
     /// Its 1σ, m.
     pub radius_sigma_m: Option<f64>,
@@ -308,7 +321,8 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
 }
 
 fn windows(stations: &[(f64, f64)], cutoff: f64, step: f64, length: f64) -> Vec<WindowResiduals> {
-    let n = (length / step).ceil().max(1.0) as usize;
+    // At most a million windows (`check_options` keeps the step ≥ 1 cm).
+    let n = ((length / step).ceil().max(1.0) as usize).min(1 << 20);
     let mut acc: Vec<(u64, Vec<f64>)> = vec![(0, Vec::new()); n];
     for &(s, d) in stations {
         if !(s >= 0.0 && s < length && d.is_finite()) {
@@ -347,6 +361,40 @@ fn windows(stations: &[(f64, f64)], cutoff: f64, step: f64, length: f64) -> Vec<
         .collect()
 }
 
+/// Refuses a fit whose inliers lie on one side wall only (`normals`: the outline's outward
+/// normal at each inlier's foot): a placement that slid a wall's width sideways fits
+/// that one wall and finds free space where the other should be.
+fn check_both_walls(normals: impl Iterator<Item = [f64; 2]>) -> Result<(), FitError> {
+    let (mut left, mut right, mut all) = (0u64, 0u64, 0u64);
+    for n in normals {
+        all += 1;
+        if n[0] > 0.5 {
+            left += 1;
+        } else if n[0] < -0.5 {
+            right += 1;
+        }
+    }
+    let least = all / 50;
+    for (side, n) in [("left", left), ("right", right)] {
+        if n <= least {
+            return Err(FitError::NotFixed(format!(
+                "only {n} of the {all} points on the fitted outline lie on its {side} wall: the fit leans on one wall (start nearer, or this scan does not hold that roadway)"
+            )));
+        }
+    }
+    Ok(())
+}
+
+fn check_options(opts: &FitOptions) -> Result<(), FitError> {
+    let st = opts.section_step_m;
+    if !(st.is_finite() && (0.01..=10_000.0).contains(&st)) {
+        return Err(FitError::Input(format!(
+            "section step {st} m: expected 0.01–10000 m"
+        )));
+    }
+    Ok(())
+}
+
 fn check_points(points: &[[f64; 3]]) -> Result<(), FitError> {
     if let Some(i) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
         return Err(FitError::Input(format!(
@@ -363,6 +411,7 @@ pub fn fit_section(
     kind: ShapeKind,
     opts: &FitOptions,
 ) -> Result<Fitted, FitError> {
+    check_options(opts)?;
     check_points(points)?;
     let mut base = corridor(points, opts.near)?;
     if let Some(h) = opts.azimuth_near_deg {
@@ -395,13 +444,19 @@ pub fn fit_section(
     let at = model.dims_at();
     let section = kind.section(&p[at..])?;
     // The extent along the axis: the inliers of all points.
-    let stations: Vec<(f64, f64)> = points
+    let devs: Vec<(f64, Deviation)> = points
         .iter()
         .map(|q| {
             let st = f.station(*q);
-            (st[0], section.outline().deviation([st[1], st[2]]).delta)
+            (st[0], section.outline().deviation([st[1], st[2]]))
         })
         .collect();
+    check_both_walls(
+        devs.iter()
+            .filter(|(_, d)| d.delta.abs() < s.cutoff_m)
+            .map(|(_, d)| d.normal),
+    )?;
+    let stations: Vec<(f64, f64)> = devs.iter().map(|(c, d)| (*c, d.delta)).collect();
     let mut along: Vec<f64> = stations
         .iter()
         .filter(|(_, d)| d.abs() < s.cutoff_m)
@@ -460,8 +515,10 @@ pub fn fit_section(
         dims_m: p[at..].to_vec(),
         dims_sigma_m: s.sigma[at..].to_vec(),
         length_m: length,
-        radius_m: opts.curved.then(|| 1.0 / p[4]),
-        radius_sigma_m: opts.curved.then(|| s.sigma[4] / (p[4] * p[4])),
+        // A curvature within two σ of none is a straight.
+        radius_m: (opts.curved && p[4].abs() > 2.0 * s.sigma[4]).then(|| 1.0 / p[4]),
+        radius_sigma_m: (opts.curved && p[4].abs() > 2.0 * s.sigma[4])
+            .then(|| s.sigma[4] / (p[4] * p[4])),
         points: points.len() as u64,
         points_used: used.len() as u64,
         inliers,
@@ -536,6 +593,7 @@ pub fn fit_placement(
     start: &Transform<Mine, Roadway>,
     opts: &FitOptions,
 ) -> Result<Fitted, FitError> {
+    check_options(opts)?;
     check_points(points)?;
     let to_mine = start.inverse();
     let r = to_mine.rotation();
@@ -551,14 +609,29 @@ pub fn fit_placement(
         origin: to_mine.translation(),
         azimuth: r[(1, 0)].atan2(r[(0, 0)]),
     };
-    let s = solve(&model, &[0.0, 0.0, 0.0], &opts.solver)?;
+    // A placement is often off by more than the shape's first guess: a wider first
+    // cut-off.
+    let settings = Settings {
+        start_cutoff_m: opts.solver.start_cutoff_m.max(1.0),
+        ..opts.solver
+    };
+    let s = solve(&model, &[0.0, 0.0, 0.0], &settings)?;
     let placement = model.placement(&s.params);
     let t = placement.mine_to_roadway();
-    let stations: Vec<(f64, f64)> = points
-        .iter()
-        .map(|q| deviation_within(design, &t, *q))
-        .collect();
     let length = design.alignment.length();
+    let devs: Vec<(f64, Deviation)> = points
+        .iter()
+        .map(|q| {
+            let (st, dev) = design.deviation(t.apply(Point::from_array(*q)));
+            (st.chainage, dev)
+        })
+        .collect();
+    check_both_walls(
+        devs.iter()
+            .filter(|(c, d)| (0.0..=length).contains(c) && d.delta.abs() < s.cutoff_m)
+            .map(|(_, d)| d.normal),
+    )?;
+    let stations: Vec<(f64, f64)> = devs.iter().map(|(c, d)| (*c, d.delta)).collect();
     let inliers = stations
         .iter()
         .filter(|(c, d)| (0.0..=length).contains(c) && d.abs() < s.cutoff_m)

@@ -120,17 +120,24 @@ pub fn solve(model: &dyn Residuals, p0: &[f64], s: &Settings) -> Result<Solved, 
     let (mut rp, mut rm) = (vec![0.0; n], vec![0.0; n]);
     let mut jac = vec![0.0; n * k];
     let mut iterations = 0;
+    let mut settled = false;
     for it in 0..s.max_iterations {
         iterations = it + 1;
-        // The Jacobian by central differences.
+        // The Jacobian by central differences; one-sided where a step leaves the valid
+        // shapes (an arch's shoulder radius reaching its rise), none where both do.
         for j in 0..k {
             let mut q = p.clone();
             q[j] = p[j] + steps[j];
-            model.residuals(&q, &mut rp)?;
+            let plus = model.residuals(&q, &mut rp).is_ok();
             q[j] = p[j] - steps[j];
-            model.residuals(&q, &mut rm)?;
+            let minus = model.residuals(&q, &mut rm).is_ok();
             for i in 0..n {
-                jac[i * k + j] = (rp[i] - rm[i]) / (2.0 * steps[j]);
+                jac[i * k + j] = match (plus, minus) {
+                    (true, true) => (rp[i] - rm[i]) / (2.0 * steps[j]),
+                    (true, false) => (rp[i] - r[i]) / steps[j],
+                    (false, true) => (r[i] - rm[i]) / steps[j],
+                    (false, false) => 0.0,
+                };
             }
         }
         let (a, g) = normal_equations(&r, &jac, k, c);
@@ -164,8 +171,17 @@ pub fn solve(model: &dyn Residuals, p0: &[f64], s: &Settings) -> Result<Solved, 
         let shrunk = next < 0.98 * c;
         c = next.max(0.7 * c);
         if !moved && !shrunk {
+            settled = true;
             break;
         }
+    }
+    // Settled, but with the cut-off still wide: the points do not lie on the outline
+    // (another shape, a cloud with no such surface).
+    if !settled || c > 0.3_f64.max(s.min_cutoff_m) {
+        return Err(FitError::NotSettled {
+            iterations,
+            cutoff_m: c,
+        });
     }
     let (a, _) = normal_equations(&r, &jac, k, c);
     let w: Vec<f64> = r.iter().map(|&v| tukey(v, c)).collect();
@@ -184,12 +200,19 @@ pub fn solve(model: &dyn Residuals, p0: &[f64], s: &Settings) -> Result<Solved, 
         .map(|(v, x)| x * v * v)
         .sum();
     let var = swr / (sw - k as f64).max(1.0);
-    let sigma = match a.try_inverse() {
-        Some(inv) => (0..k)
-            .map(|j| (var * inv[(j, j)]).max(0.0).sqrt())
-            .collect(),
-        None => vec![f64::INFINITY; k],
+    let Some(inv) = a.try_inverse() else {
+        return Err(FitError::NotFixed(
+            "the inliers do not fix every parameter (the normal matrix is singular)".into(),
+        ));
     };
+    let sigma: Vec<f64> = (0..k)
+        .map(|j| (var * inv[(j, j)]).max(0.0).sqrt())
+        .collect();
+    if !sigma.iter().all(|v| v.is_finite()) {
+        return Err(FitError::NotFixed(format!(
+            "a parameter's uncertainty is not finite ({sigma:?})"
+        )));
+    }
     Ok(Solved {
         params: p,
         sigma,
