@@ -26,11 +26,17 @@ pub struct Advance {
     pub seed: u64,
 }
 
-/// One stop of the machine.
+/// One stop of the machine, with one reading of the positioning system.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PoseSample {
-    /// Stop number, from 0 (also selects the scan's random stream).
+    /// Stop number, from 0.
     pub index: usize,
+    /// Serial number of the reading (and of the scan taken with it) within the run: it
+    /// selects the random streams of the pose error and of the scan's noise. The run's
+    /// first scans have serial = stop number; every re-scan and every cut gets a fresh
+    /// serial ([`PoseSample::remeasured`]), so a second look from the same stop has its
+    /// own noise and its own pose error (issue 17).
+    pub serial: u64,
     /// Chainage of the body origin, m.
     pub chainage_m: f64,
     /// Where the machine really is: body origin on the floor centreline, axes along the
@@ -86,36 +92,64 @@ impl Advance {
         Ok(())
     }
 
-    /// The stops along the design's alignment, true and measured.
+    /// The stops along the design's alignment, true and measured (stop k read with
+    /// serial k).
     pub fn poses(&self, design: &Design) -> Result<Vec<PoseSample>> {
         self.validate()?;
-        let clip = |r: &mut SplitMix64, limit: f64| (0.5 * limit * r.normal()).clamp(-limit, limit);
         Ok((0..self.scans)
             .map(|k| {
                 let s = self.start_chainage_m + k as f64 * self.step_m;
                 let (c, x, y, z) = design.alignment.frame_at(s);
                 let m = Matrix3::new(x[0], y[0], z[0], x[1], y[1], z[1], x[2], y[2], z[2]);
                 let true_pose = Transform::<Body, Roadway>::assume_matrix(m, c);
-                let ypr = yaw_pitch_roll(&true_pose.rotation());
-                let mut r = SplitMix64::stream(self.seed, 0x504f_5345, k as u64);
-                let mut xyz = c;
-                for v in &mut xyz {
-                    *v += clip(&mut r, self.pose_noise_m);
-                }
-                let mut ypr_m = ypr;
-                for a in &mut ypr_m {
-                    *a += clip(&mut r, self.pose_noise_deg.to_radians());
-                }
-                let measured_pose =
-                    Transform::assume_pose(RotationConvention::YawPitchRoll, ypr_m, xyz);
+                let (measured_pose, measured_xyz_ypr) = self.measure(&true_pose, k as u64);
                 PoseSample {
                     index: k,
+                    serial: k as u64,
                     chainage_m: s,
                     true_pose,
                     measured_pose,
-                    measured_xyz_ypr: (xyz, ypr_m.map(f64::to_degrees)),
+                    measured_xyz_ypr,
                 }
             })
             .collect())
+    }
+
+    /// What the positioning system reports for `true_pose` in its reading `serial`: each
+    /// coordinate and each of (yaw, pitch, roll) off by its own normal error (σ = half
+    /// the limit, clipped at the limit), drawn from the stream (seed, serial). Returns the
+    /// transform and the raw (position m, angles degrees).
+    pub fn measure(
+        &self,
+        true_pose: &Transform<Body, Roadway>,
+        serial: u64,
+    ) -> (Transform<Body, Roadway>, ([f64; 3], [f64; 3])) {
+        let clip = |r: &mut SplitMix64, limit: f64| (0.5 * limit * r.normal()).clamp(-limit, limit);
+        let ypr = yaw_pitch_roll(&true_pose.rotation());
+        let mut r = SplitMix64::stream(self.seed, 0x504f_5345, serial);
+        let mut xyz = true_pose.translation();
+        for v in &mut xyz {
+            *v += clip(&mut r, self.pose_noise_m);
+        }
+        let mut ypr_m = ypr;
+        for a in &mut ypr_m {
+            *a += clip(&mut r, self.pose_noise_deg.to_radians());
+        }
+        let measured = Transform::assume_pose(RotationConvention::YawPitchRoll, ypr_m, xyz);
+        (measured, (xyz, ypr_m.map(f64::to_degrees)))
+    }
+}
+
+impl PoseSample {
+    /// The same stop (the machine has not moved: same true pose) read again by the
+    /// positioning system as reading `serial` of `advance`: a fresh measured pose.
+    pub fn remeasured(&self, advance: &Advance, serial: u64) -> PoseSample {
+        let (measured_pose, measured_xyz_ypr) = advance.measure(&self.true_pose, serial);
+        PoseSample {
+            serial,
+            measured_pose,
+            measured_xyz_ypr,
+            ..self.clone()
+        }
     }
 }

@@ -42,6 +42,9 @@ pub struct Round {
     /// first round and after tramming, else where the last round stopped) to the first
     /// setpoint, s.
     pub start_move_time_s: Option<f64>,
+    /// Time of the round's re-scans (every stop scanned again), s (`None`: the scanner's
+    /// time is not modelled). Not part of `time_s`.
+    pub scan_time_s: Option<f64>,
     /// Commands the independent re-check refused, with why (reported, not cut).
     pub refused: Vec<String>,
     /// Under-excavated cells before and after the round's re-scan.
@@ -226,6 +229,12 @@ pub fn close_loop(
         if under_before == 0 {
             break;
         }
+        // A fresh reading of every candidate's pose each round: the plan's measured pose
+        // and the true pose it cuts with differ by a new error every round.
+        let candidates: Vec<PoseSample> = candidates
+            .iter()
+            .map(|p| run.remeasure(&scenario.advance, p))
+            .collect();
         let mut best: Option<(usize, Plan)> = None;
         for (k, pose) in candidates.iter().enumerate() {
             // Staying put: the boom starts where it stopped, no tramming. Moving: the
@@ -268,8 +277,12 @@ pub fn close_loop(
             boom.filter(|_| cut.first().map(|c| c.index) == p.commands.first().map(|c| c.index));
         execute_from(&mut run.as_built, machine, pose, from, &cut)?;
         let mut cleared = 0;
-        for station in &run.poses {
-            let scan = scenario.scan(&run.as_built, station)?;
+        let mut scan_time = Some(0.0);
+        // Re-scans: the machine back at each stop's true pose, a fresh reading of its
+        // pose and fresh noise (issue 17: the same noise and pose again never fail).
+        for stop in 0..run.poses.len() {
+            let scan = run.rescan(scenario, stop)?;
+            scan_time = scan_time.zip(scan.duration_s).map(|(a, b)| a + b);
             cleared += det
                 .add_lidar_scan(&scan.cloud, &scenario.machine.mount, &scan.measured_pose)
                 .cleared_cells;
@@ -282,6 +295,7 @@ pub fn close_loop(
             time_s: p.total_time_s,
             tram_time_s: p.tram_time_s,
             start_move_time_s: p.start_move_time_s,
+            scan_time_s: scan_time,
             refused,
             under_before,
             under_after: under(det),

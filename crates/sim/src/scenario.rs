@@ -38,6 +38,33 @@ pub struct SimRun {
     pub poses: Vec<PoseSample>,
     /// One scan per stop.
     pub scans: Vec<SimScan>,
+    /// The next unused reading serial ([`PoseSample::serial`]): every later scan and
+    /// every pose reading of the run takes one, so none repeats another's noise.
+    pub next_serial: u64,
+}
+
+impl SimRun {
+    /// A fresh reading of `pose` (same true pose, fresh measured pose) with the run's
+    /// next serial.
+    pub fn remeasure(&mut self, advance: &Advance, pose: &PoseSample) -> PoseSample {
+        let p = pose.remeasured(advance, self.next_serial);
+        self.next_serial += 1;
+        p
+    }
+
+    /// Scans `self.as_built` again from stop `stop` (the machine back at the same true
+    /// pose): fresh range noise, dropouts and mixed pixels, and a fresh measured pose.
+    pub fn rescan(&mut self, scenario: &Scenario, stop: usize) -> Result<SimScan> {
+        let Some(p) = self.poses.get(stop).cloned() else {
+            return Err(crate::SimError::InvalidValue {
+                field: "rescan.stop".into(),
+                value: stop as f64,
+                expected: format!("a stop of the run (0..{})", self.poses.len()),
+            });
+        };
+        let p = self.remeasure(&scenario.advance, &p);
+        scenario.scan(&self.as_built, &p)
+    }
 }
 
 impl Scenario {
@@ -133,14 +160,16 @@ impl Scenario {
         self.advance.poses(&self.design)
     }
 
-    /// Scans `as_built` from one stop (its index selects the random stream).
+    /// Scans `as_built` from one stop; the reading's serial selects the scan's random
+    /// streams (so the same `pose` gives the same scan: use [`SimRun::rescan`] for a
+    /// second look).
     pub fn scan(&self, as_built: &AsBuilt, pose: &PoseSample) -> Result<SimScan> {
         self.scanner.scan(
             as_built,
             &self.machine,
             &pose.true_pose,
             &pose.measured_pose,
-            pose.index as u64,
+            pose.serial,
         )
     }
 
@@ -152,10 +181,12 @@ impl Scenario {
             .iter()
             .map(|p| self.scan(&as_built, p))
             .collect::<Result<Vec<_>>>()?;
+        let next_serial = poses.iter().map(|p| p.serial + 1).max().unwrap_or(0);
         Ok(SimRun {
             as_built,
             poses,
             scans,
+            next_serial,
         })
     }
 
