@@ -551,6 +551,29 @@ impl AsBuilt {
         let (w, f, _) = self.eval(p.to_array());
         w.max(f)
     }
+    /// The rock's outward unit normal at a surface point p (pointing into the open
+    /// space): the gradient of [`AsBuilt::solid_value`] by central differences over
+    /// ±2 mm, negated; straight up if the field is flat there to rounding.
+    pub fn surface_normal(&self, p: Point<Roadway>) -> [f64; 3] {
+        const H: f64 = 0.002;
+        let q = p.to_array();
+        let mut g = [0.0; 3];
+        for (a, ga) in g.iter_mut().enumerate() {
+            let (mut lo, mut hi) = (q, q);
+            lo[a] -= H;
+            hi[a] += H;
+            let (wl, fl, _) = self.eval(lo);
+            let (wh, fh, _) = self.eval(hi);
+            *ga = -(wh.max(fh) - wl.max(fl)) / (2.0 * H);
+        }
+        let n = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        if n > 1e-12 {
+            g.map(|v| v / n)
+        } else {
+            [0.0, 0.0, 1.0]
+        }
+    }
+
     /// True if p is open space (not rock).
     pub fn is_free(&self, p: Point<Roadway>) -> bool {
         self.solid_value(p) < 0.0

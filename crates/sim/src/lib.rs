@@ -47,5 +47,8 @@ pub use asbuilt::{
 };
 pub use error::{Result, SimError};
 pub use machine::{Machine, BOOM_BOXES, DEFAULT_LIDAR_POSITION_M};
-pub use scanner::{MultiBeamLidar, PolarReturn, Scanner, SimScan, TwoAxisScanner, MIN_STEP_DEG};
+pub use scanner::{
+    MultiBeamLidar, PolarReturn, ReturnModel, Scanner, SimScan, TwoAxisScanner, MIN_STEP_DEG,
+    MIXED_STEP_M,
+};
 pub use scenario::{Scenario, SimRun, MASK_MARGIN_M};

@@ -186,9 +186,15 @@ impl Machine {
     /// Distance along a body-frame ray (origin `o`, unit direction `d`) to the nearest
     /// body box, if one is hit within `max_m` (slab test).
     pub fn cast_body(&self, o: [f64; 3], d: [f64; 3], max_m: f64) -> Option<f64> {
-        let mut best: Option<f64> = None;
+        self.cast_body_hit(o, d, max_m).map(|h| h.0)
+    }
+
+    /// [`Machine::cast_body`] with the outward normal (body frame) of the box face hit.
+    pub fn cast_body_hit(&self, o: [f64; 3], d: [f64; 3], max_m: f64) -> Option<(f64, [f64; 3])> {
+        let mut best: Option<(f64, [f64; 3])> = None;
         for b in &self.body {
             let (mut t0, mut t1) = (0.0f64, max_m);
+            let mut normal = [0.0; 3];
             let mut hit = true;
             for a in 0..3 {
                 if d[a].abs() < 1e-300 {
@@ -202,7 +208,11 @@ impl Machine {
                     if ta > tb {
                         std::mem::swap(&mut ta, &mut tb);
                     }
-                    t0 = t0.max(ta);
+                    if ta > t0 {
+                        t0 = ta;
+                        normal = [0.0; 3];
+                        normal[a] = -d[a].signum();
+                    }
                     t1 = t1.min(tb);
                     if t0 > t1 {
                         hit = false;
@@ -210,8 +220,8 @@ impl Machine {
                     }
                 }
             }
-            if hit && best.is_none_or(|x| t0 < x) {
-                best = Some(t0);
+            if hit && best.is_none_or(|x| t0 < x.0) {
+                best = Some((t0, normal));
             }
         }
         best

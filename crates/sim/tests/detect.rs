@@ -3,10 +3,24 @@
 
 use cutmap_core::classes::CellClass;
 use cutmap_core::engine::RoadwayMap;
-use cutmap_core::frames::Point;
+use cutmap_core::frames::{Cloud, Lidar, Point};
 use cutmap_core::raster::CellSize;
-use cutmap_sim::{AsBuiltSpec, HitKind, Scanner, Scenario, TwoAxisScanner};
+use cutmap_sim::{AsBuiltSpec, HitKind, Scanner, Scenario, SimScan, TwoAxisScanner};
 
+/// The scan without its mixed returns (the twin labels them), in cloud order, and the
+/// kinds of the points kept.
+fn unmixed(s: &SimScan) -> (Cloud<Lidar>, Vec<HitKind>) {
+    let keep: Vec<usize> = (0..s.mixed.len()).filter(|&i| !s.mixed[i]).collect();
+    (
+        Cloud::assume_frame(keep.iter().map(|&i| s.cloud.as_slice()[i]).collect()),
+        keep.iter().map(|&i| s.kinds[i]).collect(),
+    )
+}
+
+/// A perfect roadway with 1 cm noise is all within tolerance — but for the mixed returns
+/// at the machine's edges, which hang in the open between the body and the rock behind
+/// it: those make a few false under cells (counted, bounded; the detector has no
+/// mixed-pixel filter yet).
 #[test]
 fn perfect_roadway_is_all_within_tolerance() {
     let mut sc = Scenario::paper_rig().unwrap();
@@ -16,34 +30,53 @@ fn perfect_roadway_is_all_within_tolerance() {
         ..TwoAxisScanner::paper_rig()
     });
     let run = sc.run().unwrap();
-    let mut det =
-        RoadwayMap::new(&sc.design, CellSize::cube(0.1).unwrap(), sc.detect_config()).unwrap();
+    let map = || RoadwayMap::new(&sc.design, CellSize::cube(0.1).unwrap(), sc.detect_config());
+    let (mut det, mut all) = (map().unwrap(), map().unwrap());
+    let mut clean = Vec::new();
     for s in &run.scans {
-        assert_eq!(s.cloud.len(), 46_104);
-        det.add_lidar_scan(&s.cloud, &sc.machine.mount, &s.true_pose);
+        // 46,104 rays, all but the 0.3 % dropouts return.
+        assert_eq!(s.rays, 46_104);
+        let lost = 1.0 - s.cloud.len() as f64 / s.rays as f64;
+        assert!((lost - 0.003).abs() < 0.0015, "{lost}");
+        let (cloud, kinds) = unmixed(s);
+        det.add_lidar_scan(&cloud, &sc.machine.mount, &s.true_pose);
+        all.add_lidar_scan(&s.cloud, &sc.machine.mount, &s.true_pose);
+        clean.push((cloud, kinds));
     }
     let r = det.report();
     assert_eq!(r.cells.under, 0, "{:?}", r.cells);
     assert_eq!(r.cells.over, 0, "{:?}", r.cells);
     assert!(r.cells.within > 3000, "{:?}", r.cells);
-    // Every body return was masked.
-    let body: u64 = run
+    let mixed: usize = run
         .scans
         .iter()
-        .map(|s| s.kinds.iter().filter(|k| **k == HitKind::Body).count() as u64)
+        .map(|s| s.mixed.iter().filter(|m| **m).count())
+        .sum();
+    let with_mixed = all.report().cells;
+    eprintln!("mixed returns {mixed}; with them the map has {with_mixed:?}");
+    assert!(
+        mixed > 0,
+        "the paper rig's beam mixes at the machine's edges"
+    );
+    assert!(
+        with_mixed.under <= 10 && with_mixed.over == 0,
+        "{with_mixed:?}"
+    );
+    // Every body return was masked.
+    let body: u64 = clean
+        .iter()
+        .map(|(_, k)| k.iter().filter(|k| **k == HitKind::Body).count() as u64)
         .sum();
     assert!(body > 0);
     // ...and so were the rock points within the mask's margin of the body (the floor
     // beside the apron), counted here from the twin's points themselves.
     let mask = sc.machine.mask(cutmap_sim::MASK_MARGIN_M);
-    let rock_in_mask: u64 = run
-        .scans
+    let rock_in_mask: u64 = clean
         .iter()
-        .map(|s| {
-            s.cloud
-                .as_slice()
+        .map(|(c, kinds)| {
+            c.as_slice()
                 .iter()
-                .zip(&s.kinds)
+                .zip(kinds)
                 .filter(|(p, k)| {
                     let b = sc.machine.mount.apply(Point::from_array(**p)).to_array();
                     **k != HitKind::Body && mask.iter().any(|m| m.contains(b))
@@ -62,11 +95,9 @@ fn paper_rig_humps_are_found_where_placed_and_nothing_else() {
     let mut det =
         RoadwayMap::new(&sc.design, CellSize::cube(0.1).unwrap(), sc.detect_config()).unwrap();
     for s in &run.scans {
-        assert_eq!(
-            s.cloud.len(),
-            46_104,
-            "one scan = the paper's 46,104 points"
-        );
+        assert_eq!(s.rays, 46_104, "one scan = the paper's 46,104 rays");
+        let lost = 1.0 - s.cloud.len() as f64 / s.rays as f64;
+        assert!((lost - 0.003).abs() < 0.0015, "dropouts {lost}");
         // The map is given what the positioning system measured.
         det.add_lidar_scan(&s.cloud, &sc.machine.mount, &s.measured_pose);
     }
@@ -143,8 +174,10 @@ fn paper_rig_humps_are_found_where_placed_and_nothing_else() {
     // Ground truth: every body return lies in the (grown) mask boxes.
     let mask = sc.machine.mask(cutmap_sim::MASK_MARGIN_M);
     for s in &run.scans {
-        for (p, k) in s.cloud.iter().zip(&s.kinds) {
-            if *k == HitKind::Body {
+        // (A mixed return of a body ray lies between the body and the rock behind it by
+        // design: returns.rs tests those.)
+        for ((p, k), mixed) in s.cloud.iter().zip(&s.kinds).zip(&s.mixed) {
+            if *k == HitKind::Body && !mixed {
                 let b = sc.machine.mount.apply(p).to_array();
                 assert!(mask.iter().any(|m| m.contains(b)), "{b:?}");
             }

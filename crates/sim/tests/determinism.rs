@@ -61,7 +61,9 @@ fn different_seed_different_scan() {
 fn noiseless_returns_lie_on_the_surface_and_the_body() {
     let mut sc = rig(1, 0.0);
     if let Scanner::TwoAxis(t) = &mut sc.scanner {
+        // No noise at all and a thin beam (no mixed pixels, tested in returns.rs).
         t.range_noise_m = 0.0;
+        t.returns = cutmap_sim::ReturnModel::default();
     }
     sc.advance.scans = 1;
     let run = sc.run().unwrap();
