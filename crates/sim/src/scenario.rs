@@ -74,11 +74,13 @@ impl Scenario {
     /// * the face at 13.5 m (3 cm concave), the field over 0–16 m at 2 cm: from the last
     ///   stop the example boom, parked straight ahead, keeps its head 5 cm short of it
     ///   (the head reaches 6.45 m ahead of the body origin);
-    /// * three under-excavated humps within the boom's reach — left wall (s 9.0 m,
-    ///   25 cm), roof (s 10.0 m, 20 cm), right wall (s 8.6 m, 18 cm) — one over-break
-    ///   pocket in the roof (s 8.2 m, 20 cm), and ±1.5 cm roughness;
+    /// * four under-excavated humps within the boom's reach — left wall (s 9.0 m,
+    ///   25 cm), roof (s 10.0 m, 20 cm), right wall (s 8.6 m, 18 cm) and left floor
+    ///   by the wall (s 10.2 m, 20 cm) — one over-break pocket in the roof (s 8.2 m, 20 cm), and
+    ///   ±1.5 cm roughness;
     /// * the default roadheader body with the two-axis scanner 2.1 m above the floor;
-    /// * [`TwoAxisScanner::paper_rig`]: 226 × 204 = 46,104 rays per scan, all returning;
+    /// * [`TwoAxisScanner::paper_rig`]: 226 × 204 = 46,104 rays per scan, 0.3 % dropouts,
+    ///   noise growing with range and incidence, mixed pixels at edges, 27 min a scan;
     /// * three stops at 5, 6, 7 m with ±2 cm / ±0.3° positioning error.
     pub fn paper_rig() -> Result<Scenario> {
         let design = Design::new(
@@ -124,6 +126,18 @@ impl Scenario {
                     length_m: 0.9,
                     width_m: 0.9,
                     height_m: 0.18,
+                    ramp_m: 0.2,
+                },
+                // The floor defect (issue 17): rock left on the left floor, y 1.1–1.9 m,
+                // s 9.6–10.8 m, beside the apron's shadow where the scans see the floor
+                // (the boom and the head hide its middle), and where the head reaches the
+                // floor (slewed 25° left, lowered) from a station near 4.4 m.
+                Hump {
+                    chainage_m: 10.2,
+                    u_m: 1.5,
+                    length_m: 1.2,
+                    width_m: 0.8,
+                    height_m: 0.20,
                     ramp_m: 0.2,
                 },
             ],

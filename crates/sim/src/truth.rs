@@ -23,7 +23,7 @@ pub const TRUTH_CELL_M: f64 = 0.10;
 /// What [`Truth`] measures and on what, as `summary.json` names it.
 pub const TRUTH_BASIS: &str = "the twin's true surface (as-built deviation field, every node \
      of the excavated stretch, node area ds x du): under = surface inside the outline by more \
-     than t_neg, over = beyond the outline by more than t_pos (the report's bands); over cells \
+     than t_neg (floor_under: the part on the floor), over = beyond the outline by more than t_pos (the report's bands); over cells \
      = 10 cm x 10 cm patches of chainage x outline length holding an over node; max_cut_* = \
      over the nodes the compensation cut (delta grew), the deepest true surface beyond the \
      outline, and beyond outline + t_pos, >= 0";
@@ -33,6 +33,8 @@ pub const TRUTH_BASIS: &str = "the twin's true surface (as-built deviation field
 pub struct TruthStage {
     /// Surface inside the outline by more than t_neg, m².
     pub under_area_m2: f64,
+    /// The part of `under_area_m2` on the floor, m².
+    pub floor_under_area_m2: f64,
     /// Surface beyond the outline by more than t_pos, m².
     pub over_area_m2: f64,
     /// 10 cm patches holding a node beyond t_pos.
@@ -50,6 +52,10 @@ pub struct Truth {
     pub under_area_m2_before: f64,
     /// Under-excavated area after, m².
     pub under_area_m2_after: f64,
+    /// Under-excavated floor before (part of `under_area_m2_before`), m².
+    pub floor_under_area_m2_before: f64,
+    /// Under-excavated floor after, m².
+    pub floor_under_area_m2_after: f64,
     /// Over-excavated area (beyond t_pos) before, m².
     pub over_area_m2_before: f64,
     /// Over-excavated area (beyond t_pos) after, m².
@@ -67,8 +73,9 @@ pub struct Truth {
     pub nodes_cut: u64,
 }
 
-/// Per u node: the band (t_neg, t_pos) and the outline point's section coordinates.
-fn columns(ab: &AsBuilt) -> Vec<(f64, f64, [f64; 2])> {
+/// Per u node: the band (t_neg, t_pos), the outline point's section coordinates and
+/// whether it is floor.
+fn columns(ab: &AsBuilt) -> Vec<(f64, f64, [f64; 2], bool)> {
     let outline = ab.design().section.outline();
     let tol = ab.design().tolerance;
     let (_, du) = ab.grid_spacing();
@@ -76,8 +83,14 @@ fn columns(ab: &AsBuilt) -> Vec<(f64, f64, [f64; 2])> {
     (0..nu)
         .map(|j| {
             let u = j as f64 * du;
-            let band = tol.band(Surface::from_normal(outline.normal_at(u)));
-            (band.under_m, band.over_m, outline.point_at(u))
+            let surface = Surface::from_normal(outline.normal_at(u));
+            let band = tol.band(surface);
+            (
+                band.under_m,
+                band.over_m,
+                outline.point_at(u),
+                surface == Surface::Floor,
+            )
         })
         .collect()
 }
@@ -91,7 +104,7 @@ pub fn stage(ab: &AsBuilt) -> TruthStage {
     let mut over_cells = HashSet::new();
     for i in 0..ns {
         let w = if i == 0 || i + 1 == ns { 0.5 } else { 1.0 };
-        for (j, &(t_neg, t_pos, yz)) in cols.iter().enumerate() {
+        for (j, &(t_neg, t_pos, yz, floor)) in cols.iter().enumerate() {
             let (s, u) = ab.node_su(i, j);
             if s > ab.face_at(yz[0], yz[1]) {
                 continue;
@@ -100,6 +113,9 @@ pub fn stage(ab: &AsBuilt) -> TruthStage {
             out.max_beyond_outline_m = out.max_beyond_outline_m.max(d);
             if d < -t_neg {
                 out.under_area_m2 += w * ds * du;
+                if floor {
+                    out.floor_under_area_m2 += w * ds * du;
+                }
             } else if d > t_pos {
                 out.over_area_m2 += w * ds * du;
                 let key = (
@@ -136,7 +152,7 @@ pub fn compare(before: &AsBuilt, after: &AsBuilt) -> Result<Truth> {
     let cols = columns(after);
     let (mut beyond, mut beyond_tol, mut nodes) = (0f64, 0f64, 0u64);
     for i in 0..ns {
-        for (j, &(_, t_pos, _)) in cols.iter().enumerate() {
+        for (j, &(_, t_pos, _, _)) in cols.iter().enumerate() {
             let d = after.node_delta(i, j);
             if d > before.node_delta(i, j) {
                 nodes += 1;
@@ -149,6 +165,8 @@ pub fn compare(before: &AsBuilt, after: &AsBuilt) -> Result<Truth> {
         basis: TRUTH_BASIS,
         under_area_m2_before: b.under_area_m2,
         under_area_m2_after: a.under_area_m2,
+        floor_under_area_m2_before: b.floor_under_area_m2,
+        floor_under_area_m2_after: a.floor_under_area_m2,
         over_area_m2_before: b.over_area_m2,
         over_area_m2_after: a.over_area_m2,
         over_cells_10cm_before: b.over_cells_10cm,
@@ -221,6 +239,20 @@ mod tests {
         assert_eq!(s.over_area_m2, 0.0);
         assert_eq!(s.over_cells_10cm, 0);
         assert!(s.max_beyond_outline_m.abs() < 1e-9);
+        // A wall hump: none of it on the floor.
+        assert_eq!(s.floor_under_area_m2, 0.0);
+    }
+
+    /// The same hump on the left floor (u 0–2.1 m; centred at u 1.0 m its footprint
+    /// spans u 0.6–1.4 m): all of its under area is floor.
+    #[test]
+    fn a_floor_hump_is_floor_under_area() {
+        let mut spec = twin().spec().clone();
+        spec.humps[0].u_m = 1.0;
+        let ab = AsBuilt::new(twin().design().clone(), &spec).unwrap();
+        let s = stage(&ab);
+        close(s.under_area_m2, UNDER_M2, 2.8);
+        assert_eq!(s.floor_under_area_m2, s.under_area_m2);
     }
 
     /// A ball of radius R = 0.35 m whose centre lies h = −0.15 m from the right wall
