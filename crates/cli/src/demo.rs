@@ -144,6 +144,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             index: p.index,
             chainage_m: p.chainage_m,
             points: s.cloud.len() as u64,
+            scan_time_s: s.duration_s,
         })
         .collect();
     let total: u64 = scans.iter().map(|s| s.points).sum();
@@ -172,15 +173,18 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let all_commands = res.commands;
     let rounds = res.rounds;
     let time: f64 = rounds.iter().map(|r| r.time_s).sum();
+    let rescan_time: Option<f64> = rounds
+        .iter()
+        .map(|r| r.scan_time_s)
+        .try_fold(0.0, |a, t| t.map(|t| a + t));
     let min_clearance = rounds
         .iter()
         .map(|r| r.min_clearance_m)
         .fold(f64::INFINITY, f64::min);
     if !a.no_pictures {
-        let rescans: Vec<SimScan> = run
-            .poses
-            .iter()
-            .map(|s| scenario.scan(&run.as_built, s))
+        // Fresh looks from the stops (own noise and pose readings), as the loop's.
+        let rescans: Vec<SimScan> = (0..run.poses.len())
+            .map(|k| run.rescan(&scenario, k))
             .collect::<Result<_, _>>()?;
         after_points = sample(&rescans);
     }
@@ -211,6 +215,15 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         all_commands.len(),
         time
     );
+    if let Some(t) = rescan_time {
+        println!(
+            "loop time: {:.0} s of plans + {:.0} s of re-scans = {:.0} s ({:.1} h)",
+            time,
+            t,
+            time + t,
+            (time + t) / 3600.0
+        );
+    }
     let truth = cutmap_sim::truth::compare(&truth_before, &run.as_built)?;
     crate::demo_summary::print_truth(&truth);
     let refused = rounds.iter().map(|r| r.refused.len()).sum();
@@ -237,6 +250,8 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             commands_refused: refused,
             rounds,
             cutting_time_s: time,
+            rescan_time_s: rescan_time,
+            loop_time_s: time + rescan_time.unwrap_or(0.0),
             min_clearance_m: if min_clearance.is_finite() {
                 min_clearance
             } else {

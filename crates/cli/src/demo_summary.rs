@@ -38,6 +38,8 @@ pub struct ScanRow {
     pub chainage_m: f64,
     /// Points of the scan.
     pub points: u64,
+    /// Time the scan took, s (`null`: the scanner's time is not modelled).
+    pub scan_time_s: Option<f64>,
 }
 
 /// The occupied cells of one superposed map.
@@ -131,8 +133,12 @@ pub struct Compensation {
     pub commands_refused: usize,
     /// Every round.
     pub rounds: Vec<Round>,
-    /// Time of all rounds (tramming, moves, cutting), s.
+    /// Time of all rounds' plans (tramming, moves, cutting), s.
     pub cutting_time_s: f64,
+    /// Time of all rounds' re-scans, s (`null` if not modelled).
+    pub rescan_time_s: Option<f64>,
+    /// Time of the loop: plans and re-scans, s.
+    pub loop_time_s: f64,
     /// Smallest planned clearance to outline + t_pos, m.
     pub min_clearance_m: f64,
 }
@@ -172,8 +178,11 @@ pub fn print_paper_basis(scans: &[ScanRow], rows: &[PaperScan]) {
         "", "points", "cells", "reduction"
     );
     for (s, r) in scans.iter().zip(rows) {
+        let took = s
+            .scan_time_s
+            .map_or(String::new(), |t| format!("   scan took {t:.0} s"));
         println!(
-            "{:<32}{:>10}{:>10}{:>9.1}%",
+            "{:<32}{:>10}{:>10}{:>9.1}%{took}",
             format!("scan {} (at {:.1} m)", s.index + 1, s.chainage_m),
             r.points,
             r.cells_10cm,
@@ -231,7 +240,7 @@ pub fn print_rounds(rounds: &[Round]) {
         let opt = |t: Option<f64>| t.map_or("—".to_string(), |t| format!("{t:.1} s"));
         println!(
             "round {}: machine at {:.1} m (tram {}, first move {}), {} commands cut ({} refused by \
-             the re-check, {} unreachable from there), {:.0} s; re-scan cleared {} cells; \
+             the re-check, {} unreachable from there), {:.0} s; re-scans {} cleared {} cells; \
              under-excavated cells {} → {}",
             r.round,
             r.machine_chainage_m,
@@ -241,6 +250,7 @@ pub fn print_rounds(rounds: &[Round]) {
             r.refused.len(),
             r.unreachable,
             r.time_s,
+            opt(r.scan_time_s),
             r.cleared_cells,
             r.under_before,
             r.under_after
@@ -255,8 +265,11 @@ pub fn print_rounds(rounds: &[Round]) {
 pub fn print_truth(t: &Truth) {
     println!("truth (the twin's true surface, not a map):");
     println!(
-        "  under-excavated (inside outline − t_neg): {:.3} m² before, {:.3} m² after",
-        t.under_area_m2_before, t.under_area_m2_after
+        "  under-excavated (inside outline − t_neg): {:.3} m² before, {:.3} m² after (floor {:.3} → {:.3} m²)",
+        t.under_area_m2_before,
+        t.under_area_m2_after,
+        t.floor_under_area_m2_before,
+        t.floor_under_area_m2_after
     );
     println!(
         "  over-excavated (beyond outline + t_pos):  {:.3} m² before, {:.3} m² after ({} → {} 10 cm patches)",
