@@ -275,6 +275,24 @@ fn demo_summary_names_its_bases_and_its_paper_basis_counts_again() {
         finite(&s["truth"], "under_area_m2_before") > 0.0,
         "the humps are under"
     );
+    // Issue 17: the floor defect is in the truth, and scans take the rig's time.
+    let floor = finite(&s["truth"], "floor_under_area_m2_before");
+    assert!(
+        floor > 0.0 && floor < finite(&s["truth"], "under_area_m2_before"),
+        "floor {floor}"
+    );
+    for r in s["scans"].as_array().unwrap() {
+        assert!(finite(r, "scan_time_s") > 60.0, "{r}");
+    }
+    let rescans = finite(&s["compensation"], "rescan_time_s");
+    assert!(rescans > 0.0);
+    assert!(
+        (finite(&s["compensation"], "loop_time_s")
+            - finite(&s["compensation"], "cutting_time_s")
+            - rescans)
+            .abs()
+            < 1e-6
+    );
     let scans = s["paper_basis"]["scans"].as_array().unwrap();
     assert_eq!(scans.len(), 3);
     for r in scans {
