@@ -38,6 +38,33 @@ pub struct SimRun {
     pub poses: Vec<PoseSample>,
     /// One scan per stop.
     pub scans: Vec<SimScan>,
+    /// The next unused reading serial ([`PoseSample::serial`]): every later scan and
+    /// every pose reading of the run takes one, so none repeats another's noise.
+    pub next_serial: u64,
+}
+
+impl SimRun {
+    /// A fresh reading of `pose` (same true pose, fresh measured pose) with the run's
+    /// next serial.
+    pub fn remeasure(&mut self, advance: &Advance, pose: &PoseSample) -> PoseSample {
+        let p = pose.remeasured(advance, self.next_serial);
+        self.next_serial += 1;
+        p
+    }
+
+    /// Scans `self.as_built` again from stop `stop` (the machine back at the same true
+    /// pose): fresh range noise, dropouts and mixed pixels, and a fresh measured pose.
+    pub fn rescan(&mut self, scenario: &Scenario, stop: usize) -> Result<SimScan> {
+        let Some(p) = self.poses.get(stop).cloned() else {
+            return Err(crate::SimError::InvalidValue {
+                field: "rescan.stop".into(),
+                value: stop as f64,
+                expected: format!("a stop of the run (0..{})", self.poses.len()),
+            });
+        };
+        let p = self.remeasure(&scenario.advance, &p);
+        scenario.scan(&self.as_built, &p)
+    }
 }
 
 impl Scenario {
@@ -47,11 +74,13 @@ impl Scenario {
     /// * the face at 13.5 m (3 cm concave), the field over 0–16 m at 2 cm: from the last
     ///   stop the example boom, parked straight ahead, keeps its head 5 cm short of it
     ///   (the head reaches 6.45 m ahead of the body origin);
-    /// * three under-excavated humps within the boom's reach — left wall (s 9.0 m,
-    ///   25 cm), roof (s 10.0 m, 20 cm), right wall (s 8.6 m, 18 cm) — one over-break
-    ///   pocket in the roof (s 8.2 m, 20 cm), and ±1.5 cm roughness;
+    /// * four under-excavated humps within the boom's reach — left wall (s 9.0 m,
+    ///   25 cm), roof (s 10.0 m, 20 cm), right wall (s 8.6 m, 18 cm) and left floor
+    ///   by the wall (s 10.2 m, 20 cm) — one over-break pocket in the roof (s 8.2 m, 20 cm), and
+    ///   ±1.5 cm roughness;
     /// * the default roadheader body with the two-axis scanner 2.1 m above the floor;
-    /// * [`TwoAxisScanner::paper_rig`]: 226 × 204 = 46,104 rays per scan, all returning;
+    /// * [`TwoAxisScanner::paper_rig`]: 226 × 204 = 46,104 rays per scan, 0.3 % dropouts,
+    ///   noise growing with range and incidence, mixed pixels at edges, 27 min a scan;
     /// * three stops at 5, 6, 7 m with ±2 cm / ±0.3° positioning error.
     pub fn paper_rig() -> Result<Scenario> {
         let design = Design::new(
@@ -99,6 +128,18 @@ impl Scenario {
                     height_m: 0.18,
                     ramp_m: 0.2,
                 },
+                // The floor defect (issue 17): rock left on the left floor, y 1.1–1.9 m,
+                // s 9.6–10.8 m, beside the apron's shadow where the scans see the floor
+                // (the boom and the head hide its middle), and where the head reaches the
+                // floor (slewed 25° left, lowered) from a station near 4.4 m.
+                Hump {
+                    chainage_m: 10.2,
+                    u_m: 1.5,
+                    length_m: 1.2,
+                    width_m: 0.8,
+                    height_m: 0.20,
+                    ramp_m: 0.2,
+                },
             ],
             pockets: vec![Pocket {
                 chainage_m: 8.2,
@@ -133,14 +174,16 @@ impl Scenario {
         self.advance.poses(&self.design)
     }
 
-    /// Scans `as_built` from one stop (its index selects the random stream).
+    /// Scans `as_built` from one stop; the reading's serial selects the scan's random
+    /// streams (so the same `pose` gives the same scan: use [`SimRun::rescan`] for a
+    /// second look).
     pub fn scan(&self, as_built: &AsBuilt, pose: &PoseSample) -> Result<SimScan> {
         self.scanner.scan(
             as_built,
             &self.machine,
             &pose.true_pose,
             &pose.measured_pose,
-            pose.index as u64,
+            pose.serial,
         )
     }
 
@@ -152,10 +195,12 @@ impl Scenario {
             .iter()
             .map(|p| self.scan(&as_built, p))
             .collect::<Result<Vec<_>>>()?;
+        let next_serial = poses.iter().map(|p| p.serial + 1).max().unwrap_or(0);
         Ok(SimRun {
             as_built,
             poses,
             scans,
+            next_serial,
         })
     }
 
