@@ -3,7 +3,8 @@
 
 use crate::frames::{Body, Roadway, Transform};
 use crate::kinematics::{
-    ebz_class_example, BoomGeometry, Cylinders, JointLimits, KinematicsConfig, KinematicsError,
+    ebz_class_example, BoomGeometry, Cylinders, JointLimits, JointMargin, JointState,
+    KinematicsConfig, KinematicsError,
 };
 
 /// Everything the planner needs to know about the roadheader's cutting boom.
@@ -92,6 +93,19 @@ impl MachineModel {
     /// Head ball radius r, m.
     pub fn head_radius(&self) -> f64 {
         self.geometry.head_radius
+    }
+
+    /// The boom's travel state, the state it trams in: slewed straight ahead (θ1 = 0),
+    /// level (θ2 = 0, or the nearest lift `margin` inside its range), telescope in (d at
+    /// its lower limit plus `margin`). It is also the centre position the planner's
+    /// retreats pass through.
+    pub fn travel_state(&self, margin: JointMargin) -> JointState {
+        let (t_lo, t_hi) = self.limits.theta2;
+        JointState::new(
+            0.0,
+            0.0f64.clamp(t_lo + margin.theta2, t_hi - margin.theta2),
+            self.limits.d.0 + margin.d,
+        )
     }
 
     /// Time to tram from `from` to `to` (straight-line distance of the body origins at

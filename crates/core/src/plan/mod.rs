@@ -58,6 +58,7 @@ mod machine;
 mod path;
 mod reach;
 mod refusal_words;
+mod retract;
 mod safety;
 mod stations;
 mod target_set;
@@ -65,10 +66,11 @@ mod targets;
 mod uncertainty;
 
 pub use machine::MachineModel;
+pub use retract::Retract;
 pub use safety::{SafetyChecks, SafetyViolation, BOOM_STEP_M};
 pub use stations::{
-    check_stations_safety, choose_stations, plan_stations, station_pose, StationChoice,
-    StationConfig, StationRun, StationsPlan, TramMove, UnreachedTarget,
+    check_stations_safety, choose_stations, plan_stations, station_pose, Leave, StationChoice,
+    StationConfig, StationRun, StationSpot, StationsPlan, TramMove, UnreachedTarget,
 };
 pub use target_set::{PlanTargets, TargetPoint};
 pub use uncertainty::{PoseUncertainty, UncertaintyReport};
@@ -182,6 +184,11 @@ pub enum CommandKind {
     /// An intermediate setpoint that keeps a move safe (telescope in, or the boom's centre
     /// position); its target fields name the target it leads to.
     Retreat,
+    /// The boom's move to its travel state ([`MachineModel::travel_state`]) before the
+    /// machine trams (`retract.rs`): the last retract of a move is the travel state, any
+    /// before it keep the move safe (telescope in first, or via the centre); its target
+    /// fields name the travel state's head position.
+    Retract,
 }
 
 /// One setpoint for the cutting actuators (SPEC §5 "Commands").
@@ -831,11 +838,7 @@ fn connect(
     let (t_lo, t_hi) = machine.limits.theta2;
     let mid = (0.5 * (a.theta2 + b.theta2)).clamp(t_lo + m.joints.theta2, t_hi - m.joints.theta2);
     let centre_mid = JointState::new(0.0, mid, d_in);
-    let centre = JointState::new(
-        0.0,
-        0.0f64.clamp(t_lo + m.joints.theta2, t_hi - m.joints.theta2),
-        d_in,
-    );
+    let centre = machine.travel_state(m.joints);
     let candidates: [Vec<JointState>; 4] = [
         vec![],
         vec![a_in, b_in],
@@ -914,6 +917,29 @@ pub fn check_command_safety_with(
     face_chainage_m: Option<f64>,
     uncertainty: &PoseUncertainty,
 ) -> Result<SafetyChecks, SafetyViolation> {
+    check_command_safety_from(
+        design,
+        machine,
+        pose,
+        None,
+        commands,
+        face_chainage_m,
+        uncertainty,
+    )
+}
+
+/// [`check_command_safety_with`] with the boom starting at `start`: the move from it to
+/// the first command is checked too (a violation on it names the first command, with
+/// the fraction of the way).
+pub fn check_command_safety_from(
+    design: &Design,
+    machine: &MachineModel,
+    pose: &Transform<Body, Roadway>,
+    start: Option<JointState>,
+    commands: &[Command],
+    face_chainage_m: Option<f64>,
+    uncertainty: &PoseUncertainty,
+) -> Result<SafetyChecks, SafetyViolation> {
     let model = SafetyModel::new(design, machine.head_radius(), face_chainage_m);
     // Between two sampled states the head is within half a step of one of them, so the
     // ball must keep that half step clear of outline + t_pos to be safe all along.
@@ -956,7 +982,7 @@ pub fn check_command_safety_with(
             message: refusal_words::describe_kinematics(&e),
         },
     };
-    let mut prev: Option<JointState> = None;
+    let mut prev: Option<JointState> = start;
     for c in commands {
         let q = JointState::new(c.theta1_rad, c.theta2_rad, c.d_m);
         let head = safety::head_roadway(machine, pose, &q);

@@ -165,6 +165,17 @@ impl Default for SafetyChecks {
 }
 
 impl SafetyChecks {
+    /// Adds the counts of `other` and keeps the smaller clearances.
+    pub fn merge(&mut self, other: &SafetyChecks) {
+        self.setpoints_checked += other.setpoints_checked;
+        self.interpolated_checked += other.interpolated_checked;
+        self.min_clearance_m = self.min_clearance_m.min(other.min_clearance_m);
+        self.min_face_clearance_m = match (self.min_face_clearance_m, other.min_face_clearance_m) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+    }
+
     pub(crate) fn record(&mut self, b: &BallCheck, interpolated: bool) {
         if interpolated {
             self.interpolated_checked += 1;

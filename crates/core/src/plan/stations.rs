@@ -36,10 +36,13 @@
 //! advance (increasing chainage). Each target is cut from the first station in that order
 //! that reaches it.
 //!
-//! **Plans.** [`plan_stations`] plans each station's targets with [`plan_targets`]; the
-//! machine trams between stations with the boom held in its last state, so each
-//! station's first move is checked and timed from that state, and every tram is timed at
-//! the machine's crawler speed.
+//! **Plans.** [`plan_stations`] plans each station's targets with [`plan_targets`].
+//! Before every tram the boom moves to its travel state (straight ahead, level, telescope
+//! in: [`super::MachineModel::travel_state`]) — a move planned, checked and timed like
+//! any other (`retract.rs`), whose setpoints end the station's commands — and trams in
+//! it, so each station's first move is checked and timed from the travel state; every
+//! tram is timed at the machine's crawler speed. A retract no safe move makes stops the
+//! plan there: the machine must not tram with its boom out.
 
 use crate::design::Design;
 use crate::frames::{Body, Point, Roadway, Transform};
@@ -477,6 +480,9 @@ pub struct TramMove {
     pub to_roadway: [f64; 3],
     /// Straight-line distance, m.
     pub distance_m: f64,
+    /// Time of the boom's move to its travel state before the tram, s (0: it was in it
+    /// already; `None`: the boom's state was not known, so no retract was planned).
+    pub retract_time_s: Option<f64>,
     /// Time at the crawler speed, s.
     pub time_s: f64,
     /// When the machine arrives, s from the start of the whole plan.
@@ -495,9 +501,33 @@ pub struct StationRun {
     /// When the machine leaves for this station (or starts, at the first), s from the
     /// start of the whole plan; the plan's own times count from here.
     pub start_s: f64,
+    /// The boom's state when the station's plan starts (the travel state after a tram),
+    /// if known: the plan's first move is from it.
+    pub start: Option<JointState>,
     /// The plan of this station's targets from its pose (its times include the tram to
-    /// it).
+    /// it). When another station follows, its commands end with the boom's move to the
+    /// travel state ([`super::CommandKind::Retract`]), included in its total time.
     pub plan: Plan,
+    /// Time of that closing retract, s (`None`: the last station, or no retract).
+    pub retract_time_s: Option<f64>,
+}
+
+/// The boom's move to its travel state where the machine stands, before its first tram.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Leave {
+    /// Body origin, roadway frame, m.
+    pub position_roadway: [f64; 3],
+    /// Chainage of the body origin, m.
+    pub chainage_m: f64,
+    /// Lateral offset of the body origin from the centre line, m (positive left).
+    pub left_m: f64,
+    /// The boom's state before it (the plan's start).
+    pub start: JointState,
+    /// The move, planned and checked from the present pose.
+    pub retract: super::Retract,
+    /// The present pose, for the re-check.
+    #[serde(skip)]
+    pub(crate) pose: Transform<Body, Roadway>,
 }
 
 /// The plan over all chosen stations.
@@ -505,55 +535,136 @@ pub struct StationRun {
 pub struct StationsPlan {
     /// The choice it follows.
     pub choice: StationChoice,
+    /// The boom's move to its travel state at the machine's present pose before the tram
+    /// to the first station (when the machine's pose and boom state are given and it
+    /// trams); its commands come before every station's, from time 0.
+    pub leave: Option<Leave>,
     /// Each station's plan, in tramming order.
     pub stations: Vec<StationRun>,
     /// The tramming moves: to the first station from the machine's present position (if
-    /// given), and between stations.
+    /// given and elsewhere), and between stations.
     pub trams: Vec<TramMove>,
-    /// Commands over all stations.
+    /// Commands over all stations (cuts, retreats and retracts; the leave's too).
     pub commands: usize,
     /// Total tramming time, s.
     pub tram_time_s: f64,
-    /// Time of everything: trams, moves and dwells, s.
+    /// Total time of the boom's moves to the travel state before the trams, s.
+    pub retract_time_s: f64,
+    /// Time of everything: retracts, trams, moves and dwells, s.
     pub total_time_s: f64,
+    /// Why the plan stops before its last station, if it does: a retract before a tram
+    /// that no safe move makes (the stations after it are not planned and their targets
+    /// not cut).
+    pub stopped: Option<String>,
     /// One line for the operator: how many stations and why.
     pub summary: String,
 }
 
+/// Body origins closer than this are one position: no tram between them, m.
+const SAME_PLACE_M: f64 = 1e-3;
+
+fn distance(a: &Transform<Body, Roadway>, b: &Transform<Body, Roadway>) -> f64 {
+    let (x, y) = (a.translation(), b.translation());
+    (0..3).map(|i| (x[i] - y[i]).powi(2)).sum::<f64>().sqrt()
+}
+
 /// Plans every station of `choice` in order (module doc). `from`: the machine's present
-/// pose, if known: the tram from it to the first station is timed too. Tramming needs the
-/// machine's crawler speed.
+/// pose, if known: the tram from it to the first station is timed too, and, with the
+/// boom's state known (the targets' [`super::PlanConfig::start`]), the boom's move to
+/// its travel state before it ([`StationsPlan::leave`]). Before every tram between
+/// stations the boom moves to its travel state (`retract.rs`), checked and timed; if no
+/// safe move exists the plan stops at that station ([`StationsPlan::stopped`]).
+/// Tramming needs the machine's crawler speed.
 pub fn plan_stations(
     targets: &PlanTargets<'_>,
     choice: &StationChoice,
     from: Option<&Transform<Body, Roadway>>,
 ) -> Result<StationsPlan, PlanError> {
     let design = targets.design();
+    let travel = targets.travel_state();
     let mut runs = Vec::with_capacity(choice.stations.len());
     let mut trams = Vec::new();
     let mut time = 0.0;
     let mut prev_pose = from.copied();
     let mut boom: Option<JointState> = targets.start;
+    let mut leave = None;
+    let mut stopped = None;
+    // The retract before the next tram: its time (None: the boom's state unknown).
+    let mut retract_s: Option<f64> = None;
     for (k, spot) in choice.stations.iter().enumerate() {
         let pose = station_pose(design, spot.chainage_m, spot.left_m);
+        let tram_from = prev_pose.filter(|a| distance(a, &pose) > SAME_PLACE_M);
+        if k == 0 {
+            if let (Some(a), Some(q)) = (tram_from, boom) {
+                match targets.retract(&a, q, 0, 0.0, 0) {
+                    Ok(r) => {
+                        retract_s = Some(r.time_s);
+                        time += r.time_s;
+                        boom = Some(travel);
+                        let here = design
+                            .alignment
+                            .locate(Point::<Roadway>::from_array(a.translation()));
+                        leave = Some(Leave {
+                            position_roadway: a.translation(),
+                            chainage_m: here.chainage,
+                            left_m: here.y,
+                            start: q,
+                            retract: r,
+                            pose: a,
+                        });
+                    }
+                    Err(why) => {
+                        stopped = Some(format!(
+                            "the boom cannot go to its travel state where the machine stands, so it cannot tram to the first station: {why}"
+                        ));
+                        break;
+                    }
+                }
+            }
+        }
         let mut only = vec![false; targets.len()];
         for &t in &spot.targets {
             only[t] = true;
         }
-        let p = plan_targets_from(targets, &pose, Some(&only), boom, prev_pose)?;
-        if let (Some(a), Some(t)) = (prev_pose, p.tram_time_s) {
-            let (x, y) = (a.translation(), pose.translation());
+        let mut p = plan_targets_from(targets, &pose, Some(&only), boom, tram_from)?;
+        if let (Some(a), Some(t)) = (tram_from, p.tram_time_s) {
             trams.push(TramMove {
                 to_station: k,
-                from_roadway: x,
-                to_roadway: y,
-                distance_m: (0..3).map(|i| (x[i] - y[i]).powi(2)).sum::<f64>().sqrt(),
+                from_roadway: a.translation(),
+                to_roadway: pose.translation(),
+                distance_m: distance(&a, &pose),
+                retract_time_s: retract_s,
                 time_s: t,
                 arrive_s: time + t,
             });
         }
+        let start = boom;
         if let Some(c) = p.commands.last() {
             boom = Some(JointState::new(c.theta1_rad, c.theta2_rad, c.d_m));
+        }
+        // Before the tram to the next station: the boom to its travel state.
+        let mut closing = None;
+        retract_s = None;
+        if let (true, Some(q)) = (k + 1 < choice.stations.len(), boom) {
+            let region = p.commands.last().map_or(0, |c| c.region);
+            match targets.retract(&pose, q, p.commands.len(), p.total_time_s, region) {
+                Ok(r) => {
+                    closing = Some(r.time_s);
+                    retract_s = Some(r.time_s);
+                    p.total_time_s += r.time_s;
+                    p.checks.merge(&r.checks);
+                    p.commands.extend(r.commands);
+                    boom = Some(travel);
+                }
+                Err(why) => {
+                    stopped = Some(format!(
+                        "the boom cannot go to its travel state at station {k} (chainage {:.2} m), so the machine cannot tram to station {}: {why}; the {} stations after it are not planned",
+                        spot.chainage_m,
+                        k + 1,
+                        choice.stations.len() - k - 1
+                    ));
+                }
+            }
         }
         let total = p.total_time_s;
         runs.push(StationRun {
@@ -561,21 +672,37 @@ pub fn plan_stations(
             spot: spot.clone(),
             position_roadway: pose.translation(),
             start_s: time,
+            start,
             plan: p,
+            retract_time_s: closing,
         });
         time += total;
         prev_pose = Some(pose);
+        if stopped.is_some() {
+            break;
+        }
     }
-    let commands = runs.iter().map(|r| r.plan.commands.len()).sum();
+    let commands = runs.iter().map(|r| r.plan.commands.len()).sum::<usize>()
+        + leave
+            .as_ref()
+            .map_or(0, |l: &Leave| l.retract.commands.len());
     let tram_time_s = trams.iter().map(|t| t.time_s).sum();
-    let summary = summary_line(choice, commands, tram_time_s);
+    let retract_time_s = leave.as_ref().map_or(0.0, |l| l.retract.time_s)
+        + runs.iter().filter_map(|r| r.retract_time_s).sum::<f64>();
+    let mut summary = summary_line(choice, commands, tram_time_s);
+    if let Some(why) = &stopped {
+        summary += &format!("; stopped: {why}");
+    }
     Ok(StationsPlan {
         choice: choice.clone(),
+        leave,
         stations: runs,
         trams,
         commands,
         tram_time_s,
+        retract_time_s,
         total_time_s: time,
+        stopped,
         summary,
     })
 }
@@ -618,10 +745,12 @@ fn summary_line(choice: &StationChoice, commands: usize, tram_s: f64) -> String 
     s
 }
 
-/// The independent safety re-check ([`super::check_command_safety_with`]) of every
-/// station's commands from its own pose, summed; the first station that fails, with its
-/// number and chainage. Every command that plans stations (`plan --stations auto`, the
-/// live mode) releases commands only after this.
+/// The independent safety re-check ([`super::check_command_safety_from`]) of the
+/// boom's move to its travel state where the machine stands (reported as station 0 at
+/// the machine's chainage) and of every station's commands from its own pose, each from
+/// the boom's state at its start, summed; the first station that fails, with its number
+/// and chainage. Every command that plans stations (`plan --stations auto`, the live
+/// mode, the twin's loop) releases commands only after this.
 pub fn check_stations_safety(
     sp: &StationsPlan,
     design: &Design,
@@ -630,24 +759,32 @@ pub fn check_stations_safety(
     uncertainty: &super::PoseUncertainty,
 ) -> Result<super::SafetyChecks, (usize, f64, super::SafetyViolation)> {
     let mut total = super::SafetyChecks::default();
+    if let Some(l) = &sp.leave {
+        let c = super::check_command_safety_from(
+            design,
+            machine,
+            &l.pose,
+            Some(l.start),
+            &l.retract.commands,
+            face_chainage_m,
+            uncertainty,
+        )
+        .map_err(|e| (0, l.chainage_m, e))?;
+        total.merge(&c);
+    }
     for run in &sp.stations {
         let pose = station_pose(design, run.spot.chainage_m, run.spot.left_m);
-        let c = super::check_command_safety_with(
+        let c = super::check_command_safety_from(
             design,
             machine,
             &pose,
+            run.start,
             &run.plan.commands,
             face_chainage_m,
             uncertainty,
         )
         .map_err(|e| (run.station, run.spot.chainage_m, e))?;
-        total.setpoints_checked += c.setpoints_checked;
-        total.interpolated_checked += c.interpolated_checked;
-        total.min_clearance_m = total.min_clearance_m.min(c.min_clearance_m);
-        total.min_face_clearance_m = match (total.min_face_clearance_m, c.min_face_clearance_m) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            (a, b) => a.or(b),
-        };
+        total.merge(&c);
     }
     Ok(total)
 }
