@@ -173,9 +173,14 @@ enum Outcome {
     Stations(Box<StationsPlan>, SafetyChecks),
 }
 
-/// Every command of every station, times and indices running on over the stations.
+/// Every command of every station (the boom's move to its travel state before the first
+/// tram first), times and indices running on over the stations.
 fn all_commands(sp: &StationsPlan) -> Vec<Command> {
-    let mut out = Vec::new();
+    let mut out: Vec<Command> = sp
+        .leave
+        .iter()
+        .flat_map(|l| l.retract.commands.iter().copied())
+        .collect();
     for run in &sp.stations {
         for c in &run.plan.commands {
             let mut c = *c;
@@ -196,12 +201,25 @@ pub fn print_stations(sp: &StationsPlan) {
             ch.candidates, ch.targets
         );
     }
+    if let Some(l) = &sp.leave {
+        println!(
+            "  boom to travel state at chainage {:.2} m: {} commands, {:.1} s",
+            l.chainage_m,
+            l.retract.commands.len(),
+            l.retract.time_s
+        );
+    }
     for (k, run) in sp.stations.iter().enumerate() {
         let tram = sp
             .trams
             .iter()
             .find(|t| t.to_station == k)
-            .map(|t| format!(", tram {:.2} m in {:.1} s", t.distance_m, t.time_s))
+            .map(|t| {
+                let retract = t.retract_time_s.map_or(String::new(), |r| {
+                    format!(" after the boom's move to its travel state in {r:.1} s")
+                });
+                format!(", tram {:.2} m in {:.1} s{retract}", t.distance_m, t.time_s)
+            })
             .unwrap_or_default();
         println!(
             "  station {k}: chainage {:.2} m, {:+.2} m left, {} targets, {} commands, from {:.1} s{tram}",
@@ -220,8 +238,8 @@ pub fn print_stations(sp: &StationsPlan) {
         )
     });
     println!(
-        "stations plan        {}; {:.1} s in all",
-        sp.summary, sp.total_time_s
+        "stations plan        {}; {:.1} s in all (retracts to the travel state {:.1} s)",
+        sp.summary, sp.total_time_s, sp.retract_time_s
     );
 }
 
@@ -319,12 +337,15 @@ struct StationCommand<'a> {
     command: &'a Command,
 }
 
-/// Writes the station plan: commands.csv with every command of every station and the
-/// tramming moves between them (kind `Tram`: the time is the arrival, the joints and
-/// strokes the boom's state held while tramming, the region, pass, head and target
-/// fields empty), columns `station,station_chainage_m,index,` then those of
-/// [`write_plan`]; commands.json (every command with its station) and plan.json (the
-/// stations, each station's plan, the trams and the targets no station reaches).
+/// Writes the station plan: commands.csv with every command of every station — each
+/// station's last ones, before a tram, the boom's move to its travel state (kind
+/// `Retract`; before the first tram, at the machine's present chainage, listed as
+/// station 0) — and the tramming moves between them (kind `Tram`: the time is the
+/// arrival, the joints and strokes the boom's state held while tramming, the region,
+/// pass, head and target fields empty), columns `station,station_chainage_m,index,` then
+/// those of [`write_plan`]; commands.json (every command with its station) and plan.json
+/// (the stations, each station's plan, the trams, the retracts and the targets no station
+/// reaches).
 pub fn write_stations_plan(out: &std::path::Path, sp: &StationsPlan, run_id: &RunId) -> Result<()> {
     std::fs::create_dir_all(out)?;
     let all = all_commands(sp);
@@ -333,6 +354,25 @@ pub fn write_stations_plan(out: &std::path::Path, sp: &StationsPlan, run_id: &Ru
     let mut index = 0;
     let mut k = 0;
     let mut held: Option<Command> = None;
+    if let Some(l) = &sp.leave {
+        for _ in &l.retract.commands {
+            let c = &all[k];
+            k += 1;
+            s.push_str(&format!(
+                "0,{:.3},{index},{},{run_id}\n",
+                l.chainage_m,
+                row(c, c.time_s)
+            ));
+            index += 1;
+            listed.push(StationCommand {
+                station: 0,
+                station_chainage_m: l.chainage_m,
+                station_left_m: l.left_m,
+                command: c,
+            });
+            held = Some(*c);
+        }
+    }
     for run in &sp.stations {
         if let Some(t) = sp.trams.iter().find(|t| t.to_station == run.station) {
             let joints = held.map_or(",,,,,,".to_string(), |c| {
