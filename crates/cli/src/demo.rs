@@ -2,11 +2,11 @@
 //!
 //! Three scans from three advances are superposed in the 10 cm raster (and, for
 //! comparison, a 5 cm one); the under-excavated cells are planned into commands from the
-//! best machine position, the twin cuts along them with the machine's *true* pose (the
-//! plan only knew the measured one), and the roadway is scanned again from the same
-//! stations into the same global map, where free-space clearing empties the cells whose
-//! rock is gone. Rounds repeat until the map shows no under-excavation or no position
-//! can reach what is left (`cutmap_sim::closed_loop`).
+//! stations `plan --stations auto` would choose (its code), the twin cuts along them with
+//! the machine's *true* pose (the plan only knew the measured one), and the roadway is
+//! scanned again from the same stops into the same global map, where free-space clearing
+//! empties the cells whose rock is gone. Rounds repeat until the map shows no
+//! under-excavation or no station can reach what is left (`cutmap_sim::closed_loop`).
 //!
 //! The figures come on four bases, each named in the print and in `summary.json`
 //! (`demo_summary.rs`, docs/demo.md): the paper's (each raw scan alone, `paper_basis.rs`),
@@ -32,7 +32,7 @@ use crate::demo_summary::{
 };
 use crate::detect::write_outputs;
 use crate::paper_basis::{count_scan, raster_spec, PaperScan, PAPER_BASIS};
-use crate::plan::write_plan;
+use crate::plan::write_stations_plan;
 use crate::report::Pictures;
 use cutmap_render::section::PointSample;
 
@@ -167,7 +167,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     .context("compensation loop")?;
     crate::demo_summary::print_rounds(&res.rounds);
     if let Some(p) = &res.last_plan {
-        write_plan(&out.join("last_round"), p, &run_id)?;
+        write_stations_plan(&out.join("last_round"), p, &run_id)?;
     }
     let all_commands = res.commands;
     let rounds = res.rounds;
@@ -213,7 +213,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     );
     let truth = cutmap_sim::truth::compare(&truth_before, &run.as_built)?;
     crate::demo_summary::print_truth(&truth);
-    let refused = rounds.iter().map(|r| r.refused.len()).sum();
+    let refused = rounds.iter().map(|r| r.refused).sum();
     let summary = Summary {
         scans,
         paper: paper(),

@@ -225,29 +225,52 @@ pub fn print_superposed(points_total: u64, r10: &Report, r5: &Report) {
     );
 }
 
-/// Prints the compensation rounds.
+/// Prints the compensation rounds, station by station.
 pub fn print_rounds(rounds: &[Round]) {
+    let opt = |t: Option<f64>| t.map_or("—".to_string(), |t| format!("{t:.1} s"));
     for r in rounds {
-        let opt = |t: Option<f64>| t.map_or("—".to_string(), |t| format!("{t:.1} s"));
         println!(
-            "round {}: machine at {:.1} m (tram {}, first move {}), {} commands cut ({} refused by \
-             the re-check, {} unreachable from there), {:.0} s; re-scan cleared {} cells; \
+            "round {}: {} station{}, {} commands cut ({} refused by the re-check, {} unreachable), \
+             {:.0} s (tram {:.1} s, retract {:.1} s); re-scan cleared {} cells; \
              under-excavated cells {} → {}",
             r.round,
-            r.machine_chainage_m,
-            opt(r.tram_time_s),
-            opt(r.start_move_time_s),
+            r.stations.len(),
+            if r.stations.len() == 1 { "" } else { "s" },
             r.commands,
-            r.refused.len(),
+            r.refused,
             r.unreachable,
             r.time_s,
+            r.tram_time_s,
+            r.retract_time_s,
             r.cleared_cells,
             r.under_before,
             r.under_after
         );
-        for why in &r.refused {
-            println!("  refused: {why}");
+        if let Some(t) = r.leave_time_s {
+            println!("  boom to its travel state before the first tram: {t:.1} s");
         }
+        for why in &r.leave_refused {
+            println!("    refused: {why}");
+        }
+        for s in &r.stations {
+            println!(
+                "  station at {:.2} m ({:+.2} m left): {} targets, {} commands (retract {}), \
+                 tram {}, first move {}, retract {}, {:.0} s",
+                s.chainage_m,
+                s.left_m,
+                s.targets,
+                s.commands,
+                s.retract_commands,
+                opt(s.tram_time_s),
+                opt(s.start_move_time_s),
+                opt(s.retract_time_s),
+                s.time_s
+            );
+            for why in &s.refused {
+                println!("    refused: {why}");
+            }
+        }
+        println!("  {}", r.station_summary);
     }
 }
 

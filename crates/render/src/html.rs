@@ -474,12 +474,12 @@ fn demo_summary(s: &Value) -> String {
     t.push_str("</table>\n");
     if let Some(Value::Array(rounds)) = get(s, "compensation.rounds") {
         if !rounds.is_empty() {
-            t.push_str("<h3>Compensation rounds</h3>\n<table class=\"grid\">\n<thead><tr><th>round</th><th>machine at (m)</th><th>commands</th><th>unreachable</th><th>time (s)</th><th>under cells before</th><th>under cells after</th></tr></thead>\n<tbody>\n");
+            t.push_str("<h3>Compensation rounds</h3>\n<table class=\"grid\">\n<thead><tr><th>round</th><th>stations at (m)</th><th>commands</th><th>unreachable</th><th>time (s)</th><th>under cells before</th><th>under cells after</th></tr></thead>\n<tbody>\n");
             for r in rounds {
                 t.push_str(&format!(
                     "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
                     num(r, "round", 0),
-                    num(r, "machine_chainage_m", 2),
+                    stations_at(r),
                     num(r, "commands", 0),
                     num(r, "unreachable", 0),
                     num(r, "time_s", 1),
@@ -491,6 +491,18 @@ fn demo_summary(s: &Value) -> String {
         }
     }
     t
+}
+
+/// A round's station chainages, m, in tramming order ("8.25, 9.50").
+fn stations_at(round: &Value) -> String {
+    match round.get("stations") {
+        Some(Value::Array(st)) if !st.is_empty() => st
+            .iter()
+            .map(|s| num(s, "chainage_m", 2))
+            .collect::<Vec<_>>()
+            .join(", "),
+        _ => "—".into(),
+    }
 }
 
 /// The base64 data URI of PNG bytes.

@@ -4,46 +4,87 @@
 //! clearing empties the cells whose rock is gone — and repeat until the map shows no
 //! under-excavation or no machine position can reach what is left.
 //!
-//! Every round plans from the boom's actual state — where the last round left it, or, if
-//! the machine trams from the previous round's station, the boom's travel state (straight
-//! ahead, level, telescope in) — so the first move and the tramming are checked and
-//! timed; every command is then re-checked on its own for the pose's
-//! uncertainty ([`check_command_safety_with`]), and a command that fails is reported
-//! in its round and not cut.
+//! Every round places the machine as `plan --stations auto` does, with the same code:
+//! [`choose_stations`] picks the fewest stations from which every reachable target is
+//! reached, from the machine's present position, and [`plan_stations`] plans them in
+//! tramming order from the boom's actual state — the boom's move to its travel state
+//! before every tram, the tram and every station's first move are checked and timed.
+//! The machine trams to each station and stops where its navigation reads the
+//! station's pose; its true pose is off by the advance's positioning error (drawn per
+//! round and station). At each station every command is re-checked on its own, from the
+//! boom's state, for the pose's uncertainty ([`check_command_safety_from`]); a command
+//! that fails is reported in its round and not cut, and if the boom does not end in its
+//! travel state before a tram the machine stays and the round ends there.
 
 use cutmap_core::classes::CellClass;
 use cutmap_core::engine::RoadwayMap;
-use cutmap_core::frames::Point;
+use cutmap_core::frames::{Body, Point, Roadway, RotationConvention, Transform};
 use cutmap_core::kinematics::{forward, JointState};
 use cutmap_core::plan::{
-    check_command_safety_with, plan, Command, MachineModel, Plan, PlanConfig, SafetyChecks,
-    SafetyViolation,
+    check_command_safety_from, choose_stations, plan_stations, station_pose, Command, MachineModel,
+    PlanConfig, PlanTargets, SafetyChecks, SafetyViolation, StationConfig, StationsPlan,
 };
 
-use crate::{Advance, AsBuilt, PoseSample, Result, Scenario, SimError, SimRun};
+use crate::rng::SplitMix64;
+use crate::{yaw_pitch_roll, AsBuilt, PoseSample, Result, Scenario, SimError, SimRun};
+
+/// One station of a round.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RoundStation {
+    /// Chainage of the body origin, m.
+    pub chainage_m: f64,
+    /// Lateral offset of the body origin from the centre line, m (positive left).
+    pub left_m: f64,
+    /// Targets the station choice gave it.
+    pub targets: usize,
+    /// Commands executed there (cuts, retreats and the retract to the travel state).
+    pub commands: usize,
+    /// Of which the boom's move to its travel state before the next tram.
+    pub retract_commands: usize,
+    /// Tramming to it, s (`None`: the machine was there already, or the first round's
+    /// first station).
+    pub tram_time_s: Option<f64>,
+    /// The move from the boom's state on arrival (the travel state after a tram, else
+    /// where it stopped) to the first setpoint, s.
+    pub start_move_time_s: Option<f64>,
+    /// The boom's move to its travel state before the next tram, s (`None`: no tram
+    /// follows).
+    pub retract_time_s: Option<f64>,
+    /// Time of the station's plan (tram to it, first move, moves, dwells, retract), s.
+    pub time_s: f64,
+    /// Commands the independent re-check refused, with why (reported, not cut).
+    pub refused: Vec<String>,
+}
 
 /// One round of the loop.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Round {
     /// Round number, from 1.
     pub round: usize,
-    /// Chainage of the machine position the round cut from, m.
-    pub machine_chainage_m: f64,
-    /// Commands executed.
+    /// The stations it cut from, in tramming order.
+    pub stations: Vec<RoundStation>,
+    /// The station planner's line: how many stations and why.
+    pub station_summary: String,
+    /// The boom's move to its travel state where the machine stood before the round's
+    /// first tram, s (`None`: no tram, or the first round).
+    pub leave_time_s: Option<f64>,
+    /// Commands of that move executed (they come first among the round's commands).
+    pub leave_commands: usize,
+    /// Commands of that move the independent re-check refused, with why.
+    pub leave_refused: Vec<String>,
+    /// Commands executed, over all stations (the leave's too).
     pub commands: usize,
-    /// Targets out of reach from that position.
+    /// Targets no station reaches, plus targets (passes) a station's plan could not
+    /// command.
     pub unreachable: usize,
-    /// Time of the round's plan (tramming, the first move, moves, dwells), s.
+    /// Time of the round's plan (retracts, trams, first moves, moves, dwells), s.
     pub time_s: f64,
-    /// Tramming from the previous round's station, s (`None`: the machine stayed, or
-    /// the first round).
-    pub tram_time_s: Option<f64>,
-    /// The move from the boom's state at the round's start (the travel state in the
-    /// first round and after tramming, else where the last round stopped) to the first
-    /// setpoint, s.
-    pub start_move_time_s: Option<f64>,
-    /// Commands the independent re-check refused, with why (reported, not cut).
-    pub refused: Vec<String>,
+    /// Tramming over the round, s.
+    pub tram_time_s: f64,
+    /// The boom's moves to its travel state before the trams, s.
+    pub retract_time_s: f64,
+    /// Commands the independent re-check refused, over all stations.
+    pub refused: usize,
     /// Under-excavated cells before and after the round's re-scan.
     pub under_before: u64,
     /// Under-excavated cells after the round's re-scan.
@@ -62,8 +103,8 @@ pub struct LoopResult {
     pub rounds: Vec<Round>,
     /// Every command, in execution order, times running on across rounds.
     pub commands: Vec<Command>,
-    /// The last round's plan (for its unreachable targets and checks).
-    pub last_plan: Option<Plan>,
+    /// The last round's station plan (for its unreachable targets and checks).
+    pub last_plan: Option<StationsPlan>,
 }
 
 /// Runs the commands on the twin: the head ball sweeps every move, interpolated in joint
@@ -119,18 +160,6 @@ pub fn execute_from(
     Ok(())
 }
 
-/// The boom's state for tramming: slewed straight ahead, level, telescope in (inside the
-/// joint margins) — the centre position the planner's retreats pass through.
-fn travel_state(machine: &MachineModel, config: &PlanConfig) -> JointState {
-    let m = &config.joint_margin;
-    let (t_lo, t_hi) = machine.limits.theta2;
-    JointState::new(
-        0.0,
-        0.0f64.clamp(t_lo + m.theta2, t_hi - m.theta2),
-        machine.limits.d.0 + m.d,
-    )
-}
-
 /// The command a violation names.
 fn violation_index(v: &SafetyViolation) -> Option<usize> {
     match v {
@@ -143,7 +172,7 @@ fn violation_index(v: &SafetyViolation) -> Option<usize> {
     }
 }
 
-/// Re-checks `commands` for the pose's uncertainty and drops every command the check
+/// Re-checks `commands`, from the boom at `start`, for the pose's uncertainty and drops every command the check
 /// refuses (a failing move drops the command it leads to), until the rest passes:
 /// returns the commands to cut, their checks, and why each dropped one was refused.
 fn safe_commands(
@@ -151,16 +180,18 @@ fn safe_commands(
     machine: &MachineModel,
     pose: &PoseSample,
     config: &PlanConfig,
+    start: JointState,
     commands: &[Command],
 ) -> Result<(Vec<Command>, SafetyChecks, Vec<String>)> {
     let face = Some(scenario.as_built.face_chainage_m);
     let mut keep = commands.to_vec();
     let mut refused = Vec::new();
     loop {
-        match check_command_safety_with(
+        match check_command_safety_from(
             &scenario.design,
             machine,
             &pose.measured_pose,
+            Some(start),
             &keep,
             face,
             &config.pose_uncertainty,
@@ -188,11 +219,60 @@ fn under(det: &RoadwayMap) -> u64 {
         .count() as u64
 }
 
-/// Closes the loop on `det`, the global map of `run`'s scans: each round plans from the
-/// machine position (every 0.5 m between 2 m and 4.5 m short of the face) that reaches
-/// most — starting from the boom's state and tramming from the station the last round
-/// left them at — re-checks every command for `config.pose_uncertainty`, cuts those
-/// that pass with the true pose, and re-scans from `run`'s stations into `det`.
+fn placement(field: &str, e: impl std::fmt::Display) -> SimError {
+    SimError::Placement {
+        field: field.into(),
+        message: e.to_string(),
+    }
+}
+
+/// The joint state of a command.
+fn joints(c: &Command) -> JointState {
+    JointState::new(c.theta1_rad, c.theta2_rad, c.d_m)
+}
+
+fn same(a: &JointState, b: &JointState) -> bool {
+    (a.theta1 - b.theta1).abs() + (a.theta2 - b.theta2).abs() + (a.d - b.d).abs() <= 1e-6
+}
+
+/// Where the machine stops when it trams to `planned`: its navigation reads the planned
+/// pose, and the true pose is off by the advance's positioning error (each of x, y, z a
+/// normal error of σ half `pose_noise_m`, clipped at it; yaw, pitch, roll likewise with
+/// `pose_noise_deg`), drawn from its own stream for (round, station).
+fn arrive(
+    scenario: &Scenario,
+    planned: Transform<Body, Roadway>,
+    chainage_m: f64,
+    round: usize,
+    station: usize,
+) -> PoseSample {
+    let a = &scenario.advance;
+    let clip = |r: &mut SplitMix64, limit: f64| (0.5 * limit * r.normal()).clamp(-limit, limit);
+    let mut r = SplitMix64::stream(a.seed, 0x5452_414d, (round * 1000 + station) as u64);
+    let mut xyz = planned.translation();
+    for v in &mut xyz {
+        *v += clip(&mut r, a.pose_noise_m);
+    }
+    let mut ypr = yaw_pitch_roll(&planned.rotation());
+    for v in &mut ypr {
+        *v += clip(&mut r, a.pose_noise_deg.to_radians());
+    }
+    let (xyz_m, ypr_m) = (planned.translation(), yaw_pitch_roll(&planned.rotation()));
+    PoseSample {
+        index: station,
+        chainage_m,
+        true_pose: Transform::assume_pose(RotationConvention::YawPitchRoll, ypr, xyz),
+        measured_pose: planned,
+        measured_xyz_ypr: (xyz_m, ypr_m.map(f64::to_degrees)),
+    }
+}
+
+/// Closes the loop on `det`, the global map of `run`'s scans: each round chooses the
+/// stations for what the map shows and plans them ([`choose_stations`],
+/// [`plan_stations`]: `plan --stations auto`'s code) from where the machine and its boom
+/// are, cuts station by station with the true pose what passes the re-check for
+/// `config.pose_uncertainty`, and re-scans from `run`'s stations into `det`. The
+/// machine comes to its first station with its boom in the travel state.
 pub fn close_loop(
     scenario: &Scenario,
     run: &mut SimRun,
@@ -202,71 +282,103 @@ pub fn close_loop(
     max_rounds: usize,
 ) -> Result<LoopResult> {
     let face = scenario.as_built.face_chainage_m;
-    let candidates = Advance {
-        start_chainage_m: 2.0,
-        step_m: 0.5,
-        scans: ((face - 4.5 - 2.0) / 0.5).floor().max(1.0) as usize,
-        ..scenario.advance.clone()
-    }
-    .poses(&scenario.design)?;
+    let design = &scenario.design;
     let mut out = LoopResult {
         rounds: Vec::new(),
         commands: Vec::new(),
         last_plan: None,
     };
     let mut time = 0.0;
-    // Where the boom and the machine are when a round begins: the machine came to its
-    // first station in the travel state.
-    let travel = travel_state(machine, config);
-    let mut boom: Option<JointState> = Some(travel);
-    let mut station: Option<usize> = None;
+    let travel = machine.travel_state(config.joint_margin);
+    let mut boom = travel;
+    // Where the machine stands (`None`: not yet at a station).
+    let mut here: Option<PoseSample> = None;
     for round in 1..=max_rounds {
         let cells = det.classified_cells();
         let under_before = cells.iter().filter(|c| c.class == CellClass::Under).count() as u64;
         if under_before == 0 {
             break;
         }
-        let mut best: Option<(usize, Plan)> = None;
-        for (k, pose) in candidates.iter().enumerate() {
-            // Staying put: the boom starts where it stopped, no tramming. Moving: the
-            // boom trams in its travel state and starts from there.
-            let moved = station.is_some_and(|s| s != k);
-            let cfg = PlanConfig {
-                start: if moved { Some(travel) } else { boom },
-                tram_from: station
-                    .filter(|_| moved)
-                    .map(|s| candidates[s].measured_pose),
-                ..*config
-            };
-            let p = plan(
-                &scenario.design,
-                &cells,
-                machine,
-                &pose.measured_pose,
-                Some(face),
-                &cfg,
-            )
-            .map_err(|e| SimError::Placement {
-                field: "plan".into(),
-                message: e.to_string(),
-            })?;
-            if best
-                .as_ref()
-                .is_none_or(|(_, b)| p.commands.len() > b.commands.len())
-            {
-                best = Some((k, p));
-            }
-        }
-        let Some((k, p)) = best else { break };
-        if p.commands.is_empty() {
-            out.last_plan = Some(p);
+        let cfg = PlanConfig {
+            start: Some(boom),
+            start_strokes: None,
+            tram_from: None,
+            ..*config
+        };
+        let targets = PlanTargets::new(design, &cells, machine, Some(face), &cfg)
+            .map_err(|e| placement("plan", e))?;
+        let from = here.as_ref().map(|h| h.measured_pose);
+        let choice = choose_stations(&targets, &StationConfig::default(), from.as_ref())
+            .map_err(|e| placement("stations", e))?;
+        let sp =
+            plan_stations(&targets, &choice, from.as_ref()).map_err(|e| placement("plan", e))?;
+        if sp.commands == 0 {
+            out.last_plan = Some(sp);
             break;
         }
-        let pose = &candidates[k];
-        let (cut, checks, refused) = safe_commands(scenario, machine, pose, config, &p.commands)?;
-        let from =
-            boom.filter(|_| cut.first().map(|c| c.index) == p.commands.first().map(|c| c.index));
-        execute_from(&mut run.as_built, machine, pose, from, &cut)?;
+        let mut min_clearance = f64::INFINITY;
+        let mut executed = Vec::new();
+        let mut stations = Vec::new();
+        let mut leave_time_s = None;
+        let mut leave_commands = 0;
+        let mut leave_refused = Vec::new();
+        // The boom to its travel state where the machine stands, before the first tram.
+        let mut may_tram = true;
+        if let (Some(l), Some(h)) = (&sp.leave, &here) {
+            let (cut, checks, refused) =
+                safe_commands(scenario, machine, h, config, boom, &l.retract.commands)?;
+            execute_from(&mut run.as_built, machine, h, Some(boom), &cut)?;
+            if let Some(c) = cut.last() {
+                boom = joints(c);
+            }
+            min_clearance = min_clearance.min(checks.min_clearance_m);
+            leave_time_s = Some(l.retract.time_s);
+            leave_commands = cut.len();
+            may_tram = same(&boom, &travel);
+            executed.extend(cut.iter().map(|c| (*c, 0.0)));
+            leave_refused = refused;
+        }
+        for st in &sp.stations {
+            if !may_tram {
+                break;
+            }
+            let planned = station_pose(design, st.spot.chainage_m, st.spot.left_m);
+            let stays = here.as_ref().is_some_and(|h| {
+                let (a, b) = (h.measured_pose.translation(), planned.translation());
+                (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt() <= 1e-3
+            });
+            let at = match (&here, stays) {
+                (Some(h), true) => h.clone(),
+                _ => arrive(scenario, planned, st.spot.chainage_m, round, st.station),
+            };
+            let (cut, checks, refused) =
+                safe_commands(scenario, machine, &at, config, boom, &st.plan.commands)?;
+            execute_from(&mut run.as_built, machine, &at, Some(boom), &cut)?;
+            if let Some(c) = cut.last() {
+                boom = joints(c);
+            }
+            min_clearance = min_clearance.min(checks.min_clearance_m);
+            let retracts = cut
+                .iter()
+                .filter(|c| c.kind == cutmap_core::plan::CommandKind::Retract)
+                .count();
+            stations.push(RoundStation {
+                chainage_m: st.spot.chainage_m,
+                left_m: st.spot.left_m,
+                targets: st.spot.targets.len(),
+                commands: cut.len(),
+                retract_commands: retracts,
+                tram_time_s: st.plan.tram_time_s,
+                start_move_time_s: st.plan.start_move_time_s,
+                retract_time_s: st.retract_time_s,
+                time_s: st.plan.total_time_s,
+                refused,
+            });
+            executed.extend(cut.iter().map(|c| (*c, st.start_s)));
+            here = Some(at);
+            // The machine trams only with its boom in the travel state.
+            may_tram = st.retract_time_s.is_none() || same(&boom, &travel);
+        }
         let mut cleared = 0;
         for station in &run.poses {
             let scan = scenario.scan(&run.as_built, station)?;
@@ -274,31 +386,36 @@ pub fn close_loop(
                 .add_lidar_scan(&scan.cloud, &scenario.machine.mount, &scan.measured_pose)
                 .cleared_cells;
         }
+        let unreachable = sp.choice.unreached.len()
+            + sp.stations
+                .iter()
+                .map(|r| r.plan.unreachable.len())
+                .sum::<usize>();
         out.rounds.push(Round {
             round,
-            machine_chainage_m: pose.chainage_m,
-            commands: cut.len(),
-            unreachable: p.unreachable.len(),
-            time_s: p.total_time_s,
-            tram_time_s: p.tram_time_s,
-            start_move_time_s: p.start_move_time_s,
-            refused,
+            station_summary: sp.summary.clone(),
+            leave_time_s,
+            leave_commands,
+            commands: executed.len(),
+            unreachable,
+            time_s: sp.total_time_s,
+            tram_time_s: sp.tram_time_s,
+            retract_time_s: sp.retract_time_s,
+            refused: leave_refused.len() + stations.iter().map(|s| s.refused.len()).sum::<usize>(),
+            leave_refused,
+            stations,
             under_before,
             under_after: under(det),
             cleared_cells: cleared,
-            min_clearance_m: checks.min_clearance_m,
+            min_clearance_m: min_clearance,
         });
-        if let Some(c) = cut.last() {
-            boom = Some(JointState::new(c.theta1_rad, c.theta2_rad, c.d_m));
-        }
-        station = Some(k);
-        for mut c in cut.iter().cloned() {
-            c.time_s += time;
+        for (mut c, offset) in executed {
+            c.time_s += time + offset;
             c.index = out.commands.len();
             out.commands.push(c);
         }
-        time += p.total_time_s;
-        out.last_plan = Some(p);
+        time += sp.total_time_s;
+        out.last_plan = Some(sp);
     }
     Ok(out)
 }

@@ -110,3 +110,177 @@ fn closed_loop_ends_with_no_under_excavation_on_several_seeds() {
         );
     }
 }
+
+/// Issue 17: the loop places the machine with the station planner `plan --stations auto`
+/// uses — round 1's stations are the ones `choose_stations` gives for the round's map
+/// from the boom's travel state — cuts every target some station reaches, and before
+/// every tram (between stations, and from where the machine stood when a round moves
+/// it) moves the boom to its travel state: those commands are present, end in the
+/// travel state (θ1 = 0, θ2 = 0, d = d_min + the 5 mm joint margin, written down here),
+/// keep every stroke within its limits, and are timed as the cylinder speeds give:
+/// each move takes the longest of |Δstroke| / speed over the four cylinders, after the
+/// dwell when it leaves a cut.
+#[test]
+fn the_loop_cuts_from_the_chosen_stations_and_retracts_the_boom_before_every_tram() {
+    use cutmap_core::kinematics::JointState;
+    use cutmap_core::plan::{choose_stations, CommandKind, PlanTargets, StationConfig};
+
+    let mut sc = Scenario::paper_rig().unwrap();
+    sc.scanner = Scanner::TwoAxis(TwoAxisScanner {
+        alpha_step_deg: 0.8,
+        beta_step_deg: 0.8,
+        seed: 1,
+        ..TwoAxisScanner::paper_rig()
+    });
+    let mut run = sc.run().unwrap();
+    let mut det =
+        RoadwayMap::new(&sc.design, CellSize::cube(0.1).unwrap(), sc.detect_config()).unwrap();
+    for s in &run.scans {
+        det.add_lidar_scan(&s.cloud, &sc.machine.mount, &s.measured_pose);
+    }
+    let machine = MachineModel::ebz_class_example();
+    let config = PlanConfig::default();
+    let travel = JointState::new(0.0, 0.0, machine.limits.d.0 + 0.005);
+    // Round 1 asked directly: the same cells, the boom in its travel state, no pose.
+    let cells = det.classified_cells();
+    let face = Some(sc.as_built.face_chainage_m);
+    let cfg = PlanConfig {
+        start: Some(travel),
+        ..config
+    };
+    let targets = PlanTargets::new(&sc.design, &cells, &machine, face, &cfg).unwrap();
+    let choice = choose_stations(&targets, &StationConfig::default(), None).unwrap();
+    assert!(!choice.stations.is_empty());
+
+    let res = close_loop(&sc, &mut run, &mut det, &machine, &config, 4).unwrap();
+    let r1 = &res.rounds[0];
+    let spots = |v: Vec<(f64, f64, usize)>| v;
+    assert_eq!(
+        spots(
+            r1.stations
+                .iter()
+                .map(|s| (s.chainage_m, s.left_m, s.targets))
+                .collect()
+        ),
+        spots(
+            choice
+                .stations
+                .iter()
+                .map(|s| (s.chainage_m, s.left_m, s.targets.len()))
+                .collect()
+        ),
+        "round 1 cuts from the stations choose_stations gives"
+    );
+    // Every target some station reaches is given to a station and commanded.
+    let reachable = targets.len() - choice.unreached.len();
+    assert_eq!(
+        r1.stations.iter().map(|s| s.targets).sum::<usize>(),
+        reachable
+    );
+    assert_eq!(r1.unreachable, choice.unreached.len(), "{r1:?}");
+    assert!(
+        res.rounds.iter().all(|r| r.refused == 0),
+        "{:?}",
+        res.rounds
+    );
+
+    // The retracts, command by command, in the loop's order of execution.
+    let speeds = [
+        machine.cylinders.slew.left.speed,
+        machine.cylinders.slew.right.speed,
+        machine.cylinders.lift.speed,
+        machine.cylinders.telescopic.speed,
+    ];
+    let strokes = |c: &cutmap_core::plan::Command| {
+        [
+            c.strokes.slew_left,
+            c.strokes.slew_right,
+            c.strokes.lift,
+            c.strokes.telescopic,
+        ]
+    };
+    let limits = [
+        machine.cylinders.slew.left.stroke,
+        machine.cylinders.slew.right.stroke,
+        machine.cylinders.lift.stroke,
+        machine.cylinders.telescopic.stroke,
+    ];
+    let check_retract = |cmds: &[cutmap_core::plan::Command],
+                         before: Option<&cutmap_core::plan::Command>| {
+        assert!(!cmds.is_empty());
+        for (i, c) in cmds.iter().enumerate() {
+            assert_eq!(c.kind, CommandKind::Retract, "{c:?}");
+            for (s, (lo, hi)) in strokes(c).iter().zip(limits) {
+                assert!(*s >= lo && *s <= hi, "stroke {s} outside {lo}..{hi}: {c:?}");
+            }
+            let prev = if i == 0 { before } else { Some(&cmds[i - 1]) };
+            if let Some(p) = prev {
+                let dwell = if p.kind == CommandKind::Cut {
+                    config.dwell_s
+                } else {
+                    0.0
+                };
+                let by_hand = (0..4)
+                    .map(|k| (strokes(c)[k] - strokes(p)[k]).abs() / speeds[k])
+                    .fold(0.0, f64::max);
+                assert!(
+                    (c.time_s - p.time_s - dwell - by_hand).abs() < 1e-6,
+                    "retract timed {} s after {:?}, by hand {} s",
+                    c.time_s - p.time_s,
+                    p.kind,
+                    dwell + by_hand
+                );
+            }
+        }
+        let last = cmds.last().unwrap();
+        for (got, want) in [
+            (last.theta1_rad, travel.theta1),
+            (last.theta2_rad, travel.theta2),
+            (last.d_m, travel.d),
+        ] {
+            assert!((got - want).abs() < 1e-9, "ends at {last:?}");
+        }
+    };
+    let (mut at, mut trams, mut retracts) = (0, 0, 0);
+    for r in &res.rounds {
+        let round = &res.commands[at..at + r.commands];
+        let mut k = 0;
+        if r.leave_time_s.is_some() && r.leave_commands > 0 {
+            check_retract(
+                &round[..r.leave_commands],
+                at.checked_sub(1).map(|i| &res.commands[i]),
+            );
+            retracts += 1;
+        }
+        k += r.leave_commands;
+        for (i, s) in r.stations.iter().enumerate() {
+            let cmds = &round[k..k + s.commands];
+            if i + 1 < r.stations.len() {
+                // A tram follows: the station's last commands take the boom to its
+                // travel state.
+                trams += 1;
+                assert!(s.retract_time_s.is_some(), "{s:?}");
+                let n = s.retract_commands;
+                assert!(n > 0, "no retract before the tram from {s:?}");
+                check_retract(&cmds[s.commands - n..], cmds[..s.commands - n].last());
+                retracts += 1;
+            }
+            k += s.commands;
+        }
+        if r.stations.first().is_some_and(|s| s.tram_time_s.is_some()) && r.round > 1 {
+            trams += 1;
+            assert!(
+                r.leave_time_s.is_some(),
+                "round {} trams without the boom's move to its travel state",
+                r.round
+            );
+        }
+        at += r.commands;
+    }
+    assert_eq!(at, res.commands.len());
+    assert!(
+        trams > 0 && retracts > 0,
+        "the case must tram: {:?}",
+        res.rounds
+    );
+}
