@@ -544,7 +544,8 @@ pub struct StationsPlan {
     /// The tramming moves: to the first station from the machine's present position (if
     /// given and elsewhere), and between stations.
     pub trams: Vec<TramMove>,
-    /// Commands over all stations (cuts, retreats and retracts; the leave's too).
+    /// Commands over all stations: cuts, retreats and the retracts before the trams
+    /// (the leave's are in [`StationsPlan::leave`]).
     pub commands: usize,
     /// Total tramming time, s.
     pub tram_time_s: f64,
@@ -682,10 +683,7 @@ pub fn plan_stations(
             break;
         }
     }
-    let commands = runs.iter().map(|r| r.plan.commands.len()).sum::<usize>()
-        + leave
-            .as_ref()
-            .map_or(0, |l: &Leave| l.retract.commands.len());
+    let commands = runs.iter().map(|r| r.plan.commands.len()).sum::<usize>();
     let tram_time_s = trams.iter().map(|t| t.time_s).sum();
     let retract_time_s = leave.as_ref().map_or(0.0, |l| l.retract.time_s)
         + runs.iter().filter_map(|r| r.retract_time_s).sum::<f64>();
