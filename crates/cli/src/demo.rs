@@ -2,11 +2,11 @@
 //!
 //! Three scans from three advances are superposed in the 10 cm raster (and, for
 //! comparison, a 5 cm one); the under-excavated cells are planned into commands from the
-//! best machine position, the twin cuts along them with the machine's *true* pose (the
-//! plan only knew the measured one), and the roadway is scanned again from the same
-//! stations into the same global map, where free-space clearing empties the cells whose
-//! rock is gone. Rounds repeat until the map shows no under-excavation or no position
-//! can reach what is left (`cutmap_sim::closed_loop`).
+//! stations `plan --stations auto` would choose (its code), the twin cuts along them with
+//! the machine's *true* pose (the plan only knew the measured one), and the roadway is
+//! scanned again from the same stops into the same global map, where free-space clearing
+//! empties the cells whose rock is gone. Rounds repeat until the map shows no
+//! under-excavation or no station can reach what is left (`cutmap_sim::closed_loop`).
 //!
 //! The figures come on four bases, each named in the print and in `summary.json`
 //! (`demo_summary.rs`, docs/demo.md): the paper's (each raw scan alone, `paper_basis.rs`),
@@ -32,9 +32,11 @@ use crate::demo_summary::{
 };
 use crate::detect::write_outputs;
 use crate::paper_basis::{count_scan, raster_spec, PaperScan, PAPER_BASIS};
-use crate::plan::write_plan;
+use crate::plan::write_stations_plan;
 use crate::report::Pictures;
+use cutmap_render::commands::TimeMark;
 use cutmap_render::section::PointSample;
+use cutmap_render::unrolled::colour_range;
 
 /// The first scan's points as the paper basis counted them, in the output folder.
 pub const PAPER_SCAN_FILE: &str = "paper_basis_scan1.ply";
@@ -107,20 +109,8 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     };
     let before_points = sample(&run.scans);
     let mut after_points = before_points.clone();
-    let pics_before = Pictures {
-        enabled: !a.no_pictures,
-        points: before_points.as_ref(),
-        caption: "before compensation",
-        range_m: None,
-    };
-    write_outputs(
-        &out.join("before"),
-        &det10,
-        &r10,
-        &cells10,
-        &pics_before,
-        &run_id,
-    )?;
+    // The map before, kept to be drawn after the loop on the after map's colour scale.
+    let before_map = det10.clone();
     write_outputs(
         &out.join("before_5cm"),
         &det5,
@@ -169,9 +159,10 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     .context("compensation loop")?;
     crate::demo_summary::print_rounds(&res.rounds);
     if let Some(p) = &res.last_plan {
-        write_plan(&out.join("last_round"), p, &run_id)?;
+        write_stations_plan(&out.join("last_round"), p, &run_id)?;
     }
     let all_commands = res.commands;
+    let trams = res.trams;
     let rounds = res.rounds;
     let time: f64 = rounds.iter().map(|r| r.time_s).sum();
     let rescan_time: Option<f64> = rounds
@@ -190,11 +181,29 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         after_points = sample(&rescans);
     }
     let (after, after_cells) = current.report_and_cells();
+    // Before and after on one colour scale: the wider of the two maps' own.
+    let design = &scenario.design;
+    let range =
+        colour_range(design, &before_map.columns()).max(colour_range(design, &current.columns()));
+    let pics_before = Pictures {
+        enabled: !a.no_pictures,
+        points: before_points.as_ref(),
+        caption: "before compensation",
+        range_m: Some(range),
+    };
+    write_outputs(
+        &out.join("before"),
+        &before_map,
+        &r10,
+        &cells10,
+        &pics_before,
+        &run_id,
+    )?;
     let pics_after = Pictures {
         enabled: !a.no_pictures,
         points: after_points.as_ref(),
         caption: "after compensation",
-        range_m: None,
+        range_m: Some(range),
     };
     write_outputs(
         &out.join("after"),
@@ -228,7 +237,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     }
     let truth = cutmap_sim::truth::compare(&truth_before, &run.as_built)?;
     crate::demo_summary::print_truth(&truth);
-    let refused = rounds.iter().map(|r| r.refused.len()).sum();
+    let refused = rounds.iter().map(|r| r.refused).sum();
     let summary = Summary {
         scans,
         paper: paper(),
@@ -264,7 +273,20 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     };
     cutmap_io::report::write_json_with_run_id(&out.join("summary.json"), &run_id, &summary)?;
     if !a.no_pictures {
-        crate::report::write_commands_picture(out, &all_commands, &[], "all compensation rounds")?;
+        let marks: Vec<TimeMark> = trams
+            .iter()
+            .map(|t| TimeMark {
+                start_s: t.start_s,
+                end_s: t.end_s,
+                label: format!("round {}: tram → {:.2} m", t.round, t.to_chainage_m),
+            })
+            .collect();
+        crate::report::write_commands_picture(
+            out,
+            &all_commands,
+            &marks,
+            "all compensation rounds",
+        )?;
         let name = od
             .out()
             .file_name()
