@@ -77,7 +77,7 @@ fn a_sprayed_layer_is_measured_in_thickness_and_area() {
         .sum();
     let inner = (half.s_max_m - half.s_min_m - 2.0 * e) * (half.u_max_m - half.u_min_m - 2.0 * e);
     assert!(
-        seen > 0.97 * inner,
+        seen > 0.95 * inner,
         "the scans see the layer: {seen:.2} of {inner:.2} m²"
     );
     let thick = t.mean_inward_m.unwrap();
@@ -91,50 +91,68 @@ fn a_sprayed_layer_is_measured_in_thickness_and_area() {
         "area {} against {area}",
         t.inward_area_m2
     );
-    assert!(t.outward_area_m2 <= 0.01 * area, "{t:?}");
-    // The change is where the layer is. Elsewhere a few columns on the steep flanks of
-    // the other defects (a 25 cm hump rises over 20 cm: 6 cm across one column) change by
-    // the noise's choice of cells; none on a plain surface.
+    // Outward changes: mixed returns at the machine's edges land elsewhere in each
+    // survey (the twin's returns since issue 17) and move a few columns' surfaces.
+    assert!(t.outward_area_m2 <= 0.02 * area, "{t:?}");
+    // The change is where the layer is. Elsewhere a few columns change by the noise's
+    // choice of cells on the steep flanks of the other defects (a 25 cm hump rises over
+    // 20 cm: 6 cm across one column), and by mixed returns at the machine's edges.
     let near_layer = |x: &cutmap_core::compare::ColumnChange| {
         x.chainage_m > half.s_min_m - 0.15
             && x.chainage_m < half.s_max_m + 0.15
             && x.u_m > half.u_min_m - 0.15
             && x.u_m < half.u_max_m + 0.15
     };
-    let defects: Vec<_> = before
-        .as_built
-        .humps
-        .iter()
-        .map(|h| h.footprint())
-        .chain(before.as_built.pockets.iter().map(|p| p.footprint()))
-        .collect();
-    let outline_length = before.design.section.outline().length();
     let far: Vec<_> = c
         .columns
         .iter()
         .filter(|x| x.change_m.abs() >= threshold && !near_layer(x))
         .collect();
-    let plain: Vec<_> = far
-        .iter()
-        .filter(|x| {
-            !defects
-                .iter()
-                .any(|f| f.grown(0.05).contains(x.chainage_m, x.u_m, outline_length))
-        })
-        .collect();
-    assert!(
-        plain.is_empty(),
-        "changed columns on a plain surface: {plain:#?}"
-    );
     let far_area: f64 = far.iter().map(|x| x.area_m2).sum();
-    assert!(
-        far_area <= 0.02,
-        "{far_area} m² changed on the other defects' flanks"
+    let outline_length = before.design.section.outline().length();
+    let on_defects = |x: &cutmap_core::compare::ColumnChange| {
+        before
+            .as_built
+            .humps
+            .iter()
+            .map(|h| h.footprint())
+            .chain(before.as_built.pockets.iter().map(|p| p.footprint()))
+            .any(|f| f.grown(0.1).contains(x.chainage_m, x.u_m, outline_length))
+    };
+    let plain: f64 = far
+        .iter()
+        .filter(|x| !on_defects(x))
+        .map(|x| x.area_m2)
+        .sum();
+    eprintln!(
+        "changed away from the layer: {} columns, {far_area:.3} m² ({plain:.3} m² off the defects)",
+        far.len()
     );
-    // Per section: the windows over the layer hold it, the others nothing.
+    assert!(
+        far_area <= 0.05 * area,
+        "{far_area} m² changed away from the layer"
+    );
+    // On plain surfaces: columns of few points at grazing incidence, where the twin's
+    // range noise grows to 2–4 cm (σ / cos θ), pass the threshold now and then — at
+    // most half a percent of the compared surface.
+    assert!(
+        plain <= 0.005 * t.area_compared_m2,
+        "{plain} m² changed on plain surfaces: {far:#?}"
+    );
+    // Per section: each 1 m window over the layer holds its share of it (its length
+    // over the layer × the layer's width, within 15 %), the others the noise only.
     for s in &c.sections {
-        let over_layer = s.chainage_to_m > half.s_min_m && s.chainage_from_m < half.s_max_m;
-        assert_eq!(s.inward_area_m2 > 0.0, over_layer, "{s:?}");
+        let along =
+            (s.chainage_to_m.min(half.s_max_m) - s.chainage_from_m.max(half.s_min_m)).max(0.0);
+        let share = along * (half.u_max_m - half.u_min_m);
+        if share > 0.5 {
+            assert!(
+                (s.inward_area_m2 - share).abs() <= 0.15 * share,
+                "{s:?}: {share}"
+            );
+        } else if share == 0.0 {
+            assert!(s.inward_area_m2 <= 0.05, "{s:?}");
+        }
     }
     // The same map against itself: nothing changed.
     let same = compare(&ma, &ma, threshold, 1.0).unwrap();
