@@ -75,10 +75,11 @@ fn a_plc_reads_the_state_writes_strokes_and_takes_only_an_approved_plan_while_it
     assert_eq!(s["gated"], true, "{s:#}");
     assert_eq!(s["ack_elsewhere"], "BadInvalidState");
     assert!(s["stations"].as_array().unwrap().len() > 1);
-    // The twin stopping where its plan's first station is (chainage 4 m): the controller
+    // The twin stopping where its plan's first station is (chainage 4.75 m, the station
+    // planner's choice for this map): the controller
     // takes that station's setpoints one by one.
     let dir2 = scratch("opcua-here");
-    let s = plc_session(&dir2, &[OsStr::new("--twin-from"), OsStr::new("2")]);
+    let s = plc_session(&dir2, &[OsStr::new("--twin-from"), OsStr::new("2.75")]);
     assert_eq!(s["gated"], false, "{s:#}");
     assert!(s["stations"].as_array().unwrap().len() > 1, "{s:#}");
     assert_eq!(s["after_ack"], "sent");
