@@ -23,7 +23,7 @@ pub mod robust;
 pub use dims::ShapeKind;
 pub use guess::{corridor, Corridor};
 
-use crate::design::{Design, Deviation, Section};
+use crate::design::{Design, Deviation};
 use crate::frames::{Mine, Point, Roadway, RotationConvention, Transform};
 
 use robust::{solve, Residuals, Settings};
@@ -666,9 +666,4 @@ pub fn fit_placement(
         iterations: s.iterations,
         windows: win,
     })
-}
-
-/// The section of a fit with a shape.
-pub fn fitted_section(f: &Fitted) -> Option<Section> {
-    f.shape.and_then(|k| k.section(&f.dims_m).ok())
 }
