@@ -226,8 +226,9 @@ pub fn print_superposed(points_total: u64, r10: &Report, r5: &Report) {
         );
     }
     println!(
-        "removed by filters (10 cm): body {}, range {}, outside raster {}, isolated {}",
+        "removed by filters (10 cm): body {}, body's shadow {}, range {}, outside raster {}, isolated {}",
         r10.removed.body_mask,
+        r10.removed.body_shadow,
         r10.removed.out_of_range,
         r10.removed.outside_raster,
         r10.removed.isolated

@@ -322,10 +322,11 @@ pub fn write_outputs(
 pub fn print_summary(r: &Report) {
     println!("points in            {:>12}", r.points_in);
     println!(
-        "removed              non-finite {}, range {}, body {}, outside raster {}, isolated {}",
+        "removed              non-finite {}, range {}, body {}, body's shadow {}, outside raster {}, isolated {}",
         r.removed.non_finite,
         r.removed.out_of_range,
         r.removed.body_mask,
+        r.removed.body_shadow,
         r.removed.outside_raster,
         r.removed.isolated
     );

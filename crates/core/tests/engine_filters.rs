@@ -144,6 +144,9 @@ fn body_mask_removes_exactly_the_points_inside() {
     }
     let mut c = cfg(FaceRule::None, 1);
     c.filter.body_mask = boxes;
+    // The walls are sampled everywhere, also behind the chassis where no lidar on it
+    // could see them: only the inside is tested here (the shadow: tests/body_shadow.rs).
+    c.filter.body_shadow = false;
     c.filter.min_range_m = 0.0; // some points above the chassis are within 0.3 m of the lidar
     let mut det = RoadwayMap::new(&d, cell(), c).unwrap();
     let s = det.add_lidar_scan(
@@ -162,6 +165,7 @@ fn body_mask_removes_exactly_the_points_inside() {
     // Without the near-body points, the walls alone are all within.
     let mut c = cfg(FaceRule::None, 1);
     c.filter.body_mask = det.config().filter.body_mask.clone();
+    c.filter.body_shadow = false;
     let mut det = RoadwayMap::new(&d, cell(), c).unwrap();
     let mut pts = walls.clone();
     pts.extend(

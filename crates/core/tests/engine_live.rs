@@ -1093,7 +1093,7 @@ proptest! {
                 prop_assert_eq!(s.points, n as u64);
                 let r = s.removed;
                 prop_assert_eq!(
-                    s.points_in_raster + r.outside_raster + r.non_finite + r.out_of_range + r.body_mask,
+                    s.points_in_raster + r.outside_raster + r.non_finite + r.out_of_range + r.body_mask + r.body_shadow,
                     n as u64
                 );
                 Ok(())
@@ -1184,16 +1184,28 @@ fn lidar_scans_mask_the_machine_and_map_as_the_roadway_points_do() {
                         machine += 1;
                     }
                 }
-                // Which points the mask should drop, by hand.
+                // Which points the mask should drop, by hand: those in the box, and those
+                // whose ray from the lidar crosses it (its shadow).
+                let lidar_at = mount.apply(Point::new(0.0, 0.0, 0.0)).to_array();
+                let in_body =
+                    |p: &[f64; 3]| body.contains(mount.apply(Point::from_array(*p)).to_array());
+                let shadowed = |p: &[f64; 3]| {
+                    body.crosses(lidar_at, mount.apply(Point::from_array(*p)).to_array())
+                };
                 let kept: Vec<[f64; 3]> = pts
                     .iter()
-                    .filter(|p| !body.contains(mount.apply(Point::from_array(**p)).to_array()))
+                    .filter(|p| !in_body(p) && !shadowed(p))
                     .map(|p| to_road.apply(Point::from_array(*p)).to_array())
                     .collect();
-                let masked = pts.len() - kept.len();
+                let masked = pts.iter().filter(|p| in_body(p)).count();
                 assert!(masked >= machine, "{name}: {masked} < {machine}");
                 let s = add_lidar(&mut lidar, &pts, &mount, pose);
                 assert_eq!(s.removed.body_mask as usize, masked, "{name}");
+                assert_eq!(
+                    (s.removed.body_mask + s.removed.body_shadow) as usize,
+                    pts.len() - kept.len(),
+                    "{name}"
+                );
                 assert_eq!(s.points as usize, pts.len());
                 let origin = to_road.apply(Point::new(0.0, 0.0, 0.0));
                 let r = add_roadway(&mut road, &kept, Some(origin));

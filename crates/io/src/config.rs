@@ -429,6 +429,7 @@ struct DetectFile {
     face_chainage_m: Option<f64>,
     face_setback_m: Option<f64>,
     face_coverage: Option<f64>,
+    body_shadow: Option<bool>,
     section_step_m: Option<f64>,
     min_coverage: Option<f64>,
     rule: Option<ClassRule>,
@@ -632,6 +633,9 @@ pub fn load_design(path: &Path) -> Result<DesignConfig, ConfigError> {
     }
     if let Some(v) = df.face_coverage {
         detect.filter.face_coverage = v;
+    }
+    if let Some(v) = df.body_shadow {
+        detect.filter.body_shadow = v;
     }
     if let Some(v) = df.min_coverage {
         detect.min_coverage = v;

@@ -259,8 +259,13 @@ fn summary_table(r: &Report) -> String {
         &mut t,
         "points removed",
         format!(
-            "non-finite {}, range {}, machine body {}, outside raster {}, isolated {}",
-            rm.non_finite, rm.out_of_range, rm.body_mask, rm.outside_raster, rm.isolated
+            "non-finite {}, range {}, machine body {}, its shadow {}, outside raster {}, isolated {}",
+            rm.non_finite,
+            rm.out_of_range,
+            rm.body_mask,
+            rm.body_shadow,
+            rm.outside_raster,
+            rm.isolated
         ),
     );
     let c = r.cell_size_m;

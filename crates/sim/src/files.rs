@@ -69,7 +69,7 @@ pub fn machine_toml(s: &Scenario, machine: &MachineModel) -> Result<String, Stri
     if let Some(v) = machine.tram_speed_m_per_s {
         writeln!(t, "[tramming]\nspeed_m_per_s = {v}\n").map_err(|e| e.to_string())?;
     }
-    for b in s.machine.mask(crate::MASK_MARGIN_M) {
+    for b in s.machine.mask(s.mask_margin_m()) {
         writeln!(
             t,
             "[[body_mask]]\nname = \"{}\"\nmin_m = [{}, {}, {}]\nmax_m = [{}, {}, {}]\n",

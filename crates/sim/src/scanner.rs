@@ -588,6 +588,14 @@ impl Scanner {
         }
     }
 
+    /// σ0, the range noise at zero range and normal incidence, m.
+    pub fn range_noise_m(&self) -> f64 {
+        match self {
+            Scanner::TwoAxis(s) => s.range_noise_m,
+            Scanner::MultiBeam(s) => s.range_noise_m,
+        }
+    }
+
     /// Scans `as_built` with the machine at `true_pose`; `serial` (the scan's serial
     /// number in its run) selects the random streams. `measured_pose` is only recorded in
     /// the result.

@@ -11,8 +11,9 @@ use crate::error::Result;
 use crate::machine::Machine;
 use crate::scanner::{Scanner, SimScan, TwoAxisScanner};
 
-/// Margin by which [`Scenario::detect_config`] grows the body boxes for the mask, m.
-pub const MASK_MARGIN_M: f64 = 0.1;
+/// The least margin by which [`Scenario::detect_config`] grows the body boxes for the
+/// mask, m ([`Scenario::mask_margin_m`]).
+pub const MASK_MARGIN_M: f64 = 0.03;
 
 /// Everything needed to simulate a run of scans.
 #[derive(Clone, Debug)]
@@ -204,8 +205,19 @@ impl Scenario {
         })
     }
 
+    /// How much [`Scenario::detect_config`] grows the machine's body boxes for the mask:
+    /// five times the scanner's σ0, at least [`MASK_MARGIN_M`]. The margin only has to
+    /// hold the returns off the body's near side, whose range error puts them in front
+    /// of the body by about σ0 (σ·cos θ); those behind it are in its shadow, which the
+    /// mask drops too. A wider margin widens the shadow and hides rock beside the body
+    /// (`docs/filters.md`).
+    pub fn mask_margin_m(&self) -> f64 {
+        (5.0 * self.scanner.range_noise_m()).max(MASK_MARGIN_M)
+    }
+
     /// Detection settings that fit the scenario: default, but the face given (the
-    /// as-built face chainage), the machine's body boxes grown by [`MASK_MARGIN_M`] as
+    /// as-built face chainage), the machine's body boxes grown by
+    /// [`Scenario::mask_margin_m`] as
     /// the mask, and the clearing's range-image bin set to the scanner's finest angular
     /// step (a finer bin only leaves bins empty).
     pub fn detect_config(&self) -> MapConfig {
@@ -216,7 +228,7 @@ impl Scenario {
         MapConfig {
             filter: ScanFilter {
                 face: FaceRule::Given(self.as_built.face_chainage_m),
-                body_mask: self.machine.mask(MASK_MARGIN_M),
+                body_mask: self.machine.mask(self.mask_margin_m()),
                 clear_bin_deg: bin.clamp(CLEAR_BIN_DEG.0, CLEAR_BIN_DEG.1),
                 ..ScanFilter::default()
             },

@@ -10,9 +10,11 @@
 //! where it lies beyond the outline by more than `t_pos` (δ > t_pos), each band taken
 //! on the node's surface (floor or not) as the design's tolerance says.
 
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 
+use cutmap_core::classes::ClassifiedCell;
 use cutmap_core::design::Surface;
+use cutmap_core::frames::{Point, Roadway};
 
 use crate::{AsBuilt, Result, SimError};
 
@@ -128,6 +130,63 @@ pub fn stage(ab: &AsBuilt) -> TruthStage {
     }
     out.over_cells_10cm = over_cells.len() as u64;
     out
+}
+
+/// Where the true surface of `ab` is under-excavated (inside the outline by more than
+/// t_neg, as [`stage`] counts it): each such node's rock surface point (roadway frame)
+/// and the area it stands for, m².
+pub fn under_nodes(ab: &AsBuilt) -> Vec<(Point<Roadway>, f64)> {
+    let (ns, _) = ab.grid_shape();
+    let (ds, du) = ab.grid_spacing();
+    let cols = columns(ab);
+    let mut out = Vec::new();
+    for i in 0..ns {
+        let w = if i == 0 || i + 1 == ns { 0.5 } else { 1.0 };
+        for (j, &(t_neg, _, yz, _)) in cols.iter().enumerate() {
+            let (s, _) = ab.node_su(i, j);
+            if s <= ab.face_at(yz[0], yz[1]) && ab.node_delta(i, j) < -t_neg {
+                out.push((ab.node_surface(i, j).0, w * ds * du));
+            }
+        }
+    }
+    out
+}
+
+/// How much of the true under-excavated area of `ab` ([`under_nodes`]) a map saw,
+/// m²: `(seen, unseen)`, a node seen if a cell of `cells` has its centre within
+/// `reach_m` of the node's surface point on every axis (one cell size: the map holds the
+/// surface there). Under-excavation the map did not see is no fault of the loop's
+/// cutting, but of the scans' coverage.
+pub fn under_area_seen(ab: &AsBuilt, cells: &[ClassifiedCell], reach_m: f64) -> (f64, f64) {
+    let key = |p: [f64; 3]| p.map(|v| (v / reach_m).floor() as i64);
+    let mut voxels: HashMap<[i64; 3], Vec<[f64; 3]>> = HashMap::new();
+    for c in cells {
+        let q = c.centre_roadway.to_array();
+        voxels.entry(key(q)).or_default().push(q);
+    }
+    let (mut seen, mut unseen) = (0.0, 0.0);
+    for (p, a) in under_nodes(ab) {
+        let p = p.to_array();
+        let k = key(p);
+        let near = (-1..=1).any(|dx| {
+            (-1..=1).any(|dy| {
+                (-1..=1).any(|dz| {
+                    voxels
+                        .get(&[k[0] + dx, k[1] + dy, k[2] + dz])
+                        .is_some_and(|qs| {
+                            qs.iter()
+                                .any(|q| (0..3).all(|i| (q[i] - p[i]).abs() <= reach_m))
+                        })
+                })
+            })
+        });
+        if near {
+            seen += a;
+        } else {
+            unseen += a;
+        }
+    }
+    (seen, unseen)
 }
 
 /// Compares the twin before the first cut with the twin after the last: both stages,

@@ -17,10 +17,12 @@ fn unmixed(s: &SimScan) -> (Cloud<Lidar>, Vec<HitKind>) {
     )
 }
 
-/// A perfect roadway with 1 cm noise is all within tolerance — but for the mixed returns
-/// at the machine's edges, which hang in the open between the body and the rock behind
-/// it: those make a few false under cells (counted, bounded; the detector has no
-/// mixed-pixel filter yet).
+/// A perfect roadway with 1 cm noise is all within tolerance, mixed returns or not: the
+/// mixed returns at the machine's edges hang in the body's shadow and are dropped with
+/// it (`docs/filters.md`). What can still make an under cell is a return off the body's
+/// near side whose noise puts it in front of the body by more than the mask's margin
+/// (5 σ0: 5 cm for this test's doubled noise): those are counted here from the twin's own
+/// true ranges and bounded, and every under cell is at the body's surface.
 #[test]
 fn perfect_roadway_is_all_within_tolerance() {
     let mut sc = Scenario::paper_rig().unwrap();
@@ -44,48 +46,83 @@ fn perfect_roadway_is_all_within_tolerance() {
         clean.push((cloud, kinds));
     }
     let r = det.report();
-    assert_eq!(r.cells.under, 0, "{:?}", r.cells);
-    assert_eq!(r.cells.over, 0, "{:?}", r.cells);
-    assert!(r.cells.within > 3000, "{:?}", r.cells);
+    let with_mixed = all.report();
     let mixed: usize = run
         .scans
         .iter()
         .map(|s| s.mixed.iter().filter(|m| **m).count())
         .sum();
-    let with_mixed = all.report().cells;
-    eprintln!("mixed returns {mixed}; with them the map has {with_mixed:?}");
     assert!(
         mixed > 0,
         "the paper rig's beam mixes at the machine's edges"
     );
-    assert!(
-        with_mixed.under <= 10 && with_mixed.over == 0,
-        "{with_mixed:?}"
+    // The mixed returns add no under cell and no over cell.
+    assert_eq!(
+        with_mixed.cells.under, r.cells.under,
+        "{:?}",
+        with_mixed.cells
     );
-    // Every body return was masked.
-    let body: u64 = clean
-        .iter()
-        .map(|(_, k)| k.iter().filter(|k| **k == HitKind::Body).count() as u64)
-        .sum();
-    assert!(body > 0);
-    // ...and so were the rock points within the mask's margin of the body (the floor
-    // beside the apron), counted here from the twin's points themselves.
-    let mask = sc.machine.mask(cutmap_sim::MASK_MARGIN_M);
-    let rock_in_mask: u64 = clean
-        .iter()
-        .map(|(c, kinds)| {
-            c.as_slice()
+    assert_eq!(r.cells.over, 0, "{:?}", r.cells);
+    assert_eq!(with_mixed.cells.over, 0, "{:?}", with_mixed.cells);
+    assert!(r.cells.within > 3000, "{:?}", r.cells);
+    assert!(with_mixed.removed.body_shadow > r.removed.body_shadow);
+
+    // The body's returns, from the twin's truth: inside the grown boxes, behind their own
+    // surface (positive range error: the ray crossed the body, so they are its shadow),
+    // or in front of the boxes by more than the margin.
+    let mask = sc.machine.mask(sc.mask_margin_m());
+    let (mut inside, mut body, mut behind, mut in_front) = (0u64, 0u64, 0u64, 0u64);
+    for s in &run.scans {
+        for (k, p) in s.cloud.as_slice().iter().enumerate() {
+            if s.mixed[k] {
+                continue;
+            }
+            let b = sc.machine.mount.apply(Point::from_array(*p)).to_array();
+            let is_in = mask.iter().any(|m| m.contains(b));
+            inside += is_in as u64;
+            if s.kinds[k] == HitKind::Body {
+                body += 1;
+                let range = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+                if !is_in && range > s.true_range_m[k] {
+                    behind += 1;
+                } else if !is_in {
+                    in_front += 1;
+                }
+            }
+        }
+    }
+    assert!(body > 10_000, "{body}");
+    assert_eq!(r.removed.body_mask, inside);
+    assert!(
+        r.removed.body_shadow >= behind,
+        "{} < {behind}",
+        r.removed.body_shadow
+    );
+    // 80 of 27,457 (0.3 %) on this seed.
+    assert!(
+        in_front * 200 < body,
+        "{in_front} of {body} body returns in front of the mask"
+    );
+    // Those few make the only under cells, at the body's surface: within a cell of a box
+    // of the body where some scan saw it.
+    assert!(r.cells.under <= in_front, "{:?}", r.cells);
+    for c in det.classified_cells() {
+        if c.class != CellClass::Under {
+            continue;
+        }
+        let at_body = run.scans.iter().any(|s| {
+            let b = s.true_pose.inverse().apply(c.centre_roadway).to_array();
+            sc.machine
+                .body
                 .iter()
-                .zip(kinds)
-                .filter(|(p, k)| {
-                    let b = sc.machine.mount.apply(Point::from_array(**p)).to_array();
-                    **k != HitKind::Body && mask.iter().any(|m| m.contains(b))
-                })
-                .count() as u64
-        })
-        .sum();
-    assert!(rock_in_mask < body / 100, "{rock_in_mask} of {body}");
-    assert_eq!(r.removed.body_mask, body + rock_in_mask);
+                .any(|m| (0..3).all(|a| b[a] >= m.min[a] - 0.1 && b[a] <= m.max[a] + 0.1))
+        });
+        assert!(
+            at_body,
+            "under cell {:?} is not at the machine's body",
+            c.centre_roadway
+        );
+    }
 }
 
 #[test]
@@ -172,7 +209,7 @@ fn paper_rig_humps_are_found_where_placed_and_nothing_else() {
         r.occupied_cells
     );
     // Ground truth: every body return lies in the (grown) mask boxes.
-    let mask = sc.machine.mask(cutmap_sim::MASK_MARGIN_M);
+    let mask = sc.machine.mask(sc.mask_margin_m());
     for s in &run.scans {
         // (A mixed return of a body ray lies between the body and the rock behind it by
         // design: returns.rs tests those.)

@@ -45,7 +45,7 @@ pub use surface::Column;
 use crate::classes::{classes_of, CellClass, ClassCounts, ClassRule, ClassifiedCell};
 use crate::design::{Design, Station};
 use crate::error::Result;
-use crate::filter::FaceRule;
+use crate::filter::{BodyMask, BodyVerdict, FaceRule};
 use crate::frames::{Body, Cloud, Frame, Lidar, Point, Rigid, Roadway, Transform};
 use crate::raster::{find_face, CellPoints, CellSize, FaceHits, Occupancy, RangeImage, RasterGrid};
 
@@ -269,16 +269,18 @@ impl RoadwayMap {
             let outside = self.add_kept(p, pts);
             p.removed.outside_raster += outside.saturating_sub(non_finite);
         } else {
-            let mask = &f.body_mask;
+            // The scanner in the body frame casts the body's shadow.
+            let scanner = match (to_body, p.chain.origin) {
+                (Some(b), Some(o)) if f.body_shadow => Some(b.apply(o)),
+                _ => None,
+            };
+            let mask = BodyMask::new(&f.body_mask, scanner);
             let kept = scan::prefilter(
                 p,
                 pts,
                 |q| match &to_body {
-                    Some(b) => {
-                        let v = b.apply(q);
-                        !mask.iter().any(|bx| bx.contains(v))
-                    }
-                    None => true,
+                    Some(b) => mask.judge(b.apply(q)),
+                    None => BodyVerdict::Free,
                 },
                 range,
                 self.config.faults.dust_range_m,

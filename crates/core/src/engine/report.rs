@@ -27,6 +27,11 @@ pub struct FilterCounts {
     pub out_of_range: u64,
     /// Inside a box of the machine's body mask.
     pub body_mask: u64,
+    /// Outside the boxes, but the ray from the scanner crosses one: the body's shadow,
+    /// where mixed returns off its edges hang (`crate::filter::BodyMask`). Absent in maps
+    /// saved before it was counted: 0.
+    #[serde(default)]
+    pub body_shadow: u64,
     /// Outside the raster: before the opening point, beyond the design end, or farther
     /// from the outline than the raster margin.
     pub outside_raster: u64,
@@ -214,6 +219,7 @@ pub(super) fn build(p: &Parts) -> Report {
         removed.non_finite += s.removed.non_finite;
         removed.out_of_range += s.removed.out_of_range;
         removed.body_mask += s.removed.body_mask;
+        removed.body_shadow += s.removed.body_shadow;
         removed.outside_raster += s.removed.outside_raster;
     }
     let in_raster: u64 = p

@@ -1,6 +1,7 @@
 //! One scan through the engine: read in pieces (the points filtered, located and kept
 //! until the whole scan can be judged), then judged, cleared against and merged.
 
+use crate::filter::BodyVerdict;
 use crate::frames::{Frame, Point, Rigid};
 use crate::raster::{FaceHits, Located, RangeImage, RangeLimits, Xyz};
 
@@ -77,12 +78,12 @@ impl SpareImage {
 /// Range image batches (see [`RangeImage::add_all`]).
 const IMAGE_BATCH: usize = 64;
 
-/// The finite points of `pts` outside the body mask (`keep`), counting what is dropped,
-/// with the range image and the dust count filled on the way.
+/// The finite points of `pts` the body mask (`judge`) leaves free, counting what is
+/// dropped, with the range image and the dust count filled on the way.
 pub(super) fn prefilter<P: Xyz>(
     p: &mut Pending,
     pts: &[P],
-    keep: impl Fn([f64; 3]) -> bool,
+    judge: impl Fn([f64; 3]) -> BodyVerdict,
     range: Option<RangeLimits>,
     dust_range_m: f64,
 ) -> Vec<[f64; 3]> {
@@ -113,13 +114,11 @@ pub(super) fn prefilter<P: Xyz>(
                     n = 0;
                 }
             }
-            if !keep(q) {
-                p.removed.body_mask += 1;
+            if !kept_by_body(&mut p.removed, judge(q)) {
                 continue;
             }
             p.near += (r2 < dust2) as u64;
-        } else if !keep(q) {
-            p.removed.body_mask += 1;
+        } else if !kept_by_body(&mut p.removed, judge(q)) {
             continue;
         }
         kept.push(q);
@@ -128,6 +127,22 @@ pub(super) fn prefilter<P: Xyz>(
         img.add_all(&batch[..n]);
     }
     kept
+}
+
+/// Whether the body mask's verdict keeps a return, counting it if not.
+#[inline]
+fn kept_by_body(removed: &mut FilterCounts, verdict: BodyVerdict) -> bool {
+    match verdict {
+        BodyVerdict::Free => true,
+        BodyVerdict::Inside => {
+            removed.body_mask += 1;
+            false
+        }
+        BodyVerdict::Shadow => {
+            removed.body_shadow += 1;
+            false
+        }
+    }
 }
 
 /// Points of `pts` with a coordinate that is not finite.

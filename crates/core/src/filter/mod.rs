@@ -4,42 +4,8 @@
 
 use crate::error::{within, CoreError, Result};
 
-/// An axis-aligned box of the machine body frame whose points are the machine itself.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
-pub struct BodyBox {
-    /// What part of the machine it covers.
-    pub name: String,
-    /// Minimum corner in the body frame, m.
-    pub min: [f64; 3],
-    /// Maximum corner in the body frame, m.
-    pub max: [f64; 3],
-}
-
-impl BodyBox {
-    /// Checks every box of a mask: finite corners, max ≥ min, within 1 km.
-    pub fn validate_all(mask: &[BodyBox]) -> Result<()> {
-        for (i, b) in mask.iter().enumerate() {
-            for a in 0..3 {
-                within(
-                    &format!("body_mask[{i}].min_m[{a}]"),
-                    b.min[a],
-                    -1.0e3,
-                    1.0e3,
-                    "m",
-                )?;
-                let f = format!("body_mask[{i}].max_m[{a}]");
-                within(&f, b.max[a], b.min[a], 1.0e3, "m (>= min_m)")?;
-            }
-        }
-        Ok(())
-    }
-
-    /// True if the body-frame point lies in the box.
-    #[inline]
-    pub fn contains(&self, p: [f64; 3]) -> bool {
-        (0..3).all(|i| p[i] >= self.min[i] && p[i] <= self.max[i])
-    }
-}
+mod body;
+pub use body::{BodyBox, BodyMask, BodyVerdict};
 
 /// Where the working face is: cells at or beyond it are "not yet excavated".
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -68,6 +34,10 @@ pub struct ScanFilter {
     pub max_range_m: f64,
     /// The machine's own body, in the body frame (lidar scans: they come with the mount).
     pub body_mask: Vec<BodyBox>,
+    /// Also drop the returns whose ray from the scanner passes through a box of the
+    /// mask: the body's shadow, where mixed returns off its edges hang in free space
+    /// ([`BodyMask`]).
+    pub body_shadow: bool,
     /// Free-space clearing: a scan whose scanner position is known empties the cells it
     /// sees through, with hysteresis (a point adds 2 to its cell's score, a ray through
     /// it takes 1 off, up to 15).
@@ -93,6 +63,7 @@ impl Default for ScanFilter {
             min_range_m: 0.3,
             max_range_m: 80.0,
             body_mask: Vec::new(),
+            body_shadow: true,
             clearing: true,
             clear_bin_deg: 0.25,
             clear_noise_m: 0.01,

@@ -1,0 +1,131 @@
+//! The machine's own body in its scans: the boxes of the body frame that hold the
+//! machine, and the shadow they cast from the scanner.
+//!
+//! A return inside a box is the machine itself. A return *behind* a box, seen from the
+//! scanner, can be a mixed pixel: where the beam's footprint straddles the body's edge
+//! the range finder mixes the echo of the edge with the echo of the rock behind it and
+//! reports a point hanging in free space between the two. Such points sit just beyond
+//! the boxes, in cells no later scan sees through (the lidar rides on the machine, so
+//! the body hides the same places at every station): clearing never empties them, and
+//! the map reads them as rock left inside the design — cells the compensation then
+//! chases. So the mask also drops a return whose ray from the scanner crosses a box, as
+//! ROS's `robot_self_filter` labels such points `SHADOW`.
+//!
+//! The boxes' margin is what catches the mixed returns: a footprint that straddles an
+//! edge has its centre ray within the footprint's radius of it (millimetres at these
+//! ranges), well inside a mask grown by a few centimetres. What the shadow costs is the
+//! real rock seen within that margin of the body's silhouette, which the other scans
+//! see. Not a crate: a slab test per box is a dozen lines, and no kept crate offers a
+//! body mask in our frames.
+
+use crate::error::{within, Result};
+
+/// An axis-aligned box of the machine body frame whose points are the machine itself.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct BodyBox {
+    /// What part of the machine it covers.
+    pub name: String,
+    /// Minimum corner in the body frame, m.
+    pub min: [f64; 3],
+    /// Maximum corner in the body frame, m.
+    pub max: [f64; 3],
+}
+
+impl BodyBox {
+    /// Checks every box of a mask: finite corners, max ≥ min, within 1 km.
+    pub fn validate_all(mask: &[BodyBox]) -> Result<()> {
+        for (i, b) in mask.iter().enumerate() {
+            for a in 0..3 {
+                within(
+                    &format!("body_mask[{i}].min_m[{a}]"),
+                    b.min[a],
+                    -1.0e3,
+                    1.0e3,
+                    "m",
+                )?;
+                let f = format!("body_mask[{i}].max_m[{a}]");
+                within(&f, b.max[a], b.min[a], 1.0e3, "m (>= min_m)")?;
+            }
+        }
+        Ok(())
+    }
+
+    /// True if the body-frame point lies in the box.
+    #[inline]
+    pub fn contains(&self, p: [f64; 3]) -> bool {
+        (0..3).all(|i| p[i] >= self.min[i] && p[i] <= self.max[i])
+    }
+
+    /// True if the segment from `a` to `b` (body frame) meets the box: the slab test,
+    /// the segment's parameter range [0, 1] narrowed axis by axis.
+    #[inline]
+    pub fn crosses(&self, a: [f64; 3], b: [f64; 3]) -> bool {
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        for i in 0..3 {
+            let d = b[i] - a[i];
+            if d == 0.0 {
+                if a[i] < self.min[i] || a[i] > self.max[i] {
+                    return false;
+                }
+                continue;
+            }
+            let inv = 1.0 / d;
+            let (ta, tb) = ((self.min[i] - a[i]) * inv, (self.max[i] - a[i]) * inv);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+            if t0 > t1 {
+                return false;
+            }
+        }
+        true
+    }
+}
+
+/// What the mask makes of a return.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BodyVerdict {
+    /// Neither in the body nor behind it: rock, or air.
+    Free,
+    /// Inside a box: the machine.
+    Inside,
+    /// Outside every box, but its ray from the scanner crosses one.
+    Shadow,
+}
+
+/// A mask ready for one scan: the boxes and, if shadows are cast, the scanner in the
+/// body frame.
+#[derive(Clone, Debug)]
+pub struct BodyMask<'a> {
+    boxes: &'a [BodyBox],
+    scanner: Option<[f64; 3]>,
+    /// The boxes that cast a shadow: all but those holding the scanner (from inside a
+    /// box every ray would cross it).
+    casting: Vec<&'a BodyBox>,
+}
+
+impl<'a> BodyMask<'a> {
+    /// The mask of `boxes`, casting shadows from `scanner` (body frame) if given.
+    pub fn new(boxes: &'a [BodyBox], scanner: Option<[f64; 3]>) -> BodyMask<'a> {
+        let casting = match scanner {
+            Some(o) => boxes.iter().filter(|b| !b.contains(o)).collect(),
+            None => Vec::new(),
+        };
+        BodyMask {
+            boxes,
+            scanner,
+            casting,
+        }
+    }
+
+    /// Whether the body-frame return `p` is the machine, in its shadow, or free.
+    #[inline]
+    pub fn judge(&self, p: [f64; 3]) -> BodyVerdict {
+        if self.boxes.iter().any(|b| b.contains(p)) {
+            return BodyVerdict::Inside;
+        }
+        match self.scanner {
+            Some(o) if self.casting.iter().any(|b| b.crosses(o, p)) => BodyVerdict::Shadow,
+            _ => BodyVerdict::Free,
+        }
+    }
+}
