@@ -222,6 +222,21 @@ pub struct PlanArgs {
     /// scan's) is then where the machine trams from.
     #[arg(long, value_enum, value_name = "auto")]
     pub stations: Option<StationsArg>,
+    /// The boom's state now, as joints `theta1_deg,theta2_deg,d_m` (slew, lift,
+    /// telescope): the move from it to the first command — with --stations auto, the
+    /// boom's move to its travel state before the first tram — is checked and timed.
+    #[arg(
+        long,
+        value_name = "T1_DEG,T2_DEG,D_M",
+        allow_hyphen_values = true,
+        conflicts_with = "boom_strokes"
+    )]
+    pub boom_joints: Option<String>,
+    /// The boom's state now, as the stroke sensors read it:
+    /// `slew_left_m,slew_right_m,lift_m,telescopic_m` (each Δl from the cylinder's length
+    /// at θ = 0; the telescope's is d). Like --boom-joints.
+    #[arg(long, value_name = "L,R,LIFT,TELE", allow_hyphen_values = true)]
+    pub boom_strokes: Option<String>,
     /// Safety margin kept inside outline + t_pos and inside every limit, m.
     #[arg(long, value_name = "M", default_value_t = 0.01)]
     pub safety_margin: f64,

@@ -3,8 +3,9 @@
 use anyhow::{bail, Context, Result};
 
 use cutmap_core::frames::{Body, Roadway, RotationConvention, Transform};
+use cutmap_core::kinematics::{CylinderStrokes, JointState};
 use cutmap_core::plan::{
-    check_command_safety_with, check_stations_safety, choose_stations, plan, plan_stations,
+    check_command_safety_from, check_stations_safety, choose_stations, plan, plan_stations,
     Command, MachineModel, Plan, PlanConfig, PlanTargets, SafetyChecks, StationConfig,
     StationsPlan,
 };
@@ -14,6 +15,48 @@ use cutmap_io::manifest::RunId;
 
 use crate::args::PlanArgs;
 use crate::detect::{build, print_summary, write_outputs};
+
+/// The boom's state from --boom-joints or --boom-strokes, if given: strokes through the
+/// cylinders' geometry to joints (the planner checks the state against the limits).
+fn boom_state(a: &PlanArgs, machine: &MachineModel) -> Result<Option<JointState>> {
+    let numbers = |flag: &str, s: &str, n: usize, what: &str| -> Result<Vec<f64>> {
+        let v: Vec<f64> = s
+            .split(',')
+            .map(|t| t.trim().parse::<f64>())
+            .collect::<std::result::Result<_, _>>()
+            .ok()
+            .filter(|v: &Vec<f64>| v.len() == n && v.iter().all(|x| x.is_finite()))
+            .with_context(|| format!("{flag} {s:?}: expected {n} finite numbers, {what}"))?;
+        Ok(v)
+    };
+    if let Some(s) = &a.boom_joints {
+        let v = numbers("--boom-joints", s, 3, "theta1_deg,theta2_deg,d_m")?;
+        return Ok(Some(JointState::new(
+            v[0].to_radians(),
+            v[1].to_radians(),
+            v[2],
+        )));
+    }
+    if let Some(s) = &a.boom_strokes {
+        let v = numbers(
+            "--boom-strokes",
+            s,
+            4,
+            "slew_left_m,slew_right_m,lift_m,telescopic_m",
+        )?;
+        let strokes = CylinderStrokes {
+            slew_left: v[0],
+            slew_right: v[1],
+            lift: v[2],
+            telescopic: v[3],
+        };
+        let q = machine.cylinders.joints(&strokes).map_err(|e| {
+            anyhow::anyhow!("--boom-strokes {s:?}: no state of this boom has these strokes: {e}")
+        })?;
+        return Ok(Some(q));
+    }
+    Ok(None)
+}
 
 /// Parses `x,y,z,yaw,pitch,roll` (m, degrees) into a pose.
 pub fn parse_pose(s: &str, convention: RotationConvention) -> Result<Transform<Body, Roadway>> {
@@ -70,11 +113,13 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         .machine_model()
         .context("the machine file has no boom")?;
     let (report, cells) = m.detector.report_and_cells();
+    let start = boom_state(a, &machine)?;
     let config = PlanConfig {
         safety_margin_m: a.safety_margin,
         pose_uncertainty: machine_cfg
             .pose_uncertainty
             .unwrap_or_else(cutmap_core::plan::PoseUncertainty::typical),
+        start,
         ..PlanConfig::default()
     };
     if machine_cfg.pose_uncertainty.is_none() {
@@ -116,10 +161,11 @@ pub fn run(a: &PlanArgs) -> Result<()> {
             bail!("no machine pose: give --pose x,y,z,yaw,pitch,roll, a --scan-list, or --stations auto");
         };
         let p = plan(design, &cells, &machine, &pose, face, &config)?;
-        let checks = check_command_safety_with(
+        let checks = check_command_safety_from(
             design,
             &machine,
             &pose,
+            start,
             &p.commands,
             face,
             &config.pose_uncertainty,
@@ -267,6 +313,9 @@ pub fn print_plan(p: &Plan) {
         p.unreachable.len(),
         p.total_time_s
     );
+    if let Some(t) = p.start_move_time_s {
+        println!("first move           from the boom's state now to the first command: {t:.1} s, checked");
+    }
     let u = &p.uncertainty;
     println!(
         "pose allowance       k = {} σ (σ {:.3} m, {:.3}°): up to {:.3} m at the head; {} targets cut short of the outline, {} too uncertain to cut",

@@ -250,3 +250,103 @@ fn stations_auto_needs_a_crawler_speed_with_its_file_and_line() {
     );
     assert!(log.contains(&want), "want {want:?} in {log}");
 }
+
+/// Issue 17: `plan` from the boom's state now. Started where the plan without a state
+/// ends (its last command's joints), the first move's time is the slowest cylinder's
+/// |Δl| / speed from that command's strokes to the new first command's, the example
+/// file's speeds written down here (slew 0.04, lift 0.05, telescope 0.05 m/s); the same
+/// state given as strokes gives the same plan; a state outside the limits and a
+/// malformed flag are refused, saying why.
+#[test]
+fn plan_from_the_booms_state_now_times_and_checks_the_first_move() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let scan = write_scan(d);
+    let design = d.join("design.toml");
+    std::fs::write(&design, DESIGN).unwrap();
+    let machine = repo().join("examples/machines/ebz_class.toml");
+    let s = |p: &Path| p.display().to_string();
+    let go = |name: &str, extra: &[&str]| {
+        let out = d.join(name);
+        let mut a = vec![
+            "plan".to_string(),
+            "--design".into(),
+            s(&design),
+            "--machine".into(),
+            s(&machine),
+            "--pose".into(),
+            "1.3,0,0,0,0,0".into(),
+            "--no-pictures".into(),
+            "--out".into(),
+            s(&out),
+        ];
+        a.extend(extra.iter().map(|x| x.to_string()));
+        a.push(s(&scan));
+        let (ok, log) = run(&a.iter().map(String::as_str).collect::<Vec<_>>());
+        (ok, log, out)
+    };
+    let json = |p: PathBuf| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
+    };
+    // Without a state the first move is neither timed nor checked.
+    let (ok, log, none) = go("none", &[]);
+    assert!(ok, "{log}");
+    assert!(json(none.join("plan.json"))["start_move_time_s"].is_null());
+    let c0 = json(none.join("commands.json"));
+    let last = &c0[c0.as_array().unwrap().len() - 1];
+    let deg = |k: &str| last[k].as_f64().unwrap();
+    let joints = format!("{},{},{}", deg("theta1_deg"), deg("theta2_deg"), deg("d_m"));
+    let (ok, log, from_joints) = go("joints", &["--boom-joints", &joints]);
+    assert!(ok, "{log}");
+    assert!(log.contains("first move"), "{log}");
+    let c1 = json(from_joints.join("commands.json"));
+    let (a, b) = (&last["strokes"], &c1[0]["strokes"]);
+    let dl = |k: &str| (a[k].as_f64().unwrap() - b[k].as_f64().unwrap()).abs();
+    let want = (dl("slew_left") / 0.04)
+        .max(dl("slew_right") / 0.04)
+        .max(dl("lift") / 0.05)
+        .max(dl("telescopic") / 0.05);
+    let got = json(from_joints.join("plan.json"))["start_move_time_s"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        want > 1.0,
+        "the first command is away from the start: {want} s"
+    );
+    assert!(
+        (got - want).abs() < 1e-6,
+        "first move {got} s, by hand {want} s"
+    );
+    // The same state as the stroke sensors read it.
+    let st = |k: &str| a[k].as_f64().unwrap();
+    let strokes = format!(
+        "{},{},{},{}",
+        st("slew_left"),
+        st("slew_right"),
+        st("lift"),
+        st("telescopic")
+    );
+    let (ok, log, from_strokes) = go("strokes", &["--boom-strokes", &strokes]);
+    assert!(ok, "{log}");
+    let got_s = json(from_strokes.join("plan.json"))["start_move_time_s"]
+        .as_f64()
+        .unwrap();
+    assert!((got_s - got).abs() < 1e-6, "{got_s} vs {got}");
+    assert_eq!(
+        json(from_strokes.join("commands.json"))
+            .as_array()
+            .unwrap()
+            .len(),
+        c1.as_array().unwrap().len()
+    );
+    // Slewed 60°: beyond the ±38° the example boom slews.
+    let (ok, log, _) = go("beyond", &["--boom-joints", "60,0,0.1"]);
+    assert!(!ok && log.contains("plan.start"), "{log}");
+    let (ok, log, _) = go("malformed", &["--boom-joints", "0,0"]);
+    assert!(!ok && log.contains("expected 3 finite numbers"), "{log}");
+    let (ok, log, _) = go(
+        "both",
+        &["--boom-joints", "0,0,0", "--boom-strokes", "0,0,0,0"],
+    );
+    assert!(!ok && log.contains("cannot be used with"), "{log}");
+}
