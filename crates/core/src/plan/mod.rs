@@ -63,6 +63,7 @@ mod safety;
 mod stations;
 mod target_set;
 mod targets;
+mod tram;
 mod uncertainty;
 
 pub use machine::MachineModel;
@@ -73,6 +74,7 @@ pub use stations::{
     StationConfig, StationRun, StationSpot, StationsPlan, TramMove, UnreachedTarget,
 };
 pub use target_set::{PlanTargets, TargetPoint};
+pub use tram::{check_tram_safety, TramLeg};
 pub use uncertainty::{PoseUncertainty, UncertaintyReport};
 
 use crate::classes::ClassifiedCell;

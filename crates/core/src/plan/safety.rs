@@ -116,6 +116,19 @@ pub enum SafetyViolation {
         /// The kinematics error, in words.
         message: String,
     },
+    /// While the machine trams, the boom held in its travel state would reach past the
+    /// outline plus the over-excavation band, or the face.
+    #[error(
+        "the tram to station {to_station}: at chainage {chainage_m:.3} m of the way {message}"
+    )]
+    Tram {
+        /// The station trammed to.
+        to_station: usize,
+        /// Chainage of the body origin where the sample fails, m.
+        chainage_m: f64,
+        /// What fails, in words.
+        message: String,
+    },
     /// The command's fields contradict each other (e.g. `head_roadway` is not where
     /// the joints put the head, or a stroke does not match the joints).
     #[error("command {index}: {field} is inconsistent: {message}")]
@@ -346,6 +359,11 @@ impl<'a> SafetyModel<'a> {
     }
 
     /// The working face chainage, m.
+    /// The design the model tests against.
+    pub(crate) fn design(&self) -> &'a Design {
+        self.design
+    }
+
     pub(crate) fn face(&self) -> Option<f64> {
         self.face
     }

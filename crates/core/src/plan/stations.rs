@@ -487,6 +487,12 @@ pub struct TramMove {
     pub time_s: f64,
     /// When the machine arrives, s from the start of the whole plan.
     pub arrive_s: f64,
+    /// The pose it trams from, and the boom's state on the way (its travel state), for
+    /// the re-check.
+    #[serde(skip)]
+    pub(crate) from_pose: Transform<Body, Roadway>,
+    #[serde(skip)]
+    pub(crate) boom: JointState,
 }
 
 /// One station's plan.
@@ -623,6 +629,17 @@ pub fn plan_stations(
                 }
             }
         }
+        // The boom in its travel state must clear the roadway all the way there.
+        if let Some(a) = tram_from {
+            if let Err(why) = targets.tram_ok(&a, (spot.chainage_m, spot.left_m)) {
+                stopped = Some(format!(
+                    "the boom in its travel state would not clear the roadway while the machine trams to station {k} (chainage {:.2} m): {why}; the {} stations from it are not planned",
+                    spot.chainage_m,
+                    choice.stations.len() - k
+                ));
+                break;
+            }
+        }
         let mut only = vec![false; targets.len()];
         for &t in &spot.targets {
             only[t] = true;
@@ -637,6 +654,8 @@ pub fn plan_stations(
                 retract_time_s: retract_s,
                 time_s: t,
                 arrive_s: time + t,
+                from_pose: a,
+                boom: travel,
             });
         }
         let start = boom;
@@ -768,6 +787,19 @@ pub fn check_stations_safety(
             uncertainty,
         )
         .map_err(|e| (0, l.chainage_m, e))?;
+        total.merge(&c);
+    }
+    for t in &sp.trams {
+        let to = &sp.stations[t.to_station].spot;
+        let leg = super::TramLeg {
+            from: &t.from_pose,
+            to_station: t.to_station,
+            to_chainage_m: to.chainage_m,
+            to_left_m: to.left_m,
+            boom: t.boom,
+        };
+        let c = super::check_tram_safety(design, machine, &leg, face_chainage_m, uncertainty)
+            .map_err(|e| (t.to_station, to.chainage_m, e))?;
         total.merge(&c);
     }
     for run in &sp.stations {
