@@ -29,7 +29,7 @@ use cutmap_core::classes::{CellClass, ClassifiedCell};
 use cutmap_core::design::Design;
 use cutmap_core::frames::{Body, Roadway, Transform};
 use cutmap_core::plan::{
-    check_command_safety_with, check_stations_safety, choose_stations, plan, plan_stations,
+    check_command_safety_from, check_stations_safety, choose_stations, plan, plan_stations,
     MachineModel, PlanConfig, PlanTargets, SafetyChecks, StationConfig,
 };
 
@@ -375,10 +375,13 @@ fn make(ctx: &PlanContext, job: &PlanJob) -> Result<(LivePlan, SafetyChecks), St
     }
     let p =
         plan(design, &job.under, model, &job.pose, job.face, config).map_err(|e| e.to_string())?;
-    let c = check_command_safety_with(
+    // The re-check starts where the boom is (the plan refused strokes of no state).
+    let start = job.start.and_then(|s| model.cylinders.joints(&s).ok());
+    let c = check_command_safety_from(
         design,
         model,
         &job.pose,
+        start,
         &p.commands,
         job.face,
         &config.pose_uncertainty,
@@ -403,23 +406,27 @@ impl LivePlan {
                 s.total_time_s = p.total_time_s;
             }
             LivePlan::Stations(sp) => {
-                s.setpoints = sp
-                    .stations
-                    .iter()
-                    .flat_map(|r| {
+                // The boom's move to its travel state where the machine stands comes
+                // first (station 0, as in `plan`'s commands.csv), then each station's.
+                let leave = sp.leave.iter().flat_map(|l| {
+                    let spot = [l.chainage_m, l.left_m];
+                    l.retract.commands.iter().map(move |c| setpoint(0, spot, c))
+                });
+                s.setpoints = leave
+                    .chain(sp.stations.iter().flat_map(|r| {
                         let spot = [r.spot.chainage_m, r.spot.left_m];
                         r.plan
                             .commands
                             .iter()
                             .map(move |c| setpoint(r.station, spot, c))
-                    })
+                    }))
                     .enumerate()
                     .map(|(k, mut x)| {
                         x.index = k;
                         x
                     })
                     .collect();
-                s.commands = sp.commands;
+                s.commands = s.setpoints.len();
                 s.regions = sp.stations.iter().map(|r| r.plan.regions.len()).sum();
                 s.unreachable = sp.choice.unreached.len();
                 s.total_time_s = sp.total_time_s;
@@ -460,6 +467,109 @@ pub fn under_cells(cells: Vec<ClassifiedCell>) -> Vec<ClassifiedCell> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Issue 17: with the boom's state known and the machine away from the first
+    /// station, a stations plan's first setpoints are the boom's move to its travel state
+    /// where the machine stands (station 0, its present chainage), the last of them the
+    /// travel state; then every station's, indexed in order, each at its station.
+    #[test]
+    fn a_stations_plan_sends_the_booms_move_to_its_travel_state_first() {
+        use cutmap_core::design::{Section, Shape, Tolerance};
+        use cutmap_core::engine::{MapConfig, RoadwayMap};
+        use cutmap_core::filter::{FaceRule, ScanFilter};
+        use cutmap_core::frames::Cloud;
+        use cutmap_core::kinematics::JointState;
+        use cutmap_core::plan::{station_pose, CommandKind, MachineModel, PlanConfig};
+        use cutmap_core::raster::CellSize;
+        let design = Design::new(
+            cutmap_core::design::Alignment::straight(20.0).unwrap(),
+            Section::new(
+                "section",
+                Shape::Rectangle {
+                    width: 4.2,
+                    height: 3.2,
+                },
+            )
+            .unwrap(),
+            Tolerance::default(),
+        )
+        .unwrap();
+        // The left wall and the floor, rock 0.25 m proud of the wall at 7.0–7.6 m.
+        let mut pts = Vec::new();
+        for a in 0..500 {
+            let x = 2.0 + a as f64 * 0.02;
+            for b in 0..155 {
+                let z = 0.05 + b as f64 * 0.02;
+                let hump = (7.0..7.6).contains(&x) && (1.2..1.8).contains(&z);
+                pts.push([x, if hump { 1.85 } else { 2.1 }, z]);
+            }
+            for b in 0..205 {
+                pts.push([x, -2.05 + b as f64 * 0.02, 0.0]);
+            }
+        }
+        let config = MapConfig {
+            filter: ScanFilter {
+                face: FaceRule::None,
+                ..ScanFilter::default()
+            },
+            ..MapConfig::default()
+        };
+        let mut map = RoadwayMap::new(&design, CellSize::cube(0.1).unwrap(), config).unwrap();
+        map.add_roadway_scan(&Cloud::assume_frame(pts), None);
+        let under = under_cells(map.classified_cells());
+        assert!(!under.is_empty());
+        let model = MachineModel::ebz_class_example();
+        let start = JointState::new(0.15, -0.1, 0.2);
+        let d = tempfile::tempdir().unwrap();
+        let ctx = PlanContext {
+            design: design.clone(),
+            model,
+            lateral_offsets_m: vec![0.0],
+            config: PlanConfig::default(),
+            plan_file: d.path().join("plan.json"),
+            plans_file: d.path().join("plans.jsonl"),
+        };
+        let job = PlanJob {
+            plan_id: 1,
+            scan: 1,
+            under,
+            face: None,
+            pose: station_pose(&design, 0.3, 0.0),
+            pose_rec: [0.3, 0.0, 0.0, 0.0, 0.0, 0.0],
+            received: Instant::now(),
+            start: Some(model.cylinders.strokes(&start).unwrap()),
+        };
+        let (lp, c) = make(&ctx, &job).unwrap();
+        let s = lp.summary(1, &c, [0.3, 0.0]);
+        let LivePlan::Stations(sp) = &lp else {
+            panic!("a machine with a crawler speed plans over stations")
+        };
+        let leave = sp.leave.as_ref().expect("the boom's state is known");
+        let n = leave.retract.commands.len();
+        assert!(n > 0);
+        assert_eq!(s.commands, s.setpoints.len());
+        assert_eq!(s.setpoints.len(), n + sp.commands);
+        for x in &s.setpoints[..n] {
+            assert_eq!((x.kind, x.station), (CommandKind::Retract, 0));
+            assert!((x.station_chainage_m - 0.3).abs() < 1e-9, "{x:?}");
+        }
+        let last = &s.setpoints[n - 1];
+        let travel = leave.retract.commands[n - 1];
+        assert_eq!(
+            (last.theta1_deg, last.theta2_deg, last.d_m),
+            (0.0, 0.0, travel.d_m)
+        );
+        assert!(travel.d_m > model.limits.d.0);
+        let first = &sp.stations[0].spot;
+        assert!(
+            (first.chainage_m - 0.3).abs() > 0.25,
+            "the first station is elsewhere: {first:?}"
+        );
+        assert!((s.setpoints[n].station_chainage_m - first.chainage_m).abs() < 1e-9);
+        for (k, x) in s.setpoints.iter().enumerate() {
+            assert_eq!(x.index, k);
+        }
+    }
 
     #[test]
     fn the_last_plan_id_is_read_from_the_tail_past_a_line_cut_short() {
