@@ -16,6 +16,12 @@
 //! where a bin is wide against a cell: the middle-direction test emptied 36 k cells of
 //! the static tunnel (none should go), this one 1.5 k.
 
+mod segment;
+mod through;
+
+use through::t_perp2;
+pub use through::{ThroughBound, ThroughRays};
+
 /// A cube-map range image of one scan, in the scan's own frame, around its origin.
 #[derive(Clone, Debug)]
 pub struct RangeImage {
@@ -421,9 +427,7 @@ impl RangeImage {
                 if d[3] == 0.0 {
                     continue;
                 }
-                let v = ball.v;
-                let t = v[0] * d[0] as f64 + v[1] * d[1] as f64 + v[2] * d[2] as f64;
-                let perp2 = ball.r2 - t * t;
+                let (t, perp2) = t_perp2(ball.v, ball.r2, &d);
                 if perp2 > ball.hd2 || t <= 0.0 {
                     continue;
                 }
@@ -453,128 +457,6 @@ impl RangeImage {
         }
         let k = self.inv_bin / m;
         Some((a * k + self.inv_bin, b * k + self.inv_bin))
-    }
-
-    /// False only if no kept ray passes within `radius` of the segment `a`–`b`
-    /// (relative to the origin) — then no cell centred on it within `radius` − its
-    /// half-diagonal can be seen through or blocked. True when unsure (a segment too
-    /// wide in the image, or over a face's edge).
-    pub fn any_ray_near_segment(&self, a: [f64; 3], b: [f64; 3], radius: f64) -> bool {
-        self.near_rays(a, b, radius, 2).0
-    }
-
-    /// Of `k` points spread evenly along the segment `a`–`b` (relative to the origin;
-    /// `a` first, `b` last, 2 ≤ `k` ≤ 32), the bit mask of those that a kept ray may
-    /// pass within `radius` of. Points outside the mask have no kept ray within
-    /// `radius`; all bits are set when unsure (a segment too wide in the image, or over
-    /// a face's edge).
-    #[inline(always)]
-    pub fn points_near_rays(&self, a: [f64; 3], b: [f64; 3], radius: f64, k: u32) -> u32 {
-        self.near_rays(a, b, radius, k).1
-    }
-
-    /// Whether any kept ray passes within `radius` of the segment, and the mask of
-    /// [`RangeImage::points_near_rays`].
-    #[inline(always)]
-    fn near_rays(&self, a: [f64; 3], b: [f64; 3], radius: f64, k: u32) -> (bool, u32) {
-        let k = k.clamp(2, 32);
-        let all = if k == 32 { u32::MAX } else { (1u32 << k) - 1 };
-        let m = [
-            0.5 * (a[0] + b[0]),
-            0.5 * (a[1] + b[1]),
-            0.5 * (a[2] + b[2]),
-        ];
-        let Some((face, _, _, _)) = self.face_uvm(m) else {
-            return (true, all);
-        };
-        // The bins of the segment's two ends on that face, widened by the radius.
-        let (Some((ua, wa)), Some((ub, wb))) = (self.uv_on(face, a), self.uv_on(face, b)) else {
-            return (true, all);
-        };
-        let major = |p: [f64; 3]| match face {
-            0 | 1 => p[0].abs(),
-            2 | 3 => p[1].abs(),
-            _ => p[2].abs(),
-        };
-        let rw = 2.0 * radius * self.inv_bin_rad / major(a).min(major(b)).max(1e-6);
-        let n = self.n as f64;
-        let (ul, uh) = (ua.min(ub) - rw, ua.max(ub) + rw);
-        let (wl, wh) = (wa.min(wb) - rw, wa.max(wb) + rw);
-        if ul < 0.0 || wl < 0.0 || uh >= n || wh >= n || (uh - ul + 1.0) * (wh - wl + 1.0) > 64.0 {
-            return (true, all);
-        }
-        let s = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-        let (u0, u1) = (ul.floor() as usize, uh.floor() as usize);
-        let (w0, w1) = (wl.floor() as usize, wh.floor() as usize);
-        let ss = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
-        let sa = s[0] * a[0] + s[1] * a[1] + s[2] * a[2];
-        let aa = a[0] * a[0] + a[1] * a[1] + a[2] * a[2];
-        let r2 = radius * radius;
-        // A segment within the radius of the scanner itself: a ray's half-line may be
-        // near it ahead while its nearest approach lies behind; take every point.
-        let s0 = if ss > 0.0 {
-            (-sa / ss).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let p0 = [a[0] + s0 * s[0], a[1] + s0 * s[1], a[2] + s0 * s[2]];
-        if p0[0] * p0[0] + p0[1] * p0[1] + p0[2] * p0[2] <= r2 {
-            return (true, all);
-        }
-        let last = (k - 1) as f64;
-        let mut mask = 0u32;
-        let mut any = false;
-        for wb in w0..=w1 {
-            let row = (face * self.n + wb) * self.n;
-            for ub in u0..=u1 {
-                let q = self.returns[row + ub];
-                if q[3] == 0.0 {
-                    continue;
-                }
-                // The squared distance of the point a + σ s to the ray's line (through
-                // the origin along the unit d) is f(σ*) + (|s|² − (d·s)²)(σ − σ*)².
-                let d = [q[0] as f64, q[1] as f64, q[2] as f64];
-                let ds = d[0] * s[0] + d[1] * s[1] + d[2] * s[2];
-                let da = d[0] * a[0] + d[1] * a[1] + d[2] * a[2];
-                let den = ss - ds * ds;
-                if den <= 1e-12 * ss.max(1e-12) {
-                    // Along the segment: every point or none, by the distance at a, if
-                    // any part of it lies ahead.
-                    if (da > 0.0 || da + ds > 0.0) && aa - da * da <= r2 {
-                        return (true, all);
-                    }
-                    continue;
-                }
-                let sigma = (ds * da - sa) / den;
-                let sc = sigma.clamp(0.0, 1.0);
-                let p = [a[0] + sc * s[0], a[1] + sc * s[1], a[2] + sc * s[2]];
-                let t = d[0] * p[0] + d[1] * p[1] + d[2] * p[2];
-                let pp = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
-                // The ray is a half-line: its nearest approach must lie ahead.
-                if !(t > 0.0 && pp - t * t <= r2) {
-                    continue;
-                }
-                any = true;
-                let fmin = (aa - da * da) + sigma * 2.0 * (sa - da * ds) + sigma * sigma * den;
-                let h = ((r2 - fmin).max(0.0) / den).sqrt();
-                // The points whose σ = i / (k − 1) lie within h of σ* (a hair wider).
-                let lo = ((sigma - h) * last - 1e-6).ceil().max(0.0);
-                let hi = ((sigma + h) * last + 1e-6).floor().min(last);
-                if lo <= hi {
-                    let (lo, hi) = (lo as u32, hi as u32);
-                    let width = hi - lo + 1;
-                    mask |= if width >= 32 {
-                        all
-                    } else {
-                        ((1u32 << width) - 1) << lo
-                    };
-                    if mask == all {
-                        return (true, all);
-                    }
-                }
-            }
-        }
-        (any, mask)
     }
 
     /// True if at least one ray passed through the cell ([`RangeImage::rays_through`]).

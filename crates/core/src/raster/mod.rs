@@ -22,7 +22,7 @@ mod occupancy;
 mod team;
 
 pub use cell_points::{CellPoints, PointMark, UNIT_M};
-pub use clearing::RangeImage;
+pub use clearing::{RangeImage, ThroughBound, ThroughRays};
 pub use face::{find_face, FaceHits, FACE_WINDOW_M};
 pub use field::DeltaField;
 pub use isa::Isa;

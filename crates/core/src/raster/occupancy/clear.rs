@@ -2,7 +2,7 @@
 
 use super::chunk::{drop_by, for_nonzero, Chunk, OVERFLOW};
 use super::{Occupancy, OCC_CHUNK_SLICES, OCC_MISS, OCC_SCORE_MAX};
-use crate::raster::{CellPoints, RangeImage, RasterGrid};
+use crate::raster::{CellPoints, RangeImage, RasterGrid, ThroughBound, ThroughRays};
 
 impl Occupancy {
     /// Free-space clearing of one scan (run it before the scan's own hits; cells of
@@ -181,7 +181,8 @@ pub(super) fn clear_chunk(
         let m = rel(0.5 * last);
         // Out of the image's reach, all at once.
         let half_len = 0.5 * OCC_CHUNK_SLICES as f64 * x.cell[0] + x.cell[1] + x.cell[2];
-        let r = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt() - half_len;
+        let r_mid = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
+        let r = r_mid - half_len;
         if r > 0.0 && r * r > x.reach2 {
             return;
         }
@@ -195,13 +196,19 @@ pub(super) fn clear_chunk(
             + (m[2] - 0.5 * (a[2] + b[2])).powi(2))
         .sqrt();
         // Which of the block's slices a kept ray comes near (the cells of the others
-        // cannot be seen through or blocked).
-        let slices = image.points_near_rays(
-            a,
-            b,
-            x.half_diag + x.block_spread + 1.5 * sag,
-            OCC_CHUNK_SLICES,
+        // cannot be seen through or blocked), and of those which a kept ray may pass
+        // through: most cells near rays are on the surface, where the rays end.
+        let near_r = x.half_diag + x.block_spread + 1.5 * sag;
+        let through = ThroughBound::for_cells(
+            x.half_min,
+            x.half_diag,
+            x.noise_m,
+            x.block_spread + 1.5 * sag,
+            r_mid + half_len,
         );
+        let mut listed = ThroughRays::default();
+        let slices =
+            image.points_seen_through(a, b, near_r, &through, &mut listed, OCC_CHUNK_SLICES);
         if slices == 0 {
             return;
         }
@@ -222,6 +229,10 @@ pub(super) fn clear_chunk(
             let v = [p[0] - x.origin[0], p[1] - x.origin[1], p[2] - x.origin[2]];
             let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
             if r2 > x.reach2 {
+                return;
+            }
+            // No listed ray through the cell: the test would find none either.
+            if !listed.may_pass(c >> 2, v, x.half_min, x.half_diag, x.noise_m) {
                 return;
             }
             let rays = image.rays_through(v, x.half_min, x.half_diag, x.noise_m);
