@@ -14,7 +14,10 @@
 //! every cell each of the scan's 45 k rays crosses, up to 600 at 30 m. Testing the kept
 //! ray itself rather than the bin's middle direction matters at grazing incidence,
 //! where a bin is wide against a cell: the middle-direction test emptied 36 k cells of
-//! the static tunnel (none should go), this one 1.5 k.
+//! the static tunnel (none should go), this one 1.5 k. The occupancy layer tests a
+//! block's cells only after its block test ([`RangeImage::points_seen_through`]), which
+//! lists the few rays that may pass through any of them ([`ThroughRays`]): a cell none
+//! of those passes through is not tested, as it could not be cleared.
 
 mod segment;
 mod through;
