@@ -943,15 +943,7 @@ pub fn check_command_safety_from(
     uncertainty: &PoseUncertainty,
 ) -> Result<SafetyChecks, SafetyViolation> {
     let model = SafetyModel::new(design, machine.head_radius(), face_chainage_m);
-    // Between two sampled states the head is within half a step of one of them, so the
-    // ball must keep that half step clear of outline + t_pos to be safe all along.
-    let m = Margins {
-        ball_m: CHECK_STEP_M / 2.0,
-        joints: JointMargin::ZERO,
-        stroke_m: 0.0,
-        step_m: CHECK_STEP_M,
-        pose: *uncertainty,
-    };
+    let m = Margins::recheck(*uncertainty);
     let mut tally = SafetyChecks::default();
     let violation = |index: usize, fraction: Option<f64>, head: [f64; 3], f: Failure| match f {
         Failure::Outline(b) => SafetyViolation::BeyondOutline {

@@ -380,6 +380,22 @@ pub(crate) struct Margins {
     pub pose: PoseUncertainty,
 }
 
+impl Margins {
+    /// The independent re-check's: the hard limits, states sampled at most
+    /// [`super::CHECK_STEP_M`] of head travel apart, and — as between two samples the
+    /// head is within half a step of one of them — the ball kept half a step clear of
+    /// outline + t_pos, plus k·σ of the pose.
+    pub(crate) fn recheck(pose: PoseUncertainty) -> Margins {
+        Margins {
+            ball_m: super::CHECK_STEP_M / 2.0,
+            joints: JointMargin::ZERO,
+            stroke_m: 0.0,
+            step_m: super::CHECK_STEP_M,
+            pose,
+        }
+    }
+}
+
 /// Joint limits (with margin) and cylinder strokes (with margin) of `q`.
 pub(crate) fn joints_ok(
     machine: &MachineModel,

@@ -16,7 +16,7 @@
 
 use crate::design::Design;
 use crate::frames::{Body, Point, Roadway, Transform};
-use crate::kinematics::{JointMargin, JointState};
+use crate::kinematics::JointState;
 
 use super::machine::MachineModel;
 use super::safety::{head_roadway, setpoint_ok, Failure, Margins, SafetyModel};
@@ -147,13 +147,7 @@ pub fn check_tram_safety(
     uncertainty: &PoseUncertainty,
 ) -> Result<SafetyChecks, SafetyViolation> {
     let model = SafetyModel::new(design, machine.head_radius(), face_chainage_m);
-    let m = Margins {
-        ball_m: CHECK_STEP_M / 2.0,
-        joints: JointMargin::ZERO,
-        stroke_m: 0.0,
-        step_m: CHECK_STEP_M,
-        pose: *uncertainty,
-    };
+    let m = Margins::recheck(*uncertainty);
     let q = &leg.boom;
     let to = (leg.to_chainage_m, leg.to_left_m);
     let poses = tram_poses(design, machine, q, leg.from, to, CHECK_STEP_M);
