@@ -215,3 +215,37 @@ fn mixed_returns_behind_a_body_edge_are_dropped_and_counted() {
     assert_eq!(s.removed.body_shadow, 0);
     assert!(r.cells.under > 20, "{:?}", r.cells);
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(3000))]
+    /// The mask's verdict (one inverse direction for all boxes, the bound round them)
+    /// equals the verdict box by box: inside any box, else crossing one that does not
+    /// hold the scanner, else free.
+    #[test]
+    fn the_masks_verdict_is_the_verdict_box_by_box(
+        corners in prop::collection::vec(
+            (prop::array::uniform3(-3.0f64..3.0), prop::array::uniform3(0.0f64..2.0)),
+            1..6,
+        ),
+        scanner in prop::array::uniform3(-4.0f64..4.0),
+        p in prop::array::uniform3(-6.0f64..6.0),
+    ) {
+        let boxes: Vec<BodyBox> = corners
+            .iter()
+            .enumerate()
+            .map(|(i, (lo, size))| BodyBox {
+                name: format!("box {i}"),
+                min: *lo,
+                max: [lo[0] + size[0], lo[1] + size[1], lo[2] + size[2]],
+            })
+            .collect();
+        let want = if boxes.iter().any(|b| b.contains(p)) {
+            BodyVerdict::Inside
+        } else if boxes.iter().any(|b| !b.contains(scanner) && b.crosses(scanner, p)) {
+            BodyVerdict::Shadow
+        } else {
+            BodyVerdict::Free
+        };
+        prop_assert_eq!(BodyMask::new(&boxes, Some(scanner)).judge(p), want);
+    }
+}

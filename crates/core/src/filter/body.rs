@@ -60,17 +60,23 @@ impl BodyBox {
     /// the segment's parameter range [0, 1] narrowed axis by axis.
     #[inline]
     pub fn crosses(&self, a: [f64; 3], b: [f64; 3]) -> bool {
+        let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        self.crossed_by(a, d, d.map(|x| 1.0 / x))
+    }
+
+    /// [`BodyBox::crosses`] for the segment from `a` along `d` (t ∈ [0, 1]), with
+    /// `inv` = 1 / d taken once for all the boxes of a mask.
+    #[inline]
+    fn crossed_by(&self, a: [f64; 3], d: [f64; 3], inv: [f64; 3]) -> bool {
         let (mut t0, mut t1) = (0.0f64, 1.0f64);
         for i in 0..3 {
-            let d = b[i] - a[i];
-            if d == 0.0 {
+            if d[i] == 0.0 {
                 if a[i] < self.min[i] || a[i] > self.max[i] {
                     return false;
                 }
                 continue;
             }
-            let inv = 1.0 / d;
-            let (ta, tb) = ((self.min[i] - a[i]) * inv, (self.max[i] - a[i]) * inv);
+            let (ta, tb) = ((self.min[i] - a[i]) * inv[i], (self.max[i] - a[i]) * inv[i]);
             t0 = t0.max(ta.min(tb));
             t1 = t1.min(ta.max(tb));
             if t0 > t1 {
@@ -93,7 +99,9 @@ pub enum BodyVerdict {
 }
 
 /// A mask ready for one scan: the boxes and, if shadows are cast, the scanner in the
-/// body frame.
+/// body frame. Judging is per return, on the mapping's hot path: the segment's inverse
+/// direction is taken once for all boxes, and a segment that misses the box round all
+/// the casting boxes is free without testing them one by one.
 #[derive(Clone, Debug)]
 pub struct BodyMask<'a> {
     boxes: &'a [BodyBox],
@@ -101,19 +109,33 @@ pub struct BodyMask<'a> {
     /// The boxes that cast a shadow: all but those holding the scanner (from inside a
     /// box every ray would cross it).
     casting: Vec<&'a BodyBox>,
+    /// The box round all of `casting`.
+    bound: BodyBox,
 }
 
 impl<'a> BodyMask<'a> {
     /// The mask of `boxes`, casting shadows from `scanner` (body frame) if given.
     pub fn new(boxes: &'a [BodyBox], scanner: Option<[f64; 3]>) -> BodyMask<'a> {
-        let casting = match scanner {
+        let casting: Vec<&BodyBox> = match scanner {
             Some(o) => boxes.iter().filter(|b| !b.contains(o)).collect(),
             None => Vec::new(),
         };
+        let mut bound = BodyBox {
+            name: "bound".into(),
+            min: [f64::INFINITY; 3],
+            max: [f64::NEG_INFINITY; 3],
+        };
+        for b in &casting {
+            for i in 0..3 {
+                bound.min[i] = bound.min[i].min(b.min[i]);
+                bound.max[i] = bound.max[i].max(b.max[i]);
+            }
+        }
         BodyMask {
             boxes,
             scanner,
             casting,
+            bound,
         }
     }
 
@@ -123,9 +145,21 @@ impl<'a> BodyMask<'a> {
         if self.boxes.iter().any(|b| b.contains(p)) {
             return BodyVerdict::Inside;
         }
-        match self.scanner {
-            Some(o) if self.casting.iter().any(|b| b.crosses(o, p)) => BodyVerdict::Shadow,
-            _ => BodyVerdict::Free,
+        let Some(o) = self.scanner else {
+            return BodyVerdict::Free;
+        };
+        if self.casting.is_empty() {
+            return BodyVerdict::Free;
+        }
+        let d = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
+        let inv = d.map(|x| 1.0 / x);
+        if !self.bound.crossed_by(o, d, inv) {
+            return BodyVerdict::Free;
+        }
+        if self.casting.iter().any(|b| b.crossed_by(o, d, inv)) {
+            BodyVerdict::Shadow
+        } else {
+            BodyVerdict::Free
         }
     }
 }
