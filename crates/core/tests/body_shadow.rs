@@ -105,6 +105,10 @@ fn a_box_round_the_scanner_casts_no_shadow() {
     assert_eq!(mask.judge([1.0, 1.2, 0.0]), BodyVerdict::Shadow);
     assert_eq!(mask.judge([1.0, 0.1, 3.2]), BodyVerdict::Inside);
     assert_eq!(mask.judge([5.0, 2.5, 3.0]), BodyVerdict::Free);
+    // A scanner at no place casts no shadow (NaN would pass every slab test).
+    let lost = BodyMask::new(&boxes, Some([f64::NAN, 0.0, 3.0]));
+    assert_eq!(lost.judge([1.0, 1.2, 0.0]), BodyVerdict::Free);
+    assert_eq!(lost.judge([1.0, 0.2, 0.5]), BodyVerdict::Inside);
 }
 
 fn design() -> Design {

@@ -96,4 +96,22 @@ fn a_tram_on_the_straight_passes_and_one_towards_the_curve_fails_where_the_head_
         chainage_m >= earliest - 0.01 && chainage_m <= latest + 0.01,
         "fails at {chainage_m:.3} m; by hand between {earliest:.3} and {latest:.3} m ({err})"
     );
+    // A tram from no place, or longer than is checked, is refused, not passed.
+    let nowhere = station_pose(&d, f64::NAN, 0.0);
+    let leg = TramLeg {
+        from: &nowhere,
+        to_station: 3,
+        to_chainage_m: 5.0,
+        to_left_m: 0.0,
+        boom: q,
+    };
+    let e = check_tram_safety(&d, &machine, &leg, None, &exact).unwrap_err();
+    assert!(e.to_string().contains("is not a place"), "{e}");
+    let leg = TramLeg {
+        to_chainage_m: 1.0e4,
+        ..leg
+    };
+    let far = TramLeg { from: &from, ..leg };
+    let e = check_tram_safety(&d, &machine, &far, None, &exact).unwrap_err();
+    assert!(e.to_string().contains("more than is checked"), "{e}");
 }

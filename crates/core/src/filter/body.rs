@@ -116,6 +116,9 @@ pub struct BodyMask<'a> {
 impl<'a> BodyMask<'a> {
     /// The mask of `boxes`, casting shadows from `scanner` (body frame) if given.
     pub fn new(boxes: &'a [BodyBox], scanner: Option<[f64; 3]>) -> BodyMask<'a> {
+        // A scanner at no place (a mount that is not finite) would have every segment
+        // "cross" a box (NaN passes the slab test): it casts no shadow.
+        let scanner = scanner.filter(|o| o.iter().all(|v| v.is_finite()));
         let casting: Vec<&BodyBox> = match scanner {
             Some(o) => boxes.iter().filter(|b| !b.contains(o)).collect(),
             None => Vec::new(),

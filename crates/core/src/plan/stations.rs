@@ -560,11 +560,21 @@ pub struct StationsPlan {
     /// Time of everything: retracts, trams, moves and dwells, s.
     pub total_time_s: f64,
     /// Why the plan stops before its last station, if it does: a retract before a tram
-    /// that no safe move makes (the stations after it are not planned and their targets
-    /// not cut).
+    /// that no safe move makes, or a tram the boom in its travel state would not clear
+    /// (the stations after it are not planned and their targets not cut; no move is
+    /// planned for a tram not made).
     pub stopped: Option<String>,
     /// One line for the operator: how many stations and why.
     pub summary: String,
+}
+
+/// Why the plan stops before station `k` (at `spot`) of `n`: the tram there fails.
+fn tram_refused(k: usize, spot: &StationSpot, why: &str, n: usize) -> String {
+    format!(
+        "the boom in its travel state would not clear the roadway while the machine trams to station {k} (chainage {:.2} m): {why}; the {} stations from it are not planned",
+        spot.chainage_m,
+        n - k
+    )
 }
 
 /// Body origins closer than this are one position: no tram between them, m.
@@ -601,6 +611,15 @@ pub fn plan_stations(
     for (k, spot) in choice.stations.iter().enumerate() {
         let pose = station_pose(design, spot.chainage_m, spot.left_m);
         let tram_from = prev_pose.filter(|a| distance(a, &pose) > SAME_PLACE_M);
+        // The boom in its travel state must clear the roadway all the way there; checked
+        // before the boom is moved for the tram (the leave here, the closing retract of
+        // the station before: see there), so no move is made for a tram not made.
+        if let (0, Some(a)) = (k, tram_from) {
+            if let Err(why) = targets.tram_ok(&a, (spot.chainage_m, spot.left_m)) {
+                stopped = Some(tram_refused(k, spot, &why, choice.stations.len()));
+                break;
+            }
+        }
         if k == 0 {
             if let (Some(a), Some(q)) = (tram_from, boom) {
                 match targets.retract(&a, q, 0, 0.0, 0) {
@@ -629,17 +648,6 @@ pub fn plan_stations(
                 }
             }
         }
-        // The boom in its travel state must clear the roadway all the way there.
-        if let Some(a) = tram_from {
-            if let Err(why) = targets.tram_ok(&a, (spot.chainage_m, spot.left_m)) {
-                stopped = Some(format!(
-                    "the boom in its travel state would not clear the roadway while the machine trams to station {k} (chainage {:.2} m): {why}; the {} stations from it are not planned",
-                    spot.chainage_m,
-                    choice.stations.len() - k
-                ));
-                break;
-            }
-        }
         let mut only = vec![false; targets.len()];
         for &t in &spot.targets {
             only[t] = true;
@@ -662,10 +670,18 @@ pub fn plan_stations(
         if let Some(c) = p.commands.last() {
             boom = Some(JointState::new(c.theta1_rad, c.theta2_rad, c.d_m));
         }
-        // Before the tram to the next station: the boom to its travel state.
+        // Before the tram to the next station: the tram itself checked, then the boom to
+        // its travel state.
         let mut closing = None;
         retract_s = None;
-        if let (true, Some(q)) = (k + 1 < choice.stations.len(), boom) {
+        if let Some(next) = choice.stations.get(k + 1) {
+            if distance(&pose, &station_pose(design, next.chainage_m, next.left_m)) > SAME_PLACE_M {
+                if let Err(why) = targets.tram_ok(&pose, (next.chainage_m, next.left_m)) {
+                    stopped = Some(tram_refused(k + 1, next, &why, choice.stations.len()));
+                }
+            }
+        }
+        if let (true, None, Some(q)) = (k + 1 < choice.stations.len(), &stopped, boom) {
             let region = p.commands.last().map_or(0, |c| c.region);
             match targets.retract(&pose, q, p.commands.len(), p.total_time_s, region) {
                 Ok(r) => {
