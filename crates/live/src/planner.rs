@@ -15,8 +15,12 @@
 //! under-excavated cells (key, class, points, score, mean δ), the same face, and the same
 //! pose — for a stations plan a pose within [`STATION_POSE_M`] and [`STATION_POSE_DEG`],
 //! since there the pose only sets the tramming order; every command is planned and checked
-//! at its station, not from where the machine stands. The plan stands, and the state says
-//! at which scan its inputs were last seen (`current_at_scan`).
+//! at its station, not from where the machine stands — unless the boom's state is known
+//! (the controller's strokes, to the millimetre, are part of the key): then the plan
+//! starts with the boom's move to its travel state where the machine stands, checked at
+//! that exact pose from that state, and any other pose or state is another plan. The plan
+//! stands, and the state says at which scan its inputs were last seen
+//! (`current_at_scan`).
 
 use std::hash::{Hash, Hasher};
 use std::io::Write;
@@ -98,6 +102,8 @@ pub struct PlanKey {
     /// Position (m) and the machine file's angles (degrees).
     pose: [f64; 6],
     stations: bool,
+    /// The boom's state the plan starts from (strokes to the millimetre), if known.
+    boom: Option<[i64; 4]>,
 }
 
 impl PlanKey {
@@ -123,18 +129,34 @@ impl PlanKey {
             face: face.map(f64::to_bits),
             pose,
             stations,
+            boom: None,
         }
+    }
+
+    /// The key with the boom's state the plan starts from (the controller's strokes).
+    pub fn with_boom(mut self, strokes: Option<cutmap_core::kinematics::CylinderStrokes>) -> Self {
+        let mm = |x: f64| (x * 1000.0).round() as i64;
+        self.boom = strokes.map(|s| [s.slew_left, s.slew_right, s.lift, s.telescopic].map(mm));
+        self
     }
 
     /// Whether a plan made for `self` is the plan for `other`.
     pub fn same_plan(&self, other: &PlanKey) -> bool {
-        if (self.cells, self.count, self.face, self.stations)
-            != (other.cells, other.count, other.face, other.stations)
+        if (self.cells, self.count, self.face, self.stations, self.boom)
+            != (
+                other.cells,
+                other.count,
+                other.face,
+                other.stations,
+                other.boom,
+            )
         {
             return false;
         }
-        if !self.stations {
-            // From the pose: any other pose is another plan.
+        if !self.stations || self.boom.is_some() {
+            // From the pose — or a stations plan whose first moves (the boom to its
+            // travel state where the machine stands) were checked at this very pose
+            // from this boom state: any other pose is another plan.
             return self.pose == other.pose;
         }
         let d = (0..3)
@@ -601,5 +623,19 @@ mod tests {
         let turned = [1.0, 0.0, 0.0, 0.0, 0.0, 2.0];
         assert!(!key(p, true).same_plan(&key(turned, true)));
         assert!(!key(p, true).same_plan(&PlanKey::new(&[], Some(10.1), p, true)));
+        // With the boom's state known, a stations plan starts with moves checked at the
+        // exact pose from that state: another pose, or another state, is another plan.
+        let strokes = |lift| cutmap_core::kinematics::CylinderStrokes {
+            slew_left: 0.0,
+            slew_right: 0.0,
+            lift,
+            telescopic: 0.1,
+        };
+        let b = |pose, lift| key(pose, true).with_boom(Some(strokes(lift)));
+        assert!(b(p, 0.02).same_plan(&b(p, 0.02)));
+        assert!(b(p, 0.02).same_plan(&b(p, 0.0204)), "to the millimetre");
+        assert!(!b(p, 0.02).same_plan(&b(p, 0.03)));
+        assert!(!b(p, 0.02).same_plan(&b(q, 0.02)));
+        assert!(!b(p, 0.02).same_plan(&key(p, true)));
     }
 }

@@ -492,7 +492,11 @@ impl LiveMap {
         };
         let under = crate::planner::under_cells(cells);
         let face = self.map.face_chainage_m();
-        let key = PlanKey::new(&under, face, pose_rec, planner.stations());
+        let start = self
+            .controller
+            .as_ref()
+            .and_then(|(_, link)| link.fresh_strokes());
+        let key = PlanKey::new(&under, face, pose_rec, planner.stations()).with_boom(start);
         if let Some(last) = self.last_plan.as_mut().filter(|l| l.key.same_plan(&key)) {
             // The plan made (or being made) for these inputs stands.
             last.current_at = scan_no;
@@ -523,10 +527,7 @@ impl LiveMap {
             pose: *pose,
             pose_rec,
             received,
-            start: self
-                .controller
-                .as_ref()
-                .and_then(|(_, link)| link.fresh_strokes()),
+            start,
         });
     }
 

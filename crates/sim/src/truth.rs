@@ -158,6 +158,10 @@ pub fn under_nodes(ab: &AsBuilt) -> Vec<(Point<Roadway>, f64)> {
 /// surface there). Under-excavation the map did not see is no fault of the loop's
 /// cutting, but of the scans' coverage.
 pub fn under_area_seen(ab: &AsBuilt, cells: &[ClassifiedCell], reach_m: f64) -> (f64, f64) {
+    assert!(
+        reach_m.is_finite() && reach_m >= 1e-3,
+        "reach {reach_m} m: at least a millimetre"
+    );
     let key = |p: [f64; 3]| p.map(|v| (v / reach_m).floor() as i64);
     let mut voxels: HashMap<[i64; 3], Vec<[f64; 3]>> = HashMap::new();
     for c in cells {
