@@ -611,19 +611,16 @@ pub fn plan_stations(
     for (k, spot) in choice.stations.iter().enumerate() {
         let pose = station_pose(design, spot.chainage_m, spot.left_m);
         let tram_from = prev_pose.filter(|a| distance(a, &pose) > SAME_PLACE_M);
-        // The boom in its travel state must clear the roadway all the way there; checked
-        // before the boom is moved for the tram (the leave here, the closing retract of
-        // the station before: see there), so no move is made for a tram not made.
-        if let (0, Some(a)) = (k, tram_from) {
-            if let Err(why) = targets.tram_ok(&a, (spot.chainage_m, spot.left_m)) {
-                stopped = Some(tram_refused(k, spot, &why, choice.stations.len()));
-                break;
-            }
-        }
         if k == 0 {
             if let (Some(a), Some(q)) = (tram_from, boom) {
                 match targets.retract(&a, q, 0, 0.0, 0) {
                     Ok(r) => {
+                        // The boom in its travel state must clear the roadway all the
+                        // way to the first station; if not, no move is made for the tram.
+                        if let Err(why) = targets.tram_ok(&a, (spot.chainage_m, spot.left_m)) {
+                            stopped = Some(tram_refused(k, spot, &why, choice.stations.len()));
+                            break;
+                        }
                         retract_s = Some(r.time_s);
                         time += r.time_s;
                         boom = Some(travel);
@@ -806,6 +803,12 @@ pub fn check_stations_safety(
         total.merge(&c);
     }
     for t in &sp.trams {
+        // The tram from where the machine stands is the boom's travel state's only after
+        // the leave put it there; without the boom's state it is not known (the planner
+        // checks it only then, too).
+        if t.to_station == 0 && sp.leave.is_none() {
+            continue;
+        }
         let to = &sp.stations[t.to_station].spot;
         let leg = super::TramLeg {
             from: &t.from_pose,
