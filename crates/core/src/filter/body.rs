@@ -56,6 +56,22 @@ impl BodyBox {
         (0..3).all(|i| p[i] >= self.min[i] && p[i] <= self.max[i])
     }
 
+    /// The box round `boxes` (empty, min > max, if there are none).
+    fn round<'b>(boxes: impl Iterator<Item = &'b BodyBox>) -> BodyBox {
+        let mut r = BodyBox {
+            name: "bound".into(),
+            min: [f64::INFINITY; 3],
+            max: [f64::NEG_INFINITY; 3],
+        };
+        for b in boxes {
+            for i in 0..3 {
+                r.min[i] = r.min[i].min(b.min[i]);
+                r.max[i] = r.max[i].max(b.max[i]);
+            }
+        }
+        r
+    }
+
     /// True if the segment from `a` to `b` (body frame) meets the box: the slab test,
     /// the segment's parameter range [0, 1] narrowed axis by axis.
     #[inline]
@@ -111,6 +127,9 @@ pub struct BodyMask<'a> {
     casting: Vec<&'a BodyBox>,
     /// The box round all of `casting`.
     bound: BodyBox,
+    /// The box round all of `boxes`: a return outside it is in none (most returns, which
+    /// then skip the box-by-box test).
+    all: BodyBox,
 }
 
 impl<'a> BodyMask<'a> {
@@ -123,29 +142,19 @@ impl<'a> BodyMask<'a> {
             Some(o) => boxes.iter().filter(|b| !b.contains(o)).collect(),
             None => Vec::new(),
         };
-        let mut bound = BodyBox {
-            name: "bound".into(),
-            min: [f64::INFINITY; 3],
-            max: [f64::NEG_INFINITY; 3],
-        };
-        for b in &casting {
-            for i in 0..3 {
-                bound.min[i] = bound.min[i].min(b.min[i]);
-                bound.max[i] = bound.max[i].max(b.max[i]);
-            }
-        }
         BodyMask {
             boxes,
             scanner,
+            bound: BodyBox::round(casting.iter().copied()),
             casting,
-            bound,
+            all: BodyBox::round(boxes.iter()),
         }
     }
 
     /// Whether the body-frame return `p` is the machine, in its shadow, or free.
     #[inline]
     pub fn judge(&self, p: [f64; 3]) -> BodyVerdict {
-        if self.boxes.iter().any(|b| b.contains(p)) {
+        if self.all.contains(p) && self.boxes.iter().any(|b| b.contains(p)) {
             return BodyVerdict::Inside;
         }
         let Some(o) = self.scanner else {
