@@ -25,7 +25,7 @@ pub enum ScanFault {
     PartialScan {
         /// Returns in this scan.
         points: u64,
-        /// Median returns of the accepted scans before it.
+        /// Median returns of the accepted scans before it (the last 128).
         expected: u64,
     },
     /// Many returns right in front of the scanner: dust or spray.
@@ -61,7 +61,7 @@ pub struct FaultLimits {
     pub design_band_m: f64,
     /// Fewest returns on the design for a scan of this roadway (fraction).
     pub min_design_fraction: f64,
-    /// Fewest returns relative to the median of earlier scans.
+    /// Fewest returns relative to the median of the last 128 accepted scans.
     pub min_points_ratio: f64,
     /// Range counted as "right in front of the scanner", m.
     pub dust_range_m: f64,
@@ -157,7 +157,7 @@ pub(super) fn assess(
     grid: &RasterGrid,
     ev: &ScanEvidence,
     prior_points: &[u64],
-    map_surface: impl Fn(u32, u32) -> Option<f64>,
+    mut map_surface: impl FnMut(u32, u32) -> Option<f64>,
 ) -> Vec<ScanFault> {
     let mut faults = Vec::new();
     // Partial scan: far fewer returns than the accepted scans before it.
@@ -186,8 +186,10 @@ pub(super) fn assess(
     // lie where the map's does (per unrolled column, the median difference of δ).
     let band = lim.design_band_m;
     let cols = ColumnSums::of(grid, ev.located, band);
-    // A sample is enough to judge a pose, and keeps the check cheap.
-    let stride = (cols.len() / 4096).max(1);
+    // A sample is enough to judge a pose, and keeps the check cheap: the median of
+    // some thousand columns moves by less than a millimetre from one sample to the
+    // next, and each sampled column is a few dozen look-ups in the map.
+    let stride = (cols.len() / POSE_SAMPLE).max(1);
     let mut diffs: Vec<f64> = cols
         .means()
         .step_by(stride)
@@ -218,6 +220,12 @@ enum ColumnSums {
     },
     Sparse(Vec<((u32, u32), (f64, u32))>),
 }
+
+/// About how many of a scan's columns the pose-jump check compares with the map.
+const POSE_SAMPLE: usize = 1024;
+
+/// How many of the last accepted scans the partial-scan check takes its median of.
+pub(super) const PRIOR_SCANS: usize = 128;
 
 /// Most entries of a dense [`ColumnSums`] (16 bytes each).
 const DENSE_COLUMNS: u64 = 1 << 22;

@@ -412,13 +412,18 @@ impl RoadwayMap {
             }
         }
         if judged {
+            // The partial-scan check's reference: the last accepted scans (a bounded
+            // number, so that a shift of scans costs each scan no more than the first).
             let prior: Vec<u64> = self
                 .scans
                 .iter()
+                .rev()
                 .filter(|s| s.faults.is_empty())
+                .take(checks::PRIOR_SCANS)
                 .map(|s| s.points)
                 .collect();
-            let surface = |i: u32, u: u32| self.surface_at(i, u);
+            let mut probe = surface::SurfaceProbe::default();
+            let surface = |i: u32, u: u32| probe.at(self, i, u);
             faults.extend(checks::assess(
                 &self.config.faults,
                 &self.grid,
@@ -701,11 +706,6 @@ impl RoadwayMap {
     /// [`RoadwayMap::columns`] of slices `[from, to)` only.
     pub fn columns_between(&self, from: u32, to: u32) -> Vec<Column> {
         surface::columns(self, from, to)
-    }
-
-    /// The as-built δ of column (slice `i`, outline bin `u`), if the map has seen it.
-    fn surface_at(&self, i: u32, u: u32) -> Option<f64> {
-        surface::surface_at(self, i, u)
     }
 
     /// Classifies the map and measures it.

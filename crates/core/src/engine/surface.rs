@@ -89,26 +89,32 @@ pub(super) fn columns(map: &super::RoadwayMap, from: u32, to: u32) -> Vec<Column
     out
 }
 
-/// The as-built δ of one column (slice `i`, outline bin `u`) of `map`, from its own cells
-/// looked up one by one (the scan checks ask for a sample of columns).
-pub(super) fn surface_at(map: &super::RoadwayMap, i: u32, u: u32) -> Option<f64> {
-    if i >= map.face_limit() {
-        return None;
+/// The as-built δ of single columns of a map, looked up cell by cell (the scan checks
+/// ask for a sample of columns), with one buffer for all of them.
+#[derive(Default)]
+pub(super) struct SurfaceProbe {
+    cells: Vec<Entry>,
+}
+
+impl SurfaceProbe {
+    /// The as-built δ of column (slice `i`, outline bin `u`) of `map`, if it has one.
+    pub fn at(&mut self, map: &super::RoadwayMap, i: u32, u: u32) -> Option<f64> {
+        if i >= map.face_limit() {
+            return None;
+        }
+        let (grid, occ) = (&map.grid, &map.occ);
+        let min_score = map.config.min_score();
+        // In order of δ already: no sort (ties are summed alike in any order).
+        self.cells.clear();
+        self.cells
+            .extend(grid.column_cells_by_delta(u).iter().filter_map(|&t| {
+                let (j, k) = grid.jk_of(t);
+                let (score, pts) = occ.cell(i, j, k);
+                (score > 0).then(|| entry(grid, i, t, score >= min_score, pts))
+            }));
+        let cell = grid.cell();
+        surface(&self.cells, 1.5 * cell.across.max(cell.up) as f32).map(|s| s.0)
     }
-    let (grid, occ) = (&map.grid, &map.occ);
-    let min_score = map.config.min_score();
-    let mut cells: Vec<Entry> = grid
-        .column_cells(u)
-        .iter()
-        .filter_map(|&t| {
-            let (j, k) = grid.jk_of(t);
-            let (score, pts) = occ.cell(i, j, k);
-            (score > 0).then(|| entry(grid, i, t, score >= min_score, pts))
-        })
-        .collect();
-    cells.sort_unstable_by(|a, b| a.delta_c.total_cmp(&b.delta_c));
-    let cell = grid.cell();
-    surface(&cells, 1.5 * cell.across.max(cell.up) as f32).map(|s| s.0)
 }
 
 fn entry(

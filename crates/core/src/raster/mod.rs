@@ -158,6 +158,8 @@ pub struct RasterGrid {
     field: DeltaField,
     /// The table cells of each unrolled column (by outline bin).
     column_cells: Vec<Vec<u32>>,
+    /// The same, each column sorted by the δ of its cells' centres (ties by index).
+    column_by_delta: Vec<Vec<u32>>,
     /// (j − j0, k − k0) of each table cell: a lookup beats two integer divisions on
     /// the hot path.
     jk: Vec<[u16; 2]>,
@@ -234,6 +236,19 @@ impl RasterGrid {
         for (t, c) in table.iter().enumerate() {
             column_cells[c.u_bin as usize].push(t as u32);
         }
+        let column_by_delta = column_cells
+            .iter()
+            .map(|c| {
+                let mut c = c.clone();
+                c.sort_by(|&a, &b| {
+                    table[a as usize]
+                        .delta
+                        .total_cmp(&table[b as usize].delta)
+                        .then(a.cmp(&b))
+                });
+                c
+            })
+            .collect();
         let jk = (0..nj * nk)
             .map(|t| {
                 [
@@ -245,6 +260,7 @@ impl RasterGrid {
         Ok(RasterGrid {
             jk,
             column_cells,
+            column_by_delta,
             field,
             cell,
             slices: slices_f as u32,
@@ -360,6 +376,13 @@ impl RasterGrid {
     /// The table cells whose foot falls in unrolled column `u_bin`.
     pub fn column_cells(&self, u_bin: u32) -> &[u32] {
         self.column_cells
+            .get(u_bin as usize)
+            .map_or(&[], |v| v.as_slice())
+    }
+
+    /// [`RasterGrid::column_cells`] sorted by the δ of their centres.
+    pub fn column_cells_by_delta(&self, u_bin: u32) -> &[u32] {
+        self.column_by_delta
             .get(u_bin as usize)
             .map_or(&[], |v| v.as_slice())
     }
