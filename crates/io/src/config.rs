@@ -975,6 +975,7 @@ struct LidarFile {
     position_m: [f64; 3],
     min_range_m: Option<f64>,
     max_range_m: Option<f64>,
+    resolution_deg: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -1029,6 +1030,9 @@ pub struct MachineConfig {
     pub pose_rotation: RotationConvention,
     /// Range limits of the lidar, m.
     pub range_m: (Option<f64>, Option<f64>),
+    /// `[lidar] resolution_deg`: the lidar's finest angular step, degrees, if given; the
+    /// bin of free-space clearing's range image.
+    pub resolution_deg: Option<f64>,
     /// The machine's own body, in the body frame.
     pub body_mask: Vec<BodyBox>,
     /// Boom geometry, joint limits and cylinders, if the file has `[boom]` and
@@ -1079,6 +1083,11 @@ impl MachineConfig {
         }
         if let (Some(v), false) = (self.range_m.1, keep_max_range) {
             c.filter.max_range_m = v;
+        }
+        if let Some(v) = self.resolution_deg {
+            // A bin finer than the lidar's step only leaves bins empty, and costs
+            // memory that clearing reads at random (20 MB at the default 0.25°).
+            c.filter.clear_bin_deg = v;
         }
         c.filter.body_mask = self.body_mask.clone();
         c
@@ -1150,6 +1159,20 @@ pub fn load_machine(path: &Path) -> Result<MachineConfig, ConfigError> {
                     "= {}: expected more than 0 m, at least min_range_m ({} m) and at most {MAX_RANGE_M} m",
                     crate::num(v),
                     crate::num(lo)
+                ),
+            ));
+        }
+    }
+    if let Some(v) = raw.lidar.resolution_deg {
+        let (lo, hi) = cutmap_core::filter::CLEAR_BIN_DEG;
+        if !(v.is_finite() && (lo..=hi).contains(&v)) {
+            return Err(invalid(
+                path,
+                &lines,
+                "lidar.resolution_deg",
+                format!(
+                    "= {}: expected the lidar's finest angular step, between {lo} and {hi} degrees",
+                    crate::num(v)
                 ),
             ));
         }
@@ -1310,6 +1333,7 @@ pub fn load_machine(path: &Path) -> Result<MachineConfig, ConfigError> {
         mount,
         pose_rotation: raw.navigation.rotation,
         range_m: (raw.lidar.min_range_m, raw.lidar.max_range_m),
+        resolution_deg: raw.lidar.resolution_deg,
         body_mask,
         kinematics,
         pose_uncertainty,

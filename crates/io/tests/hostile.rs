@@ -420,6 +420,31 @@ fn machine_range_limits_name_their_line_and_lidar_field() {
     assert!(load_machine(&file("range_ok.toml", MACHINE.as_bytes())).is_ok());
 }
 
+/// The lidar's angular step sets clearing's bin; a step the range image cannot honour is
+/// refused with its line.
+#[test]
+fn machine_lidar_resolution_sets_the_clearing_bin_or_names_its_line() {
+    let base = cutmap_core::engine::MapConfig::default();
+    let m = load_machine(&file("res_none.toml", MACHINE.as_bytes())).unwrap();
+    assert_eq!(
+        m.map_config(&base, false, false).filter.clear_bin_deg,
+        base.filter.clear_bin_deg
+    );
+    let with = format!("{MACHINE}resolution_deg = 0.5\n");
+    let m = load_machine(&file("res_ok.toml", with.as_bytes())).unwrap();
+    assert_eq!(m.map_config(&base, false, false).filter.clear_bin_deg, 0.5);
+    for bad in ["0.01", "45", "nan"] {
+        let t = format!("{MACHINE}resolution_deg = {bad}\n");
+        let p = file("res_bad.toml", t.as_bytes());
+        let s = load_machine(&p).unwrap_err().to_string();
+        assert!(
+            s.starts_with(&format!("{}:7: lidar.resolution_deg", p.display())),
+            "{s}"
+        );
+        assert!(s.contains("between 0.06 and 11 degrees"), "{s}");
+    }
+}
+
 #[test]
 fn config_inputs_have_size_limits_and_must_be_regular_files() {
     for e in [

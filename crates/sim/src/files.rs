@@ -57,7 +57,7 @@ pub fn machine_toml(s: &Scenario, machine: &MachineModel) -> Result<String, Stri
     let mut t = String::from(
         "# Written by cutmap simulate: the twin's roadheader.\nname = \"paper-rig-roadheader\"\n\n",
     );
-    writeln!(t, "[lidar]\nrotation = \"yaw_pitch_roll\"\nangles_deg = [{:.9}, {:.9}, {:.9}]\nposition_m = [{}, {}, {}]\n", ypr[0], ypr[1], ypr[2], p[0], p[1], p[2]).map_err(|e| e.to_string())?;
+    writeln!(t, "[lidar]\nrotation = \"yaw_pitch_roll\"\nangles_deg = [{:.9}, {:.9}, {:.9}]\nposition_m = [{}, {}, {}]\nresolution_deg = {}\n", ypr[0], ypr[1], ypr[2], p[0], p[1], p[2], s.clear_bin_deg()).map_err(|e| e.to_string())?;
     // The twin's pose error: each coordinate and angle off by a normal error of σ = half
     // its limit (clipped at the limit).
     writeln!(

@@ -215,21 +215,28 @@ impl Scenario {
         (5.0 * self.scanner.range_noise_m()).max(MASK_MARGIN_M)
     }
 
+    /// The clearing's range-image bin for this scenario's scanner: its finest angular
+    /// step, degrees (a finer bin only leaves bins empty, and costs memory the clearing
+    /// reads at random: 20 MB at the default 0.25°, 5 MB at the paper rig's 0.5°).
+    pub fn clear_bin_deg(&self) -> f64 {
+        let bin = match &self.scanner {
+            Scanner::TwoAxis(s) => s.alpha_step_deg.min(s.beta_step_deg),
+            Scanner::MultiBeam(l) => l.horizontal_resolution_deg,
+        };
+        bin.clamp(CLEAR_BIN_DEG.0, CLEAR_BIN_DEG.1)
+    }
+
     /// Detection settings that fit the scenario: default, but the face given (the
     /// as-built face chainage), the machine's body boxes grown by
     /// [`Scenario::mask_margin_m`] as
     /// the mask, and the clearing's range-image bin set to the scanner's finest angular
     /// step (a finer bin only leaves bins empty).
     pub fn detect_config(&self) -> MapConfig {
-        let bin = match &self.scanner {
-            Scanner::TwoAxis(s) => s.alpha_step_deg.min(s.beta_step_deg),
-            Scanner::MultiBeam(l) => l.horizontal_resolution_deg,
-        };
         MapConfig {
             filter: ScanFilter {
                 face: FaceRule::Given(self.as_built.face_chainage_m),
                 body_mask: self.machine.mask(self.mask_margin_m()),
-                clear_bin_deg: bin.clamp(CLEAR_BIN_DEG.0, CLEAR_BIN_DEG.1),
+                clear_bin_deg: self.clear_bin_deg(),
                 ..ScanFilter::default()
             },
             ..MapConfig::default()
