@@ -222,8 +222,8 @@ fn mixed_returns_behind_a_body_edge_are_dropped_and_counted() {
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(3000))]
-    /// The mask's verdict (one inverse direction for all boxes, the bound round them)
-    /// equals the verdict box by box: inside any box, else crossing one that does not
+    /// The mask's verdict (one inverse direction for all boxes, the box round them, the
+    /// cones from the scanner) equals the verdict box by box: inside any box, else crossing one that does not
     /// hold the scanner, else free.
     #[test]
     fn the_masks_verdict_is_the_verdict_box_by_box(
@@ -246,6 +246,44 @@ proptest! {
         let want = if boxes.iter().any(|b| b.contains(p)) {
             BodyVerdict::Inside
         } else if boxes.iter().any(|b| !b.contains(scanner) && b.crosses(scanner, p)) {
+            BodyVerdict::Shadow
+        } else {
+            BodyVerdict::Free
+        };
+        prop_assert_eq!(BodyMask::new(&boxes, Some(scanner)).judge(p), want);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(3000))]
+    /// Rays that graze a box — through a point of its surface (a corner, an edge, a face;
+    /// `at` picks it), to a return beyond it — get the verdict box by box: the cone
+    /// round the box never passes over a ray the slab test finds crossing it.
+    #[test]
+    fn grazing_rays_get_the_verdict_box_by_box(
+        lo in prop::array::uniform3(-3.0f64..3.0),
+        size in prop::array::uniform3(0.01f64..2.0),
+        at in prop::array::uniform3(0usize..3),
+        frac in prop::array::uniform3(0.0f64..1.0),
+        scanner in prop::array::uniform3(-8.0f64..8.0),
+        beyond in 1.0f64..4.0,
+    ) {
+        let b = BodyBox {
+            name: "grazed".into(),
+            min: lo,
+            max: [lo[0] + size[0], lo[1] + size[1], lo[2] + size[2]],
+        };
+        // at[i]: 0 the min face, 1 the max face, 2 anywhere between, per axis.
+        let q = [0, 1, 2].map(|i| match at[i] {
+            0 => b.min[i],
+            1 => b.max[i],
+            _ => b.min[i] + frac[i] * size[i],
+        });
+        let p = [0, 1, 2].map(|i| scanner[i] + beyond * (q[i] - scanner[i]));
+        let boxes = [b];
+        let want = if boxes[0].contains(p) {
+            BodyVerdict::Inside
+        } else if !boxes[0].contains(scanner) && boxes[0].crosses(scanner, p) {
             BodyVerdict::Shadow
         } else {
             BodyVerdict::Free

@@ -115,18 +115,18 @@ pub enum BodyVerdict {
 }
 
 /// A mask ready for one scan: the boxes and, if shadows are cast, the scanner in the
-/// body frame. Judging is per return, on the mapping's hot path: the segment's inverse
-/// direction is taken once for all boxes, and a segment that misses the box round all
-/// the casting boxes is free without testing them one by one.
+/// body frame. Judging is per return, on the mapping's hot path: a return outside the
+/// box round all the boxes is in none; a ray is slab-tested only against the casting
+/// boxes whose cone from the scanner it lies in ([`Cone`]: a dot product, where the
+/// slab test is a dozen operations and branches), with the segment's inverse direction
+/// taken once for all of them.
 #[derive(Clone, Debug)]
 pub struct BodyMask<'a> {
     boxes: &'a [BodyBox],
     scanner: Option<[f64; 3]>,
     /// The boxes that cast a shadow: all but those holding the scanner (from inside a
     /// box every ray would cross it).
-    casting: Vec<&'a BodyBox>,
-    /// The box round all of `casting`.
-    bound: BodyBox,
+    casting: Vec<Cone<'a>>,
     /// The box round all of `boxes`: a return outside it is in none (most returns, which
     /// then skip the box-by-box test).
     all: BodyBox,
@@ -138,14 +138,17 @@ impl<'a> BodyMask<'a> {
         // A scanner at no place (a mount that is not finite) would have every segment
         // "cross" a box (NaN passes the slab test): it casts no shadow.
         let scanner = scanner.filter(|o| o.iter().all(|v| v.is_finite()));
-        let casting: Vec<&BodyBox> = match scanner {
-            Some(o) => boxes.iter().filter(|b| !b.contains(o)).collect(),
+        let casting = match scanner {
+            Some(o) => boxes
+                .iter()
+                .filter(|b| !b.contains(o))
+                .map(|b| Cone::of(b, o))
+                .collect(),
             None => Vec::new(),
         };
         BodyMask {
             boxes,
             scanner,
-            bound: BodyBox::round(casting.iter().copied()),
             casting,
             all: BodyBox::round(boxes.iter()),
         }
@@ -164,14 +167,60 @@ impl<'a> BodyMask<'a> {
             return BodyVerdict::Free;
         }
         let d = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
-        let inv = d.map(|x| 1.0 / x);
-        if !self.bound.crossed_by(o, d, inv) {
-            return BodyVerdict::Free;
+        let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let mut inv = None;
+        for c in &self.casting {
+            // NaN (a return that is not finite) is tested as before.
+            if c.misses(d, n) {
+                continue;
+            }
+            let inv = *inv.get_or_insert_with(|| d.map(|x| 1.0 / x));
+            if c.b.crossed_by(o, d, inv) {
+                return BodyVerdict::Shadow;
+            }
         }
-        if self.casting.iter().any(|b| b.crossed_by(o, d, inv)) {
-            BodyVerdict::Shadow
-        } else {
-            BodyVerdict::Free
+        BodyVerdict::Free
+    }
+}
+
+/// A casting box as the scanner sees it: the cone from the scanner round the box's
+/// bounding ball. A ray that crosses the box has a point in the ball, so its direction
+/// lies within the cone: a ray outside the cone cannot cross the box. (A scanner within
+/// the ball has no such cone: every ray is tested.)
+#[derive(Clone, Debug)]
+struct Cone<'a> {
+    b: &'a BodyBox,
+    /// Unit direction from the scanner to the box's centre.
+    axis: [f64; 3],
+    /// The cosine of the cone's half-angle, less a margin for rounding (−2: no cone).
+    cos: f64,
+}
+
+impl<'a> Cone<'a> {
+    fn of(b: &'a BodyBox, o: [f64; 3]) -> Cone<'a> {
+        let c = [0, 1, 2].map(|i| 0.5 * (b.min[i] + b.max[i]) - o[i]);
+        let h = [0, 1, 2].map(|i| 0.5 * (b.max[i] - b.min[i]));
+        let l = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+        // The ball's radius, grown by far more than the rounding of these sums.
+        let r = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt() * (1.0 + 1e-9) + 1e-9;
+        if !(l > r) {
+            return Cone {
+                b,
+                axis: [0.0; 3],
+                cos: -2.0,
+            };
         }
+        let s = r / l;
+        Cone {
+            b,
+            axis: c.map(|v| v / l),
+            cos: (1.0 - s * s).sqrt() - 1e-9,
+        }
+    }
+
+    /// True if the ray along `d` (of length `n`) surely misses the box.
+    #[inline(always)]
+    fn misses(&self, d: [f64; 3], n: f64) -> bool {
+        d[0] * self.axis[0] + d[1] * self.axis[1] + d[2] * self.axis[2] < n * self.cos
     }
 }
