@@ -730,19 +730,31 @@ impl RoadwayMap {
     }
 
     /// [`RoadwayMap::report_between`] from the window's cells already listed by
-    /// [`RoadwayMap::classified_cells_between`] with the same bounds (the live loop lists
-    /// them once for the report and the plan).
+    /// [`RoadwayMap::classified_cells_between`] with the same bounds.
     pub fn report_of_window(&self, cells: &[ClassifiedCell], from_m: f64, to_m: f64) -> Report {
-        self.report_and_columns_of_window(cells, from_m, to_m).0
+        self.window_report(cells, from_m, to_m, &self.scans).0
     }
 
-    /// [`RoadwayMap::report_of_window`] and the window's columns it was made from (the live
-    /// mode sends them to the operator's page), with the slices `[from, to)` they cover.
+    /// The window's figures of [`RoadwayMap::report_of_window`] — counts, volumes,
+    /// sections, the face — and the window's columns they were made from (the live mode
+    /// sends them to the operator's page), with the slices `[from, to)` they cover; the
+    /// report holds no scan summaries and no filter counts. The live loop makes one after
+    /// every scan: copying every scan's summary into it grew with the shift.
     pub fn report_and_columns_of_window(
         &self,
         cells: &[ClassifiedCell],
         from_m: f64,
         to_m: f64,
+    ) -> (Report, Vec<Column>, (u32, u32)) {
+        self.window_report(cells, from_m, to_m, &[])
+    }
+
+    fn window_report(
+        &self,
+        cells: &[ClassifiedCell],
+        from_m: f64,
+        to_m: f64,
+        scans: &[ScanSummary],
     ) -> (Report, Vec<Column>, (u32, u32)) {
         let (from, to) = self.slices_between(from_m, to_m);
         let columns = self.columns_between(from, to);
@@ -757,7 +769,7 @@ impl RoadwayMap {
             min_coverage: self.config.min_coverage,
             cells,
             columns: &columns,
-            scans: &self.scans,
+            scans,
             face_chainage_m: self.face_chainage_m(),
         });
         report::add_stations(&mut r, &self.design.alignment);

@@ -33,6 +33,8 @@ pub struct Column {
 /// One occupied cell as the surface estimator sees it.
 #[derive(Clone, Copy)]
 struct Entry {
+    /// (slice, rank of the table cell): in the order (slice, bin, δ of the centre).
+    key: u64,
     column: u64,
     delta_c: f32,
     counted: bool,
@@ -53,11 +55,9 @@ pub(super) fn columns(map: &super::RoadwayMap, from: u32, to: u32) -> Vec<Column
         }
         cells.push(entry(grid, i, j * nk + k, score >= min_score, pts));
     });
-    cells.sort_unstable_by(|a, b| {
-        a.column
-            .cmp(&b.column)
-            .then(a.delta_c.total_cmp(&b.delta_c))
-    });
+    // One integer key: (slice, bin, δ of the centre, index) — the order the surface is
+    // found in (cells of equal δ are summed alike in any order).
+    cells.sort_unstable_by_key(|e| e.key);
     let cell = grid.cell();
     let gap = 1.5 * cell.across.max(cell.up) as f32;
     let mut out = Vec::new();
@@ -126,6 +126,7 @@ fn entry(
 ) -> Entry {
     let sc = grid.section_cell_at(t);
     Entry {
+        key: ((i as u64) << 32) | grid.rank_of(t) as u64,
         column: ((i as u64) << 32) | sc.u_bin as u64,
         delta_c: sc.delta,
         counted,

@@ -160,6 +160,9 @@ pub struct RasterGrid {
     column_cells: Vec<Vec<u32>>,
     /// The same, each column sorted by the δ of its cells' centres (ties by index).
     column_by_delta: Vec<Vec<u32>>,
+    /// Each table cell's place in the order (outline bin, δ of the centre, index): a
+    /// sort key of one integer for a slice's cells.
+    rank: Vec<u32>,
     /// (j − j0, k − k0) of each table cell: a lookup beats two integer divisions on
     /// the hot path.
     jk: Vec<[u16; 2]>,
@@ -248,7 +251,11 @@ impl RasterGrid {
                 });
                 c
             })
-            .collect();
+            .collect::<Vec<_>>();
+        let mut rank = vec![0u32; table.len()];
+        for (r, &t) in column_by_delta.iter().flatten().enumerate() {
+            rank[t as usize] = r as u32;
+        }
         let jk = (0..nj * nk)
             .map(|t| {
                 [
@@ -261,6 +268,7 @@ impl RasterGrid {
             jk,
             column_cells,
             column_by_delta,
+            rank,
             field,
             cell,
             slices: slices_f as u32,
@@ -385,6 +393,12 @@ impl RasterGrid {
         self.column_by_delta
             .get(u_bin as usize)
             .map_or(&[], |v| v.as_slice())
+    }
+
+    /// Table cell `t`'s place in the order (outline bin, δ of its centre, index).
+    #[inline]
+    pub fn rank_of(&self, t: u32) -> u32 {
+        self.rank.get(t as usize).copied().unwrap_or(u32::MAX)
     }
 
     /// The fine deviation field used for per-point δ.
