@@ -224,3 +224,44 @@ fn rays_through(b: divan::Bencher) {
                 .sum::<u32>()
         });
 }
+
+/// The body mask's verdict per return: a roadheader's boxes (an EBZ-class body, boom
+/// and head as the twin builds them) and its lidar on top, over a roadway surface
+/// scanned from the machine.
+#[divan::bench]
+fn body_mask_judge(b: divan::Bencher) {
+    use cutmap_core::filter::{BodyBox, BodyMask, BodyVerdict};
+    let d = straight();
+    let at = [25.0, 0.0, 0.0];
+    let pts: Vec<[f64; 3]> = surface(&d)
+        .iter()
+        .map(|p| [p[0] - at[0], p[1] - at[1], p[2] - at[2]])
+        .collect();
+    let bx = |name: &str, min: [f64; 3], max: [f64; 3]| BodyBox {
+        name: name.into(),
+        min,
+        max,
+    };
+    let mut boxes = vec![
+        bx("main_body", [-6.03, -1.33, -0.03], [0.63, 1.33, 1.63]),
+        bx("front_frame", [0.57, -1.03, -0.03], [2.03, 1.03, 1.03]),
+        bx("apron", [1.97, -1.63, -0.03], [3.83, 1.63, 0.38]),
+        bx("turntable", [1.97, -0.63, 0.32], [3.23, 0.63, 1.1]),
+    ];
+    for k in 0..4 {
+        let x = 2.6 + 0.9 * k as f64;
+        boxes.push(bx(
+            "boom",
+            [x, -0.45, 1.0 + 0.2 * k as f64],
+            [x + 1.0, 0.45, 1.9 + 0.2 * k as f64],
+        ));
+    }
+    boxes.push(bx("head", [6.2, -0.55, 1.4], [7.3, 0.55, 2.5]));
+    let mask = BodyMask::new(&boxes, Some([0.8, 0.0, 2.1]));
+    b.counter(divan::counter::ItemsCount::new(pts.len()))
+        .bench(|| {
+            pts.iter()
+                .filter(|p| mask.judge(**p) != BodyVerdict::Free)
+                .count()
+        });
+}

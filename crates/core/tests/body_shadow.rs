@@ -291,3 +291,21 @@ proptest! {
         prop_assert_eq!(BodyMask::new(&boxes, Some(scanner)).judge(p), want);
     }
 }
+
+/// A mask of more than 64 casting boxes (the cones' bit mask holds 64): a box past the
+/// 64th still casts its shadow, and a return inside it is the machine.
+#[test]
+fn boxes_past_the_64th_cast_shadows_too() {
+    let mut boxes: Vec<BodyBox> = (0..70)
+        .map(|i| BodyBox {
+            name: format!("far {i}"),
+            min: [100.0 + i as f64, 100.0, 100.0],
+            max: [100.5 + i as f64, 100.5, 100.5],
+        })
+        .collect();
+    boxes[68] = unit_box();
+    let mask = BodyMask::new(&boxes, Some([1.0, 0.0, 3.0]));
+    assert_eq!(mask.judge([1.0, 0.0, -1.0]), BodyVerdict::Shadow);
+    assert_eq!(mask.judge([1.0, 0.0, 0.5]), BodyVerdict::Inside);
+    assert_eq!(mask.judge([1.0, 3.0, 0.0]), BodyVerdict::Free);
+}

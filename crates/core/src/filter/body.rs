@@ -72,6 +72,17 @@ impl BodyBox {
         r
     }
 
+    /// [`BodyBox::contains`] without branches (for a loop over the boxes).
+    #[inline(always)]
+    fn holds(&self, p: [f64; 3]) -> bool {
+        (p[0] >= self.min[0])
+            & (p[0] <= self.max[0])
+            & (p[1] >= self.min[1])
+            & (p[1] <= self.max[1])
+            & (p[2] >= self.min[2])
+            & (p[2] <= self.max[2])
+    }
+
     /// True if the segment from `a` to `b` (body frame) meets the box: the slab test,
     /// the segment's parameter range [0, 1] narrowed axis by axis.
     #[inline]
@@ -157,7 +168,12 @@ impl<'a> BodyMask<'a> {
     /// Whether the body-frame return `p` is the machine, in its shadow, or free.
     #[inline]
     pub fn judge(&self, p: [f64; 3]) -> BodyVerdict {
-        if self.all.contains(p) && self.boxes.iter().any(|b| b.contains(p)) {
+        if self.all.contains(p)
+            && self
+                .boxes
+                .iter()
+                .fold(false, |inside, b| inside | b.holds(p))
+        {
             return BodyVerdict::Inside;
         }
         let Some(o) = self.scanner else {
@@ -167,17 +183,29 @@ impl<'a> BodyMask<'a> {
             return BodyVerdict::Free;
         }
         let d = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
-        let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-        let mut inv = None;
-        for c in &self.casting {
-            // NaN (a return that is not finite) is tested as before.
-            if c.misses(d, n) {
-                continue;
-            }
-            let inv = *inv.get_or_insert_with(|| d.map(|x| 1.0 / x));
-            if c.b.crossed_by(o, d, inv) {
+        let n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        // The cones first, without branches (a bit per box), then the slab test of the
+        // boxes whose cone holds the ray: most rays hold none, or one.
+        let mut near = 0u64;
+        for (k, c) in self.casting.iter().enumerate().take(64) {
+            near |= (!c.misses(d, n2) as u64) << k;
+        }
+        let inv = d.map(|x| 1.0 / x);
+        while near != 0 {
+            let k = near.trailing_zeros() as usize;
+            near &= near - 1;
+            if self.casting[k].b.crossed_by(o, d, inv) {
                 return BodyVerdict::Shadow;
             }
+        }
+        // A mask of more than 64 casting boxes: the rest box by box.
+        if self
+            .casting
+            .iter()
+            .skip(64)
+            .any(|c| c.b.crossed_by(o, d, inv))
+        {
+            return BodyVerdict::Shadow;
         }
         BodyVerdict::Free
     }
@@ -192,8 +220,10 @@ struct Cone<'a> {
     b: &'a BodyBox,
     /// Unit direction from the scanner to the box's centre.
     axis: [f64; 3],
-    /// The cosine of the cone's half-angle, less a margin for rounding (−2: no cone).
+    /// The cosine of the cone's half-angle, less a margin for rounding (−2: no cone),
+    /// and its square.
     cos: f64,
+    cos2: f64,
 }
 
 impl<'a> Cone<'a> {
@@ -208,19 +238,25 @@ impl<'a> Cone<'a> {
                 b,
                 axis: [0.0; 3],
                 cos: -2.0,
+                cos2: 4.0,
             };
         }
         let s = r / l;
+        let cos = (1.0 - s * s).sqrt() - 1e-9;
         Cone {
             b,
             axis: c.map(|v| v / l),
-            cos: (1.0 - s * s).sqrt() - 1e-9,
+            cos,
+            cos2: cos * cos,
         }
     }
 
-    /// True if the ray along `d` (of length `n`) surely misses the box.
+    /// True if the ray along `d` (of squared length `n2`) surely misses the box: its
+    /// angle to the axis is wider than the cone's (dot < |d| cos, squared to spare the
+    /// root; a cone of 90° or more misses nothing). NaN misses nothing.
     #[inline(always)]
-    fn misses(&self, d: [f64; 3], n: f64) -> bool {
-        d[0] * self.axis[0] + d[1] * self.axis[1] + d[2] * self.axis[2] < n * self.cos
+    fn misses(&self, d: [f64; 3], n2: f64) -> bool {
+        let dot = d[0] * self.axis[0] + d[1] * self.axis[1] + d[2] * self.axis[2];
+        (self.cos > 0.0) & ((dot < 0.0) | (dot * dot < n2 * self.cos2))
     }
 }
