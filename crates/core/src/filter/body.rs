@@ -233,7 +233,7 @@ impl<'a> Cone<'a> {
         let l = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
         // The ball's radius, grown by far more than the rounding of these sums.
         let r = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt() * (1.0 + 1e-9) + 1e-9;
-        if !(l > r) {
+        if l <= r || l.is_nan() || r.is_nan() {
             return Cone {
                 b,
                 axis: [0.0; 3],
