@@ -309,3 +309,34 @@ fn boxes_past_the_64th_cast_shadows_too() {
     assert_eq!(mask.judge([1.0, 0.0, 0.5]), BodyVerdict::Inside);
     assert_eq!(mask.judge([1.0, 3.0, 0.0]), BodyVerdict::Free);
 }
+
+/// A ray too long to square (|d|² overflows, d·axis does not) and a return at infinity
+/// are slab-tested, not passed over by the cone: the verdict box by box.
+#[test]
+fn rays_too_long_for_the_cone_get_the_verdict_box_by_box() {
+    let far = BodyBox {
+        name: "far".into(),
+        min: [10.0, -5.0, -5.0],
+        max: [11.0, 5.0, 5.0],
+    };
+    let k = 1.5e154 / 132f64.sqrt();
+    let p = [10.0 * k, 4.0 * k, 4.0 * k];
+    let boxes = [far.clone()];
+    assert!(far.crosses([0.0; 3], p));
+    assert_eq!(
+        BodyMask::new(&boxes, Some([0.0; 3])).judge(p),
+        BodyVerdict::Shadow
+    );
+    let near = [BodyBox {
+        name: "near".into(),
+        min: [2.0, -0.5, -0.5],
+        max: [3.0, 0.5, 0.5],
+    }];
+    let p = [f64::NEG_INFINITY, 0.0, 0.0];
+    let want = if near[0].crosses([0.0; 3], p) {
+        BodyVerdict::Shadow
+    } else {
+        BodyVerdict::Free
+    };
+    assert_eq!(BodyMask::new(&near, Some([0.0; 3])).judge(p), want);
+}

@@ -150,7 +150,7 @@ pub(super) struct ScanEvidence<'a> {
 const OUTSIDE_WARN: f64 = 0.5;
 
 /// The faults of a machine's scan but its placement ([`placement`]). `prior_points`
-/// are the point counts of the accepted scans before it; `map_surface(i, u)` is the
+/// are the point counts of the last accepted scans before it; `map_surface(i, u)` is the
 /// map's as-built δ in column (slice i, outline bin u), if it has one.
 pub(super) fn assess(
     lim: &FaultLimits,
@@ -195,7 +195,11 @@ pub(super) fn assess(
         .step_by(stride)
         .filter_map(|((i, u), mean)| Some((mean - map_surface(i, u)?).abs()))
         .collect();
-    if diffs.len() as u64 >= lim.min_overlap_cells.max(1) {
+    // The overlap in columns, not in samples (each sampled column stands for `stride`),
+    // and enough samples for a median.
+    if (diffs.len() * stride) as u64 >= lim.min_overlap_cells.max(1)
+        && diffs.len() as u64 >= lim.min_overlap_cells.clamp(1, POSE_MIN_SAMPLES)
+    {
         diffs.sort_by(f64::total_cmp);
         let median = diffs[diffs.len() / 2];
         if median > lim.max_pose_residual_m {
@@ -223,6 +227,10 @@ enum ColumnSums {
 
 /// About how many of a scan's columns the pose-jump check compares with the map.
 const POSE_SAMPLE: usize = 1024;
+
+/// Fewest sampled columns the pose-jump check takes a median of (fewer if
+/// `min_overlap_cells` asks for fewer columns).
+const POSE_MIN_SAMPLES: u64 = 32;
 
 /// How many of the last accepted scans the partial-scan check takes its median of.
 pub(super) const PRIOR_SCANS: usize = 128;

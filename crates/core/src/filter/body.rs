@@ -253,10 +253,11 @@ impl<'a> Cone<'a> {
 
     /// True if the ray along `d` (of squared length `n2`) surely misses the box: its
     /// angle to the axis is wider than the cone's (dot < |d| cos, squared to spare the
-    /// root; a cone of 90° or more misses nothing). NaN misses nothing.
+    /// root; a cone of 90° or more misses nothing). NaN, and a ray too long to square,
+    /// miss nothing.
     #[inline(always)]
     fn misses(&self, d: [f64; 3], n2: f64) -> bool {
         let dot = d[0] * self.axis[0] + d[1] * self.axis[1] + d[2] * self.axis[2];
-        (self.cos > 0.0) & ((dot < 0.0) | (dot * dot < n2 * self.cos2))
+        (self.cos > 0.0) & n2.is_finite() & ((dot < 0.0) | (dot * dot < n2 * self.cos2))
     }
 }
