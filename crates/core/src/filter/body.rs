@@ -53,7 +53,13 @@ impl BodyBox {
     /// True if the body-frame point lies in the box.
     #[inline]
     pub fn contains(&self, p: [f64; 3]) -> bool {
-        (0..3).all(|i| p[i] >= self.min[i] && p[i] <= self.max[i])
+        // Without branches: the mask folds it over all its boxes.
+        (p[0] >= self.min[0])
+            & (p[0] <= self.max[0])
+            & (p[1] >= self.min[1])
+            & (p[1] <= self.max[1])
+            & (p[2] >= self.min[2])
+            & (p[2] <= self.max[2])
     }
 
     /// The box round `boxes` (empty, min > max, if there are none).
@@ -70,17 +76,6 @@ impl BodyBox {
             }
         }
         r
-    }
-
-    /// [`BodyBox::contains`] without branches (for a loop over the boxes).
-    #[inline(always)]
-    fn holds(&self, p: [f64; 3]) -> bool {
-        (p[0] >= self.min[0])
-            & (p[0] <= self.max[0])
-            & (p[1] >= self.min[1])
-            & (p[1] <= self.max[1])
-            & (p[2] >= self.min[2])
-            & (p[2] <= self.max[2])
     }
 
     /// True if the segment from `a` to `b` (body frame) meets the box: the slab test,
@@ -172,7 +167,7 @@ impl<'a> BodyMask<'a> {
             && self
                 .boxes
                 .iter()
-                .fold(false, |inside, b| inside | b.holds(p))
+                .fold(false, |inside, b| inside | b.contains(p))
         {
             return BodyVerdict::Inside;
         }
