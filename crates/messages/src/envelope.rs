@@ -1,0 +1,240 @@
+//! A message on the wire: one JSON object, `{"v":1,"site":…,"roadway":…,"machine":…,
+//! "seq":…,"time_unix_s":…,"kind":…,"body":{…}}`, under the key its origin and kind give.
+//! JSON, not a binary encoding: a mine's telemetry systems, MQTT tools and a surveyor's
+//! script read it as it is, and a section update of 20 windows is some 10 kB.
+
+use serde::{Deserialize, Serialize};
+
+use crate::body::Body;
+use crate::origin::{Origin, VERSION};
+
+/// Larger messages are refused before they are parsed (a 1 km window at 0.2 m sections
+/// is some 3 MB).
+pub const MAX_MESSAGE_BYTES: usize = 16 << 20;
+
+/// A message with its origin and number.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Envelope {
+    /// [`VERSION`].
+    pub v: u32,
+    /// Where it is from.
+    #[serde(flatten)]
+    pub origin: Origin,
+    /// Its number in the machine's outbox, from 1, never reused on a state folder.
+    pub seq: u64,
+    /// When the machine made it, s since 1970 (the machine's clock).
+    pub time_unix_s: f64,
+    /// What it says.
+    #[serde(flatten)]
+    pub body: Body,
+}
+
+/// A message that cannot be taken.
+#[derive(Debug, thiserror::Error)]
+pub enum DecodeError {
+    /// Not JSON of the envelope's shape.
+    #[error("key {key}: byte {byte} (line {line}, column {column}): {message}")]
+    Json {
+        /// The key it came under.
+        key: String,
+        /// Line of the error, from 1.
+        line: usize,
+        /// Column, from 1.
+        column: usize,
+        /// Byte offset of the line's start plus the column (approximate for
+        /// multi-line payloads).
+        byte: usize,
+        /// What serde_json found.
+        message: String,
+    },
+    /// Another version of the message set.
+    #[error("key {key}: message set version {found}, expected {VERSION}")]
+    Version {
+        /// The key.
+        key: String,
+        /// The `v` found.
+        found: u32,
+    },
+    /// The key and the envelope disagree.
+    #[error("key {key}: {message}")]
+    Mismatch {
+        /// The key.
+        key: String,
+        /// What disagrees.
+        message: String,
+    },
+    /// Too large.
+    #[error("key {key}: {found} bytes, more than the {MAX_MESSAGE_BYTES} a message may have")]
+    TooLarge {
+        /// The key.
+        key: String,
+        /// Its size.
+        found: usize,
+    },
+}
+
+impl Envelope {
+    /// A message of this version.
+    pub fn new(origin: Origin, seq: u64, time_unix_s: f64, body: Body) -> Envelope {
+        Envelope {
+            v: VERSION,
+            origin,
+            seq,
+            time_unix_s,
+            body,
+        }
+    }
+
+    /// The key it travels under.
+    pub fn key(&self) -> String {
+        self.origin.key(self.body.kind())
+    }
+
+    /// One line of JSON (no newline in it).
+    pub fn encode(&self) -> Vec<u8> {
+        // Every field is a number, a string, a bool or a sequence of them: it encodes.
+        serde_json::to_vec(self).unwrap_or_else(|e| unreachable!("an envelope encodes: {e}"))
+    }
+
+    /// Reads a message that came under `key`, and checks that the key, the version, the
+    /// origin's names and the seq agree with it.
+    pub fn decode(key: &str, bytes: &[u8]) -> Result<Envelope, DecodeError> {
+        let k = || key.to_string();
+        if bytes.len() > MAX_MESSAGE_BYTES {
+            return Err(DecodeError::TooLarge {
+                key: k(),
+                found: bytes.len(),
+            });
+        }
+        // The version first, so a v2 message is named as one, not as a field error.
+        #[derive(Deserialize)]
+        struct V {
+            v: u32,
+        }
+        let json_err = |e: serde_json::Error| {
+            let byte = line_start(bytes, e.line()) + e.column().saturating_sub(1);
+            DecodeError::Json {
+                key: k(),
+                line: e.line(),
+                column: e.column(),
+                byte,
+                message: e.to_string(),
+            }
+        };
+        let v: V = serde_json::from_slice(bytes).map_err(json_err)?;
+        if v.v != VERSION {
+            return Err(DecodeError::Version {
+                key: k(),
+                found: v.v,
+            });
+        }
+        let e: Envelope = serde_json::from_slice(bytes).map_err(json_err)?;
+        let mismatch = |message: String| DecodeError::Mismatch { key: k(), message };
+        e.origin.validate().map_err(|x| mismatch(x.to_string()))?;
+        if e.seq == 0 {
+            return Err(mismatch("seq 0: expected a number from 1".into()));
+        }
+        if !e.time_unix_s.is_finite() {
+            return Err(mismatch(format!(
+                "time_unix_s {}: expected a finite time",
+                e.time_unix_s
+            )));
+        }
+        if e.key() != key {
+            return Err(mismatch(format!(
+                "the envelope is from {} of kind {}, which travels under {}",
+                e.origin,
+                e.body.kind(),
+                e.key()
+            )));
+        }
+        Ok(e)
+    }
+}
+
+/// The byte offset where line `line` (from 1) starts.
+fn line_start(bytes: &[u8], line: usize) -> usize {
+    if line <= 1 {
+        return 0;
+    }
+    bytes
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| **b == b'\n')
+        .nth(line - 2)
+        .map_or(bytes.len(), |(i, _)| i + 1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::body::{PlanEvent, ScanSummary, SectionsUpdate};
+    use cutmap_core::engine::SectionReport;
+    use proptest::prelude::*;
+
+    fn origin() -> Origin {
+        Origin::new("north", "r12", "ebz-7").unwrap()
+    }
+
+    proptest! {
+        /// Every message reads back as itself, numbers to the last bit.
+        #[test]
+        fn a_message_round_trips(seq in 1u64.., t in 0.0f64..4e9, a in proptest::num::f64::NORMAL,
+                                 c in -1e4f64..1e4, n in 0u64..1_000_000, which in 0u8..3) {
+            let body = match which {
+                0 => Body::Scan(ScanSummary { map_scan: Some(n), stamp_ns: n as i64, outcome: "mapped".into(),
+                    pose: Some([a, c, 0.0, 1.0, -2.0, 3.5]), chainage_m: Some(c), ..Default::default() }),
+                1 => Body::Sections(SectionsUpdate { map_scan: n, from_m: c, to_m: c + 1.0,
+                    sections: vec![SectionReport { chainage_from_m: c, design_area_m2: a.abs(), as_built_area_m2: Some(a), ..Default::default() }],
+                    ..Default::default() }),
+                _ => Body::Plan(PlanEvent { plan_id: n, phase: "approved".into(), min_clearance_m: Some(a), ..Default::default() }),
+            };
+            let e = Envelope::new(origin(), seq, t, body);
+            let bytes = e.encode();
+            prop_assert!(!bytes.contains(&b'\n'));
+            prop_assert_eq!(Envelope::decode(&e.key(), &bytes).unwrap(), e);
+        }
+    }
+
+    #[test]
+    fn bad_messages_are_named() {
+        let e = Envelope::new(origin(), 3, 1.0, Body::Scan(ScanSummary::default()));
+        let good = String::from_utf8(e.encode()).unwrap();
+        // Another key than the envelope's.
+        let err = Envelope::decode("cutmap/v1/north/r13/ebz-7/scan", good.as_bytes()).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("travels under cutmap/v1/north/r12/ebz-7/scan"),
+            "{err}"
+        );
+        // Another version.
+        let v2 = good.replacen("\"v\":1", "\"v\":2", 1);
+        let err = Envelope::decode(&e.key(), v2.as_bytes()).unwrap_err();
+        assert!(
+            matches!(err, DecodeError::Version { found: 2, .. }),
+            "{err}"
+        );
+        // A field of the wrong type, on the second line: line, column and byte.
+        let bad = good.replacen("\"seq\":3", "\n\"seq\":\"three\"", 1);
+        let err = Envelope::decode(&e.key(), bad.as_bytes()).unwrap_err();
+        let DecodeError::Json { line, byte, .. } = &err else {
+            panic!("{err}")
+        };
+        assert_eq!(*line, 2);
+        assert!(*byte > good.find("\"seq\"").unwrap(), "{err}");
+        // An unknown field in a body.
+        let extra = good.replacen("\"points\":0", "\"points\":0,\"pointz\":1", 1);
+        assert!(Envelope::decode(&e.key(), extra.as_bytes()).is_err());
+        // seq 0 and a name that is key structure.
+        let zero = good.replacen("\"seq\":3", "\"seq\":0", 1);
+        assert!(Envelope::decode(&e.key(), zero.as_bytes())
+            .unwrap_err()
+            .to_string()
+            .contains("seq 0"));
+        let star = good.replacen("\"r12\"", "\"*\"", 1);
+        assert!(Envelope::decode("cutmap/v1/north/*/ebz-7/scan", star.as_bytes()).is_err());
+        assert!(Envelope::decode(&e.key(), b"").is_err());
+        assert!(Envelope::decode(&e.key(), &[0xff, 0xfe]).is_err());
+    }
+}

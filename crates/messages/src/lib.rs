@@ -1,0 +1,30 @@
+//! # cutmap-messages
+//!
+//! What a machine running `cutmap live` tells the rest of the mine, in one versioned,
+//! documented message set (docs/messages.md), and the keys the messages travel under:
+//!
+//! - [`Origin`]: which site, roadway and machine a message is from — the key's parts;
+//! - [`Body`]: a scan's summary, the section results of the chainage it changed, a plan
+//!   or a change of its release (approved, sent, done, withdrawn);
+//! - [`Envelope`]: a body with its origin, its number in the machine's outbox (`seq`, from
+//!   1, never reused on a state folder) and its time: `seq` is what makes an ingest
+//!   idempotent — a message delivered twice is the same (origin, seq).
+//!
+//! ```
+//! use cutmap_messages::{Body, Envelope, Origin, ScanSummary};
+//! let o = Origin::new("north", "r12", "ebz-7").unwrap();
+//! let e = Envelope::new(o.clone(), 1, 1.7e9, Body::Scan(ScanSummary::default()));
+//! let (key, bytes) = (e.key(), e.encode());
+//! assert_eq!(key, "cutmap/v1/north/r12/ebz-7/scan");
+//! assert_eq!(Envelope::decode(&key, &bytes).unwrap(), e);
+//! ```
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+mod body;
+mod envelope;
+mod origin;
+
+pub use body::{Body, PlanEvent, PlanSetpoint, ScanSummary, SectionsUpdate};
+pub use envelope::{DecodeError, Envelope};
+pub use origin::{Origin, OriginError, KEY_PREFIX, VERSION};
