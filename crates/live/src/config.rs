@@ -51,6 +51,21 @@ struct Raw {
     state: RawState,
     #[serde(default)]
     plan: RawPlan,
+    publish: Option<RawPublish>,
+}
+
+#[derive(Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+struct RawPublish {
+    site: String,
+    roadway: String,
+    machine: String,
+    #[serde(default = "default_outbox_mb")]
+    outbox_rotate_mb: f64,
+}
+
+fn default_outbox_mb() -> f64 {
+    64.0
 }
 
 #[derive(Deserialize, Clone)]
@@ -228,6 +243,16 @@ pub struct PlanSettings {
     pub ahead_m: f64,
 }
 
+/// What the machine tells the mine (`[publish]`, docs/messages.md): its names, and how
+/// large its outbox grows.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PublishSettings {
+    /// Site, roadway and machine: the keys' parts.
+    pub origin: cutmap_messages::Origin,
+    /// The outbox file is set aside (one older file kept) past this size, bytes.
+    pub outbox_rotate_bytes: u64,
+}
+
 /// The whole `live.toml`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LiveConfig {
@@ -239,6 +264,8 @@ pub struct LiveConfig {
     pub state: StateSettings,
     /// Reporting and planning window.
     pub plan: PlanSettings,
+    /// Publishing to the mine (off without a `[publish]` table).
+    pub publish: Option<PublishSettings>,
 }
 
 impl Default for LiveConfig {
@@ -434,7 +461,26 @@ fn check(
             "the window is empty: expected behind_m + ahead_m > 0".into(),
         ));
     }
+    let publish = match raw.publish {
+        None => None,
+        Some(p) => {
+            let origin = cutmap_messages::Origin::new(&p.site, &p.roadway, &p.machine)
+                .map_err(|e| bad(&format!("publish.{}", e.field), e.to_string()))?;
+            let mb = ms("publish.outbox_rotate_mb", p.outbox_rotate_mb, 1e6)?;
+            if mb < 1.0 {
+                return Err(bad(
+                    "publish.outbox_rotate_mb",
+                    format!("{mb}: expected at least 1"),
+                ));
+            }
+            Some(PublishSettings {
+                origin,
+                outbox_rotate_bytes: (mb * 1024.0 * 1024.0) as u64,
+            })
+        }
+    };
     Ok(LiveConfig {
+        publish,
         zenoh: ZenohSettings {
             mode: z.mode,
             listen: z.listen,
@@ -512,6 +558,19 @@ mod tests {
         assert!(
             e.contains("live.toml:3") && e.contains("log_keep_mb") && e.contains("at least"),
             "{e}"
+        );
+        let e = load("[publish]\nsite = \"north\"\nroadway = \"r/12\"\nmachine = \"m\"\n")
+            .err()
+            .unwrap_or_default();
+        assert!(
+            e.contains("live.toml:3") && e.contains("roadway") && e.contains("r/12"),
+            "{e}"
+        );
+        let c =
+            load("[publish]\nsite = \"north\"\nroadway = \"r12\"\nmachine = \"ebz-7\"\n").unwrap();
+        assert_eq!(
+            c.publish.map(|p| p.origin.key("scan")).as_deref(),
+            Some("cutmap/v1/north/r12/ebz-7/scan")
         );
         let c = load("[state]\nlog_rotate_mb = 64\nlog_keep_mb = 128\n").unwrap();
         assert_eq!(c.state.log_keep_bytes, 128 << 20);

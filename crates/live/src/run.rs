@@ -248,6 +248,19 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         link.take_poses_into(intake.clone(), topic.clone());
     }
 
+    // The Zenoh session: the live source's, and what the machine publishes (`[publish]`)
+    // — a replay that publishes opens one too.
+    let session = match (&opts.source, &cfg.publish) {
+        (Source::Zenoh | Source::Twin { .. }, _) | (Source::Replay(..), Some(_)) => {
+            Some(crate::zenoh_source::open_session(&cfg.zenoh)?)
+        }
+        _ => None,
+    };
+    let _publishing = match (&session, live.outbox_mut()) {
+        (Some(s), Some(o)) => Some(crate::publish::attach(s, o, opts.state.clone())?),
+        _ => None,
+    };
+
     // The source.
     let mut zenoh = None;
     let mut feeder = None;
@@ -265,7 +278,9 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         }
         Source::RecoverOnly => {}
         Source::Zenoh | Source::Twin { .. } => {
-            let session = crate::zenoh_source::open_session(&cfg.zenoh)?;
+            let Some(session) = session.clone() else {
+                bail!("the Zenoh session is opened for a Zenoh source")
+            };
             let subs = crate::zenoh_source::subscribe(&session, &cfg, intake.clone())?;
             zenoh = Some((session, subs));
             if let Source::Twin {
@@ -358,6 +373,8 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         }
     }
     drop(zenoh);
+    drop(_publishing);
+    drop(session);
     sync_counters(&mut live, &intake, &mailbox);
     intake.sync()?;
     live.snapshot()?;

@@ -27,10 +27,12 @@ use cutmap_pipeline::{store, MapSettings};
 use crate::config::{LiveConfig, PoseSource};
 use crate::controller_link::ControllerLink;
 use crate::intake::ScanMsg;
+use crate::outbox::Outbox;
 use crate::planner::{PlanContext, PlanJob, PlanKey, Planner};
 use crate::poses::PoseMatch;
 use crate::release::Release;
-use crate::state::{self, Counters, LiveState, Outcome, PlanState, ScanEvent, Window};
+use crate::state::{self, Counters, LiveState, Outcome, Phase, PlanState, ScanEvent, Window};
+use cutmap_messages::Body as MsgBody;
 use cutmap_page::Board;
 
 /// A scan decoded, before its pose is known.
@@ -111,6 +113,10 @@ pub struct LiveMap {
     controller: Option<(Arc<cutmap_opcua::Controller>, Arc<ControllerLink>)>,
     /// The last window's inputs (chainage, pose and its record), for a requested plan.
     last_window: Option<(f64, Transform<Body, Roadway>, [f64; 6])>,
+    /// What the machine tells the mine (`[publish]`).
+    outbox: Option<Outbox>,
+    /// The plan as last published: (id, phase, acknowledged, current at).
+    plan_published: Option<(u64, Phase, usize, u64)>,
 }
 
 impl LiveMap {
@@ -212,6 +218,10 @@ impl LiveMap {
             ),
             _ => None,
         };
+        let outbox = match &cfg.publish {
+            Some(p) => Some(Outbox::open(state_dir, p)?),
+            None => None,
+        };
         let release = Arc::new(Release::new(state_dir.join(crate::release::RELEASES_FILE)));
         release.set_can_plan(if planner.is_some() {
             Err("no scan is in the map yet".into())
@@ -242,6 +252,8 @@ impl LiveMap {
             board: None,
             controller: None,
             last_window: None,
+            outbox,
+            plan_published: None,
         })
     }
 
@@ -645,8 +657,28 @@ impl LiveMap {
         }
     }
 
+    /// The outbox (with `[publish]`), to attach the transport to.
+    pub fn outbox_mut(&mut self) -> Option<&mut Outbox> {
+        self.outbox.as_mut()
+    }
+
+    /// Publishes the plan if it changed since it was last published (made, approved,
+    /// sent, acknowledged further, withdrawn, or current for a later scan).
+    fn publish_plan(&mut self) {
+        let (Some(o), Some(p)) = (self.outbox.as_mut(), self.state.plan.as_ref()) else {
+            return;
+        };
+        let now = (p.plan_id, p.phase, p.acknowledged, p.current_at_scan);
+        if self.plan_published == Some(now) {
+            return;
+        }
+        self.plan_published = Some(now);
+        o.push(MsgBody::Plan(crate::publish::plan_event(p)));
+    }
+
     /// Writes `state.json` (by rename) and publishes it to the page.
     fn write_state(&mut self) {
+        self.publish_plan();
         let text = match serde_json::to_string(&self.state) {
             Ok(t) => t,
             Err(err) => {
@@ -716,6 +748,15 @@ impl LiveMap {
         if let Err(err) = state::append_event(&mut self.events, &e) {
             tracing::error!("cannot append to {}: {err}", state::EVENTS_FILE);
         }
+        if let Some(o) = self.outbox.as_mut() {
+            o.push(MsgBody::Scan(crate::publish::scan_summary(
+                &e,
+                self.state.face_chainage_m,
+            )));
+            if let (Some(n), Some(w)) = (e.map_scan, &self.state.window) {
+                o.push(MsgBody::Sections(crate::publish::sections(n, w)));
+            }
+        }
         self.state.last_scan = Some(e.clone());
         self.state.updated_unix_s = state::unix_now();
         (self.state.peak_rss_kib, self.state.rss_kib) = state::memory_kib();
@@ -752,6 +793,9 @@ impl LiveMap {
 
     /// Snapshots the map now (atomically: temporary file, fsync, rename).
     pub fn snapshot(&mut self) -> Result<()> {
+        if let Some(o) = &self.outbox {
+            o.sync()?;
+        }
         mapfile::save_map(&self.paths.map(), &self.map, &self.meta)
             .with_context(|| format!("cannot save the snapshot {}", self.paths.map().display()))?;
         self.since_snapshot = 0;

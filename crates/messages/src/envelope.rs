@@ -153,6 +153,42 @@ impl Envelope {
     }
 }
 
+impl Envelope {
+    /// Reads a message a machine answered under its history key
+    /// (`cutmap/v1/<site>/<roadway>/<machine>/history`): the envelope must be that
+    /// machine's, of any kind.
+    pub fn decode_history(key: &str, bytes: &[u8]) -> Result<Envelope, DecodeError> {
+        let mismatch = |message: String| DecodeError::Mismatch {
+            key: key.to_string(),
+            message,
+        };
+        let (origin, kind) = Origin::parse_key(key).map_err(mismatch)?;
+        if kind != "history" {
+            return Err(mismatch(format!(
+                "a history answer comes under …/history, not …/{kind}"
+            )));
+        }
+        #[derive(Deserialize)]
+        struct Kind {
+            kind: String,
+        }
+        let k: Kind = serde_json::from_slice(bytes).map_err(|e| DecodeError::Json {
+            key: key.to_string(),
+            line: e.line(),
+            column: e.column(),
+            byte: line_start(bytes, e.line()) + e.column().saturating_sub(1),
+            message: e.to_string(),
+        })?;
+        if !["scan", "sections", "plan"].contains(&k.kind.as_str()) {
+            return Err(mismatch(format!(
+                "kind {:?}: expected scan, sections or plan",
+                k.kind
+            )));
+        }
+        Envelope::decode(&origin.key(&k.kind), bytes)
+    }
+}
+
 /// The byte offset where line `line` (from 1) starts.
 fn line_start(bytes: &[u8], line: usize) -> usize {
     if line <= 1 {
@@ -235,6 +271,15 @@ mod tests {
         let star = good.replacen("\"r12\"", "\"*\"", 1);
         assert!(Envelope::decode("cutmap/v1/north/*/ebz-7/scan", star.as_bytes()).is_err());
         assert!(Envelope::decode(&e.key(), b"").is_err());
+        // A history answer: under the machine's history key, of that machine only.
+        let o = origin();
+        assert_eq!(
+            Envelope::decode_history(&o.history_key(), good.as_bytes()).unwrap(),
+            e
+        );
+        let other = Origin::new("north", "r12", "ebz-8").unwrap();
+        assert!(Envelope::decode_history(&other.history_key(), good.as_bytes()).is_err());
+        assert!(Envelope::decode_history(&o.key("scan"), good.as_bytes()).is_err());
         assert!(Envelope::decode(&e.key(), &[0xff, 0xfe]).is_err());
     }
 }

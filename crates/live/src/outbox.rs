@@ -1,0 +1,325 @@
+//! What the machine has told the mine (`[publish]`, docs/messages.md): every message, in
+//! order, numbered from 1 on this state folder, appended to `<state>/outbox.jsonl` before
+//! it is published — so a subscriber that missed some (a network cut, an office restart)
+//! asks the machine's history queryable for everything after the last it has, and gets
+//! the same bytes again.
+//!
+//! Bounded: past `outbox_rotate_mb` the file becomes `outbox.1.jsonl` (replacing the one
+//! before), so the folder holds at most two files' worth; a subscriber away longer than
+//! that has lost the oldest part, and is told so by the first seq it gets back.
+//!
+//! A crash can leave half a line at the end: it is cut off at the next start (the
+//! message it was never went out: it was being written).
+
+use std::fs::{File, OpenOptions};
+use std::io::{Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+
+use cutmap_messages::{Body, Envelope, Origin};
+
+use crate::config::PublishSettings;
+
+/// The outbox's name in `--state DIR`.
+pub const OUTBOX_FILE: &str = "outbox.jsonl";
+/// The file before it.
+pub const OUTBOX_OLD: &str = "outbox.1.jsonl";
+/// At most this many messages answer one history query; the asker asks again after
+/// the last.
+pub const HISTORY_LIMIT: usize = 2_000;
+
+/// Where a message goes once it is in the outbox (the Zenoh session's put).
+pub type Sink = Box<dyn Fn(&str, &[u8]) + Send>;
+
+/// The outbox of one state folder.
+pub struct Outbox {
+    dir: PathBuf,
+    origin: Origin,
+    file: File,
+    bytes: u64,
+    rotate_bytes: u64,
+    last_seq: u64,
+    sink: Option<Sink>,
+}
+
+impl Outbox {
+    /// Opens (or starts) the outbox of `dir`: the next message is numbered after the last
+    /// one in it. An outbox of another origin is refused (one folder, one machine on one
+    /// roadway).
+    pub fn open(dir: &Path, s: &PublishSettings) -> Result<Outbox> {
+        let path = dir.join(OUTBOX_FILE);
+        let mut file = OpenOptions::new()
+            .create(true)
+            .read(true)
+            .append(true)
+            .open(&path)
+            .with_context(|| format!("cannot open {}", path.display()))?;
+        let mut text = Vec::new();
+        file.read_to_end(&mut text)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let whole = text.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
+        if whole < text.len() {
+            tracing::warn!(target: "cutmap::live", "{}: {} bytes after the last whole line (a write cut off by a crash): cut off", path.display(), text.len() - whole);
+            file.set_len(whole as u64)
+                .with_context(|| format!("cannot cut {}", path.display()))?;
+            file.seek(SeekFrom::End(0))?;
+            text.truncate(whole);
+        }
+        let mut last = last_message(&path, &text)?;
+        if last.is_none() {
+            let old = dir.join(OUTBOX_OLD);
+            if let Ok(t) = std::fs::read(&old) {
+                last = last_message(&old, &t)?;
+            }
+        }
+        if let Some(e) = &last {
+            if e.origin != s.origin {
+                bail!(
+                    "{}: the outbox is of {}, and [publish] names {}: one state folder is one machine on one roadway; give another --state",
+                    path.display(),
+                    e.origin,
+                    s.origin
+                );
+            }
+        }
+        Ok(Outbox {
+            dir: dir.to_path_buf(),
+            origin: s.origin.clone(),
+            file,
+            bytes: whole as u64,
+            rotate_bytes: s.outbox_rotate_bytes,
+            last_seq: last.map_or(0, |e| e.seq),
+            sink: None,
+        })
+    }
+
+    /// Sends every message from now on to `sink` too.
+    pub fn set_sink(&mut self, sink: Sink) {
+        self.sink = Some(sink);
+    }
+
+    /// The origin of its messages.
+    pub fn origin(&self) -> &Origin {
+        &self.origin
+    }
+
+    /// The last seq given.
+    pub fn last_seq(&self) -> u64 {
+        self.last_seq
+    }
+
+    /// Numbers `body`, appends it, and publishes it.
+    pub fn push(&mut self, body: Body) -> Envelope {
+        self.last_seq += 1;
+        let e = Envelope::new(
+            self.origin.clone(),
+            self.last_seq,
+            crate::state::unix_now(),
+            body,
+        );
+        let mut line = e.encode();
+        line.push(b'\n');
+        if self.bytes > 0 && self.bytes + line.len() as u64 > self.rotate_bytes {
+            if let Err(err) = self.rotate() {
+                tracing::error!(target: "cutmap::live", "cannot set the outbox aside: {err:#}");
+            }
+        }
+        match self.file.write_all(&line) {
+            Ok(()) => self.bytes += line.len() as u64,
+            Err(err) => {
+                tracing::error!(target: "cutmap::live", "cannot append to {}: {err}", OUTBOX_FILE)
+            }
+        }
+        if let Some(sink) = &self.sink {
+            sink(&e.key(), &line[..line.len() - 1]);
+        }
+        e
+    }
+
+    /// Puts the outbox on disk (with the map's snapshot).
+    pub fn sync(&self) -> Result<()> {
+        self.file
+            .sync_data()
+            .with_context(|| format!("cannot sync {}", self.dir.join(OUTBOX_FILE).display()))
+    }
+
+    fn rotate(&mut self) -> Result<()> {
+        self.file.sync_data()?;
+        std::fs::rename(self.dir.join(OUTBOX_FILE), self.dir.join(OUTBOX_OLD))?;
+        self.file = OpenOptions::new()
+            .create(true)
+            .read(true)
+            .append(true)
+            .open(self.dir.join(OUTBOX_FILE))?;
+        self.bytes = 0;
+        Ok(())
+    }
+}
+
+/// The last message of an outbox file's text (whole lines).
+fn last_message(path: &Path, text: &[u8]) -> Result<Option<Envelope>> {
+    let Some(line) = text.split(|b| *b == b'\n').rev().find(|l| !l.is_empty()) else {
+        return Ok(None);
+    };
+    let line_no = text
+        .split(|b| *b == b'\n')
+        .filter(|l| !l.is_empty())
+        .count();
+    decode_line(line)
+        .map(Some)
+        .with_context(|| format!("{}: line {line_no}", path.display()))
+}
+
+fn decode_line(line: &[u8]) -> Result<Envelope> {
+    // The key is the envelope's own: a line is checked for its shape and version.
+    #[derive(serde::Deserialize)]
+    struct Key {
+        site: String,
+        roadway: String,
+        machine: String,
+        kind: String,
+    }
+    let k: Key = serde_json::from_slice(line).context("not a message of docs/messages.md")?;
+    let key = Origin {
+        site: k.site,
+        roadway: k.roadway,
+        machine: k.machine,
+    }
+    .key(&k.kind);
+    Ok(Envelope::decode(&key, line)?)
+}
+
+/// The newest message in `dir`'s outbox (whole lines only).
+pub fn last(dir: &Path) -> Result<Option<Envelope>> {
+    for name in [OUTBOX_FILE, OUTBOX_OLD] {
+        let path = dir.join(name);
+        let text = match std::fs::read(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+        };
+        let whole = text.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
+        if let Some(e) = last_message(&path, &text[..whole])? {
+            return Ok(Some(e));
+        }
+    }
+    Ok(None)
+}
+
+/// The messages after `since` still in `dir`'s outbox, oldest first, at most
+/// [`HISTORY_LIMIT`]. A line being written as this reads (the last, without its newline)
+/// is left for the next query.
+pub fn history(dir: &Path, since: u64) -> Result<Vec<Envelope>> {
+    let mut out = Vec::new();
+    for name in [OUTBOX_OLD, OUTBOX_FILE] {
+        let path = dir.join(name);
+        let text = match std::fs::read(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+        };
+        let whole = text.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
+        for (i, line) in text[..whole].split(|b| *b == b'\n').enumerate() {
+            if line.is_empty() {
+                continue;
+            }
+            // Only the seq first: most lines of a long outbox are before `since`.
+            #[derive(serde::Deserialize)]
+            struct Seq {
+                seq: u64,
+            }
+            let seq: Seq = serde_json::from_slice(line)
+                .with_context(|| format!("{}: line {}", path.display(), i + 1))?;
+            if seq.seq <= since || out.last().is_some_and(|e: &Envelope| e.seq >= seq.seq) {
+                continue;
+            }
+            out.push(
+                decode_line(line).with_context(|| format!("{}: line {}", path.display(), i + 1))?,
+            );
+            if out.len() >= HISTORY_LIMIT {
+                return Ok(out);
+            }
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cutmap_messages::ScanSummary;
+
+    fn settings(machine: &str, rotate: u64) -> PublishSettings {
+        PublishSettings {
+            origin: Origin::new("north", "r1", machine).unwrap(),
+            outbox_rotate_bytes: rotate,
+        }
+    }
+
+    fn scan(n: u64) -> Body {
+        Body::Scan(ScanSummary {
+            map_scan: Some(n),
+            outcome: "mapped".into(),
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn numbers_go_on_across_restarts_a_torn_line_and_a_rotation() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut o = Outbox::open(dir.path(), &settings("m", 1 << 20)).unwrap();
+        for n in 1..=3 {
+            assert_eq!(o.push(scan(n)).seq, n);
+        }
+        drop(o);
+        // A crash in the middle of the fourth line.
+        let mut f = OpenOptions::new()
+            .append(true)
+            .open(dir.path().join(OUTBOX_FILE))
+            .unwrap();
+        f.write_all(b"{\"v\":1,\"site\":\"nor").unwrap();
+        let mut o = Outbox::open(dir.path(), &settings("m", 600)).unwrap();
+        assert_eq!(o.last_seq(), 3);
+        // Small files: the outbox is set aside as it grows.
+        for n in 4..=12 {
+            assert_eq!(o.push(scan(n)).seq, n);
+        }
+        assert!(dir.path().join(OUTBOX_OLD).is_file());
+        let h = history(dir.path(), 0).unwrap();
+        let seqs: Vec<u64> = h.iter().map(|e| e.seq).collect();
+        // What the two files hold: a tail of 1..=12, in order, with no gap.
+        assert_eq!(*seqs.last().unwrap(), 12);
+        assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "{seqs:?}");
+        assert_eq!(
+            history(dir.path(), 10)
+                .unwrap()
+                .iter()
+                .map(|e| e.seq)
+                .collect::<Vec<_>>(),
+            vec![11, 12]
+        );
+        assert!(history(dir.path(), 12).unwrap().is_empty());
+        assert_eq!(last(dir.path()).unwrap().map(|e| e.seq), Some(12));
+        // Another machine's names on the same folder.
+        let e = Outbox::open(dir.path(), &settings("other", 1 << 20))
+            .err()
+            .unwrap();
+        assert!(format!("{e:#}").contains("north/r1/m"), "{e:#}");
+    }
+
+    #[test]
+    fn the_sink_gets_the_line_that_was_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut o = Outbox::open(dir.path(), &settings("m", 1 << 20)).unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        o.set_sink(Box::new(move |k, b| {
+            tx.send((k.to_string(), b.to_vec())).unwrap()
+        }));
+        let e = o.push(scan(1));
+        let (k, b) = rx.recv().unwrap();
+        assert_eq!(k, "cutmap/v1/north/r1/m/scan");
+        assert_eq!(Envelope::decode(&k, &b).unwrap(), e);
+        assert_eq!(history(dir.path(), 0).unwrap(), vec![e]);
+    }
+}
