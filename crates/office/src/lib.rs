@@ -1,0 +1,17 @@
+//! # cutmap-office
+//!
+//! One place for every machine of a site (`cutmap office`): a Zenoh subscription to the
+//! message set the machines publish (docs/messages.md), each message stored once in one
+//! database however often it is delivered, and what a link cut or an office restart
+//! missed fetched again from the machine's own outbox. Followed as data: a machine's
+//! outbox → its Zenoh put → [`ingest::run`]'s subscription (or its catch-up query) → the
+//! writer's batch → [`store::Store::ingest`] → `messages`, `scans`, `sections`, `plans` →
+//! [`store::Store::section_at`] (`cutmap-office section`).
+//!
+//! The embedded SQLite store is the default for one machine or a laptop; docs/scale.md says
+//! what a site of many machines needs beyond it.
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+pub mod ingest;
+pub mod store;
