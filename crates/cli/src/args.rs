@@ -68,13 +68,20 @@ pub enum Command {
     /// its flags. Runs the `cutmap-live` program installed beside `cutmap` (built with
     /// `cargo build --release -p cutmap-live`; it carries the Zenoh transport).
     #[command(disable_help_flag = true)]
-    Live(LiveArgs),
+    Live(PassArgs),
+    /// The survey office's store of every machine of a site: `cutmap office serve` keeps
+    /// what the machines publish (docs/messages.md) in one database, `cutmap office
+    /// section` asks it. Runs the `cutmap-office` program beside `cutmap` (built with
+    /// `cargo build --release -p cutmap-office`).
+    #[command(disable_help_flag = true)]
+    Office(PassArgs),
 }
 
-/// `cutmap live`'s arguments, passed on to `cutmap-live` as they are.
+/// The arguments of `cutmap live` and `cutmap office`, passed on to their program as
+/// they are.
 #[derive(Args, Debug)]
-pub struct LiveArgs {
-    /// Everything after `live`.
+pub struct PassArgs {
+    /// Everything after the command.
     #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
     pub args: Vec<std::ffi::OsString>,
 }

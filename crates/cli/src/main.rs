@@ -4,12 +4,12 @@
 #![forbid(unsafe_code)]
 
 mod args;
+mod companion;
 mod compare;
 mod demo;
 mod demo_summary;
 mod detect;
 mod fit;
-mod live;
 mod outputs;
 mod paper_basis;
 mod plan;
@@ -33,7 +33,8 @@ fn main() -> ExitCode {
         args::Command::Fit(a) => fit::run(&a),
         args::Command::Compare(a) => compare::run(&a),
         args::Command::Report(a) => report::run(&a),
-        args::Command::Live(a) => live::run(&a),
+        args::Command::Live(a) => companion::run("cutmap-live", &a),
+        args::Command::Office(a) => companion::run("cutmap-office", &a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -14,6 +14,7 @@
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 use anyhow::{bail, Context, Result};
 
@@ -41,6 +42,17 @@ pub struct Outbox {
     rotate_bytes: u64,
     last_seq: u64,
     sink: Option<Sink>,
+    head: Arc<Mutex<Head>>,
+}
+
+/// The newest message (its seq and line), shared with the history queryable: a query for
+/// nothing new, and `?last`, are answered without reading the files.
+#[derive(Clone, Debug, Default)]
+pub struct Head {
+    /// Its seq (0: none yet).
+    pub seq: u64,
+    /// Its line, without the newline.
+    pub line: Vec<u8>,
 }
 
 impl Outbox {
@@ -66,11 +78,10 @@ impl Outbox {
             file.seek(SeekFrom::End(0))?;
             text.truncate(whole);
         }
-        let mut last = last_message(&path, &text)?;
+        let mut last = last_message(&path, &text);
         if last.is_none() {
-            let old = dir.join(OUTBOX_OLD);
-            if let Ok(t) = std::fs::read(&old) {
-                last = last_message(&old, &t)?;
+            if let Ok(t) = std::fs::read(dir.join(OUTBOX_OLD)) {
+                last = last_message(&dir.join(OUTBOX_OLD), &t);
             }
         }
         if let Some(e) = &last {
@@ -83,14 +94,19 @@ impl Outbox {
                 );
             }
         }
+        let head = Head {
+            seq: last.as_ref().map_or(0, |e| e.seq),
+            line: last.as_ref().map(Envelope::encode).unwrap_or_default(),
+        };
         Ok(Outbox {
             dir: dir.to_path_buf(),
             origin: s.origin.clone(),
             file,
             bytes: whole as u64,
             rotate_bytes: s.outbox_rotate_bytes,
-            last_seq: last.map_or(0, |e| e.seq),
+            last_seq: head.seq,
             sink: None,
+            head: Arc::new(Mutex::new(head)),
         })
     }
 
@@ -109,12 +125,18 @@ impl Outbox {
         self.last_seq
     }
 
-    /// Numbers `body`, appends it, and publishes it.
-    pub fn push(&mut self, body: Body) -> Envelope {
-        self.last_seq += 1;
+    /// The newest message, shared.
+    pub fn head(&self) -> Arc<Mutex<Head>> {
+        self.head.clone()
+    }
+
+    /// Numbers `body`, appends it, and publishes it. A message that cannot be appended is
+    /// not published either, and its number is given to the next one: what went out is
+    /// always in the outbox.
+    pub fn push(&mut self, body: Body) -> Option<Envelope> {
         let e = Envelope::new(
             self.origin.clone(),
-            self.last_seq,
+            self.last_seq + 1,
             crate::state::unix_now(),
             body,
         );
@@ -125,16 +147,25 @@ impl Outbox {
                 tracing::error!(target: "cutmap::live", "cannot set the outbox aside: {err:#}");
             }
         }
-        match self.file.write_all(&line) {
-            Ok(()) => self.bytes += line.len() as u64,
-            Err(err) => {
-                tracing::error!(target: "cutmap::live", "cannot append to {}: {err}", OUTBOX_FILE)
+        if let Err(err) = self.file.write_all(&line) {
+            tracing::error!(target: "cutmap::live", "cannot append to {}: {err}: message {} not published", OUTBOX_FILE, e.seq);
+            // Half a line would join the next one: cut back to the last whole line.
+            if let Err(err) = self.file.set_len(self.bytes) {
+                tracing::error!(target: "cutmap::live", "cannot cut {} back: {err}", OUTBOX_FILE);
             }
+            return None;
+        }
+        self.bytes += line.len() as u64;
+        self.last_seq = e.seq;
+        line.pop();
+        if let Ok(mut h) = self.head.lock() {
+            h.seq = e.seq;
+            h.line.clone_from(&line);
         }
         if let Some(sink) = &self.sink {
-            sink(&e.key(), &line[..line.len() - 1]);
+            sink(&e.key(), &line);
         }
-        e
+        Some(e)
     }
 
     /// Puts the outbox on disk (with the map's snapshot).
@@ -157,18 +188,23 @@ impl Outbox {
     }
 }
 
-/// The last message of an outbox file's text (whole lines).
-fn last_message(path: &Path, text: &[u8]) -> Result<Option<Envelope>> {
-    let Some(line) = text.split(|b| *b == b'\n').rev().find(|l| !l.is_empty()) else {
-        return Ok(None);
-    };
-    let line_no = text
-        .split(|b| *b == b'\n')
-        .filter(|l| !l.is_empty())
-        .count();
-    decode_line(line)
-        .map(Some)
-        .with_context(|| format!("{}: line {line_no}", path.display()))
+/// The last message of an outbox file's text that reads (whole lines; a line that does
+/// not read is named and passed over).
+fn last_message(path: &Path, text: &[u8]) -> Option<Envelope> {
+    let whole = text.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
+    let lines: Vec<&[u8]> = text[..whole].split(|b| *b == b'\n').collect();
+    for (i, line) in lines.iter().enumerate().rev() {
+        if line.is_empty() {
+            continue;
+        }
+        match decode_line(line) {
+            Ok(e) => return Some(e),
+            Err(err) => {
+                tracing::warn!(target: "cutmap::live", "{}: line {}: {err:#}: passed over", path.display(), i + 1)
+            }
+        }
+    }
+    None
 }
 
 fn decode_line(line: &[u8]) -> Result<Envelope> {
@@ -190,35 +226,29 @@ fn decode_line(line: &[u8]) -> Result<Envelope> {
     Ok(Envelope::decode(&key, line)?)
 }
 
-/// The newest message in `dir`'s outbox (whole lines only).
-pub fn last(dir: &Path) -> Result<Option<Envelope>> {
-    for name in [OUTBOX_FILE, OUTBOX_OLD] {
-        let path = dir.join(name);
-        let text = match std::fs::read(&path) {
-            Ok(t) => t,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
-            Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
-        };
-        let whole = text.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
-        if let Some(e) = last_message(&path, &text[..whole])? {
-            return Ok(Some(e));
-        }
-    }
-    Ok(None)
-}
-
 /// The messages after `since` still in `dir`'s outbox, oldest first, at most
 /// [`HISTORY_LIMIT`]. A line being written as this reads (the last, without its newline)
 /// is left for the next query.
 pub fn history(dir: &Path, since: u64) -> Result<Vec<Envelope>> {
+    // Both files opened before either is read, the current one first: a rotation in
+    // between renames the file this holds open, so no message falls between the two reads
+    // (one read twice is passed over by its seq).
+    let open = |name: &str| -> Result<Option<File>> {
+        match File::open(dir.join(name)) {
+            Ok(f) => Ok(Some(f)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(e).with_context(|| format!("cannot open {}", dir.join(name).display())),
+        }
+    };
+    let current = open(OUTBOX_FILE)?;
+    let old = open(OUTBOX_OLD)?;
     let mut out = Vec::new();
-    for name in [OUTBOX_OLD, OUTBOX_FILE] {
+    for (name, f) in [(OUTBOX_OLD, old), (OUTBOX_FILE, current)] {
+        let Some(mut f) = f else { continue };
         let path = dir.join(name);
-        let text = match std::fs::read(&path) {
-            Ok(t) => t,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
-            Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
-        };
+        let mut text = Vec::new();
+        f.read_to_end(&mut text)
+            .with_context(|| format!("cannot read {}", path.display()))?;
         let whole = text.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
         for (i, line) in text[..whole].split(|b| *b == b'\n').enumerate() {
             if line.is_empty() {
@@ -229,14 +259,20 @@ pub fn history(dir: &Path, since: u64) -> Result<Vec<Envelope>> {
             struct Seq {
                 seq: u64,
             }
-            let seq: Seq = serde_json::from_slice(line)
-                .with_context(|| format!("{}: line {}", path.display(), i + 1))?;
+            let Ok(seq) = serde_json::from_slice::<Seq>(line) else {
+                tracing::warn!(target: "cutmap::live", "{}: line {}: not a message: passed over", path.display(), i + 1);
+                continue;
+            };
             if seq.seq <= since || out.last().is_some_and(|e: &Envelope| e.seq >= seq.seq) {
                 continue;
             }
-            out.push(
-                decode_line(line).with_context(|| format!("{}: line {}", path.display(), i + 1))?,
-            );
+            match decode_line(line) {
+                Ok(e) => out.push(e),
+                Err(err) => {
+                    tracing::warn!(target: "cutmap::live", "{}: line {}: {err:#}: passed over", path.display(), i + 1);
+                    continue;
+                }
+            }
             if out.len() >= HISTORY_LIMIT {
                 return Ok(out);
             }
@@ -270,7 +306,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let mut o = Outbox::open(dir.path(), &settings("m", 1 << 20)).unwrap();
         for n in 1..=3 {
-            assert_eq!(o.push(scan(n)).seq, n);
+            assert_eq!(o.push(scan(n)).unwrap().seq, n);
         }
         drop(o);
         // A crash in the middle of the fourth line.
@@ -283,7 +319,7 @@ mod tests {
         assert_eq!(o.last_seq(), 3);
         // Small files: the outbox is set aside as it grows.
         for n in 4..=12 {
-            assert_eq!(o.push(scan(n)).seq, n);
+            assert_eq!(o.push(scan(n)).unwrap().seq, n);
         }
         assert!(dir.path().join(OUTBOX_OLD).is_file());
         let h = history(dir.path(), 0).unwrap();
@@ -300,7 +336,26 @@ mod tests {
             vec![11, 12]
         );
         assert!(history(dir.path(), 12).unwrap().is_empty());
-        assert_eq!(last(dir.path()).unwrap().map(|e| e.seq), Some(12));
+        // A line that does not read (a disk that filled up mid-line): passed over.
+        let mut f = OpenOptions::new()
+            .append(true)
+            .open(dir.path().join(OUTBOX_FILE))
+            .unwrap();
+        f.write_all(b"{\"seq\":13,\"garbage\n").unwrap();
+        drop(o);
+        let mut o = Outbox::open(dir.path(), &settings("m", 600)).unwrap();
+        assert_eq!(o.last_seq(), 12);
+        assert_eq!(o.push(scan(13)).unwrap().seq, 13);
+        assert_eq!(
+            history(dir.path(), 11)
+                .unwrap()
+                .iter()
+                .map(|e| e.seq)
+                .collect::<Vec<_>>(),
+            vec![12, 13]
+        );
+        assert_eq!(o.head().lock().unwrap().seq, 13);
+        drop(o);
         // Another machine's names on the same folder.
         let e = Outbox::open(dir.path(), &settings("other", 1 << 20))
             .err()
@@ -316,7 +371,7 @@ mod tests {
         o.set_sink(Box::new(move |k, b| {
             tx.send((k.to_string(), b.to_vec())).unwrap()
         }));
-        let e = o.push(scan(1));
+        let e = o.push(scan(1)).unwrap();
         let (k, b) = rx.recv().unwrap();
         assert_eq!(k, "cutmap/v1/north/r1/m/scan");
         assert_eq!(Envelope::decode(&k, &b).unwrap(), e);

@@ -9,14 +9,14 @@
 //! comes back.
 
 use std::path::PathBuf;
-use std::sync::mpsc;
+use std::sync::{mpsc, Mutex};
 
 use anyhow::{anyhow, Result};
 use zenoh::Wait;
 
 use cutmap_messages::{Origin, PlanEvent, PlanSetpoint, ScanSummary, SectionsUpdate};
 
-use crate::outbox::{history, last, Outbox};
+use crate::outbox::{history, Head, Outbox};
 use crate::state::{Outcome, PlanState, ScanEvent, Window};
 
 /// A scan's event as the message set's summary.
@@ -111,6 +111,7 @@ pub fn attach(session: &zenoh::Session, outbox: &mut Outbox, dir: PathBuf) -> Re
         }
     }));
     let origin = outbox.origin().clone();
+    let head = outbox.head();
     // Queries are answered on a thread of their own: reading the outbox must not hold up
     // Zenoh's threads.
     let (tx, rx) = mpsc::sync_channel::<zenoh::query::Query>(16);
@@ -129,7 +130,7 @@ pub fn attach(session: &zenoh::Session, outbox: &mut Outbox, dir: PathBuf) -> Re
         .name("history".into())
         .spawn(move || {
             for q in rx {
-                answer(&q, &origin, &dir);
+                answer(&q, &origin, &dir, &head);
             }
         })?;
     Ok(Publishing {
@@ -137,17 +138,15 @@ pub fn attach(session: &zenoh::Session, outbox: &mut Outbox, dir: PathBuf) -> Re
     })
 }
 
-fn answer(q: &zenoh::query::Query, origin: &Origin, dir: &std::path::Path) {
+fn answer(q: &zenoh::query::Query, origin: &Origin, dir: &std::path::Path, head: &Mutex<Head>) {
+    let (last_seq, last_line) = match head.lock() {
+        Ok(h) => (h.seq, h.line.clone()),
+        Err(_) => return,
+    };
     // `?last`: only the newest message (a subscriber learning which machines there are).
     if q.parameters().contains_key("last") {
-        match last(dir) {
-            Ok(Some(e)) => {
-                let _ = q.reply(origin.history_key(), e.encode()).wait();
-            }
-            Ok(None) => {}
-            Err(err) => {
-                let _ = q.reply_err(format!("{err:#}")).wait();
-            }
+        if last_seq > 0 {
+            let _ = q.reply(origin.history_key(), last_line).wait();
         }
         return;
     }
@@ -164,6 +163,10 @@ fn answer(q: &zenoh::query::Query, origin: &Origin, dir: &std::path::Path) {
             return;
         }
     };
+    if since >= last_seq {
+        // Nothing newer: answered without reading the outbox.
+        return;
+    }
     match history(dir, since) {
         Ok(msgs) => {
             for e in msgs {

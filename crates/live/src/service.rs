@@ -115,8 +115,8 @@ pub struct LiveMap {
     last_window: Option<(f64, Transform<Body, Roadway>, [f64; 6])>,
     /// What the machine tells the mine (`[publish]`).
     outbox: Option<Outbox>,
-    /// The plan as last published: (id, phase, acknowledged, current at).
-    plan_published: Option<(u64, Phase, usize, u64)>,
+    /// The plan as last published: (id, phase, acknowledged).
+    plan_published: Option<(u64, Phase, usize)>,
 }
 
 impl LiveMap {
@@ -663,12 +663,13 @@ impl LiveMap {
     }
 
     /// Publishes the plan if it changed since it was last published (made, approved,
-    /// sent, acknowledged further, withdrawn, or current for a later scan).
+    /// sent, acknowledged further, withdrawn); a plan that stands for a later scan is not
+    /// published again.
     fn publish_plan(&mut self) {
         let (Some(o), Some(p)) = (self.outbox.as_mut(), self.state.plan.as_ref()) else {
             return;
         };
-        let now = (p.plan_id, p.phase, p.acknowledged, p.current_at_scan);
+        let now = (p.plan_id, p.phase, p.acknowledged);
         if self.plan_published == Some(now) {
             return;
         }
@@ -794,7 +795,10 @@ impl LiveMap {
     /// Snapshots the map now (atomically: temporary file, fsync, rename).
     pub fn snapshot(&mut self) -> Result<()> {
         if let Some(o) = &self.outbox {
-            o.sync()?;
+            // The outbox is not the map: a failed sync is logged, the snapshot goes on.
+            if let Err(e) = o.sync() {
+                tracing::error!(target: "cutmap::live", "{e:#}");
+            }
         }
         mapfile::save_map(&self.paths.map(), &self.map, &self.meta)
             .with_context(|| format!("cannot save the snapshot {}", self.paths.map().display()))?;

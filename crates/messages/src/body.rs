@@ -2,6 +2,9 @@
 //! The field names and units are the ones `state.json` and the report use (docs/live.md,
 //! docs/report-schema.md); a section is the report's own `SectionReport`, so what the office
 //! stores is, field by field, what the machine reported.
+//!
+//! A reader ignores fields it does not know: a field added within version 1 (optional, so
+//! an older machine's messages still read) does not stop an older office.
 
 use serde::{Deserialize, Serialize};
 
@@ -33,7 +36,6 @@ impl Body {
 
 /// One scan handled.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct ScanSummary {
     /// Its number among the map's scans (mapped or rejected), from 1; none when refused.
     pub map_scan: Option<u64>,
@@ -61,7 +63,6 @@ pub struct ScanSummary {
 
 /// The window around the machine, re-reported after a scan the engine saw.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct SectionsUpdate {
     /// The scan (`map_scan`) after which this is the window's state.
     pub map_scan: u64,
@@ -79,7 +80,6 @@ pub struct SectionsUpdate {
 
 /// A plan, as made or as its release changed.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct PlanEvent {
     /// The plan's id (never reused on the machine's state folder).
     pub plan_id: u64,
@@ -107,7 +107,6 @@ pub struct PlanEvent {
 
 /// One setpoint of a plan.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct PlanSetpoint {
     /// Position in the plan, from 0.
     pub index: usize,
@@ -117,7 +116,7 @@ pub struct PlanSetpoint {
     pub station_chainage_m: f64,
     /// The station's offset from the centre line, m (left +).
     pub station_left_m: f64,
-    /// `cut` or `retreat`.
+    /// `cut`, `retreat` or `retract`.
     pub kind: String,
     /// θ1, slewing, degrees.
     pub theta1_deg: f64,

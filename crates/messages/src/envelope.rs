@@ -12,9 +12,11 @@ use crate::origin::{Origin, VERSION};
 /// is some 3 MB).
 pub const MAX_MESSAGE_BYTES: usize = 16 << 20;
 
+/// The largest seq (a database's signed 64-bit integer holds it).
+pub const MAX_SEQ: u64 = i64::MAX as u64;
+
 /// A message with its origin and number.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct Envelope {
     /// [`VERSION`].
     pub v: u32,
@@ -132,8 +134,11 @@ impl Envelope {
         let e: Envelope = serde_json::from_slice(bytes).map_err(json_err)?;
         let mismatch = |message: String| DecodeError::Mismatch { key: k(), message };
         e.origin.validate().map_err(|x| mismatch(x.to_string()))?;
-        if e.seq == 0 {
-            return Err(mismatch("seq 0: expected a number from 1".into()));
+        if e.seq == 0 || e.seq > MAX_SEQ {
+            return Err(mismatch(format!(
+                "seq {}: expected a number from 1 to {MAX_SEQ}",
+                e.seq
+            )));
         }
         if !e.time_unix_s.is_finite() {
             return Err(mismatch(format!(
@@ -216,7 +221,7 @@ mod tests {
     proptest! {
         /// Every message reads back as itself, numbers to the last bit.
         #[test]
-        fn a_message_round_trips(seq in 1u64.., t in 0.0f64..4e9, a in proptest::num::f64::NORMAL,
+        fn a_message_round_trips(seq in 1u64..=MAX_SEQ, t in 0.0f64..4e9, a in proptest::num::f64::NORMAL,
                                  c in -1e4f64..1e4, n in 0u64..1_000_000, which in 0u8..3) {
             let body = match which {
                 0 => Body::Scan(ScanSummary { map_scan: Some(n), stamp_ns: n as i64, outcome: "mapped".into(),
@@ -259,15 +264,15 @@ mod tests {
         };
         assert_eq!(*line, 2);
         assert!(*byte > good.find("\"seq\"").unwrap(), "{err}");
-        // An unknown field in a body.
+        // A field this version does not know (a later machine's): read, and ignored.
         let extra = good.replacen("\"points\":0", "\"points\":0,\"pointz\":1", 1);
-        assert!(Envelope::decode(&e.key(), extra.as_bytes()).is_err());
-        // seq 0 and a name that is key structure.
+        assert_eq!(Envelope::decode(&e.key(), extra.as_bytes()).unwrap(), e);
+        // seq 0, a seq past a database's integers, and a name that is key structure.
         let zero = good.replacen("\"seq\":3", "\"seq\":0", 1);
-        assert!(Envelope::decode(&e.key(), zero.as_bytes())
-            .unwrap_err()
-            .to_string()
-            .contains("seq 0"));
+        let err = Envelope::decode(&e.key(), zero.as_bytes()).unwrap_err();
+        assert!(err.to_string().contains("seq 0"), "{err}");
+        let huge = good.replacen("\"seq\":3", &format!("\"seq\":{}", u64::MAX), 1);
+        assert!(Envelope::decode(&e.key(), huge.as_bytes()).is_err());
         let star = good.replacen("\"r12\"", "\"*\"", 1);
         assert!(Envelope::decode("cutmap/v1/north/*/ebz-7/scan", star.as_bytes()).is_err());
         assert!(Envelope::decode(&e.key(), b"").is_err());

@@ -26,5 +26,5 @@ mod envelope;
 mod origin;
 
 pub use body::{Body, PlanEvent, PlanSetpoint, ScanSummary, SectionsUpdate};
-pub use envelope::{DecodeError, Envelope};
+pub use envelope::{DecodeError, Envelope, MAX_SEQ};
 pub use origin::{Origin, OriginError, KEY_PREFIX, VERSION};

@@ -121,11 +121,13 @@ fn main_() -> Result<()> {
                 counters.clone(),
             )?;
             eprintln!(
-                "cutmap-office: stored {}, duplicates {}, refused {}, lost {}",
+                "cutmap-office: stored {}, duplicates {}, refused {}, lost {}, conflicts {}, dropped (caught up) {}",
                 counters.stored.load(Ordering::Relaxed),
                 counters.duplicates.load(Ordering::Relaxed),
                 counters.refused.load(Ordering::Relaxed),
-                counters.lost.load(Ordering::Relaxed)
+                counters.lost.load(Ordering::Relaxed),
+                counters.conflicts.load(Ordering::Relaxed),
+                counters.dropped.load(Ordering::Relaxed)
             );
             Ok(())
         }

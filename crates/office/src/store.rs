@@ -23,6 +23,7 @@ pub const MIGRATIONS: &[&str] = &[
     "CREATE TABLE messages (
         site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL, seq INTEGER NOT NULL,
         kind TEXT NOT NULL, time_unix_s REAL NOT NULL, stored_unix_s REAL NOT NULL,
+        hash INTEGER NOT NULL,
         PRIMARY KEY (site, roadway, machine, seq)) WITHOUT ROWID;
      CREATE TABLE scans (
         site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL, seq INTEGER NOT NULL,
@@ -52,6 +53,9 @@ pub struct Ingested {
     pub new: u64,
     /// Messages already stored (delivered again).
     pub duplicate: u64,
+    /// Of those, messages whose (origin, seq) is stored with other content: the machine
+    /// numbered anew (a lost outbox, another folder under its names). Kept out, and logged.
+    pub conflicts: u64,
 }
 
 /// A section as stored, with where it came from.
@@ -121,7 +125,10 @@ impl Store {
         let mut n = Ingested::default();
         {
             let mut ledger = tx.prepare_cached(
-                "INSERT OR IGNORE INTO messages VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+                "INSERT OR IGNORE INTO messages VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+            )?;
+            let mut stored_hash = tx.prepare_cached(
+                "SELECT hash FROM messages WHERE site = ?1 AND roadway = ?2 AND machine = ?3 AND seq = ?4",
             )?;
             let mut scan = tx.prepare_cached(
                 "INSERT INTO scans VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)",
@@ -133,7 +140,9 @@ impl Store {
                 tx.prepare_cached("INSERT INTO plans VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)")?;
             for e in batch {
                 let o = &e.origin;
+                // Envelope::decode keeps seq within i64.
                 let seq = e.seq as i64;
+                let hash = fnv1a(&e.encode()) as i64;
                 let fresh = ledger.execute(params![
                     o.site,
                     o.roadway,
@@ -141,10 +150,17 @@ impl Store {
                     seq,
                     e.body.kind(),
                     e.time_unix_s,
-                    now
+                    now,
+                    hash
                 ])? == 1;
                 if !fresh {
                     n.duplicate += 1;
+                    let was: i64 = stored_hash
+                        .query_row(params![o.site, o.roadway, o.machine, seq], |r| r.get(0))?;
+                    if was != hash {
+                        n.conflicts += 1;
+                        tracing::error!(target: "cutmap::office", "{o}: seq {seq} came again with other content: the machine numbers its messages anew (its outbox was lost or replaced, or another state folder publishes under its names); the first one is kept");
+                    }
                     continue;
                 }
                 n.new += 1;
@@ -286,6 +302,15 @@ impl Store {
     }
 }
 
+/// FNV-1a, 64 bits: a content check stable across Rust versions (std's hasher is not),
+/// over a message's canonical encoding. Not a defence against forgery (that is access
+/// control's), only a way to see that a number was given twice.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
 /// Seconds since 1970 now.
 pub fn unix_now() -> f64 {
     std::time::SystemTime::now()
@@ -334,17 +359,29 @@ mod tests {
             st.ingest(&[scan.clone(), a.clone()]).unwrap(),
             Ingested {
                 new: 2,
-                duplicate: 0
+                duplicate: 0,
+                conflicts: 0
             }
         );
         assert_eq!(
             st.ingest(&[a.clone(), b, scan]).unwrap(),
             Ingested {
                 new: 1,
-                duplicate: 2
+                duplicate: 2,
+                conflicts: 0
             }
         );
         assert_eq!(st.seqs(&o).unwrap(), vec![1, 2, 3]);
+        // Seq 3 again with other content (a machine numbering anew): kept out, counted.
+        let c = sections(&o, 3, 13.0, 5.0, 11.0);
+        assert_eq!(
+            st.ingest(&[c]).unwrap(),
+            Ingested {
+                new: 0,
+                duplicate: 1,
+                conflicts: 1
+            }
+        );
         assert_eq!(st.rows("sections", &o).unwrap(), 4);
         let at = |c: f64, t: f64| {
             st.section_at("s", "r1", c, t)
