@@ -1,0 +1,173 @@
+//! What `cutmap live` publishes ([publish], docs/messages.md), read by a subscriber no one
+//! here wrote: Python's `eclipse-zenoh` and `json` (tests/py/mine_subscriber.py), over a
+//! real Zenoh session on loopback, while the twin drives the machine. Every message it got
+//! live, and every history answer, is a line of the machine's outbox, under the key the
+//! documentation gives; the numbers run from 1 without a gap; the last window's sections
+//! are the machine's `state.json`'s.
+
+mod common;
+
+use std::ffi::OsStr;
+use std::process::Command;
+use std::time::Duration;
+
+use common::*;
+use serde_json::Value;
+
+const SCANS: u64 = 4;
+
+#[test]
+fn a_python_subscriber_reads_what_the_machine_publishes_and_its_history() {
+    let (py, site) = python_with_zenoh();
+    let dir = scratch("publish-python");
+    let port = free_port();
+    let config = live_toml(
+        &dir,
+        port,
+        20,
+        "\n[publish]\nsite = \"north\"\nroadway = \"r1\"\nmachine = \"m1\"\n",
+    );
+    let state = dir.join("state");
+    let mut live = LiveProc::start(&[
+        OsStr::new("--twin"),
+        OsStr::new("--twin-scans"),
+        OsStr::new(&SCANS.to_string()),
+        OsStr::new("--twin-period"),
+        OsStr::new("2.0"),
+        OsStr::new("--state"),
+        state.as_os_str(),
+        OsStr::new("--config"),
+        config.as_os_str(),
+        OsStr::new("--exit-when-idle"),
+        OsStr::new("60"),
+    ]);
+    live.wait_for("history at", 1, Duration::from_secs(120));
+    let out = dir.join("received.json");
+    let job = dir.join("job.json");
+    std::fs::write(
+        &job,
+        serde_json::json!({
+            "endpoint": format!("tcp/127.0.0.1:{port}"),
+            "subscribe": "cutmap/v1/north/**",
+            "history": "cutmap/v1/north/r1/m1/history",
+            "scans": SCANS,
+            "timeout_s": 300,
+            "out": out,
+        })
+        .to_string(),
+    )
+    .unwrap();
+    let py_out = Command::new(&py)
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/py/mine_subscriber.py"
+        ))
+        .arg(&job)
+        .env("PYTHONPATH", &site)
+        .output()
+        .unwrap();
+    eprintln!(
+        "{}{}",
+        String::from_utf8_lossy(&py_out.stdout),
+        String::from_utf8_lossy(&py_out.stderr)
+    );
+    assert!(py_out.status.success(), "the Python subscriber failed");
+    stop(&mut live);
+
+    let got: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let outbox: Vec<Value> = std::fs::read_to_string(state.join("outbox.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let texts = |k: &str| -> Vec<(String, Value)> {
+        got[k]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| {
+                assert!(m.get("error").is_none(), "{k}: {m}");
+                (
+                    m["key"].as_str().unwrap().to_string(),
+                    serde_json::from_str(m["text"].as_str().unwrap()).unwrap(),
+                )
+            })
+            .collect()
+    };
+    // The outbox: numbered 1..=N, each a documented envelope.
+    for (i, m) in outbox.iter().enumerate() {
+        assert_eq!(m["seq"], i as u64 + 1);
+        assert_eq!(m["v"], 1);
+        assert_eq!(
+            (
+                m["site"].as_str(),
+                m["roadway"].as_str(),
+                m["machine"].as_str()
+            ),
+            (Some("north"), Some("r1"), Some("m1"))
+        );
+        assert!(
+            ["scan", "sections", "plan"].contains(&m["kind"].as_str().unwrap()),
+            "{m}"
+        );
+        assert!(m["time_unix_s"].as_f64().unwrap() > 1.7e9);
+    }
+    let scans: Vec<&Value> = outbox.iter().filter(|m| m["kind"] == "scan").collect();
+    assert_eq!(scans.len() as u64, SCANS);
+    assert!(
+        outbox.iter().any(|m| m["kind"] == "plan"),
+        "the twin's humps are planned"
+    );
+    // Live: each message is the outbox's line of its seq, under `…/<kind>`.
+    let live_msgs = texts("live");
+    assert!(live_msgs.len() >= 3, "{} live messages", live_msgs.len());
+    for (key, m) in &live_msgs {
+        let seq = m["seq"].as_u64().unwrap() as usize;
+        assert_eq!(m, &outbox[seq - 1]);
+        assert_eq!(
+            key,
+            &format!("cutmap/v1/north/r1/m1/{}", m["kind"].as_str().unwrap())
+        );
+    }
+    // History: all of it, after 3, the newest; under the history key.
+    let h0 = texts("since0");
+    assert_eq!(
+        h0.iter().map(|(_, m)| m.clone()).collect::<Vec<_>>(),
+        outbox
+    );
+    assert!(h0.iter().all(|(k, _)| k == "cutmap/v1/north/r1/m1/history"));
+    assert_eq!(
+        texts("since3")
+            .into_iter()
+            .map(|(_, m)| m)
+            .collect::<Vec<_>>(),
+        outbox[3..].to_vec()
+    );
+    assert_eq!(
+        texts("last")
+            .into_iter()
+            .map(|(_, m)| m)
+            .collect::<Vec<_>>(),
+        vec![outbox.last().unwrap().clone()]
+    );
+    let bad = got["bad"].as_array().unwrap();
+    assert!(
+        bad.len() == 1
+            && bad[0]["error"]
+                .as_str()
+                .is_some_and(|e| e.contains("since=\"abc\"")),
+        "{bad:?}"
+    );
+    // The last sections message is the machine's own last window.
+    let st = common::state(&state);
+    let last_sections = outbox
+        .iter()
+        .rev()
+        .find(|m| m["kind"] == "sections")
+        .unwrap();
+    assert_eq!(last_sections["body"]["sections"], st["window"]["sections"]);
+    assert_eq!(
+        last_sections["body"]["volume_m3"],
+        st["window"]["volume_m3"]
+    );
+}
