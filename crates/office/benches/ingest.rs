@@ -3,7 +3,8 @@
 //! 20 ms): machines' scan summaries and section updates of a 14 m window at 1 m sections,
 //! shaped as `cutmap live` sends them, into a database that grows as the bench runs.
 //! The floor of the mine-scale issue: 1,000 summaries a second (100 machines at 10 scans
-//! a second), each with its section update.
+//! a second), each with its section update. `CUTMAP_BENCH_DB=postgres://ROLE:PW@HOST/DB`
+//! measures a PostgreSQL server instead of an SQLite file.
 
 use cutmap_core::engine::{Extreme, SectionReport};
 use cutmap_messages::{Body, Envelope, Origin, ScanSummary, SectionsUpdate};
@@ -86,7 +87,10 @@ fn batch(machines: &[Origin], seq: &mut u64) -> Vec<Envelope> {
 #[divan::bench(sample_count = 20, sample_size = 5)]
 fn ingest_100_machines(b: divan::Bencher) {
     let dir = tempfile::tempdir().unwrap();
-    let mut store = Store::open(&dir.path().join("office.sqlite")).unwrap();
+    // CUTMAP_BENCH_DB=postgres://… measures a server (migrated beforehand).
+    let spec = std::env::var("CUTMAP_BENCH_DB")
+        .unwrap_or_else(|_| dir.path().join("office.sqlite").display().to_string());
+    let mut store = Store::open(&spec).unwrap();
     let machines: Vec<Origin> = (0..100)
         .map(|i| Origin::new("north", &format!("r{}", i % 20), &format!("m{i}")).unwrap())
         .collect();

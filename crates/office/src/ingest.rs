@@ -10,7 +10,6 @@
 //! answers from a later seq: the office logs what is lost and goes on from there.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
-use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -25,8 +24,8 @@ use crate::store::Store;
 /// How the office runs.
 #[derive(Clone, Debug)]
 pub struct OfficeOptions {
-    /// The database.
-    pub db: PathBuf,
+    /// The database: an SQLite file, or a `postgres://` connection string.
+    pub db: String,
     /// The site whose machines it keeps.
     pub site: String,
     /// Roadways it accepts (empty: any); a message for another is refused and logged.
@@ -176,7 +175,7 @@ pub fn run(
         })
         .wait()
         .map_err(|e| anyhow!("cannot subscribe to {key}: {e}"))?;
-    tracing::info!(target: "cutmap::office", "subscribed to {key}; database {}", opts.db.display());
+    tracing::info!(target: "cutmap::office", "subscribed to {key}; database {}", shown(&opts.db));
 
     // Catch-up on a thread of its own; at most one ask per machine queued or running.
     let (ask_tx, ask_rx) = mpsc::channel::<Ask>();
@@ -294,6 +293,11 @@ pub fn run(
         }
     }
     Ok(())
+}
+
+/// A database spec without its password.
+fn shown(db: &str) -> &str {
+    db.rsplit('@').next().unwrap_or(db)
 }
 
 /// Whether the office keeps this origin's messages.

@@ -1,7 +1,6 @@
 //! `cutmap-office`: keep a site's machines in one database, and ask it.
 #![forbid(unsafe_code)]
 
-use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -24,9 +23,10 @@ struct Cli {
 enum Cmd {
     /// Subscribe to every machine of a site and store what they publish.
     Serve {
-        /// The database (SQLite; created and migrated if needed).
+        /// The database: an SQLite file (created and migrated if needed), or a PostgreSQL
+        /// connection string `postgres://ROLE:PASSWORD@HOST/DB` (migrated beforehand).
         #[arg(long)]
-        db: PathBuf,
+        db: String,
         /// The site (the keys' `cutmap/v1/<site>/…`).
         #[arg(long)]
         site: String,
@@ -43,11 +43,17 @@ enum Cmd {
         #[arg(long, default_value_t = 2.0)]
         sweep_s: f64,
     },
+    /// Create or bring up to date the database's schema (PostgreSQL: as its owner).
+    Migrate {
+        /// The database.
+        #[arg(long)]
+        db: String,
+    },
     /// The section of a roadway at a chainage, as last reported at or before a time (JSON).
     Section {
         /// The database.
         #[arg(long)]
-        db: PathBuf,
+        db: String,
         /// The site.
         #[arg(long)]
         site: String,
@@ -65,7 +71,7 @@ enum Cmd {
     Status {
         /// The database.
         #[arg(long)]
-        db: PathBuf,
+        db: String,
     },
 }
 
@@ -138,13 +144,18 @@ fn main_() -> Result<()> {
             chainage,
             at,
         } => {
-            let store = Store::open(&db)?;
+            let mut store = Store::open(&db)?;
             let s = store.section_at(&site, &roadway, chainage, at.unwrap_or_else(unix_now))?;
             println!("{}", serde_json::to_string_pretty(&s)?);
             Ok(())
         }
+        Cmd::Migrate { db } => {
+            let v = Store::migrate(&db)?;
+            println!("schema at version {v}");
+            Ok(())
+        }
         Cmd::Status { db } => {
-            let store = Store::open(&db)?;
+            let mut store = Store::open(&db)?;
             for (o, (count, max)) in store.machines()? {
                 println!("{o}: {count} messages, last seq {max}");
             }

@@ -5,6 +5,8 @@
 //! in that machine's own `state.json`. A forged message (an unknown roadway, garbage) is
 //! refused and logged.
 
+mod pg;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -104,7 +106,7 @@ fn outbox_lines(m: &Machine) -> Vec<Envelope> {
         .collect()
 }
 
-fn office(dir: &Path, db: &Path, machines: &[Machine], n: usize) -> Proc {
+fn office(dir: &Path, db: &str, machines: &[Machine], n: usize) -> Proc {
     let connect: Vec<String> = machines
         .iter()
         .map(|m| format!("tcp/127.0.0.1:{}", m.port))
@@ -114,7 +116,7 @@ fn office(dir: &Path, db: &Path, machines: &[Machine], n: usize) -> Proc {
         &[
             "serve".into(),
             "--db".into(),
-            db.display().to_string(),
+            db.to_string(),
             "--site".into(),
             SITE.into(),
             "--roadways".into(),
@@ -131,8 +133,23 @@ fn office(dir: &Path, db: &Path, machines: &[Machine], n: usize) -> Proc {
 #[test]
 fn three_machines_one_office_killed_midway_nothing_lost_nothing_doubled() {
     let dir = scratch("site");
+    let db = dir.join("office.sqlite").display().to_string();
+    site(&dir, &db);
+}
+
+#[test]
+#[ignore = "needs a PostgreSQL server: .ci/run starts one (.ci/postgres.sh) and runs this with --ignored"]
+fn three_machines_into_postgresql_as_the_office_role() {
+    let dir = scratch("site-pg");
+    let roles = pg::fresh();
+    cutmap_office::store::Store::migrate(&roles.owner).unwrap();
+    pg::grant(&roles);
+    site(&dir, &roles.writer);
+}
+
+fn site(dir: &Path, db: &str) {
+    let dir = dir.to_path_buf();
     let live_exe = program("cutmap-live", "cutmap-live");
-    let db = dir.join("office.sqlite");
     let machines: Vec<Machine> = (0..3)
         .map(|i| Machine {
             origin: Origin::new(SITE, &format!("r{i}"), &format!("m{i}")).unwrap(),
@@ -140,7 +157,7 @@ fn three_machines_one_office_killed_midway_nothing_lost_nothing_doubled() {
             port: free_port(),
         })
         .collect();
-    let mut office_proc = office(&dir, &db, &machines, 1);
+    let mut office_proc = office(&dir, db, &machines, 1);
     let mut lives: Vec<Proc> = machines
         .iter()
         .enumerate()
@@ -181,8 +198,8 @@ fn three_machines_one_office_killed_midway_nothing_lost_nothing_doubled() {
     // keep it away for a while (what the machines put meanwhile goes nowhere), restart it.
     let deadline = Instant::now() + Duration::from_secs(300);
     loop {
-        let stored: u64 = Store::open(&db)
-            .and_then(|s| s.machines())
+        let stored: u64 = Store::open(db)
+            .and_then(|mut s| s.machines())
             .map(|m| m.values().map(|v| v.0).sum())
             .unwrap_or(0);
         if stored >= 6 {
@@ -200,7 +217,7 @@ fn three_machines_one_office_killed_midway_nothing_lost_nothing_doubled() {
     let killed_at = unix_now();
     std::thread::sleep(Duration::from_secs(4));
     let restarted_at = unix_now();
-    let mut office_proc = office(&dir, &db, &machines, 2);
+    let mut office_proc = office(&dir, db, &machines, 2);
 
     // A forged message for a roadway the office does not keep, and one that is no message.
     let s = zenoh::open({
@@ -237,8 +254,8 @@ fn three_machines_one_office_killed_midway_nothing_lost_nothing_doubled() {
         let all_in = done
             && machines.iter().all(|m| {
                 let want = outbox_lines(m).len() as u64;
-                Store::open(&db)
-                    .and_then(|s| s.seqs(&m.origin))
+                Store::open(db)
+                    .and_then(|mut s| s.seqs(&m.origin))
                     .is_ok_and(|seqs| seqs.len() as u64 == want)
             });
         if all_in {
@@ -259,7 +276,7 @@ fn three_machines_one_office_killed_midway_nothing_lost_nothing_doubled() {
     }
     drop(s);
 
-    let store = Store::open(&db).unwrap();
+    let mut store = Store::open(db).unwrap();
     let log = format!(
         "{}\n{}",
         std::fs::read_to_string(dir.join("office1.log")).unwrap(),
@@ -343,13 +360,8 @@ fn three_machines_one_office_killed_midway_nothing_lost_nothing_doubled() {
     );
     // The restarted office caught up what the machines sent while it was down: messages
     // made between the kill and the restart, stored after it.
-    let db = rusqlite::Connection::open(dir.join("office.sqlite")).unwrap();
-    let caught_up: i64 = db
-        .query_row(
-            "SELECT COUNT(*) FROM messages WHERE time_unix_s > ?1 AND time_unix_s < ?2 AND stored_unix_s > ?2",
-            [killed_at, restarted_at],
-            |r| r.get(0),
-        )
+    let caught_up = store
+        .count_made_stored_after((killed_at, restarted_at), restarted_at)
         .unwrap();
     assert!(
         caught_up > 0,

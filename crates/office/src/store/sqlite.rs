@@ -1,12 +1,6 @@
-//! The office's store: one SQLite database (WAL) holding every message of a site once.
-//!
-//! - `messages` is the ledger: one row per (site, roadway, machine, seq), so a message
-//!   delivered twice — a catch-up overlapping what came live, an office restarted in the
-//!   middle of a batch — is stored once (`INSERT OR IGNORE`, in one transaction per batch).
-//! - `scans`, `sections`, `plans` hold what the messages say, a row per scan, per section
-//!   window, per plan event; a section row is the machine's `SectionReport` as it sent it.
-//! - The schema carries its version (`PRAGMA user_version`); [`MIGRATIONS`] take any older
-//!   database to the current one at open, in order, each in its own transaction.
+//! The SQLite store (the default: one file, for one machine or a laptop), in WAL mode.
+//! The schema carries its version (`PRAGMA user_version`); [`MIGRATIONS`] take an older
+//! file to the current one at open, each in its own transaction.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -14,8 +8,9 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use rusqlite::{params, Connection, OptionalExtension};
 
-use cutmap_core::engine::SectionReport;
 use cutmap_messages::{Body, Envelope, Origin};
+
+use super::{fnv1a, unix_now, Ingested, StoredSection, MAX_SECTION_M};
 
 /// The schema, version by version: `MIGRATIONS[i]` takes version `i` to `i + 1`.
 pub const MIGRATIONS: &[&str] = &[
@@ -43,49 +38,21 @@ pub const MIGRATIONS: &[&str] = &[
         PRIMARY KEY (site, roadway, machine, seq)) WITHOUT ROWID;",
 ];
 
-/// A section window is at most this long: the chainage query looks this far back.
-pub const MAX_SECTION_M: f64 = 100.0;
-
-/// What one batch did.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Ingested {
-    /// Messages stored.
-    pub new: u64,
-    /// Messages already stored (delivered again).
-    pub duplicate: u64,
-    /// Of those, messages whose (origin, seq) is stored with other content: the machine
-    /// numbered anew (a lost outbox, another folder under its names). Kept out, and logged.
-    pub conflicts: u64,
-}
-
-/// A section as stored, with where it came from.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
-pub struct StoredSection {
-    /// The machine that reported it.
-    pub origin: Origin,
-    /// Its message.
-    pub seq: u64,
-    /// When the machine sent it, s since 1970.
-    pub time_unix_s: f64,
-    /// The section, as the machine reported it.
-    pub section: SectionReport,
-}
-
-/// The database.
-pub struct Store {
+/// An SQLite database.
+pub struct Sqlite {
     db: Connection,
 }
 
-impl Store {
+impl Sqlite {
     /// Opens (or creates) the database at `path` and migrates it to the current schema.
     /// A database of a newer schema than this program knows is refused.
-    pub fn open(path: &Path) -> Result<Store> {
+    pub fn open(path: &Path) -> Result<Sqlite> {
         let db = Connection::open(path)
             .with_context(|| format!("cannot open the database {}", path.display()))?;
         db.pragma_update(None, "journal_mode", "WAL")?;
         db.pragma_update(None, "synchronous", "NORMAL")?;
         db.busy_timeout(std::time::Duration::from_secs(10))?;
-        let mut store = Store { db };
+        let mut store = Sqlite { db };
         store
             .migrate()
             .with_context(|| format!("{}: cannot bring the schema up to date", path.display()))?;
@@ -246,9 +213,7 @@ impl Store {
 
     /// Rows of a kind's table (`scans`, `sections`, `plans`) of one machine.
     pub fn rows(&self, table: &str, o: &Origin) -> Result<u64> {
-        if !["scans", "sections", "plans"].contains(&table) {
-            bail!("no table {table:?}: expected scans, sections or plans");
-        }
+        // `table` is one of three names (checked by `Store::rows`).
         let n: i64 = self.db.query_row(
             &format!(
                 "SELECT COUNT(*) FROM {table} WHERE site = ?1 AND roadway = ?2 AND machine = ?3"
@@ -300,113 +265,14 @@ impl Store {
             section: serde_json::from_str(&report).context("a stored section")?,
         }))
     }
-}
 
-/// FNV-1a, 64 bits: a content check stable across Rust versions (std's hasher is not),
-/// over a message's canonical encoding. Not a defence against forgery (that is access
-/// control's), only a way to see that a number was given twice.
-fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3)
-    })
-}
-
-/// Seconds since 1970 now.
-pub fn unix_now() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs_f64())
-        .unwrap_or(0.0)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use cutmap_messages::{ScanSummary, SectionsUpdate};
-
-    fn sections(o: &Origin, seq: u64, t: f64, from: f64, area: f64) -> Envelope {
-        let s = |a: f64, b: f64| SectionReport {
-            chainage_from_m: a,
-            chainage_to_m: b,
-            design_area_m2: 12.0,
-            as_built_area_m2: Some(area),
-            ..Default::default()
-        };
-        Envelope::new(
-            o.clone(),
-            seq,
-            t,
-            Body::Sections(SectionsUpdate {
-                map_scan: seq,
-                from_m: from,
-                to_m: from + 2.0,
-                sections: vec![s(from, from + 1.0), s(from + 1.0, from + 2.0)],
-                ..Default::default()
-            }),
-        )
-    }
-
-    #[test]
-    fn a_message_twice_is_stored_once_and_the_latest_section_answers() {
-        let dir = tempfile::tempdir().unwrap();
-        let mut st = Store::open(&dir.path().join("o.sqlite")).unwrap();
-        assert_eq!(st.version().unwrap(), MIGRATIONS.len() as u32);
-        let o = Origin::new("s", "r1", "m1").unwrap();
-        let scan = Envelope::new(o.clone(), 1, 10.0, Body::Scan(ScanSummary::default()));
-        let a = sections(&o, 2, 11.0, 5.0, 12.5);
-        let b = sections(&o, 3, 12.0, 5.0, 12.2);
-        assert_eq!(
-            st.ingest(&[scan.clone(), a.clone()]).unwrap(),
-            Ingested {
-                new: 2,
-                duplicate: 0,
-                conflicts: 0
-            }
-        );
-        assert_eq!(
-            st.ingest(&[a.clone(), b, scan]).unwrap(),
-            Ingested {
-                new: 1,
-                duplicate: 2,
-                conflicts: 0
-            }
-        );
-        assert_eq!(st.seqs(&o).unwrap(), vec![1, 2, 3]);
-        // Seq 3 again with other content (a machine numbering anew): kept out, counted.
-        let c = sections(&o, 3, 13.0, 5.0, 11.0);
-        assert_eq!(
-            st.ingest(&[c]).unwrap(),
-            Ingested {
-                new: 0,
-                duplicate: 1,
-                conflicts: 1
-            }
-        );
-        assert_eq!(st.rows("sections", &o).unwrap(), 4);
-        let at = |c: f64, t: f64| {
-            st.section_at("s", "r1", c, t)
-                .unwrap()
-                .map(|s| (s.seq, s.section.as_built_area_m2))
-        };
-        assert_eq!(at(5.5, 11.5), Some((2, Some(12.5))));
-        assert_eq!(at(6.0, 99.0), Some((3, Some(12.2))));
-        assert_eq!(at(7.0, 99.0), None, "past the last window");
-        assert_eq!(at(5.5, 10.5), None, "before the first report");
-        // Reopened: the schema is not migrated again, and the rows are there.
-        drop(st);
-        let st = Store::open(&dir.path().join("o.sqlite")).unwrap();
-        assert_eq!(st.machines().unwrap()[&o], (3, 3));
-    }
-
-    #[test]
-    fn a_newer_schema_is_refused() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("o.sqlite");
-        Connection::open(&p)
-            .unwrap()
-            .pragma_update(None, "user_version", 99)
-            .unwrap();
-        let e = Store::open(&p).err().unwrap();
-        assert!(format!("{e:#}").contains("schema version 99"), "{e:#}");
+    /// Messages made in `made` and stored after `stored_after` (what a catch-up brought).
+    pub fn count_made_stored_after(&self, made: (f64, f64), stored_after: f64) -> Result<u64> {
+        let n: i64 = self.db.query_row(
+            "SELECT COUNT(*) FROM messages WHERE time_unix_s > ?1 AND time_unix_s < ?2 AND stored_unix_s > ?3",
+            params![made.0, made.1, stored_after],
+            |r| r.get(0),
+        )?;
+        Ok(n as u64)
     }
 }

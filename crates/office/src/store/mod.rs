@@ -1,0 +1,161 @@
+//! The office's store: every message of a site once, in one database.
+//!
+//! - `messages` is the ledger: one row per (site, roadway, machine, seq) with a hash of the
+//!   message, so a message delivered twice — a catch-up overlapping what came live, an
+//!   office restarted in the middle of a batch — is stored once, and a number given again
+//!   to other content is seen (a conflict).
+//! - `scans`, `sections`, `plans` hold what the messages say: a row per scan, per section
+//!   window, per plan event; a section row is the machine's `SectionReport` as it sent it.
+//! - A batch is one transaction: a kill in the middle stores all of it or none.
+//!
+//! Two databases, one schema: SQLite (a file: the default for one machine or a laptop)
+//! and PostgreSQL (a site's server, with roles: the owner migrates, the office writes,
+//! readers read; docs/scale.md).
+
+mod postgres;
+mod sqlite;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::Result;
+
+use cutmap_core::engine::SectionReport;
+use cutmap_messages::{Envelope, Origin};
+
+pub use postgres::Postgres;
+pub use sqlite::Sqlite;
+
+/// A section window is at most this long: the chainage query looks this far back.
+pub const MAX_SECTION_M: f64 = 100.0;
+
+/// What one batch did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Ingested {
+    /// Messages stored.
+    pub new: u64,
+    /// Messages already stored (delivered again).
+    pub duplicate: u64,
+    /// Of those, messages whose (origin, seq) is stored with other content: the machine
+    /// numbered anew (a lost outbox, another folder under its names). Kept out, and logged.
+    pub conflicts: u64,
+}
+
+/// A section as stored, with where it came from.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct StoredSection {
+    /// The machine that reported it.
+    pub origin: Origin,
+    /// Its message.
+    pub seq: u64,
+    /// When the machine sent it, s since 1970.
+    pub time_unix_s: f64,
+    /// The section, as the machine reported it.
+    pub section: SectionReport,
+}
+
+/// The database: `--db FILE` (SQLite) or `--db postgres://…` (PostgreSQL).
+pub enum Store {
+    /// A file.
+    Sqlite(Sqlite),
+    /// A server.
+    Postgres(Box<Postgres>),
+}
+
+macro_rules! each {
+    ($self:ident, $s:ident => $e:expr) => {
+        match $self {
+            Store::Sqlite($s) => $e,
+            Store::Postgres($s) => $e,
+        }
+    };
+}
+
+impl Store {
+    /// Opens `spec`: a `postgres://` or `postgresql://` connection string is a server
+    /// (whose schema must be current: [`Store::migrate`]), anything else an SQLite file
+    /// (created and migrated if needed).
+    pub fn open(spec: &str) -> Result<Store> {
+        if is_server(spec) {
+            Ok(Store::Postgres(Box::new(Postgres::open(spec)?)))
+        } else {
+            Ok(Store::Sqlite(Sqlite::open(Path::new(spec))?))
+        }
+    }
+
+    /// Brings the schema up to date (PostgreSQL: as a role that may create tables — the
+    /// database's owner; SQLite: at every open).
+    pub fn migrate(spec: &str) -> Result<u32> {
+        if is_server(spec) {
+            Postgres::migrate(spec)
+        } else {
+            Sqlite::open(Path::new(spec))?.version()
+        }
+    }
+
+    /// The schema's version.
+    pub fn version(&mut self) -> Result<u32> {
+        each!(self, s => s.version())
+    }
+
+    /// Stores a batch in one transaction: each message once, however often it came.
+    pub fn ingest(&mut self, batch: &[Envelope]) -> Result<Ingested> {
+        each!(self, s => s.ingest(batch))
+    }
+
+    /// Per machine: (messages stored, highest seq).
+    pub fn machines(&mut self) -> Result<BTreeMap<Origin, (u64, u64)>> {
+        each!(self, s => s.machines())
+    }
+
+    /// The seqs stored of one machine, in order.
+    pub fn seqs(&mut self, o: &Origin) -> Result<Vec<u64>> {
+        each!(self, s => s.seqs(o))
+    }
+
+    /// Rows of a kind's table (`scans`, `sections`, `plans`) of one machine.
+    pub fn rows(&mut self, table: &str, o: &Origin) -> Result<u64> {
+        if !["scans", "sections", "plans"].contains(&table) {
+            anyhow::bail!("no table {table:?}: expected scans, sections or plans");
+        }
+        each!(self, s => s.rows(table, o))
+    }
+
+    /// The section of `roadway` holding `chainage_m`, as last reported at or before
+    /// `at_unix_s` (by any machine of the roadway).
+    pub fn section_at(
+        &mut self,
+        site: &str,
+        roadway: &str,
+        chainage_m: f64,
+        at_unix_s: f64,
+    ) -> Result<Option<StoredSection>> {
+        each!(self, s => s.section_at(site, roadway, chainage_m, at_unix_s))
+    }
+
+    /// Messages made in `made` and stored after `stored_after` (what a catch-up brought).
+    pub fn count_made_stored_after(&mut self, made: (f64, f64), stored_after: f64) -> Result<u64> {
+        each!(self, s => s.count_made_stored_after(made, stored_after))
+    }
+}
+
+fn is_server(spec: &str) -> bool {
+    spec.starts_with("postgres://") || spec.starts_with("postgresql://")
+}
+
+/// FNV-1a, 64 bits: a content check stable across Rust versions (std's hasher is not),
+/// over a message's canonical encoding. Not a defence against forgery (that is access
+/// control's), only a way to see that a number was given twice.
+pub(crate) fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+/// Seconds since 1970 now.
+pub fn unix_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}

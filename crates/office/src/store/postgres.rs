@@ -1,0 +1,323 @@
+//! The PostgreSQL store: a site's server, the same tables as the SQLite file.
+//!
+//! Roles, least privilege: the database's owner runs [`Postgres::migrate`]
+//! (`cutmap-office migrate`), which creates the tables; the office's ingest role needs
+//! only `SELECT, INSERT` on them, a reader only `SELECT` (docs/scale.md has the `GRANT`s).
+//! [`Postgres::open`] does not migrate: a role that may only write finds the schema
+//! current, or is told to have it migrated.
+//!
+//! The version is in `cutmap_schema`; [`MIGRATIONS`] take version `i` to `i + 1`, each
+//! in its own transaction, holding an advisory lock so two offices starting at once do not
+//! both migrate.
+
+use std::collections::BTreeMap;
+
+use anyhow::{bail, Context, Result};
+use postgres::{Client, NoTls};
+
+use cutmap_messages::{Body, Envelope, Origin};
+
+use super::{fnv1a, unix_now, Ingested, StoredSection, MAX_SECTION_M};
+
+/// The schema, version by version (the SQLite store's, in PostgreSQL's types).
+pub const MIGRATIONS: &[&str] = &[
+    // 1: the ledger and the three kinds.
+    "CREATE TABLE messages (
+        site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL, seq BIGINT NOT NULL,
+        kind TEXT NOT NULL, time_unix_s DOUBLE PRECISION NOT NULL,
+        stored_unix_s DOUBLE PRECISION NOT NULL, hash BIGINT NOT NULL,
+        PRIMARY KEY (site, roadway, machine, seq));
+     CREATE TABLE scans (
+        site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL, seq BIGINT NOT NULL,
+        time_unix_s DOUBLE PRECISION NOT NULL, map_scan BIGINT, stamp_ns BIGINT NOT NULL,
+        outcome TEXT NOT NULL, points BIGINT NOT NULL, chainage_m DOUBLE PRECISION,
+        summary TEXT NOT NULL,
+        PRIMARY KEY (site, roadway, machine, seq));
+     CREATE TABLE sections (
+        site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL, seq BIGINT NOT NULL,
+        idx INTEGER NOT NULL, time_unix_s DOUBLE PRECISION NOT NULL,
+        from_m DOUBLE PRECISION NOT NULL, to_m DOUBLE PRECISION NOT NULL, report TEXT NOT NULL,
+        PRIMARY KEY (site, roadway, machine, seq, idx));
+     CREATE INDEX sections_at ON sections (site, roadway, from_m, time_unix_s);
+     CREATE TABLE plans (
+        site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL, seq BIGINT NOT NULL,
+        time_unix_s DOUBLE PRECISION NOT NULL, plan_id BIGINT NOT NULL, phase TEXT NOT NULL,
+        setpoints BIGINT NOT NULL, event TEXT NOT NULL,
+        PRIMARY KEY (site, roadway, machine, seq));",
+];
+
+/// A connection to the server.
+pub struct Postgres {
+    db: Client,
+}
+
+fn connect(url: &str) -> Result<Client> {
+    // Credentials are in the connection string (or PGPASSFILE's file): the error names the
+    // server, never the password.
+    Client::connect(url, NoTls).with_context(|| {
+        let shown = url.split('@').next_back().unwrap_or(url);
+        format!("cannot connect to the PostgreSQL server {shown}")
+    })
+}
+
+fn version(db: &mut Client) -> Result<u32> {
+    let exists: bool = db
+        .query_one("SELECT to_regclass('cutmap_schema') IS NOT NULL", &[])?
+        .get(0);
+    if !exists {
+        return Ok(0);
+    }
+    let v: i32 = db
+        .query_one("SELECT version FROM cutmap_schema", &[])?
+        .get(0);
+    Ok(v as u32)
+}
+
+impl Postgres {
+    /// Connects; the schema must be current.
+    pub fn open(url: &str) -> Result<Postgres> {
+        let mut db = connect(url)?;
+        let v = version(&mut db)?;
+        if v as usize != MIGRATIONS.len() {
+            bail!(
+                "the database's schema is at version {v}, this program's at {}: run `cutmap-office migrate --db …` as the database's owner",
+                MIGRATIONS.len()
+            );
+        }
+        Ok(Postgres { db })
+    }
+
+    /// Brings the schema up to date (as a role that may create tables). Returns the
+    /// version.
+    pub fn migrate(url: &str) -> Result<u32> {
+        let mut db = connect(url)?;
+        // Current already: nothing to create (so a role that may not create is fine).
+        if version(&mut db)? as usize == MIGRATIONS.len() {
+            return Ok(MIGRATIONS.len() as u32);
+        }
+        let mut tx = db.transaction()?;
+        // One migrating office at a time.
+        tx.execute("SELECT pg_advisory_xact_lock(7447001)", &[])?;
+        tx.batch_execute("CREATE TABLE IF NOT EXISTS cutmap_schema (version INTEGER NOT NULL)")?;
+        if tx
+            .query_opt("SELECT version FROM cutmap_schema", &[])?
+            .is_none()
+        {
+            tx.execute("INSERT INTO cutmap_schema VALUES (0)", &[])?;
+        }
+        let v: i32 = tx
+            .query_one("SELECT version FROM cutmap_schema", &[])?
+            .get(0);
+        if v as usize > MIGRATIONS.len() {
+            bail!(
+                "schema version {v}, and this program knows versions up to {}: use a newer cutmap-office",
+                MIGRATIONS.len()
+            );
+        }
+        for (i, sql) in MIGRATIONS.iter().enumerate().skip(v as usize) {
+            tx.batch_execute(sql)
+                .with_context(|| format!("migration to version {}", i + 1))?;
+            tx.execute(
+                "UPDATE cutmap_schema SET version = $1",
+                &[&((i + 1) as i32)],
+            )?;
+            tracing::info!(target: "cutmap::office", "schema migrated to version {}", i + 1);
+        }
+        tx.commit()?;
+        Ok(MIGRATIONS.len() as u32)
+    }
+
+    /// The schema's version.
+    pub fn version(&mut self) -> Result<u32> {
+        version(&mut self.db)
+    }
+
+    /// Stores a batch in one transaction: each message once, however often it came.
+    pub fn ingest(&mut self, batch: &[Envelope]) -> Result<Ingested> {
+        let now = unix_now();
+        let mut tx = self.db.transaction()?;
+        let ledger = tx.prepare(
+            "INSERT INTO messages VALUES ($1, $2, $3, $4, $5, $6, $7, $8) ON CONFLICT DO NOTHING",
+        )?;
+        let stored_hash = tx.prepare(
+            "SELECT hash FROM messages WHERE site = $1 AND roadway = $2 AND machine = $3 AND seq = $4",
+        )?;
+        let scan =
+            tx.prepare("INSERT INTO scans VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)")?;
+        let section =
+            tx.prepare("INSERT INTO sections VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9)")?;
+        let plan = tx.prepare("INSERT INTO plans VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9)")?;
+        let mut n = Ingested::default();
+        for e in batch {
+            let o = &e.origin;
+            // Envelope::decode keeps seq within i64.
+            let seq = e.seq as i64;
+            let hash = fnv1a(&e.encode()) as i64;
+            let fresh = tx.execute(
+                &ledger,
+                &[
+                    &o.site,
+                    &o.roadway,
+                    &o.machine,
+                    &seq,
+                    &e.body.kind(),
+                    &e.time_unix_s,
+                    &now,
+                    &hash,
+                ],
+            )? == 1;
+            if !fresh {
+                n.duplicate += 1;
+                let was: i64 = tx
+                    .query_one(&stored_hash, &[&o.site, &o.roadway, &o.machine, &seq])?
+                    .get(0);
+                if was != hash {
+                    n.conflicts += 1;
+                    tracing::error!(target: "cutmap::office", "{o}: seq {seq} came again with other content: the machine numbers its messages anew (its outbox was lost or replaced, or another state folder publishes under its names); the first one is kept");
+                }
+                continue;
+            }
+            n.new += 1;
+            match &e.body {
+                Body::Scan(s) => {
+                    tx.execute(
+                        &scan,
+                        &[
+                            &o.site,
+                            &o.roadway,
+                            &o.machine,
+                            &seq,
+                            &e.time_unix_s,
+                            &s.map_scan.map(|v| v as i64),
+                            &s.stamp_ns,
+                            &s.outcome,
+                            &(s.points as i64),
+                            &s.chainage_m,
+                            &serde_json::to_string(s)?,
+                        ],
+                    )?;
+                }
+                Body::Sections(u) => {
+                    for (i, r) in u.sections.iter().enumerate() {
+                        tx.execute(
+                            &section,
+                            &[
+                                &o.site,
+                                &o.roadway,
+                                &o.machine,
+                                &seq,
+                                &(i as i32),
+                                &e.time_unix_s,
+                                &r.chainage_from_m,
+                                &r.chainage_to_m,
+                                &serde_json::to_string(r)?,
+                            ],
+                        )?;
+                    }
+                }
+                Body::Plan(p) => {
+                    tx.execute(
+                        &plan,
+                        &[
+                            &o.site,
+                            &o.roadway,
+                            &o.machine,
+                            &seq,
+                            &e.time_unix_s,
+                            &(p.plan_id as i64),
+                            &p.phase,
+                            &(p.setpoints.len() as i64),
+                            &serde_json::to_string(p)?,
+                        ],
+                    )?;
+                }
+            }
+        }
+        tx.commit()?;
+        Ok(n)
+    }
+
+    /// Per machine: (messages stored, highest seq).
+    pub fn machines(&mut self) -> Result<BTreeMap<Origin, (u64, u64)>> {
+        let rows = self.db.query(
+            "SELECT site, roadway, machine, COUNT(*), MAX(seq) FROM messages GROUP BY site, roadway, machine",
+            &[],
+        )?;
+        Ok(rows
+            .iter()
+            .map(|r| {
+                (
+                    Origin {
+                        site: r.get(0),
+                        roadway: r.get(1),
+                        machine: r.get(2),
+                    },
+                    (r.get::<_, i64>(3) as u64, r.get::<_, i64>(4) as u64),
+                )
+            })
+            .collect())
+    }
+
+    /// The seqs stored of one machine, in order.
+    pub fn seqs(&mut self, o: &Origin) -> Result<Vec<u64>> {
+        let rows = self.db.query(
+            "SELECT seq FROM messages WHERE site = $1 AND roadway = $2 AND machine = $3 ORDER BY seq",
+            &[&o.site, &o.roadway, &o.machine],
+        )?;
+        Ok(rows.iter().map(|r| r.get::<_, i64>(0) as u64).collect())
+    }
+
+    /// Rows of a kind's table of one machine (`table` checked by `Store::rows`).
+    pub fn rows(&mut self, table: &str, o: &Origin) -> Result<u64> {
+        let n: i64 = self
+            .db
+            .query_one(
+                &format!("SELECT COUNT(*) FROM {table} WHERE site = $1 AND roadway = $2 AND machine = $3"),
+                &[&o.site, &o.roadway, &o.machine],
+            )?
+            .get(0);
+        Ok(n as u64)
+    }
+
+    /// The section of `roadway` holding `chainage_m`, as last reported at or before
+    /// `at_unix_s`.
+    pub fn section_at(
+        &mut self,
+        site: &str,
+        roadway: &str,
+        chainage_m: f64,
+        at_unix_s: f64,
+    ) -> Result<Option<StoredSection>> {
+        let row = self.db.query_opt(
+            "SELECT machine, seq, time_unix_s, report FROM sections
+             WHERE site = $1 AND roadway = $2 AND from_m > $3::float8 - $5::float8
+               AND from_m <= $3::float8 AND to_m > $3::float8 AND time_unix_s <= $4::float8
+             ORDER BY time_unix_s DESC, seq DESC LIMIT 1",
+            &[&site, &roadway, &chainage_m, &at_unix_s, &MAX_SECTION_M],
+        )?;
+        let Some(r) = row else { return Ok(None) };
+        let report: String = r.get(3);
+        Ok(Some(StoredSection {
+            origin: Origin {
+                site: site.into(),
+                roadway: roadway.into(),
+                machine: r.get(0),
+            },
+            seq: r.get::<_, i64>(1) as u64,
+            time_unix_s: r.get(2),
+            section: serde_json::from_str(&report).context("a stored section")?,
+        }))
+    }
+
+    /// Messages made in `made` and stored after `stored_after`.
+    pub fn count_made_stored_after(&mut self, made: (f64, f64), stored_after: f64) -> Result<u64> {
+        let n: i64 = self
+            .db
+            .query_one(
+                "SELECT COUNT(*) FROM messages WHERE time_unix_s > $1 AND time_unix_s < $2 AND stored_unix_s > $3",
+                &[&made.0, &made.1, &stored_after],
+            )?
+            .get(0);
+        Ok(n as u64)
+    }
+}

@@ -1,0 +1,116 @@
+//! One contract, two databases: a message delivered twice is stored once, a number given
+//! again to other content is a conflict, the latest section at or before a time answers,
+//! the schema is migrated once. On an SQLite file always; on a PostgreSQL server when
+//! `.ci/run` starts one (`.ci/postgres.sh`), with the roles of docs/scale.md: the owner
+//! migrates, the office's role writes, a reader can read and cannot write.
+
+mod pg;
+
+use cutmap_core::engine::SectionReport;
+use cutmap_messages::{Body, Envelope, Origin, ScanSummary, SectionsUpdate};
+use cutmap_office::store::{Ingested, Store};
+
+fn sections(o: &Origin, seq: u64, t: f64, from: f64, area: f64) -> Envelope {
+    let s = |a: f64, b: f64| SectionReport {
+        chainage_from_m: a,
+        chainage_to_m: b,
+        design_area_m2: 12.0,
+        as_built_area_m2: Some(area),
+        ..Default::default()
+    };
+    Envelope::new(
+        o.clone(),
+        seq,
+        t,
+        Body::Sections(SectionsUpdate {
+            map_scan: seq,
+            from_m: from,
+            to_m: from + 2.0,
+            sections: vec![s(from, from + 1.0), s(from + 1.0, from + 2.0)],
+            ..Default::default()
+        }),
+    )
+}
+
+fn ingested(new: u64, duplicate: u64, conflicts: u64) -> Ingested {
+    Ingested {
+        new,
+        duplicate,
+        conflicts,
+    }
+}
+
+/// The contract, on a store opened (and migrated) from `spec`.
+fn contract(spec: &str) {
+    let mut st = Store::open(spec).unwrap();
+    assert_eq!(st.version().unwrap(), 1);
+    let o = Origin::new("s", "r1", "m1").unwrap();
+    let scan = Envelope::new(o.clone(), 1, 10.0, Body::Scan(ScanSummary::default()));
+    let a = sections(&o, 2, 11.0, 5.0, 12.5);
+    let b = sections(&o, 3, 12.0, 5.0, 12.2);
+    assert_eq!(
+        st.ingest(&[scan.clone(), a.clone()]).unwrap(),
+        ingested(2, 0, 0)
+    );
+    assert_eq!(st.ingest(&[a.clone(), b, scan]).unwrap(), ingested(1, 2, 0));
+    assert_eq!(st.seqs(&o).unwrap(), vec![1, 2, 3]);
+    // Seq 3 again with other content (a machine numbering anew): kept out, counted.
+    let c = sections(&o, 3, 13.0, 5.0, 11.0);
+    assert_eq!(st.ingest(&[c]).unwrap(), ingested(0, 1, 1));
+    assert_eq!(st.rows("sections", &o).unwrap(), 4);
+    assert_eq!(st.rows("scans", &o).unwrap(), 1);
+    assert!(st.rows("messages; DROP TABLE scans", &o).is_err());
+    let mut at = |c: f64, t: f64| {
+        st.section_at("s", "r1", c, t)
+            .unwrap()
+            .map(|s| (s.seq, s.section.as_built_area_m2))
+    };
+    assert_eq!(at(5.5, 11.5), Some((2, Some(12.5))));
+    assert_eq!(at(6.0, 99.0), Some((3, Some(12.2))));
+    assert_eq!(at(7.0, 99.0), None, "past the last window");
+    assert_eq!(at(5.5, 10.5), None, "before the first report");
+    // Reopened: the schema is not migrated again, and the rows are there.
+    drop(st);
+    assert_eq!(Store::migrate(spec).unwrap(), 1);
+    let mut st = Store::open(spec).unwrap();
+    assert_eq!(st.machines().unwrap()[&o], (3, 3));
+}
+
+#[test]
+fn the_contract_on_an_sqlite_file() {
+    let dir = tempfile::tempdir().unwrap();
+    contract(dir.path().join("o.sqlite").to_str().unwrap());
+    // A file of a newer schema than this program knows is refused.
+    let p = dir.path().join("new.sqlite");
+    rusqlite::Connection::open(&p)
+        .unwrap()
+        .pragma_update(None, "user_version", 99)
+        .unwrap();
+    let e = Store::open(p.to_str().unwrap()).err().unwrap();
+    assert!(format!("{e:#}").contains("schema version 99"), "{e:#}");
+}
+
+#[test]
+#[ignore = "needs a PostgreSQL server: .ci/run starts one (.ci/postgres.sh) and runs this with --ignored"]
+fn the_contract_on_a_postgresql_server_with_least_privilege_roles() {
+    let roles = pg::fresh();
+    // The writer cannot migrate an empty database, and is told who can.
+    let e = Store::open(&roles.writer).err().unwrap();
+    assert!(format!("{e:#}").contains("cutmap-office migrate"), "{e:#}");
+    assert!(
+        Store::migrate(&roles.writer).is_err(),
+        "the writer may not create tables"
+    );
+    Store::migrate(&roles.owner).unwrap();
+    pg::grant(&roles);
+    contract(&roles.writer);
+    // The reader reads, and cannot write.
+    let mut r = Store::open(&roles.reader).unwrap();
+    assert!(r.section_at("s", "r1", 5.5, 99.0).unwrap().is_some());
+    let o = Origin::new("s", "r1", "m1").unwrap();
+    let e = r
+        .ingest(&[Envelope::new(o, 9, 1.0, Body::Scan(ScanSummary::default()))])
+        .err()
+        .unwrap();
+    assert!(format!("{e:#}").contains("permission denied"), "{e:#}");
+}
