@@ -53,8 +53,11 @@ pub fn sections(map_scan: u64, w: &Window) -> SectionsUpdate {
     }
 }
 
-/// A plan as the message set's event.
+/// A plan as the message set's event. The setpoints go with the approval only (the record
+/// of what was released to the controller): a plan is re-made after most scans, and its
+/// setpoints are some 50 kB.
 pub fn plan_event(p: &PlanState) -> PlanEvent {
+    let with_setpoints = p.phase == crate::state::Phase::Approved;
     PlanEvent {
         plan_id: p.plan_id,
         current_at_scan: p.current_at_scan,
@@ -66,9 +69,11 @@ pub fn plan_event(p: &PlanState) -> PlanEvent {
         total_time_s: p.total_time_s,
         min_clearance_m: p.min_clearance_m,
         acknowledged: p.acknowledged,
+        commands: p.setpoints.len(),
         setpoints: p
             .setpoints
             .iter()
+            .filter(|_| with_setpoints)
             .map(|s| PlanSetpoint {
                 index: s.index,
                 station: s.station,

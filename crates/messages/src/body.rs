@@ -101,7 +101,10 @@ pub struct PlanEvent {
     pub min_clearance_m: Option<f64>,
     /// Setpoints the controller acknowledged so far.
     pub acknowledged: usize,
-    /// Every setpoint, in order.
+    /// Setpoints in the plan.
+    pub commands: usize,
+    /// Every setpoint, in order — in the `approved` event only (the record of what was
+    /// released to the controller); empty in the others.
     pub setpoints: Vec<PlanSetpoint>,
 }
 

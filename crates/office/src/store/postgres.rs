@@ -226,7 +226,7 @@ impl Postgres {
                             &e.time_unix_s,
                             &(p.plan_id as i64),
                             &p.phase,
-                            &(p.setpoints.len() as i64),
+                            &(p.commands as i64),
                             &serde_json::to_string(p)?,
                         ],
                     )?;
