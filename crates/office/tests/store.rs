@@ -91,6 +91,33 @@ fn the_contract_on_an_sqlite_file() {
 }
 
 #[test]
+fn processes_opening_a_new_file_at_once_migrate_it_once() {
+    // The three-machine test once polled the file while the office created it: both
+    // migrated, and the office failed on "table messages already exists".
+    let dir = tempfile::tempdir().unwrap();
+    for round in 0..40 {
+        let p = dir
+            .path()
+            .join(format!("o{round}.sqlite"))
+            .display()
+            .to_string();
+        let start = std::sync::Arc::new(std::sync::Barrier::new(8));
+        let opens: Vec<_> = (0..8)
+            .map(|_| {
+                let (p, start) = (p.clone(), start.clone());
+                std::thread::spawn(move || {
+                    start.wait();
+                    Store::open(&p).map(|mut s| s.version().unwrap())
+                })
+            })
+            .collect();
+        for o in opens {
+            assert_eq!(o.join().unwrap().unwrap(), 1, "round {round}");
+        }
+    }
+}
+
+#[test]
 #[ignore = "needs a PostgreSQL server: .ci/run starts one (.ci/postgres.sh) and runs this with --ignored"]
 fn the_contract_on_a_postgresql_server_with_least_privilege_roles() {
     let roles = pg::fresh();

@@ -67,7 +67,14 @@ impl Sqlite {
     }
 
     fn migrate(&mut self) -> Result<()> {
-        let v = self.version()? as usize;
+        // The version is read inside a write transaction (IMMEDIATE takes the file's write
+        // lock first): two processes opening a new file at once migrate it once — the
+        // second waits, then finds it current.
+        let tx = self
+            .db
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
+        let v: u32 = tx.pragma_query_value(None, "user_version", |r| r.get(0))?;
+        let v = v as usize;
         if v > MIGRATIONS.len() {
             bail!(
                 "schema version {v}, and this program knows versions up to {}: use a newer cutmap-office",
@@ -75,13 +82,12 @@ impl Sqlite {
             );
         }
         for (i, sql) in MIGRATIONS.iter().enumerate().skip(v) {
-            let tx = self.db.transaction()?;
             tx.execute_batch(sql)
                 .with_context(|| format!("migration to version {}", i + 1))?;
             tx.pragma_update(None, "user_version", (i + 1) as u32)?;
-            tx.commit()?;
             tracing::info!(target: "cutmap::office", "schema migrated to version {}", i + 1);
         }
+        tx.commit()?;
         Ok(())
     }
 
