@@ -38,6 +38,25 @@ pub const MIGRATIONS: &[&str] = &[
         PRIMARY KEY (site, roadway, machine, seq)) WITHOUT ROWID;",
 ];
 
+/// Switches the file to WAL. Two processes opening a new file at once contend for the
+/// switch, and SQLite answers the loser "database is locked" at once instead of calling
+/// the busy handler (it would deadlock on the lock upgrade): so the switch is retried, for
+/// up to the same 10 s the busy timeout allows a write.
+fn wal(db: &Connection) -> Result<()> {
+    let give_up = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    loop {
+        match db.pragma_update(None, "journal_mode", "WAL") {
+            Err(rusqlite::Error::SqliteFailure(e, _))
+                if e.code == rusqlite::ErrorCode::DatabaseBusy
+                    && std::time::Instant::now() < give_up =>
+            {
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+            r => return Ok(r?),
+        }
+    }
+}
+
 /// An SQLite database.
 pub struct Sqlite {
     db: Connection,
@@ -49,9 +68,9 @@ impl Sqlite {
     pub fn open(path: &Path) -> Result<Sqlite> {
         let db = Connection::open(path)
             .with_context(|| format!("cannot open the database {}", path.display()))?;
-        db.pragma_update(None, "journal_mode", "WAL")?;
-        db.pragma_update(None, "synchronous", "NORMAL")?;
         db.busy_timeout(std::time::Duration::from_secs(10))?;
+        wal(&db).with_context(|| format!("{}: cannot switch to WAL", path.display()))?;
+        db.pragma_update(None, "synchronous", "NORMAL")?;
         let mut store = Sqlite { db };
         store
             .migrate()
