@@ -41,7 +41,7 @@ pub struct Outbox {
     bytes: u64,
     rotate_bytes: u64,
     last_seq: u64,
-    sink: Option<Sink>,
+    sinks: Vec<Sink>,
     head: Arc<Mutex<Head>>,
 }
 
@@ -105,14 +105,14 @@ impl Outbox {
             bytes: whole as u64,
             rotate_bytes: s.outbox_rotate_bytes,
             last_seq: head.seq,
-            sink: None,
+            sinks: Vec::new(),
             head: Arc::new(Mutex::new(head)),
         })
     }
 
-    /// Sends every message from now on to `sink` too.
-    pub fn set_sink(&mut self, sink: Sink) {
-        self.sink = Some(sink);
+    /// Sends every message from now on to `sink` too (beside any sink added before).
+    pub fn add_sink(&mut self, sink: Sink) {
+        self.sinks.push(sink);
     }
 
     /// The origin of its messages.
@@ -162,7 +162,7 @@ impl Outbox {
             h.seq = e.seq;
             h.line.clone_from(&line);
         }
-        if let Some(sink) = &self.sink {
+        for sink in &self.sinks {
             sink(&e.key(), &line);
         }
         Some(e)
@@ -290,6 +290,7 @@ mod tests {
         PublishSettings {
             origin: Origin::new("north", "r1", machine).unwrap(),
             outbox_rotate_bytes: rotate,
+            mqtt: None,
         }
     }
 
@@ -368,7 +369,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let mut o = Outbox::open(dir.path(), &settings("m", 1 << 20)).unwrap();
         let (tx, rx) = std::sync::mpsc::channel();
-        o.set_sink(Box::new(move |k, b| {
+        o.add_sink(Box::new(move |k, b| {
             tx.send((k.to_string(), b.to_vec())).unwrap()
         }));
         let e = o.push(scan(1)).unwrap();

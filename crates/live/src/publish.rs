@@ -110,7 +110,7 @@ pub struct Publishing {
 /// from the state folder `dir`.
 pub fn attach(session: &zenoh::Session, outbox: &mut Outbox, dir: PathBuf) -> Result<Publishing> {
     let s = session.clone();
-    outbox.set_sink(Box::new(move |key, bytes| {
+    outbox.add_sink(Box::new(move |key, bytes| {
         if let Err(e) = s.put(key, bytes.to_vec()).wait() {
             tracing::warn!(target: "cutmap::publish", "cannot put {key}: {e}");
         }
