@@ -30,6 +30,19 @@
 //! enabled = true                     # re-plan the re-cut after every scan
 //! behind_m = 2.0                     # the region around the machine that is reported
 //! ahead_m = 12.0                     # and planned
+//!
+//! [publish]                          # the message set (docs/messages.md); absent = none
+//! site = "north"
+//! roadway = "r1"
+//! machine = "m1"
+//! outbox_rotate_mb = 64
+//!
+//! [publish.mqtt]                     # the same messages to a broker too; absent = none
+//! broker = "10.0.0.5:1883"
+//! username = "m1"                    # the broker's password file and ACL decide
+//! password_file = "mqtt.pw"          # relative to this file; the password on line 1
+//! qos = 1
+//! queue = 1000                       # messages held while the broker is away
 //! ```
 
 use std::path::Path;
@@ -62,6 +75,31 @@ struct RawPublish {
     machine: String,
     #[serde(default = "default_outbox_mb")]
     outbox_rotate_mb: f64,
+    mqtt: Option<RawMqtt>,
+}
+
+#[derive(Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+struct RawMqtt {
+    broker: String,
+    #[serde(default)]
+    client_id: String,
+    #[serde(default)]
+    username: String,
+    #[serde(default)]
+    password_file: String,
+    #[serde(default = "default_qos")]
+    qos: u8,
+    #[serde(default = "default_mqtt_queue")]
+    queue: usize,
+}
+
+fn default_qos() -> u8 {
+    1
+}
+
+fn default_mqtt_queue() -> usize {
+    1000
 }
 
 fn default_outbox_mb() -> f64 {
@@ -251,6 +289,40 @@ pub struct PublishSettings {
     pub origin: cutmap_messages::Origin,
     /// The outbox file is set aside (one older file kept) past this size, bytes.
     pub outbox_rotate_bytes: u64,
+    /// The same messages to an MQTT broker too (`[publish.mqtt]`).
+    pub mqtt: Option<MqttSettings>,
+}
+
+/// An MQTT broker that gets every message too, as plain JSON under the message's key as
+/// topic (docs/messages.md), for the mine's telemetry systems.
+#[derive(Clone, PartialEq)]
+pub struct MqttSettings {
+    /// The broker's host.
+    pub host: String,
+    /// Its port.
+    pub port: u16,
+    /// The MQTT client id (by default `cutmap-<site>-<roadway>-<machine>`).
+    pub client_id: String,
+    /// User name and password (read from `password_file`), or none.
+    pub credentials: Option<(String, String)>,
+    /// 0, 1 or 2.
+    pub qos: u8,
+    /// Messages held while the broker is away; past it the newest are dropped and counted.
+    pub queue: usize,
+}
+
+impl std::fmt::Debug for MqttSettings {
+    // The password stays out of logs.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MqttSettings")
+            .field("host", &self.host)
+            .field("port", &self.port)
+            .field("client_id", &self.client_id)
+            .field("user", &self.credentials.as_ref().map(|c| &c.0))
+            .field("qos", &self.qos)
+            .field("queue", &self.queue)
+            .finish()
+    }
 }
 
 /// The whole `live.toml`.
@@ -292,6 +364,89 @@ impl LiveConfig {
         };
         check(raw, Some(dir), &|field, msg| f.invalid(field, msg))
     }
+}
+
+/// Checks `[publish.mqtt]`; the password file is read here, so a missing one stops the
+/// process at start.
+fn mqtt(
+    m: RawMqtt,
+    origin: &cutmap_messages::Origin,
+    dir: Option<&Path>,
+    bad: &dyn Fn(&str, String) -> ConfigError,
+) -> Result<MqttSettings, ConfigError> {
+    let (host, port) = match m
+        .broker
+        .rsplit_once(':')
+        .map(|(h, p)| (h, p.parse::<u16>()))
+    {
+        Some((h, Ok(p))) if !h.is_empty() && p > 0 => (h.to_string(), p),
+        _ => {
+            return Err(bad(
+                "publish.mqtt.broker",
+                format!(
+                    "broker = {:?}: expected host:port, such as \"127.0.0.1:1883\"",
+                    m.broker
+                ),
+            ))
+        }
+    };
+    if m.qos > 2 {
+        return Err(bad(
+            "publish.mqtt.qos",
+            format!("qos = {}: expected 0, 1 or 2", m.qos),
+        ));
+    }
+    if !(1..=1_000_000).contains(&m.queue) {
+        return Err(bad(
+            "publish.mqtt.queue",
+            format!("queue = {}: expected 1 to 1000000 messages", m.queue),
+        ));
+    }
+    let client_id = if m.client_id.is_empty() {
+        format!(
+            "cutmap-{}-{}-{}",
+            origin.site, origin.roadway, origin.machine
+        )
+    } else {
+        m.client_id
+    };
+    let credentials = match (m.username.is_empty(), m.password_file.is_empty()) {
+        (true, true) => None,
+        (false, false) => {
+            let file = dir.unwrap_or(Path::new(".")).join(&m.password_file);
+            let pw = std::fs::read_to_string(&file).map_err(|e| {
+                bad(
+                    "publish.mqtt.password_file",
+                    format!("password_file: cannot read {}: {e}", file.display()),
+                )
+            })?;
+            let pw = pw.trim_end_matches(['\n', '\r']).to_string();
+            if pw.is_empty() {
+                return Err(bad(
+                    "publish.mqtt.password_file",
+                    format!(
+                        "password_file: {} is empty: expected the password on its first line",
+                        file.display()
+                    ),
+                ));
+            }
+            Some((m.username, pw))
+        }
+        _ => {
+            return Err(bad(
+                "publish.mqtt.username",
+                "username without password_file: give both, or neither".into(),
+            ))
+        }
+    };
+    Ok(MqttSettings {
+        host,
+        port,
+        client_id,
+        credentials,
+        qos: m.qos,
+        queue: m.queue,
+    })
 }
 
 fn topic_ok(t: &str) -> bool {
@@ -473,9 +628,14 @@ fn check(
                     format!("{mb}: expected at least 1"),
                 ));
             }
+            let mqtt = match p.mqtt {
+                None => None,
+                Some(m) => Some(mqtt(m, &origin, dir, bad)?),
+            };
             Some(PublishSettings {
                 origin,
                 outbox_rotate_bytes: (mb * 1024.0 * 1024.0) as u64,
+                mqtt,
             })
         }
     };
@@ -532,6 +692,61 @@ mod tests {
             }
         ));
         assert_eq!(load("").ok(), Some(c));
+    }
+
+    #[test]
+    fn mqtt_settings_are_checked_and_the_password_read_beside_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("live.toml");
+        let head =
+            "[publish]\nsite = \"north\"\nroadway = \"r1\"\nmachine = \"m1\"\n\n[publish.mqtt]\n";
+        let try_load = |mqtt: &str| {
+            std::fs::write(&p, format!("{head}{mqtt}")).unwrap();
+            LiveConfig::load(&p).map_err(|e| e.to_string())
+        };
+        std::fs::write(dir.path().join("pw"), "s3cret\n").unwrap();
+        let c =
+            try_load("broker = \"127.0.0.1:1883\"\nusername = \"m1\"\npassword_file = \"pw\"\n")
+                .unwrap();
+        let m = c.publish.unwrap().mqtt.unwrap();
+        assert_eq!((m.host.as_str(), m.port, m.qos), ("127.0.0.1", 1883, 1));
+        assert_eq!(m.client_id, "cutmap-north-r1-m1");
+        assert_eq!(m.credentials, Some(("m1".into(), "s3cret".into())));
+        assert!(
+            !format!("{m:?}").contains("s3cret"),
+            "the password is logged"
+        );
+        for (mqtt, line, says) in [
+            (
+                "broker = \"localhost\"\n",
+                7,
+                "broker = \"localhost\": expected host:port",
+            ),
+            (
+                "broker = \"h:1883\"\nqos = 3\n",
+                8,
+                "qos = 3: expected 0, 1 or 2",
+            ),
+            (
+                "broker = \"h:1883\"\nusername = \"m1\"\n",
+                8,
+                "without password_file",
+            ),
+            (
+                "broker = \"h:1883\"\nusername = \"m1\"\npassword_file = \"nope\"\n",
+                9,
+                "password_file: cannot read",
+            ),
+            (
+                "broker = \"h:1883\"\nqueue = 0\n",
+                8,
+                "queue = 0: expected 1 to 1000000",
+            ),
+        ] {
+            let e = try_load(mqtt).err().unwrap_or_default();
+            assert!(e.contains(&format!("live.toml:{line}: ")), "{mqtt}: {e}");
+            assert!(e.contains(says), "{mqtt}: {e}");
+        }
     }
 
     #[test]

@@ -26,6 +26,7 @@ pub mod controller_link;
 pub mod guidance;
 pub mod intake;
 pub mod mailbox;
+pub mod mqtt;
 pub mod outbox;
 pub mod page_link;
 pub mod planner;

@@ -260,6 +260,13 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         (Some(s), Some(o)) => Some(crate::publish::attach(s, o, opts.state.clone())?),
         _ => None,
     };
+    let _mqtt = match (
+        cfg.publish.as_ref().and_then(|p| p.mqtt.as_ref()),
+        live.outbox_mut(),
+    ) {
+        (Some(m), Some(o)) => Some(crate::mqtt::attach(m, o)?),
+        _ => None,
+    };
 
     // The source.
     let mut zenoh = None;
@@ -373,12 +380,16 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         }
     }
     drop(zenoh);
+    // The plan the last scan started is waited for while the message set is still
+    // attached, so its message goes out on Zenoh and MQTT, not to the outbox alone.
+    live.finish_plans();
+    live.flush_state();
     drop(_publishing);
+    drop(_mqtt);
     drop(session);
     sync_counters(&mut live, &intake, &mailbox);
     intake.sync()?;
     live.snapshot()?;
-    live.finish_plans();
     live.flush_state();
     match Arc::try_unwrap(intake) {
         Ok(i) => i.finish()?,
