@@ -712,6 +712,11 @@ fn read_ascii<R: BufRead>(
         line_no: header.lines,
     };
     for el in &header.elements[..vi] {
+        // A record of no property is no text: its count, which the file need not back with
+        // any byte (the fuzzer's 555 555 555 took 10 s to count through), is passed over.
+        if el.props.is_empty() {
+            continue;
+        }
         for index in 0..el.count {
             ascii_record(path, &mut toks, el, index, None)?;
         }

@@ -505,3 +505,20 @@ fn scan_list_files_stay_inside_the_lists_folder() {
     assert!(s.contains("= 1e308: must be finite"), "{s}");
     assert!(s.len() < 200, "{s}");
 }
+
+/// An element of no property before the vertices is no text, whatever count it claims: the
+/// fuzzer's ascii file with `element ver-w 555555555` took 10 s to count through it. With a
+/// count of 10^18 a reader that still counted would never end; this one reads the vertices.
+#[test]
+fn a_huge_element_of_no_property_is_passed_over() {
+    let text = b"ply\nformat ascii 1.0\nelement nothing 1000000000000000000\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 5 6\n";
+    let t = cutmap_io::read_points_from_bytes(text, Some(cutmap_io::Format::Ply)).unwrap();
+    assert_eq!(t.xyz, vec![[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]);
+    // The same in binary: a record of no property is zero bytes.
+    let mut bin = b"ply\nformat binary_little_endian 1.0\nelement nothing 1000000000000000000\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n".to_vec();
+    for v in [1f32, 2.0, 3.0] {
+        bin.extend_from_slice(&v.to_le_bytes());
+    }
+    let t = cutmap_io::read_points_from_bytes(&bin, Some(cutmap_io::Format::Ply)).unwrap();
+    assert_eq!(t.xyz, vec![[1.0, 2.0, 3.0]]);
+}
