@@ -41,6 +41,18 @@ pub struct Ingested {
     pub conflicts: u64,
 }
 
+impl Ingested {
+    /// Counts a message whose (origin, seq) was stored before, with the stored hash `was`;
+    /// another content is a conflict, logged (both backends keep the first).
+    fn repeated(&mut self, o: &Origin, seq: i64, was: i64, hash: i64) {
+        self.duplicate += 1;
+        if was != hash {
+            self.conflicts += 1;
+            tracing::error!(target: "cutmap::office", "{o}: seq {seq} came again with other content: the machine numbers its messages anew (its outbox was lost or replaced, or another state folder publishes under its names); the first one is kept");
+        }
+    }
+}
+
 /// A section as stored, with where it came from.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct StoredSection {

@@ -167,14 +167,10 @@ impl Postgres {
                 ],
             )? == 1;
             if !fresh {
-                n.duplicate += 1;
                 let was: i64 = tx
                     .query_one(&stored_hash, &[&o.site, &o.roadway, &o.machine, &seq])?
                     .get(0);
-                if was != hash {
-                    n.conflicts += 1;
-                    tracing::error!(target: "cutmap::office", "{o}: seq {seq} came again with other content: the machine numbers its messages anew (its outbox was lost or replaced, or another state folder publishes under its names); the first one is kept");
-                }
+                n.repeated(o, seq, was, hash);
                 continue;
             }
             n.new += 1;
