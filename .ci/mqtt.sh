@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# What a machine publishes to MQTT, through Debian's Mosquitto (started by the test itself
-# on a loopback port, with a password file and an ACL) and Python's paho-mqtt from PyPI.
+# What a machine publishes to MQTT, through Debian's Mosquitto (started by each test itself
+# on a loopback port, with a password file and an ACL) and Python's paho-mqtt from PyPI;
+# and two offices sharing a site's ingest from that broker (crates/office/tests/mqtt.rs).
 # Usage: .ci/mqtt.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -17,88 +17,25 @@
 mod common;
 
 use std::ffi::OsStr;
-use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use common::*;
+use cutmap_testkit::mosquitto::Broker;
 use serde_json::Value;
 
 const PY_PAHO: &str = "paho-mqtt==2.1.0";
 const SCANS: u64 = 3;
 
-/// A Mosquitto on `port` with two users and an ACL, logging everything to `mosquitto.log`.
-struct Broker {
-    child: Child,
-    log: PathBuf,
-}
-
-impl Broker {
-    fn start(dir: &Path, port: u16) -> Broker {
-        let pw = dir.join("passwd");
-        for (i, (user, pass)) in [("m1", "m1-pass"), ("office", "office-pass")]
-            .iter()
-            .enumerate()
-        {
-            let mut c = Command::new("mosquitto_passwd");
-            if i == 0 {
-                c.arg("-c");
-            }
-            let st = c
-                .arg("-b")
-                .arg(&pw)
-                .args([user, pass])
-                .status()
-                .expect("mosquitto_passwd (Debian's mosquitto; .ci/mqtt.sh installs it)");
-            assert!(st.success(), "mosquitto_passwd failed");
-        }
-        let acl = dir.join("acl");
-        std::fs::write(
-            &acl,
-            "user m1\ntopic write cutmap/v1/north/r1/m1/#\n\nuser office\ntopic read cutmap/v1/#\n",
-        )
-        .unwrap();
-        let log = dir.join("mosquitto.log");
-        let conf = dir.join("mosquitto.conf");
-        std::fs::write(
-            &conf,
-            format!(
-                "listener {port} 127.0.0.1\nallow_anonymous false\npassword_file {}\nacl_file {}\npersistence false\nuser root\nlog_dest file {}\nlog_type all\n",
-                pw.display(),
-                acl.display(),
-                log.display()
-            ),
-        )
-        .unwrap();
-        let child = Command::new("mosquitto")
-            .arg("-c")
-            .arg(&conf)
-            .stdout(Stdio::null())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .expect("mosquitto (Debian's; .ci/mqtt.sh installs it)");
-        let deadline = Instant::now() + Duration::from_secs(20);
-        while TcpStream::connect(("127.0.0.1", port)).is_err() {
-            assert!(
-                Instant::now() < deadline,
-                "mosquitto did not listen on {port}"
-            );
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        Broker { child, log }
-    }
-
-    fn log(&self) -> String {
-        std::fs::read_to_string(&self.log).unwrap_or_default()
-    }
-}
-
-impl Drop for Broker {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
+fn start_broker(dir: &Path, port: u16) -> Broker {
+    Broker::start(
+        dir,
+        port,
+        &[("m1", "m1-pass"), ("office", "office-pass")],
+        "user m1\ntopic write cutmap/v1/north/r1/m1/#\n\nuser office\ntopic read cutmap/v1/#\n",
+        "",
+    )
 }
 
 /// A twin run of `SCANS` scans publishing as machine m1 of roadway r1 with `user`/`pass`.
@@ -148,7 +85,7 @@ fn a_broker_gets_what_the_machine_publishes_and_refuses_what_its_acl_does_not_al
     let (py, site) = python_with(PY_PAHO, "paho.mqtt.client", "py-mqtt");
     let dir = scratch("mqtt");
     let port = free_port();
-    let broker = Broker::start(&dir, port);
+    let broker = start_broker(&dir, port);
 
     let (ready, stop_file, out) = (dir.join("ready"), dir.join("stop"), dir.join("got.json"));
     let job = dir.join("job.json");

@@ -91,6 +91,12 @@ impl Origin {
         format!("{KEY_PREFIX}/{site}/*/*/*")
     }
 
+    /// The same as an MQTT topic filter (`+` for one level; the names hold no level or
+    /// wildcard character, so a key is its own topic).
+    pub fn site_topics(site: &str) -> String {
+        format!("{KEY_PREFIX}/{site}/+/+/+")
+    }
+
     /// Every machine's history queryable of a site.
     pub fn site_histories(site: &str) -> String {
         format!("{KEY_PREFIX}/{site}/*/*/history")

@@ -1,24 +1,26 @@
-//! The office's ingest: a Zenoh subscription to every machine of a site, a writer thread
-//! storing the messages in batches, and a catch-up thread asking a machine's history
-//! queryable for what the office did not get live.
+//! The office's ingest: the writer storing a site's messages in batches, from one of two
+//! sources — a Zenoh subscription with catch-up from each machine's outbox
+//! ([`crate::zenoh_intake`]), or an MQTT broker's subscription ([`crate::mqtt`]).
 //!
-//! Each machine's messages are numbered from 1 without gaps (its outbox). The writer keeps,
-//! per machine, the highest seq up to which it holds every message; a message beyond the
-//! next one, a restart, and a sweep every few seconds (for a loss at the end of a burst,
-//! which no later message reveals) ask the machine for everything after it. A machine that
-//! no longer has the asked-for messages (its outbox turned over while the office was away)
-//! answers from a later seq: the office logs what is lost and goes on from there.
+//! Each machine's messages are numbered from 1 without gaps (its outbox). Over Zenoh the
+//! writer keeps, per machine, the highest seq up to which it holds every message; a
+//! message beyond the next one, a restart, and a sweep every few seconds (for a loss at
+//! the end of a burst, which no later message reveals) ask the machine for everything
+//! after it. A machine that no longer has the asked-for messages (its outbox turned over
+//! while the office was away) answers from a later seq: the office logs what is lost and
+//! goes on from there. Over MQTT the broker's persistent session is the catch-up: a
+//! message is acknowledged only after the batch holding it is committed.
 
-use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-use std::sync::{mpsc, Arc, Mutex};
+use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, Result};
-use zenoh::Wait;
+use anyhow::Result;
 
 use cutmap_messages::{Envelope, Origin};
 
+use crate::mqtt::MqttSource;
 use crate::store::Store;
 
 /// How the office runs.
@@ -36,6 +38,8 @@ pub struct OfficeOptions {
     pub listen: Vec<String>,
     /// How often every known machine is asked for what the office may have missed.
     pub sweep: Duration,
+    /// Take the messages from this MQTT broker instead of Zenoh.
+    pub mqtt: Option<MqttSource>,
 }
 
 /// Counters since start.
@@ -57,9 +61,13 @@ pub struct OfficeCounters {
     pub dropped: AtomicU64,
 }
 
-enum Item {
-    /// A message as it came (decoded on the writer's thread, not Zenoh's).
-    Raw(String, Vec<u8>),
+/// What acknowledges a delivered message to its source once it is stored or refused.
+pub(crate) type Ack = Box<dyn FnOnce() + Send>;
+
+pub(crate) enum Item {
+    /// A message as it came (decoded on the writer's thread, not the transport's), and
+    /// what to acknowledge it with.
+    Raw(String, Vec<u8>, Option<Ack>),
     /// A message from a catch-up (decoded there).
     Message(Box<Envelope>),
     /// The machine did not answer these seqs when asked for them: gone from its outbox,
@@ -68,7 +76,7 @@ enum Item {
 }
 
 /// Live messages waiting for the writer may hold at most this many bytes.
-const QUEUE_BYTES: usize = 256 << 20;
+pub(crate) const QUEUE_BYTES: usize = 256 << 20;
 
 /// Per machine: every seq up to `complete` is stored (or known gone); `above` are stored
 /// seqs past it, `gone` ranges known gone past it.
@@ -117,10 +125,6 @@ impl Track {
     }
 }
 
-/// An ask of the catch-up thread: one machine's history after a seq, or (None) every
-/// machine's newest message.
-type Ask = Option<(Origin, u64)>;
-
 /// Runs the office until `stop`.
 pub fn run(
     opts: OfficeOptions,
@@ -144,89 +148,27 @@ pub fn run(
         }
         tracks.insert(o, t);
     }
-    let session = zenoh::open(zenoh_config(&opts)?).wait().map_err(|e| {
-        anyhow!(
-            "cannot open the Zenoh session (connect {:?}, listen {:?}): {e}",
-            opts.connect,
-            opts.listen
-        )
-    })?;
-
     let (tx, rx) = mpsc::sync_channel::<Item>(20_000);
     let queued = Arc::new(AtomicUsize::new(0));
-    let key = Origin::site_messages(&opts.site);
-    let (live_tx, live_queued, live_counters) = (tx.clone(), queued.clone(), counters.clone());
-    let _sub = session
-        .declare_subscriber(&key)
-        .callback(move |sample| {
-            let key = sample.key_expr().as_str();
-            if key.ends_with("/history") {
-                return;
-            }
-            let bytes = sample.payload().to_bytes().into_owned();
-            let n = bytes.len();
-            // A full queue drops the message: its gap brings it back by catch-up.
-            if live_queued.fetch_add(n, Ordering::Relaxed) + n > QUEUE_BYTES
-                || live_tx.try_send(Item::Raw(key.to_string(), bytes)).is_err()
-            {
-                live_queued.fetch_sub(n, Ordering::Relaxed);
-                live_counters.dropped.fetch_add(1, Ordering::Relaxed);
-            }
-        })
-        .wait()
-        .map_err(|e| anyhow!("cannot subscribe to {key}: {e}"))?;
-    tracing::info!(target: "cutmap::office", "subscribed to {key}; database {}", shown(&opts.db));
-
-    // Catch-up on a thread of its own; at most one ask per machine queued or running.
-    let (ask_tx, ask_rx) = mpsc::channel::<Ask>();
-    let in_flight: Arc<Mutex<HashSet<Ask>>> = Arc::default();
-    let ask = |a: Ask| {
-        if in_flight
-            .lock()
-            .is_ok_and(|mut f| f.insert(a.as_ref().map(|(o, _)| (o.clone(), 0))))
-        {
-            let _ = ask_tx.send(a);
+    // Exactly one source: with MQTT there is nothing to ask (the broker redelivers).
+    let (zenoh, _mqtt) = match &opts.mqtt {
+        Some(m) => (
+            None,
+            Some(crate::mqtt::start(m, &opts.site, tx, queued.clone())?),
+        ),
+        None => {
+            let z = crate::zenoh_intake::start(&opts, tx, queued.clone(), counters.clone())?;
+            // At start: which machines the site has (each answers its newest message; one
+            // the office does not hold all of is then asked for the rest).
+            z.ask(None);
+            (Some(z), None)
         }
     };
-    {
-        let (session, tx, site, roadways, counters, in_flight) = (
-            session.clone(),
-            tx.clone(),
-            opts.site.clone(),
-            opts.roadways.clone(),
-            counters.clone(),
-            in_flight.clone(),
-        );
-        std::thread::Builder::new()
-            .name("catch-up".into())
-            .spawn(move || {
-                for a in ask_rx {
-                    let done = a.as_ref().map(|(o, _)| (o.clone(), 0));
-                    let more = match a {
-                        None => {
-                            newest(&session, &site, &tx, &roadways, &counters);
-                            true
-                        }
-                        Some((o, since)) => {
-                            catch_up(&session, &o, since, &tx, &site, &roadways, &counters)
-                        }
-                    };
-                    if let Ok(mut f) = in_flight.lock() {
-                        f.remove(&done);
-                    }
-                    if !more {
-                        return;
-                    }
-                }
-            })?;
-    }
-    drop(tx);
-    // At start: which machines the site has (each answers its newest message; one the
-    // office does not hold all of is then asked for the rest).
-    ask(None);
+    tracing::info!(target: "cutmap::office", "storing site {} in {}", opts.site, shown(&opts.db));
 
     let mut last_sweep = Instant::now();
     let mut batch = Vec::new();
+    let mut acks: Vec<Ack> = Vec::new();
     while !stop.load(Ordering::Relaxed) {
         match rx.recv_timeout(Duration::from_millis(50)) {
             Ok(first) => {
@@ -240,8 +182,9 @@ pub fn run(
                 }
                 for i in items {
                     match i {
-                        Item::Raw(key, bytes) => {
+                        Item::Raw(key, bytes, ack) => {
                             queued.fetch_sub(bytes.len(), Ordering::Relaxed);
+                            acks.extend(ack);
                             match accept(&key, &bytes, &opts.site, &opts.roadways) {
                                 Ok(e) => batch.push(e),
                                 Err(why) => {
@@ -271,25 +214,34 @@ pub fn run(
                         tracks.entry(e.origin.clone()).or_default().stored(e.seq);
                     }
                 }
+                // Committed (or refused): acknowledged, in the order they came.
+                for a in acks.drain(..) {
+                    a();
+                }
                 // A gap: ask the machine (once per sweep period while it lasts).
-                for (o, t) in tracks.iter_mut() {
-                    if t.gap() && t.asked.is_none_or(|a| a.elapsed() >= opts.sweep) {
-                        t.asked = Some(Instant::now());
-                        ask(Some((o.clone(), t.complete)));
+                if let Some(z) = &zenoh {
+                    for (o, t) in tracks.iter_mut() {
+                        if t.gap() && t.asked.is_none_or(|a| a.elapsed() >= opts.sweep) {
+                            t.asked = Some(Instant::now());
+                            z.ask(Some((o.clone(), t.complete)));
+                        }
                     }
                 }
             }
             Err(mpsc::RecvTimeoutError::Timeout) => {}
             Err(mpsc::RecvTimeoutError::Disconnected) => break,
         }
-        if last_sweep.elapsed() >= opts.sweep {
+        if let Some(z) = zenoh
+            .as_ref()
+            .filter(|_| last_sweep.elapsed() >= opts.sweep)
+        {
             last_sweep = Instant::now();
             for (o, t) in tracks.iter_mut() {
                 t.asked = Some(Instant::now());
-                ask(Some((o.clone(), t.complete)));
+                z.ask(Some((o.clone(), t.complete)));
             }
             // Machines the office has not heard of yet.
-            ask(None);
+            z.ask(None);
         }
     }
     Ok(())
@@ -316,7 +268,12 @@ fn accepts(o: &Origin, site: &str, roadways: &[String]) -> Result<(), String> {
 }
 
 /// Decodes a message (live, or a history answer) and checks that the office takes it.
-fn accept(key: &str, bytes: &[u8], site: &str, roadways: &[String]) -> Result<Envelope, String> {
+pub(crate) fn accept(
+    key: &str,
+    bytes: &[u8],
+    site: &str,
+    roadways: &[String],
+) -> Result<Envelope, String> {
     let e = if key.ends_with("/history") {
         Envelope::decode_history(key, bytes)
     } else {
@@ -325,139 +282,6 @@ fn accept(key: &str, bytes: &[u8], site: &str, roadways: &[String]) -> Result<En
     .map_err(|e| e.to_string())?;
     accepts(&e.origin, site, roadways).map_err(|why| format!("key {key}: {why}"))?;
     Ok(e)
-}
-
-/// Replies of a query, no consolidation: every answer comes under the one history key,
-/// and Zenoh's default would keep only the latest of them.
-fn ask_replies(
-    session: &zenoh::Session,
-    key: &str,
-) -> Option<zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>> {
-    match session
-        .get(key)
-        .consolidation(zenoh::query::ConsolidationMode::None)
-        .timeout(Duration::from_secs(10))
-        .wait()
-    {
-        Ok(r) => Some(r),
-        Err(e) => {
-            tracing::warn!(target: "cutmap::office", "cannot ask {key}: {e}");
-            None
-        }
-    }
-}
-
-/// Every machine's newest message (`…/history?last`).
-fn newest(
-    session: &zenoh::Session,
-    site: &str,
-    tx: &mpsc::SyncSender<Item>,
-    roadways: &[String],
-    counters: &OfficeCounters,
-) {
-    let key = format!("{}?last", Origin::site_histories(site));
-    let Some(replies) = ask_replies(session, &key) else {
-        return;
-    };
-    while let Ok(reply) = replies.recv() {
-        if let Ok(sample) = reply.result() {
-            match accept(
-                sample.key_expr().as_str(),
-                &sample.payload().to_bytes(),
-                site,
-                roadways,
-            ) {
-                Ok(e) => {
-                    if tx.send(Item::Message(Box::new(e))).is_err() {
-                        return;
-                    }
-                }
-                Err(why) => {
-                    counters.refused.fetch_add(1, Ordering::Relaxed);
-                    tracing::warn!(target: "cutmap::office", "refused in a catch-up: {why}");
-                }
-            }
-        }
-    }
-}
-
-/// Asks one machine for everything after `since`, answer after answer, and queues what
-/// comes; a seq the answers skip is reported gone. Returns false once the writer is gone.
-fn catch_up(
-    session: &zenoh::Session,
-    origin: &Origin,
-    mut since: u64,
-    tx: &mpsc::SyncSender<Item>,
-    site: &str,
-    roadways: &[String],
-    counters: &OfficeCounters,
-) -> bool {
-    loop {
-        let key = format!("{}?since={since}", origin.history_key());
-        let Some(replies) = ask_replies(session, &key) else {
-            return true;
-        };
-        let (mut next, mut answered) = (since + 1, 0usize);
-        while let Ok(reply) = replies.recv() {
-            let sample = match reply.result() {
-                Ok(s) => s,
-                Err(e) => {
-                    tracing::warn!(target: "cutmap::office", "{key}: {}", String::from_utf8_lossy(&e.payload().to_bytes()));
-                    continue;
-                }
-            };
-            answered += 1;
-            match accept(
-                sample.key_expr().as_str(),
-                &sample.payload().to_bytes(),
-                site,
-                roadways,
-            ) {
-                Ok(e) if e.origin == *origin && e.seq >= next => {
-                    if e.seq > next
-                        && tx
-                            .send(Item::Gone(origin.clone(), next, e.seq - 1))
-                            .is_err()
-                    {
-                        return false;
-                    }
-                    next = e.seq + 1;
-                    if tx.send(Item::Message(Box::new(e))).is_err() {
-                        return false;
-                    }
-                }
-                Ok(e) => {
-                    tracing::warn!(target: "cutmap::office", "{key}: answered {} seq {} out of order: passed over", e.origin, e.seq);
-                }
-                Err(why) => {
-                    counters.refused.fetch_add(1, Ordering::Relaxed);
-                    tracing::warn!(target: "cutmap::office", "refused in a catch-up: {why}");
-                }
-            }
-        }
-        // A full answer: there may be more after it.
-        if answered < HISTORY_LIMIT {
-            return true;
-        }
-        since = next - 1;
-    }
-}
-
-/// What one machine's history answers at most per query (the live side's
-/// `outbox::HISTORY_LIMIT`).
-const HISTORY_LIMIT: usize = 2_000;
-
-fn zenoh_config(o: &OfficeOptions) -> Result<zenoh::Config> {
-    let mut c = zenoh::Config::default();
-    let mut set = |k: &str, v: serde_json::Value| {
-        c.insert_json5(k, &v.to_string())
-            .map_err(|e| anyhow!("zenoh setting {k} = {v}: {e}"))
-    };
-    set("mode", serde_json::json!("peer"))?;
-    set("connect/endpoints", serde_json::json!(o.connect))?;
-    set("listen/endpoints", serde_json::json!(o.listen))?;
-    set("scouting/multicast/enabled", serde_json::json!(false))?;
-    Ok(c)
 }
 
 #[cfg(test)]

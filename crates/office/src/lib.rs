@@ -1,11 +1,13 @@
 //! # cutmap-office
 //!
-//! One place for every machine of a site (`cutmap office`): a Zenoh subscription to the
-//! message set the machines publish (docs/messages.md), each message stored once in one
-//! database however often it is delivered, and what a link cut or an office restart
-//! missed fetched again from the machine's own outbox. Followed as data: a machine's
-//! outbox → its Zenoh put → [`ingest::run`]'s subscription (or its catch-up query) → the
-//! writer's batch → [`store::Store::ingest`] → `messages`, `scans`, `sections`, `plans` →
+//! One place for every machine of a site (`cutmap office`): a subscription to the message
+//! set the machines publish (docs/messages.md) — over Zenoh, or from the mine's MQTT
+//! broker ([`mqtt`]) — each message stored once in one database however often it is
+//! delivered, and what a link cut or an office restart missed fetched again: over Zenoh
+//! from the machine's own outbox, over MQTT from the office's session on the broker.
+//! Followed as data: a machine's outbox → its Zenoh put (or MQTT publish) →
+//! [`ingest::run`]'s subscription (or its catch-up query) → the writer's batch →
+//! [`store::Store::ingest`] → `messages`, `scans`, `sections`, `plans` →
 //! [`store::Store::section_at`] (`cutmap-office section`).
 //!
 //! The embedded SQLite store is the default for one machine or a laptop; docs/scale.md says
@@ -14,4 +16,6 @@
 #![deny(missing_docs)]
 
 pub mod ingest;
+pub mod mqtt;
 pub mod store;
+mod zenoh_intake;

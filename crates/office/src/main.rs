@@ -9,6 +9,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 use cutmap_office::ingest::{run, OfficeCounters, OfficeOptions};
+use cutmap_office::mqtt::MqttSource;
 use cutmap_office::store::{unix_now, Store};
 
 /// The survey office's store of every machine of a site (docs/messages.md).
@@ -39,6 +40,23 @@ enum Cmd {
         /// Zenoh endpoints to listen on.
         #[arg(long, value_delimiter = ',')]
         listen: Vec<String>,
+        /// Take the messages from this MQTT broker (HOST:PORT) instead of Zenoh.
+        #[arg(long, conflicts_with_all = ["connect", "listen"])]
+        mqtt: Option<String>,
+        /// The broker's user name (its password in --mqtt-password-file).
+        #[arg(long, requires = "mqtt")]
+        mqtt_user: Option<String>,
+        /// A file holding the broker password (its first line).
+        #[arg(long, requires = "mqtt_user")]
+        mqtt_password_file: Option<std::path::PathBuf>,
+        /// This office's MQTT client id: its session on the broker (default
+        /// cutmap-office-<site>); each office of a group needs its own.
+        #[arg(long, requires = "mqtt")]
+        mqtt_client_id: Option<String>,
+        /// Share the ingest with the other offices of this group (an MQTT shared
+        /// subscription: the broker gives each message to one of them).
+        #[arg(long, requires = "mqtt")]
+        mqtt_group: Option<String>,
         /// Ask every known machine for what may have been missed this often, s.
         #[arg(long, default_value_t = 2.0)]
         sweep_s: f64,
@@ -100,8 +118,23 @@ fn main_() -> Result<()> {
             roadways,
             connect,
             listen,
+            mqtt,
+            mqtt_user,
+            mqtt_password_file,
+            mqtt_client_id,
+            mqtt_group,
             sweep_s,
         } => {
+            let mqtt = match mqtt {
+                None => None,
+                Some(at) => Some(mqtt_source(
+                    &at,
+                    mqtt_user,
+                    mqtt_password_file,
+                    mqtt_client_id.unwrap_or_else(|| format!("cutmap-office-{site}")),
+                    mqtt_group,
+                )?),
+            };
             cutmap_messages::Origin::new(&site, "x", "x").context("--site")?;
             for r in &roadways {
                 cutmap_messages::Origin::new(&site, r, "x").context("--roadways")?;
@@ -122,6 +155,7 @@ fn main_() -> Result<()> {
                     connect,
                     listen,
                     sweep: Duration::from_secs_f64(sweep_s),
+                    mqtt,
                 },
                 stop,
                 counters.clone(),
@@ -162,4 +196,58 @@ fn main_() -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// The broker's settings from the command line, checked.
+fn mqtt_source(
+    at: &str,
+    user: Option<String>,
+    password_file: Option<std::path::PathBuf>,
+    client_id: String,
+    group: Option<String>,
+) -> Result<MqttSource> {
+    let (host, port) = at
+        .rsplit_once(':')
+        .and_then(|(h, p)| Some((h, p.parse::<u16>().ok()?)))
+        .filter(|(h, p)| !h.is_empty() && *p > 0)
+        .with_context(|| format!("--mqtt {at:?}: expected HOST:PORT"))?;
+    // The MQTT spec: a client id of 1..=23 letters and digits is what every broker takes;
+    // Mosquitto takes up to 65535 bytes of UTF-8. A filter character would break topics.
+    let name_ok = |s: &str| {
+        !s.is_empty()
+            && s.len() <= 256
+            && s.chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+    };
+    if !name_ok(&client_id) {
+        anyhow::bail!("--mqtt-client-id {client_id:?}: expected 1 to 256 of A-Z a-z 0-9 - _ .");
+    }
+    if let Some(g) = &group {
+        if !name_ok(g) {
+            anyhow::bail!("--mqtt-group {g:?}: expected 1 to 256 of A-Z a-z 0-9 - _ . (no / + #)");
+        }
+    }
+    let credentials = match (user, password_file) {
+        (None, _) => None,
+        (Some(u), None) => Some((u, String::new())),
+        (Some(u), Some(f)) => {
+            let text = std::fs::read_to_string(&f)
+                .with_context(|| format!("--mqtt-password-file {}", f.display()))?;
+            let pw = text.lines().next().unwrap_or("").to_string();
+            if pw.is_empty() {
+                anyhow::bail!(
+                    "--mqtt-password-file {}: its first line is empty (expected the password)",
+                    f.display()
+                );
+            }
+            Some((u, pw))
+        }
+    };
+    Ok(MqttSource {
+        host: host.to_string(),
+        port,
+        credentials,
+        client_id,
+        group,
+    })
 }

@@ -2,8 +2,10 @@
 //!
 //! What several crates' test suites share, as a dev-dependency: a Python with a pinned
 //! PyPI package, for tests that check cutmap against a client or file writer no one here
-//! wrote (Zenoh, OPC UA, Selenium, ezdxf).
+//! wrote (Zenoh, OPC UA, Selenium, ezdxf), and a Mosquitto broker ([`mosquitto`]).
 #![forbid(unsafe_code)]
+
+pub mod mosquitto;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

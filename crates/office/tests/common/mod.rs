@@ -1,0 +1,287 @@
+//! What the site tests share: three `cutmap-live --twin` machines on three roadways, the
+//! office as a child process, and the check that the database holds every message of
+//! every machine's outbox once, with a section asked for by roadway and chainage equal,
+//! field by field, to the one in that machine's own `state.json`.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use cutmap_messages::{Body, Envelope, Origin};
+use cutmap_office::store::{unix_now, Store};
+
+pub const SITE: &str = "north";
+pub const SCANS: usize = 6;
+
+pub fn scratch(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+pub fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    l.local_addr().unwrap().port()
+}
+
+/// A program of the workspace beside `cutmap-office` (built by `cargo test --workspace`;
+/// built here if this crate's tests run alone).
+pub fn program(name: &str, package: &str) -> PathBuf {
+    let office = PathBuf::from(env!("CARGO_BIN_EXE_cutmap-office"));
+    let exe = office.parent().unwrap().join(name);
+    if !exe.is_file() {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let st = Command::new(cargo)
+            .args(["build", "-p", package])
+            .status()
+            .expect("cargo build");
+        assert!(st.success(), "cannot build {name}");
+    }
+    exe
+}
+
+/// A child killed when the test ends, its stderr in a file.
+pub struct Proc {
+    pub child: Child,
+    pub log: PathBuf,
+}
+
+impl Proc {
+    pub fn start(exe: &Path, args: &[String], log: PathBuf) -> Proc {
+        let child = Command::new(exe)
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .unwrap_or_else(|e| panic!("{}: {e}", exe.display()));
+        Proc { child, log }
+    }
+    pub fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+    pub fn term(&mut self) {
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while self.child.try_wait().unwrap().is_none() {
+            assert!(
+                Instant::now() < deadline,
+                "{} did not stop:\n{}",
+                self.log.display(),
+                self.log()
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+    /// kill -9, and wait for it.
+    pub fn kill(&mut self) {
+        self.child.kill().unwrap();
+        self.child.wait().unwrap();
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+pub struct Machine {
+    pub origin: Origin,
+    pub state: PathBuf,
+    pub port: u16,
+}
+
+pub fn outbox_lines(m: &Machine) -> Vec<Envelope> {
+    let text = std::fs::read_to_string(m.state.join("outbox.jsonl")).unwrap_or_default();
+    text.lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            let kind = v["kind"].as_str().unwrap().to_string();
+            Envelope::decode(&m.origin.key(&kind), l.as_bytes()).unwrap()
+        })
+        .collect()
+}
+
+/// The three machines (roadways r0..r2, each its own ROS domain and Zenoh port).
+pub fn machines(dir: &Path) -> Vec<Machine> {
+    (0..3)
+        .map(|i| Machine {
+            origin: Origin::new(SITE, &format!("r{i}"), &format!("m{i}")).unwrap(),
+            state: dir.join(format!("m{i}")),
+            port: free_port(),
+        })
+        .collect()
+}
+
+/// Starts the machines' twin runs of `SCANS` scans; `more(i)` is appended to machine
+/// i's live.toml (after its `[publish]` table).
+pub fn start_machines(
+    dir: &Path,
+    machines: &[Machine],
+    more: impl Fn(usize) -> String,
+) -> Vec<Proc> {
+    let live_exe = program("cutmap-live", "cutmap-live");
+    machines
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            std::fs::create_dir_all(&m.state).unwrap();
+            let cfg = dir.join(format!("live{i}.toml"));
+            std::fs::write(
+                &cfg,
+                format!(
+                    "[zenoh]\nlisten = [\"tcp/127.0.0.1:{}\"]\n\n[ros]\ndomain = {i}\n\n[publish]\nsite = \"{SITE}\"\nroadway = \"{}\"\nmachine = \"{}\"\n{}",
+                    m.port,
+                    m.origin.roadway,
+                    m.origin.machine,
+                    more(i)
+                ),
+            )
+            .unwrap();
+            Proc::start(
+                &live_exe,
+                &[
+                    "--twin".into(),
+                    "--twin-scans".into(),
+                    SCANS.to_string(),
+                    "--twin-from".into(),
+                    format!("{:.1}", 5.0 + 0.4 * i as f64),
+                    "--twin-period".into(),
+                    "1.5".into(),
+                    "--state".into(),
+                    m.state.display().to_string(),
+                    "--config".into(),
+                    cfg.display().to_string(),
+                    "--exit-when-idle".into(),
+                    "600".into(),
+                ],
+                dir.join(format!("live{i}.log")),
+            )
+        })
+        .collect()
+}
+
+/// Messages stored, all machines.
+pub fn stored(db: &str) -> u64 {
+    Store::open(db)
+        .and_then(|mut s| s.machines())
+        .map(|m| m.values().map(|v| v.0).sum())
+        .unwrap_or(0)
+}
+
+/// Waits until every machine has mapped all its scans and the database holds as many of
+/// its messages as its outbox, for 3 s on end (a machine's last plan is announced after
+/// its last scan's line); `each` runs once per look (to forge messages meanwhile).
+pub fn wait_all_in(
+    db: &str,
+    machines: &[Machine],
+    logs: impl Fn() -> String,
+    mut each: impl FnMut(),
+) {
+    let deadline = Instant::now() + Duration::from_secs(600);
+    let mut since: Option<(Instant, Vec<usize>)> = None;
+    loop {
+        each();
+        let done = machines.iter().all(|m| {
+            let events = std::fs::read_to_string(m.state.join("events.jsonl")).unwrap_or_default();
+            events.lines().count() >= SCANS
+        });
+        let all_in = done
+            && machines.iter().all(|m| {
+                let want = outbox_lines(m).len() as u64;
+                Store::open(db)
+                    .and_then(|mut s| s.seqs(&m.origin))
+                    .is_ok_and(|seqs| seqs.len() as u64 == want)
+            });
+        let lengths: Vec<usize> = machines.iter().map(|m| outbox_lines(m).len()).collect();
+        match &since {
+            Some((t, l)) if all_in && *l == lengths => {
+                if t.elapsed() >= Duration::from_secs(3) {
+                    return;
+                }
+            }
+            _ => since = all_in.then(|| (Instant::now(), lengths)),
+        }
+        assert!(
+            Instant::now() < deadline,
+            "not every message reached the office:\n{}",
+            logs()
+        );
+        std::thread::sleep(Duration::from_millis(250));
+    }
+}
+
+/// Nothing lost, nothing doubled, and what the office answers is each machine's own.
+pub fn assert_every_outbox_stored_once(store: &mut Store, machines: &[Machine]) {
+    for m in machines {
+        let outbox = outbox_lines(m);
+        let events = std::fs::read_to_string(m.state.join("events.jsonl")).unwrap();
+        // The seqs are 1..=N, once each.
+        let seqs = store.seqs(&m.origin).unwrap();
+        assert_eq!(
+            seqs,
+            (1..=outbox.len() as u64).collect::<Vec<_>>(),
+            "{}",
+            m.origin
+        );
+        // One scan row per event line, one section row per section sent.
+        assert_eq!(
+            store.rows("scans", &m.origin).unwrap(),
+            events.lines().count() as u64
+        );
+        let sent: usize = outbox
+            .iter()
+            .map(|e| match &e.body {
+                Body::Sections(u) => u.sections.len(),
+                _ => 0,
+            })
+            .sum();
+        assert_eq!(store.rows("sections", &m.origin).unwrap(), sent as u64);
+        let plans = outbox
+            .iter()
+            .filter(|e| matches!(e.body, Body::Plan(_)))
+            .count();
+        assert_eq!(store.rows("plans", &m.origin).unwrap(), plans as u64);
+        // The machine's own last report, section by section, is what the office answers.
+        let state: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(m.state.join("state.json")).unwrap())
+                .unwrap();
+        let sections = state["window"]["sections"].as_array().unwrap();
+        assert!(
+            sections.len() >= 3,
+            "{}: {} sections",
+            m.origin,
+            sections.len()
+        );
+        for want in sections {
+            let mid = 0.5
+                * (want["chainage_from_m"].as_f64().unwrap()
+                    + want["chainage_to_m"].as_f64().unwrap());
+            let got = store
+                .section_at(SITE, &m.origin.roadway, mid, unix_now())
+                .unwrap()
+                .unwrap_or_else(|| panic!("{}: no section at {mid}", m.origin));
+            assert_eq!(got.origin, m.origin);
+            assert_eq!(
+                &serde_json::to_value(&got.section).unwrap(),
+                want,
+                "{} at {mid}",
+                m.origin
+            );
+        }
+        // And before the machine's first message, the roadway had no section.
+        let first = outbox[0].time_unix_s;
+        let mid = 0.5
+            * (sections[0]["chainage_from_m"].as_f64().unwrap()
+                + sections[0]["chainage_to_m"].as_f64().unwrap());
+        assert!(store
+            .section_at(SITE, &m.origin.roadway, mid, first - 1.0)
+            .unwrap()
+            .is_none());
+    }
+}
