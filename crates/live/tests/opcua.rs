@@ -16,7 +16,12 @@ const PY_ASYNCUA: &str = "asyncua==2.1.0";
 /// `cutmap-live --twin` (3 scans) with the OPC UA server; its URL, state folder, and the
 /// process, once the twin's scans are mapped and the first plan is made.
 fn twin_with_opcua(dir: &Path, extra: &[&OsStr]) -> (LiveProc, String, PathBuf) {
-    let config = live_toml(dir, free_port(), 1000, "");
+    let config = live_toml(
+        dir,
+        free_port(),
+        1000,
+        "\n[publish]\nsite = \"north\"\nroadway = \"r1\"\nmachine = \"m1\"\n",
+    );
     let users = users_file(dir);
     let state = dir.join("state");
     let addr = format!("127.0.0.1:{}", free_port());
@@ -198,6 +203,43 @@ fn plc_session(dir: &Path, extra: &[&OsStr]) -> serde_json::Value {
         .as_str()
         .unwrap()
         .contains("heartbeat"));
+    // The machine's published record of the approval (docs/messages.md) carries exactly
+    // the setpoints the controller read over OPC UA.
+    let outbox: Vec<serde_json::Value> = std::fs::read_to_string(state.join("outbox.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let events: Vec<&serde_json::Value> = outbox
+        .iter()
+        .filter(|m| {
+            m["kind"] == "plan" && m["body"]["plan_id"] == plan && m["body"]["phase"] == "approved"
+        })
+        .collect();
+    assert_eq!(events.len(), 1, "the approved plan's events: {events:?}");
+    let sp = events[0]["body"]["setpoints"].as_array().unwrap();
+    let released = &s["released"];
+    assert_eq!(sp.len() as u64, s["requested_setpoints"].as_u64().unwrap());
+    assert_eq!(events[0]["body"]["commands"], s["requested_setpoints"]);
+    for (i, p) in sp.iter().enumerate() {
+        assert_eq!(p["index"], i, "{p}");
+        assert_eq!(p["theta1_deg"], released["theta1_deg"][i], "setpoint {i}");
+        assert_eq!(
+            p["strokes_m"][3], released["telescopic_m"][i],
+            "setpoint {i}"
+        );
+        assert_eq!(
+            p["station_chainage_m"], released["station_chainage_m"][i],
+            "setpoint {i}"
+        );
+    }
+    // The other phases go without setpoints (a plan is re-made after most scans).
+    assert!(outbox
+        .iter()
+        .filter(|m| m["kind"] == "plan" && m["body"]["phase"] != "approved")
+        .all(|m| m["body"]["setpoints"]
+            .as_array()
+            .is_none_or(|a| a.is_empty())));
     // Nothing was ever released but the approved plan.
     assert!(lines
         .iter()

@@ -313,6 +313,8 @@ async def main():
     at_left = await rd("Cutmap.Guidance.LateralOffset_m")
     assert len(st_ch) == n_set and len(await rd("Cutmap.Released.Station")) == n_set
     summary["stations"] = sorted(set(await rd("Cutmap.Released.Station")))
+    # What the controller was released, to check against the machine's published record.
+    summary["released"] = {"theta1_deg": th1, "telescopic_m": tel, "station_chainage_m": st_ch}
     summary["station0"] = [st_ch[0], st_left[0]]
     summary["machine_at"] = [at_ch, at_left]
     here = abs(st_ch[0] - at_ch) <= 0.25 and abs(st_left[0] - at_left) <= 0.25
