@@ -169,7 +169,7 @@ pub fn run(a: &CompareArgs) -> Result<()> {
     }
     print_summary(&c);
     crate::outputs::commit(od, &run_id, "compare")?;
-    println!("wrote {}", a.out.display());
+    outln!("wrote {}", a.out.display());
     Ok(())
 }
 
@@ -209,7 +209,7 @@ fn change_picture(out: &Path, map: &RoadwayMap, c: &Comparison) -> Result<()> {
 fn print_summary(c: &Comparison) {
     let t = &c.total;
     let mm = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:+.1} mm", v * 1e3));
-    println!(
+    outln!(
         "compared             {} columns ({:.2} m²) of {} before and {} after, chainage {:.2}–{:.2} m",
         t.columns_compared,
         t.area_compared_m2,
@@ -218,20 +218,20 @@ fn print_summary(c: &Comparison) {
         t.chainage_from_m,
         t.chainage_to_m
     );
-    println!(
+    outln!(
         "change Δ             mean {}, min {}, max {}",
         mm(t.mean_change_m),
         mm(t.min_change_m),
         mm(t.max_change_m)
     );
-    println!(
+    outln!(
         "inward (|Δ| ≥ {:.3} m) {:.3} m², {:.3} m³, mean {}",
         c.threshold_m,
         t.inward_area_m2,
         t.inward_volume_m3,
         mm(t.mean_inward_m.map(|v| -v))
     );
-    println!(
+    outln!(
         "outward              {:.3} m², {:.3} m³, mean {}",
         t.outward_area_m2,
         t.outward_volume_m3,

@@ -120,13 +120,13 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         &run_id,
     )?;
 
-    println!("cutmap demo — the paper's experiment in the digital twin (SPEC §6)");
-    println!(
+    outln!("cutmap demo — the paper's experiment in the digital twin (SPEC §6)");
+    outln!(
         "roadway: {:?}, face at {:.1} m; scanner: two-axis, 0.02° steps",
         scenario.design.section.shape(),
         scenario.as_built.face_chainage_m
     );
-    println!();
+    outln!();
     let scans: Vec<ScanRow> = run
         .scans
         .iter()
@@ -214,12 +214,13 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         &run_id,
     )?;
     cutmap_io::report::write_json(&out.join("commands.json"), &all_commands)?;
-    println!();
-    println!(
+    outln!();
+    outln!(
         "map before compensation (superposed, 10 cm): under {}, over {} cells",
-        r10.cells.under, r10.cells.over
+        r10.cells.under,
+        r10.cells.over
     );
-    println!(
+    outln!(
         "map after compensation  (superposed, 10 cm): under {}, over {} cells  ({} commands, {:.0} s of plans)",
         after.cells.under,
         after.cells.over,
@@ -227,7 +228,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         time
     );
     if let Some(t) = rescan_time {
-        println!(
+        outln!(
             "loop time: {:.0} s of plans + {:.0} s of re-scans = {:.0} s ({:.1} h)",
             time,
             t,
@@ -296,9 +297,9 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     }
     crate::outputs::commit(od, &run_id, "demo")?;
     if !a.no_pictures {
-        println!("report: {}", a.out.join("report.html").display());
+        outln!("report: {}", a.out.join("report.html").display());
     }
-    println!(
+    outln!(
         "wrote {} ({:.1} s)",
         a.out.display(),
         t0.elapsed().as_secs_f64()

@@ -172,16 +172,19 @@ pub fn paper() -> serde_json::Value {
 
 /// Prints the scans on the paper's basis beside the paper's figures.
 pub fn print_paper_basis(scans: &[ScanRow], rows: &[PaperScan]) {
-    println!("paper basis: one scan, every raw point, one point occupies a cell (sm = 1), 10 cm");
-    println!(
+    outln!("paper basis: one scan, every raw point, one point occupies a cell (sm = 1), 10 cm");
+    outln!(
         "{:<32}{:>10}{:>10}{:>10}",
-        "", "points", "cells", "reduction"
+        "",
+        "points",
+        "cells",
+        "reduction"
     );
     for (s, r) in scans.iter().zip(rows) {
         let took = s
             .scan_time_s
             .map_or(String::new(), |t| format!("   scan took {t:.0} s"));
-        println!(
+        outln!(
             "{:<32}{:>10}{:>10}{:>9.1}%{took}",
             format!("scan {} (at {:.1} m)", s.index + 1, s.chainage_m),
             r.points,
@@ -189,31 +192,32 @@ pub fn print_paper_basis(scans: &[ScanRow], rows: &[PaperScan]) {
             100.0 * r.data_reduction
         );
         if r.points_outside_raster > 0 {
-            println!(
+            outln!(
                 "{:<32}{} points outside the raster",
-                "", r.points_outside_raster
+                "",
+                r.points_outside_raster
             );
         }
     }
-    println!(
+    outln!(
         "{:<32}{:>10}{:>10}{:>9.1}%",
         "paper (one scan)",
         PAPER_POINTS_PER_SCAN,
         PAPER_CELLS_10CM,
         100.0 * PAPER_REDUCTION
     );
-    println!();
+    outln!();
 }
 
 /// Prints the superposed, filtered maps with their basis.
 pub fn print_superposed(points_total: u64, r10: &Report, r5: &Report) {
-    println!(
+    outln!(
         "superposed map: {points_total} points of all scans, body mask, range limits, clearing, \
          face, min_hits = 2"
     );
     for r in [r10, r5] {
         let cm = (r.cell_size_m.along * 100.0).round();
-        println!(
+        outln!(
             "{:<32}{:>10}{:>10}{:>9.1}%   under {}, over {}, within {}, face {}",
             format!("superposed ({cm} cm)"),
             r.points_mapped,
@@ -225,7 +229,7 @@ pub fn print_superposed(points_total: u64, r10: &Report, r5: &Report) {
             r.cells.not_excavated
         );
     }
-    println!(
+    outln!(
         "removed by filters (10 cm): body {}, body's shadow {}, range {}, outside raster {}, isolated {}",
         r10.removed.body_mask,
         r10.removed.body_shadow,
@@ -239,7 +243,7 @@ pub fn print_superposed(points_total: u64, r10: &Report, r5: &Report) {
 pub fn print_rounds(rounds: &[Round]) {
     let opt = |t: Option<f64>| t.map_or("—".to_string(), |t| format!("{t:.1} s"));
     for r in rounds {
-        println!(
+        outln!(
             "round {}: {} station{}, {} commands cut ({} refused by the re-check, {} unreachable), \
              {:.0} s (tram {:.1} s, retract {:.1} s); re-scans {} cleared {} cells; \
              under-excavated cells {} → {}",
@@ -258,13 +262,13 @@ pub fn print_rounds(rounds: &[Round]) {
             r.under_after
         );
         if let Some(t) = r.leave_time_s {
-            println!("  boom to its travel state before the first tram: {t:.1} s");
+            outln!("  boom to its travel state before the first tram: {t:.1} s");
         }
         for why in &r.leave_refused {
-            println!("    refused: {why}");
+            outln!("    refused: {why}");
         }
         for s in &r.stations {
-            println!(
+            outln!(
                 "  station at {:.2} m ({:+.2} m left): {} targets, {} commands (retract {}), \
                  tram {}, first move {}, retract {}, {:.0} s",
                 s.chainage_m,
@@ -278,29 +282,31 @@ pub fn print_rounds(rounds: &[Round]) {
                 s.time_s
             );
             for why in &s.refused {
-                println!("    refused: {why}");
+                outln!("    refused: {why}");
             }
         }
-        println!("  {}", r.station_summary);
+        outln!("  {}", r.station_summary);
     }
 }
 
 /// Prints the twin's truth.
 pub fn print_truth(t: &Truth) {
-    println!("truth (the twin's true surface, not a map):");
-    println!(
+    outln!("truth (the twin's true surface, not a map):");
+    outln!(
         "  under-excavated (inside outline − t_neg): {:.3} m² before, {:.3} m² after (floor {:.3} → {:.3} m²)",
         t.under_area_m2_before,
         t.under_area_m2_after,
         t.floor_under_area_m2_before,
         t.floor_under_area_m2_after
     );
-    println!(
+    outln!(
         "  over-excavated (beyond outline + t_pos):  {:.3} m² before, {:.3} m² after ({} → {} 10 cm patches)",
         t.over_area_m2_before, t.over_area_m2_after, t.over_cells_10cm_before, t.over_cells_10cm_after
     );
-    println!(
+    outln!(
         "  deepest cut beyond the outline {:.3} m, beyond outline + t_pos {:.3} m ({} nodes cut)",
-        t.max_cut_beyond_outline_m, t.max_cut_beyond_tolerance_m, t.nodes_cut
+        t.max_cut_beyond_outline_m,
+        t.max_cut_beyond_tolerance_m,
+        t.nodes_cut
     );
 }

@@ -93,10 +93,10 @@ pub fn run(a: &DetectArgs) -> Result<Report> {
     write_outputs(od.path(), &m.detector, &report, &cells, &pics, &run_id)?;
     outputs::commit(od, &run_id, "detect")?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print_summary(&report);
-        println!("wrote {}", a.out.display());
+        outln!("wrote {}", a.out.display());
     }
     Ok(report)
 }
@@ -184,7 +184,7 @@ impl Shown {
     fn println(&self, line: String) {
         match &self.scans {
             Some(pb) => pb.println(line),
-            None => println!("{line}"),
+            None => outln!("{line}"),
         }
     }
 }
@@ -320,8 +320,8 @@ pub fn write_outputs(
 
 /// Prints the headline numbers.
 pub fn print_summary(r: &Report) {
-    println!("points in            {:>12}", r.points_in);
-    println!(
+    outln!("points in            {:>12}", r.points_in);
+    outln!(
         "removed              non-finite {}, range {}, body {}, body's shadow {}, outside raster {}, isolated {}",
         r.removed.non_finite,
         r.removed.out_of_range,
@@ -330,25 +330,26 @@ pub fn print_summary(r: &Report) {
         r.removed.outside_raster,
         r.removed.isolated
     );
-    println!("points mapped        {:>12}", r.points_mapped);
-    println!(
+    outln!("points mapped        {:>12}", r.points_mapped);
+    outln!(
         "occupied cells       {:>12}   ({:.3} m cells)",
-        r.occupied_cells, r.cell_size_m.along
+        r.occupied_cells,
+        r.cell_size_m.along
     );
-    println!("data reduction       {:>11.1} %", 100.0 * r.data_reduction);
-    println!(
+    outln!("data reduction       {:>11.1} %", 100.0 * r.data_reduction);
+    outln!(
         "cells                under {}, over {}, within {}, not yet excavated {}  (rule: {:?}; {} disagree with the other rule)",
         r.cells.under, r.cells.over, r.cells.within, r.cells.not_excavated, r.rule, r.rule_disagreements
     );
-    println!(
+    outln!(
         "volume               under {:.3} m³ ({:.3} m³/m), over {:.3} m³ ({:.3} m³/m) over {:.1} m evaluated",
         r.volume_m3.under, r.volume_m3.under_per_m, r.volume_m3.over, r.volume_m3.over_per_m, r.evaluated_length_m
     );
     if let Some(f) = r.face_chainage_m {
-        println!("working face         {f:.2} m");
+        outln!("working face         {f:.2} m");
     }
     for s in r.scans.iter().filter(|s| !s.faults.is_empty()) {
-        println!(
+        outln!(
             "scan {} {}: {:?}",
             s.index + 1,
             if s.merged {

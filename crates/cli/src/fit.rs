@@ -139,14 +139,14 @@ pub fn run(a: &FitArgs) -> Result<()> {
     write_windows_csv(&out.join("fit_sections.csv"), &fit, &run_id)?;
     print_fit(&fit);
     crate::outputs::commit(od, &run_id, "fit")?;
-    println!("wrote {}", a.out.display());
+    outln!("wrote {}", a.out.display());
     Ok(())
 }
 
 fn print_fit(f: &Fitted) {
     let p = &f.placement;
     let s = &f.placement_sigma;
-    println!(
+    outln!(
         "placement            origin [{:.4}, {:.4}, {:.4}] m (± {:.4} left, ± {:.4} up), azimuth {:.4}° ± {:.4}°, gradient {:.4}°{}",
         p.origin_m[0],
         p.origin_m[1],
@@ -166,7 +166,7 @@ fn print_fit(f: &Fitted) {
             .zip(f.dims_m.iter().zip(&f.dims_sigma_m))
             .map(|(key, (v, sd))| format!("{key} {v:.4} ± {sd:.4}"))
             .collect();
-        println!(
+        outln!(
             "section              {}: {}; length {:.2} m{}",
             k.name(),
             dims.join(", "),
@@ -179,9 +179,13 @@ fn print_fit(f: &Fitted) {
             ))
         );
     }
-    println!(
+    outln!(
         "residuals            {} of {} points within {:.3} m, scatter {:.4} m, {} iterations",
-        f.inliers, f.points, f.cutoff_m, f.scatter_m, f.iterations
+        f.inliers,
+        f.points,
+        f.cutoff_m,
+        f.scatter_m,
+        f.iterations
     );
 }
 

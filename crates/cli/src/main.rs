@@ -3,6 +3,16 @@
 
 #![forbid(unsafe_code)]
 
+/// `println!` that does not panic on a closed stdout (`cutmap … | head`): what is printed
+/// is a summary, the job's outputs are its folder, so a reader that stops reading does not
+/// stop the job. (Rust ignores SIGPIPE, and `println!` panics on the EPIPE it then gets.)
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
 mod args;
 mod companion;
 mod compare;

@@ -123,7 +123,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         ..PlanConfig::default()
     };
     if machine_cfg.pose_uncertainty.is_none() {
-        println!("note: the machine file states no pose uncertainty ([navigation] position_sigma_m, angle_sigma_deg): planning for σ 1 cm / 0.15° at 3 σ");
+        outln!("note: the machine file states no pose uncertainty ([navigation] position_sigma_m, angle_sigma_deg): planning for σ 1 cm / 0.15° at 3 σ");
     }
     let given_pose = match &a.pose {
         Some(s) => Some(parse_pose(s, machine_cfg.pose_rotation)?),
@@ -193,12 +193,14 @@ pub fn run(a: &PlanArgs) -> Result<()> {
             (c, all_commands(sp), tram_marks(sp))
         }
     };
-    println!(
+    outln!(
         "safety re-check      {} setpoints, {} interpolated states, min clearance {:.3} m",
-        checks.setpoints_checked, checks.interpolated_checked, checks.min_clearance_m
+        checks.setpoints_checked,
+        checks.interpolated_checked,
+        checks.min_clearance_m
     );
     if a.dry_run {
-        println!("dry run: no command files written");
+        outln!("dry run: no command files written");
     } else {
         match &outcome {
             Outcome::One(p, _) => write_plan(out, p, &run_id)?,
@@ -210,7 +212,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     }
     crate::outputs::commit(od, &run_id, "plan")?;
     if !a.dry_run {
-        println!("wrote {}", a.detect.out.display());
+        outln!("wrote {}", a.detect.out.display());
     }
     Ok(())
 }
@@ -257,13 +259,14 @@ pub fn tram_marks(sp: &StationsPlan) -> Vec<TimeMark> {
 pub fn print_stations(sp: &StationsPlan) {
     let ch = &sp.choice;
     if let Some((a, b)) = ch.candidate_range_m {
-        println!(
+        outln!(
             "stations             {} candidates at chainage {a:.2}–{b:.2} m for {} targets",
-            ch.candidates, ch.targets
+            ch.candidates,
+            ch.targets
         );
     }
     if let Some(l) = &sp.leave {
-        println!(
+        outln!(
             "  boom to travel state at chainage {:.2} m: {} commands, {:.1} s",
             l.chainage_m,
             l.retract.commands.len(),
@@ -282,7 +285,7 @@ pub fn print_stations(sp: &StationsPlan) {
                 format!(", tram {:.2} m in {:.1} s{retract}", t.distance_m, t.time_s)
             })
             .unwrap_or_default();
-        println!(
+        outln!(
             "  station {k}: chainage {:.2} m, {:+.2} m left, {} targets, {} commands, from {:.1} s{tram}",
             run.spot.chainage_m,
             run.spot.left_m,
@@ -298,15 +301,17 @@ pub fn print_stations(sp: &StationsPlan) {
             u.region, u.chainage_m, u.y_m, u.z_m, u.reason, u.from_chainage_m
         )
     });
-    println!(
+    outln!(
         "stations plan        {}; {:.1} s in all (retracts to the travel state {:.1} s)",
-        sp.summary, sp.total_time_s, sp.retract_time_s
+        sp.summary,
+        sp.total_time_s,
+        sp.retract_time_s
     );
 }
 
 /// Prints the plan's headline numbers.
 pub fn print_plan(p: &Plan) {
-    println!(
+    outln!(
         "plan                 {} regions, {} commands, {} unreachable targets, {:.1} s",
         p.regions.len(),
         p.commands.len(),
@@ -314,10 +319,10 @@ pub fn print_plan(p: &Plan) {
         p.total_time_s
     );
     if let Some(t) = p.start_move_time_s {
-        println!("first move           from the boom's state now to the first command: {t:.1} s, checked");
+        outln!("first move           from the boom's state now to the first command: {t:.1} s, checked");
     }
     let u = &p.uncertainty;
-    println!(
+    outln!(
         "pose allowance       k = {} σ (σ {:.3} m, {:.3}°): up to {:.3} m at the head; {} targets cut short of the outline, {} too uncertain to cut",
         u.pose.k_sigma,
         u.pose.position_sigma_m,
@@ -327,7 +332,7 @@ pub fn print_plan(p: &Plan) {
         u.targets_too_uncertain
     );
     if let Some(msg) = &p.uncertainty.nothing_safe {
-        println!("  {msg}");
+        outln!("  {msg}");
     }
     print_first(&p.unreachable, |u| {
         format!(
@@ -340,10 +345,10 @@ pub fn print_plan(p: &Plan) {
 /// Prints the first five of `items`, indented, and how many more plan.json holds.
 fn print_first<T>(items: &[T], line: impl Fn(&T) -> String) {
     for u in items.iter().take(5) {
-        println!("  {}", line(u));
+        outln!("  {}", line(u));
     }
     if items.len() > 5 {
-        println!("  … and {} more (plan.json)", items.len() - 5);
+        outln!("  … and {} more (plan.json)", items.len() - 5);
     }
 }
 

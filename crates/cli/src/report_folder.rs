@@ -154,6 +154,6 @@ pub fn run(dir: &Path) -> Result<()> {
         .unwrap_or_else(|| dir.display().to_string());
     let path = write_html(dir, &name, &m)
         .with_context(|| format!("cannot write the report of {}", dir.display()))?;
-    println!("wrote {}", path.display());
+    outln!("wrote {}", path.display());
     Ok(())
 }

@@ -51,7 +51,7 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
             "true_position_m": tp.translation(),
             "true_yaw_pitch_roll_deg": yaw_pitch_roll(&tp.rotation()).map(f64::to_degrees),
         }));
-        println!(
+        outln!(
             "{name}: {} points at chainage {:.1} m",
             scan.cloud.len(),
             pose.chainage_m
@@ -81,7 +81,7 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
             .map(|(topic, ty, ns, bytes)| (topic, ty, ns as u64, bytes))
             .collect();
         cutmap_io::ros2::write_mcap(path, &msgs)?;
-        println!(
+        outln!(
             "wrote {0}: {1} scans and poses (/lidar/points, /machine/pose); next: cutmap live --replay {0} --design {2}/design.toml --machine {2}/machine.toml --state STATE",
             path.display(),
             run.scans.len(),
@@ -89,11 +89,11 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
         );
     }
     let out = &a.out;
-    println!(
+    outln!(
         "wrote {}: scans (PLY, LAS), scans.txt, design.toml, machine.toml, truth.json",
         out.display()
     );
-    println!(
+    outln!(
         "next: cutmap detect --design {0}/design.toml --machine {0}/machine.toml --scan-list {0}/scans.txt --out {0}/detect",
         out.display()
     );

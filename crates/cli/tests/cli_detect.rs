@@ -455,3 +455,33 @@ fn a_scan_mostly_outside_the_raster_is_warned_about() {
     assert_eq!(w[1]["fault"], "outside_raster", "{w}");
     assert!(w[1]["outside_fraction"].as_f64().unwrap() > 0.85, "{w}");
 }
+
+/// `cutmap detect … | head -0`: the reader gone before the summary is printed. The job is
+/// done all the same (its outputs are its folder): exit 0, not a panic's 101.
+#[test]
+fn a_closed_stdout_ends_quietly_with_the_outputs_written() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("design.toml"), DESIGN).unwrap();
+    cutmap_io::write_points_ply(&dir.path().join("scan.ply"), &hump_scan()).unwrap();
+    let mut child = Command::new(BIN)
+        .args([
+            "detect",
+            "--design",
+            "design.toml",
+            "--no-pictures",
+            "--out",
+            "out",
+            "scan.ply",
+        ])
+        .current_dir(dir.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(dir.path().join("out/report.json").is_file());
+}
