@@ -120,14 +120,17 @@ fn real_main() -> Result<()> {
         if pw.is_empty() {
             bail!("--hash-password: the password on standard input is empty");
         }
-        println!("{}", cutmap_page::hash_password(pw)?);
+        print_quietly(&format!("{}\n", cutmap_page::hash_password(pw)?));
         return Ok(());
     }
     if let Some(dir) = &a.status {
-        return cutmap_live::state::print_status(dir);
+        print_quietly(&cutmap_live::state::status_text(dir)?);
+        return Ok(());
     }
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        // Colours on a terminal only: a log sent to a file stays plain text.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn")),
@@ -242,4 +245,11 @@ fn real_main() -> Result<()> {
         state.display()
     );
     Ok(())
+}
+
+/// Prints `text`: a closed stdout (`… | head`) ends what is printed, not the process in a
+/// panic (Rust ignores SIGPIPE, and `println!` panics on the EPIPE it then gets).
+fn print_quietly(text: &str) {
+    use std::io::Write as _;
+    let _ = std::io::stdout().write_all(text.as_bytes());
 }

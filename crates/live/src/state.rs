@@ -332,8 +332,10 @@ pub fn append_event(f: &mut std::fs::File, e: &ScanEvent) -> std::io::Result<()>
     f.write_all(&line)
 }
 
-/// `cutmap live --status DIR`: the latest state in a few lines.
-pub fn print_status(dir: &Path) -> anyhow::Result<()> {
+/// `cutmap live --status DIR`: the latest state in a few lines, as text to print.
+pub fn status_text(dir: &Path) -> anyhow::Result<String> {
+    use std::fmt::Write as _;
+    let mut s = String::new();
     use anyhow::Context;
     let p = dir.join(STATE_FILE);
     let text = std::fs::read_to_string(&p).with_context(|| {
@@ -347,30 +349,35 @@ pub fn print_status(dir: &Path) -> anyhow::Result<()> {
         .with_context(|| format!("{}: not a live state file", p.display()))?;
     let age = unix_now() - v["updated_unix_s"].as_f64().unwrap_or(0.0);
     let c = &v["counters"];
-    println!(
+    writeln!(
+        s,
         "source               {}",
         v["source"].as_str().unwrap_or("?")
-    );
-    println!("updated              {age:.1} s ago (pid {})", v["pid"]);
-    println!(
+    )?;
+    writeln!(s, "updated              {age:.1} s ago (pid {})", v["pid"])?;
+    writeln!(
+        s,
         "scans                received {}, mapped {}, rejected {}, refused {}, skipped {}, recovered {}",
         c["scans_received"], c["scans_mapped"], c["scans_rejected"], c["scans_refused"], c["scans_skipped"], c["scans_recovered"]
-    );
-    println!(
+    )?;
+    writeln!(
+        s,
         "poses                received {}; messages refused {}",
         c["poses_received"], c["messages_refused"]
-    );
+    )?;
     let m = &v["map_cells"];
-    println!(
+    writeln!(
+        s,
         "map                  {} scans; cells under {}, over {}, within {}",
         v["map_scans"], m["under"], m["over"], m["within"]
-    );
+    )?;
     if let Some(f) = v["face_chainage_m"].as_f64() {
-        println!("working face         {f:.2} m");
+        writeln!(s, "working face         {f:.2} m")?;
     }
     let l = &v["last_scan"];
     if l.is_object() {
-        println!(
+        writeln!(
+            s,
             "last scan            #{} (map scan {}) {} at chainage {}: {} points, latency {:.1} ms {}",
             l["seq"],
             l["map_scan"].as_u64().map_or("-".into(), |n| n.to_string()),
@@ -388,11 +395,12 @@ pub fn print_status(dir: &Path) -> anyhow::Result<()> {
                     .collect::<Vec<_>>()
                     .join("; "))
                 .unwrap_or_default()
-        );
+        )?;
     }
     let w = &v["window"];
     if w.is_object() {
-        println!(
+        writeln!(
+            s,
             "around the machine   {:.1}–{:.1} m: under {:.3} m³, over {:.3} m³; cells under {}, over {}",
             w["from_m"].as_f64().unwrap_or(0.0),
             w["to_m"].as_f64().unwrap_or(0.0),
@@ -400,18 +408,20 @@ pub fn print_status(dir: &Path) -> anyhow::Result<()> {
             w["volume_m3"]["over"].as_f64().unwrap_or(0.0),
             w["cells"]["under"],
             w["cells"]["over"]
-        );
+        )?;
     }
     let pl = &v["plan"];
     if let Some(n) = v["plan_pending"].as_u64() {
-        println!(
+        writeln!(
+            s,
             "plan                 the plan after map scan {n} is being made; the one below is older"
-        );
+        )?;
     }
     if pl.is_object() {
         match pl["refused"].as_str() {
-            Some(r) => println!("plan                 none: {r}"),
-            None => println!(
+            Some(r) => writeln!(s, "plan                 none: {r}")?,
+            None => writeln!(
+                s,
                 "plan                 #{} (current at map scan {}, {:.0} ms after its scan): {} commands, {} regions, {} unreachable, {:.1} s",
                 pl["plan_id"],
                 pl["current_at_scan"],
@@ -420,8 +430,8 @@ pub fn print_status(dir: &Path) -> anyhow::Result<()> {
                 pl["regions"],
                 pl["unreachable"],
                 pl["total_time_s"].as_f64().unwrap_or(0.0)
-            ),
+            )?,
         }
     }
-    Ok(())
+    Ok(s)
 }

@@ -40,6 +40,35 @@ fn the_twin_live_its_recording_and_simulate_mcap_give_one_map() {
         s["plan"]["commands"].as_u64().unwrap() > 0,
         "a re-cut is planned: {s:#}"
     );
+    // `--status` reads the same state back, and a reader that stops reading (`| head`)
+    // ends it quietly, not in a panic.
+    let out = std::process::Command::new(LIVE)
+        .arg("--status")
+        .arg(&a)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains(", mapped 3, rejected 0"), "{text}");
+    let mut child = std::process::Command::new(LIVE)
+        .arg("--status")
+        .arg(&a)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     // Planned on its own thread, the plan in the final state is current for the last
     // scan (made after it, or after an earlier scan with the same inputs); each plan made
     // is a line of plans.jsonl, and plan.json is the state's plan.
