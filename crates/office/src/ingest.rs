@@ -7,8 +7,9 @@
 //! message beyond the next one, a restart, and a sweep every few seconds (for a loss at
 //! the end of a burst, which no later message reveals) ask the machine for everything
 //! after it. A machine that no longer has the asked-for messages (its outbox turned over
-//! while the office was away) answers from a later seq: the office logs what is lost and
-//! goes on from there. Over MQTT the broker's persistent session is the catch-up: a
+//! while the office was away) answers from a later seq: the office logs what is lost, notes
+//! the range in the store (`lost`: not asked for again, shown by `cutmap-office status`)
+//! and goes on from there. Over MQTT the broker's persistent session is the catch-up: a
 //! message is acknowledged only after the batch holding it is committed.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
@@ -148,6 +149,12 @@ pub fn run(
         }
         tracks.insert(o, t);
     }
+    // What was found lost before is not asked for again.
+    for (o, lo, hi) in store.lost()? {
+        if let Some(t) = tracks.get_mut(&o) {
+            t.gone(lo, hi);
+        }
+    }
     let (tx, rx) = mpsc::sync_channel::<Item>(20_000);
     let queued = Arc::new(AtomicUsize::new(0));
     // Exactly one source: with MQTT there is nothing to ask (the broker redelivers).
@@ -197,6 +204,7 @@ pub fn run(
                         Item::Gone(o, lo, hi) => {
                             let lost = tracks.entry(o.clone()).or_default().gone(lo, hi);
                             if lost > 0 {
+                                store.note_lost(&o, lo, hi)?;
                                 counters.lost.fetch_add(lost, Ordering::Relaxed);
                                 tracing::warn!(target: "cutmap::office", "{o}: messages {lo}..={hi} did not come when asked for (no longer in the machine's outbox, or refused here): {lost} lost");
                             }

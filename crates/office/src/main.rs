@@ -85,7 +85,7 @@ enum Cmd {
         #[arg(long)]
         at: Option<f64>,
     },
-    /// Messages stored per machine.
+    /// Messages stored per machine, and the ranges lost for good.
     Status {
         /// The database.
         #[arg(long)]
@@ -96,6 +96,8 @@ enum Cmd {
 fn main() -> std::process::ExitCode {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        // Colours on a terminal only: a log sent to a file stays plain text.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| "info,zenoh=warn".into()),
@@ -180,19 +182,31 @@ fn main_() -> Result<()> {
         } => {
             let mut store = Store::open(&db)?;
             let s = store.section_at(&site, &roadway, chainage, at.unwrap_or_else(unix_now))?;
-            println!("{}", serde_json::to_string_pretty(&s)?);
+            print_quietly(&format!("{}\n", serde_json::to_string_pretty(&s)?));
             Ok(())
         }
         Cmd::Migrate { db } => {
             let v = Store::migrate(&db)?;
-            println!("schema at version {v}");
+            print_quietly(&format!("schema at version {v}\n"));
             Ok(())
         }
         Cmd::Status { db } => {
             let mut store = Store::open(&db)?;
+            let lost = store.lost()?;
+            let mut text = String::new();
             for (o, (count, max)) in store.machines()? {
-                println!("{o}: {count} messages, last seq {max}");
+                text += &format!("{o}: {count} messages, last seq {max}");
+                let gone: Vec<String> = lost
+                    .iter()
+                    .filter(|l| l.0 == o)
+                    .map(|l| format!("{}..={}", l.1, l.2))
+                    .collect();
+                if !gone.is_empty() {
+                    text += &format!("; lost for good {}", gone.join(", "));
+                }
+                text += "\n";
             }
+            print_quietly(&text);
             Ok(())
         }
     }
@@ -250,4 +264,11 @@ fn mqtt_source(
         client_id,
         group,
     })
+}
+
+/// Prints `text`: a closed stdout (`… | head`) ends what is printed, not the process in a
+/// panic (Rust ignores SIGPIPE, and `println!` panics on the EPIPE it then gets).
+fn print_quietly(text: &str) {
+    use std::io::Write as _;
+    let _ = std::io::stdout().write_all(text.as_bytes());
 }

@@ -41,9 +41,9 @@ pub fn grant(roles: &Roles) {
     };
     let mut c = postgres::Client::connect(&roles.owner, postgres::NoTls).unwrap();
     c.batch_execute(&format!(
-        "GRANT SELECT, INSERT ON messages, scans, sections, plans TO {w};
+        "GRANT SELECT, INSERT ON messages, scans, sections, plans, lost TO {w};
          GRANT SELECT ON cutmap_schema TO {w};
-         GRANT SELECT ON messages, scans, sections, plans, cutmap_schema TO {r};",
+         GRANT SELECT ON messages, scans, sections, plans, lost, cutmap_schema TO {r};",
         w = user(&roles.writer),
         r = user(&roles.reader)
     ))

@@ -158,4 +158,6 @@ fn site(dir: &Path, db: &str) {
         "{last}"
     );
     assert!(last.contains(", lost 0"), "{last}");
+    // A log sent to a file is plain text: no terminal colour codes.
+    assert!(!last.contains('\x1b'), "{last:?}");
 }

@@ -43,7 +43,7 @@ fn ingested(new: u64, duplicate: u64, conflicts: u64) -> Ingested {
 /// The contract, on a store opened (and migrated) from `spec`.
 fn contract(spec: &str) {
     let mut st = Store::open(spec).unwrap();
-    assert_eq!(st.version().unwrap(), 1);
+    assert_eq!(st.version().unwrap(), 2);
     let o = Origin::new("s", "r1", "m1").unwrap();
     let scan = Envelope::new(o.clone(), 1, 10.0, Body::Scan(ScanSummary::default()));
     let a = sections(&o, 2, 11.0, 5.0, 12.5);
@@ -69,11 +69,44 @@ fn contract(spec: &str) {
     assert_eq!(at(6.0, 99.0), Some((3, Some(12.2))));
     assert_eq!(at(7.0, 99.0), None, "past the last window");
     assert_eq!(at(5.5, 10.5), None, "before the first report");
+    // Ranges a machine could no longer send: each noted once, however often.
+    let o2 = Origin::new("s", "r2", "m9").unwrap();
+    st.note_lost(&o, 7, 9).unwrap();
+    st.note_lost(&o2, 1, 4).unwrap();
+    st.note_lost(&o, 4, 5).unwrap();
+    st.note_lost(&o, 7, 9).unwrap();
+    let lost = vec![(o.clone(), 4, 5), (o.clone(), 7, 9), (o2.clone(), 1, 4)];
+    assert_eq!(st.lost().unwrap(), lost);
     // Reopened: the schema is not migrated again, and the rows are there.
     drop(st);
-    assert_eq!(Store::migrate(spec).unwrap(), 1);
+    assert_eq!(Store::migrate(spec).unwrap(), 2);
     let mut st = Store::open(spec).unwrap();
     assert_eq!(st.machines().unwrap()[&o], (3, 3));
+    assert_eq!(st.lost().unwrap(), lost);
+}
+
+/// A file of version 1 (before `lost`) is taken to version 2 at open, its rows kept.
+#[test]
+fn an_sqlite_file_of_version_1_is_migrated_keeping_its_rows() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("v1.sqlite");
+    let db = rusqlite::Connection::open(&p).unwrap();
+    db.execute_batch(cutmap_office::store::SQLITE_MIGRATIONS[0])
+        .unwrap();
+    db.execute(
+        "INSERT INTO messages VALUES ('s', 'r1', 'm1', 1, 'scan', 10.0, 11.0, 5)",
+        [],
+    )
+    .unwrap();
+    db.pragma_update(None, "user_version", 1).unwrap();
+    drop(db);
+    let mut st = Store::open(p.to_str().unwrap()).unwrap();
+    assert_eq!(st.version().unwrap(), 2);
+    let o = Origin::new("s", "r1", "m1").unwrap();
+    assert_eq!(st.machines().unwrap()[&o], (1, 1));
+    assert_eq!(st.lost().unwrap(), vec![]);
+    st.note_lost(&o, 2, 3).unwrap();
+    assert_eq!(st.lost().unwrap(), vec![(o, 2, 3)]);
 }
 
 #[test]
@@ -112,7 +145,7 @@ fn processes_opening_a_new_file_at_once_migrate_it_once() {
             })
             .collect();
         for o in opens {
-            assert_eq!(o.join().unwrap().unwrap(), 1, "round {round}");
+            assert_eq!(o.join().unwrap().unwrap(), 2, "round {round}");
         }
     }
 }

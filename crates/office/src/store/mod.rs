@@ -6,6 +6,7 @@
 //!   to other content is seen (a conflict).
 //! - `scans`, `sections`, `plans` hold what the messages say: a row per scan, per section
 //!   window, per plan event; a section row is the machine's `SectionReport` as it sent it.
+//! - `lost` holds the ranges of seqs a machine could no longer send when asked.
 //! - A batch is one transaction: a kill in the middle stores all of it or none.
 //!
 //! Two databases, one schema: SQLite (a file: the default for one machine or a laptop)
@@ -24,7 +25,7 @@ use cutmap_core::engine::SectionReport;
 use cutmap_messages::{Envelope, Origin};
 
 pub use postgres::Postgres;
-pub use sqlite::Sqlite;
+pub use sqlite::{Sqlite, MIGRATIONS as SQLITE_MIGRATIONS};
 
 /// A section window is at most this long: the chainage query looks this far back.
 pub const MAX_SECTION_M: f64 = 100.0;
@@ -118,6 +119,18 @@ impl Store {
     /// Per machine: (messages stored, highest seq).
     pub fn machines(&mut self) -> Result<BTreeMap<Origin, (u64, u64)>> {
         each!(self, s => s.machines())
+    }
+
+    /// Notes that seqs `lo..=hi` of `o` will not come: the machine, asked for them, answered
+    /// from a later seq. Kept so a restarted office does not ask again, and so a reader
+    /// sees what the record is missing for good.
+    pub fn note_lost(&mut self, o: &Origin, lo: u64, hi: u64) -> Result<()> {
+        each!(self, s => s.note_lost(o, lo, hi))
+    }
+
+    /// Every range noted lost: (machine, lo, hi), in order.
+    pub fn lost(&mut self) -> Result<Vec<(Origin, u64, u64)>> {
+        each!(self, s => s.lost())
     }
 
     /// The seqs stored of one machine, in order.

@@ -44,6 +44,11 @@ pub const MIGRATIONS: &[&str] = &[
         time_unix_s DOUBLE PRECISION NOT NULL, plan_id BIGINT NOT NULL, phase TEXT NOT NULL,
         setpoints BIGINT NOT NULL, event TEXT NOT NULL,
         PRIMARY KEY (site, roadway, machine, seq));",
+    // 2: the ranges a machine could no longer send (asked for, answered from later on).
+    "CREATE TABLE lost (
+        site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL,
+        lo BIGINT NOT NULL, hi BIGINT NOT NULL, noted_unix_s DOUBLE PRECISION NOT NULL,
+        PRIMARY KEY (site, roadway, machine, lo, hi));",
 ];
 
 /// A connection to the server.
@@ -249,6 +254,45 @@ impl Postgres {
                         machine: r.get(2),
                     },
                     (r.get::<_, i64>(3) as u64, r.get::<_, i64>(4) as u64),
+                )
+            })
+            .collect())
+    }
+
+    /// Notes that seqs `lo..=hi` of `o` will not come (noted once, however often; needs
+    /// only `INSERT`).
+    pub fn note_lost(&mut self, o: &Origin, lo: u64, hi: u64) -> Result<()> {
+        self.db.execute(
+            "INSERT INTO lost VALUES ($1, $2, $3, $4, $5, $6) ON CONFLICT DO NOTHING",
+            &[
+                &o.site,
+                &o.roadway,
+                &o.machine,
+                &(lo as i64),
+                &(hi as i64),
+                &unix_now(),
+            ],
+        )?;
+        Ok(())
+    }
+
+    /// Every range noted lost, by machine and seq.
+    pub fn lost(&mut self) -> Result<Vec<(Origin, u64, u64)>> {
+        let rows = self.db.query(
+            "SELECT site, roadway, machine, lo, hi FROM lost ORDER BY site, roadway, machine, lo, hi",
+            &[],
+        )?;
+        Ok(rows
+            .iter()
+            .map(|r| {
+                (
+                    Origin {
+                        site: r.get(0),
+                        roadway: r.get(1),
+                        machine: r.get(2),
+                    },
+                    r.get::<_, i64>(3) as u64,
+                    r.get::<_, i64>(4) as u64,
                 )
             })
             .collect())

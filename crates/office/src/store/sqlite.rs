@@ -36,6 +36,11 @@ pub const MIGRATIONS: &[&str] = &[
         time_unix_s REAL NOT NULL, plan_id INTEGER NOT NULL, phase TEXT NOT NULL,
         setpoints INTEGER NOT NULL, event TEXT NOT NULL,
         PRIMARY KEY (site, roadway, machine, seq)) WITHOUT ROWID;",
+    // 2: the ranges a machine could no longer send (asked for, answered from later on).
+    "CREATE TABLE lost (
+        site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL,
+        lo INTEGER NOT NULL, hi INTEGER NOT NULL, noted_unix_s REAL NOT NULL,
+        PRIMARY KEY (site, roadway, machine, lo, hi)) WITHOUT ROWID;",
 ];
 
 /// Switches the file to WAL. Two processes opening a new file at once contend for the
@@ -216,6 +221,41 @@ impl Sqlite {
                     machine: r.get(2)?,
                 },
                 (r.get::<_, i64>(3)? as u64, r.get::<_, i64>(4)? as u64),
+            ))
+        })?;
+        Ok(rows.collect::<rusqlite::Result<_>>()?)
+    }
+
+    /// Notes that seqs `lo..=hi` of `o` will not come (noted once, however often).
+    pub fn note_lost(&self, o: &Origin, lo: u64, hi: u64) -> Result<()> {
+        self.db.execute(
+            "INSERT INTO lost VALUES (?1, ?2, ?3, ?4, ?5, ?6) ON CONFLICT DO NOTHING",
+            params![
+                o.site,
+                o.roadway,
+                o.machine,
+                lo as i64,
+                hi as i64,
+                unix_now()
+            ],
+        )?;
+        Ok(())
+    }
+
+    /// Every range noted lost, by machine and seq.
+    pub fn lost(&self) -> Result<Vec<(Origin, u64, u64)>> {
+        let mut q = self.db.prepare(
+            "SELECT site, roadway, machine, lo, hi FROM lost ORDER BY site, roadway, machine, lo, hi",
+        )?;
+        let rows = q.query_map([], |r| {
+            Ok((
+                Origin {
+                    site: r.get(0)?,
+                    roadway: r.get(1)?,
+                    machine: r.get(2)?,
+                },
+                r.get::<_, i64>(3)? as u64,
+                r.get::<_, i64>(4)? as u64,
             ))
         })?;
         Ok(rows.collect::<rusqlite::Result<_>>()?)
