@@ -52,6 +52,11 @@ struct LiveArgs {
     /// PyPI on first use): what publishing to OPC UA adds.
     #[arg(long)]
     opcua: bool,
+    /// Publish to the mine (`[publish]`, docs/messages.md): every scan's summary and section
+    /// update appended to the outbox and put over the Zenoh session, with a subscriber of
+    /// them here: what telling the mine adds.
+    #[arg(long)]
+    publish: bool,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -116,8 +121,13 @@ pub fn main(args: Vec<String>) -> Result<()> {
     std::fs::write(
         &cfg_path,
         format!(
-            "[zenoh]\nlisten = [\"{endpoint}\"]\n[state]\nsnapshot_every_scans = 100\nsnapshot_every_s = 60\n[plan]\nenabled = {}\n",
-            !a.no_plan
+            "[zenoh]\nlisten = [\"{endpoint}\"]\n[state]\nsnapshot_every_scans = 100\nsnapshot_every_s = 60\n[plan]\nenabled = {}\n{}",
+            !a.no_plan,
+            if a.publish {
+                "[publish]\nsite = \"bench\"\nroadway = \"r1\"\nmachine = \"m1\"\n"
+            } else {
+                ""
+            }
         ),
     )?;
     let config = LiveConfig::load(&cfg_path)?;
@@ -195,6 +205,22 @@ pub fn main(args: Vec<String>) -> Result<()> {
     })
     .wait()
     .map_err(|e| anyhow!("publisher session: {e}"))?;
+    // The mine's subscriber of what the machine publishes (`--publish`).
+    let told = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let _mine = if a.publish {
+        let told = told.clone();
+        Some(
+            session
+                .declare_subscriber(cutmap_messages::Origin::site_messages("bench"))
+                .callback(move |_| {
+                    told.fetch_add(1, Ordering::Relaxed);
+                })
+                .wait()
+                .map_err(|e| anyhow!("the mine's subscriber: {e}"))?,
+        )
+    } else {
+        None
+    };
     std::thread::sleep(Duration::from_millis(500));
     let cloud_key = data_key(0, &config.ros.cloud_topic, MsgType::PointCloud2);
     let pose_key = data_key(0, "/machine/pose", MsgType::PoseStamped);
@@ -203,6 +229,8 @@ pub fn main(args: Vec<String>) -> Result<()> {
     let mut rss = Vec::new();
     // The worker's time publishing one state to the page and OPC UA, sampled each second.
     let mut publish_ms: Vec<f64> = Vec::new();
+    // Its time telling the mine of one scan (`--publish`), sampled each second.
+    let mut outbox_ms: Vec<f64> = Vec::new();
     let mut published = 0usize;
     let mut next = Instant::now();
     while start.elapsed().as_secs_f64() < a.seconds {
@@ -233,6 +261,9 @@ pub fn main(args: Vec<String>) -> Result<()> {
                     }
                     if let Some(p) = v["publish_ms"].as_f64() {
                         publish_ms.push(p);
+                    }
+                    if let Some(p) = v["outbox_ms"].as_f64().filter(|_| a.publish) {
+                        outbox_ms.push(p);
                     }
                 }
             }
@@ -321,7 +352,7 @@ pub fn main(args: Vec<String>) -> Result<()> {
     } else {
         f64::NAN
     };
-    let out = serde_json::json!({
+    let mut out = serde_json::json!({
         "lidar": a.lidar,
         "points_per_scan": points,
         "rate_hz": a.rate_hz,
@@ -363,6 +394,12 @@ pub fn main(args: Vec<String>) -> Result<()> {
         "rss_kib_last": rss.last().map(|r| r.1),
         "rss_slope_kib_per_min": slope,
     });
+    // (Apart: one json! of them all passes the macro's recursion limit.)
+    out["publish"] = a.publish.into();
+    out["mine_messages"] = a.publish.then(|| told.load(Ordering::Relaxed)).into();
+    out["outbox_ms_samples"] = outbox_ms.len().into();
+    out["outbox_ms_p50"] = pct(&mut outbox_ms.clone(), 0.5).into();
+    out["outbox_ms_max"] = outbox_ms.iter().cloned().fold(f64::NAN, f64::max).into();
     if a.json {
         println!("{out}");
     } else {
@@ -429,6 +466,15 @@ pub fn main(args: Vec<String>) -> Result<()> {
                 out["publish_ms_p50"].as_f64().unwrap_or(f64::NAN),
                 out["publish_ms_max"].as_f64().unwrap_or(f64::NAN),
                 publish_ms.len()
+            );
+        }
+        if a.publish {
+            println!(
+                "  telling the mine of a scan (outbox, Zenoh put) p50 {:.2} ms  max {:.2} ms over {} samples; {} messages at the mine's subscriber",
+                out["outbox_ms_p50"].as_f64().unwrap_or(f64::NAN),
+                out["outbox_ms_max"].as_f64().unwrap_or(f64::NAN),
+                outbox_ms.len(),
+                told.load(Ordering::Relaxed)
             );
         }
         if let Some(o) = &subscribed {

@@ -195,6 +195,7 @@ impl LiveMap {
             peak_rss_kib: 0,
             rss_kib: 0,
             publish_ms: 0.0,
+            outbox_ms: 0.0,
         };
         let planner = match (model, cfg.plan.enabled) {
             (Some(model), true) => Some(
@@ -674,7 +675,9 @@ impl LiveMap {
             return;
         }
         self.plan_published = Some(now);
+        let t0 = Instant::now();
         o.push(MsgBody::Plan(crate::publish::plan_event(p)));
+        self.state.outbox_ms += t0.elapsed().as_secs_f64() * 1e3;
     }
 
     /// Writes `state.json` (by rename) and publishes it to the page.
@@ -749,6 +752,7 @@ impl LiveMap {
         if let Err(err) = state::append_event(&mut self.events, &e) {
             tracing::error!("cannot append to {}: {err}", state::EVENTS_FILE);
         }
+        let t0 = Instant::now();
         if let Some(o) = self.outbox.as_mut() {
             o.push(MsgBody::Scan(crate::publish::scan_summary(
                 &e,
@@ -758,6 +762,7 @@ impl LiveMap {
                 o.push(MsgBody::Sections(crate::publish::sections(n, w)));
             }
         }
+        self.state.outbox_ms = t0.elapsed().as_secs_f64() * 1e3;
         self.state.last_scan = Some(e.clone());
         self.state.updated_unix_s = state::unix_now();
         (self.state.peak_rss_kib, self.state.rss_kib) = state::memory_kib();

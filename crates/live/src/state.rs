@@ -294,6 +294,10 @@ pub struct LiveState {
     /// How long the previous state write took to publish to the operator's page and the
     /// OPC UA server, ms (0 with neither): what publishing adds to the worker's turn.
     pub publish_ms: f64,
+    /// How long the last scan's messages to the mine (`[publish]`: the outbox append and
+    /// the put to Zenoh and MQTT; a plan event too, when one was made) took, ms (0 without
+    /// `[publish]`).
+    pub outbox_ms: f64,
 }
 
 /// (peak, current) resident memory of this process, KiB, from `/proc/self/status`.
