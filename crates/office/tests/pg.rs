@@ -23,7 +23,7 @@ pub fn fresh() -> Roles {
         reader: var("CUTMAP_TEST_PG_READER"),
     };
     let mut c = postgres::Client::connect(&roles.owner, postgres::NoTls).unwrap();
-    c.batch_execute("DROP TABLE IF EXISTS messages, scans, sections, plans, cutmap_schema")
+    c.batch_execute("DROP TABLE IF EXISTS messages, scans, sections, plans, lost, cutmap_schema")
         .unwrap();
     roles
 }
