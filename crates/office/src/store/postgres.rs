@@ -51,6 +51,15 @@ pub const MIGRATIONS: &[&str] = &[
         PRIMARY KEY (site, roadway, machine, lo, hi));",
 ];
 
+/// The machine of a row whose first three columns are site, roadway, machine.
+fn origin(r: &postgres::Row) -> Origin {
+    Origin {
+        site: r.get(0),
+        roadway: r.get(1),
+        machine: r.get(2),
+    }
+}
+
 /// A connection to the server.
 pub struct Postgres {
     db: Client,
@@ -248,11 +257,7 @@ impl Postgres {
             .iter()
             .map(|r| {
                 (
-                    Origin {
-                        site: r.get(0),
-                        roadway: r.get(1),
-                        machine: r.get(2),
-                    },
+                    origin(r),
                     (r.get::<_, i64>(3) as u64, r.get::<_, i64>(4) as u64),
                 )
             })
@@ -286,11 +291,7 @@ impl Postgres {
             .iter()
             .map(|r| {
                 (
-                    Origin {
-                        site: r.get(0),
-                        roadway: r.get(1),
-                        machine: r.get(2),
-                    },
+                    origin(r),
                     r.get::<_, i64>(3) as u64,
                     r.get::<_, i64>(4) as u64,
                 )

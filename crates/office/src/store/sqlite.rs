@@ -43,6 +43,15 @@ pub const MIGRATIONS: &[&str] = &[
         PRIMARY KEY (site, roadway, machine, lo, hi)) WITHOUT ROWID;",
 ];
 
+/// The machine of a row whose first three columns are site, roadway, machine.
+fn origin(r: &rusqlite::Row) -> rusqlite::Result<Origin> {
+    Ok(Origin {
+        site: r.get(0)?,
+        roadway: r.get(1)?,
+        machine: r.get(2)?,
+    })
+}
+
 /// Switches the file to WAL. Two processes opening a new file at once contend for the
 /// switch, and SQLite answers the loser "database is locked" at once instead of calling
 /// the busy handler (it would deadlock on the lock upgrade): so the switch is retried, for
@@ -215,11 +224,7 @@ impl Sqlite {
         )?;
         let rows = q.query_map([], |r| {
             Ok((
-                Origin {
-                    site: r.get(0)?,
-                    roadway: r.get(1)?,
-                    machine: r.get(2)?,
-                },
+                origin(r)?,
                 (r.get::<_, i64>(3)? as u64, r.get::<_, i64>(4)? as u64),
             ))
         })?;
@@ -249,11 +254,7 @@ impl Sqlite {
         )?;
         let rows = q.query_map([], |r| {
             Ok((
-                Origin {
-                    site: r.get(0)?,
-                    roadway: r.get(1)?,
-                    machine: r.get(2)?,
-                },
+                origin(r)?,
                 r.get::<_, i64>(3)? as u64,
                 r.get::<_, i64>(4)? as u64,
             ))
