@@ -13,8 +13,8 @@ use std::sync::{Arc, Mutex};
 use serde::Serialize;
 use tokio::sync::watch;
 
-/// A column no scan has seen.
-pub const UNSEEN: i16 = i16::MIN;
+/// A column no scan has seen (the engine's mark, as the published surface has it too).
+pub use cutmap_core::engine::UNSEEN_MM as UNSEEN;
 
 /// The roadway's geometry as the page draws it (sent once).
 #[derive(Clone, Debug, Serialize)]
@@ -108,11 +108,12 @@ impl Board {
         let nu = g.u_bins;
         let mut rows = vec![UNSEEN; (to - from) as usize * nu];
         for (i, u, delta) in columns {
-            if i < from || i >= to || u as usize >= nu || !delta.is_finite() {
+            if i < from || i >= to || u as usize >= nu {
                 continue;
             }
-            let mm = (delta * 1000.0).round().clamp(-32767.0, 32767.0) as i16;
-            rows[(i - from) as usize * nu + u as usize] = mm;
+            if let Some(mm) = cutmap_core::engine::delta_mm(delta) {
+                rows[(i - from) as usize * nu + u as usize] = mm;
+            }
         }
         // Only rows that differ get the new version: a page fetches what changed.
         let v = g.version.wrapping_add(1).max(1);

@@ -40,7 +40,7 @@ pub use checks::{FaultLimits, ScanFault};
 pub use config::MapConfig;
 pub use report::{Extreme, FilterCounts, Report, ScanSummary, SectionReport, Volumes};
 pub use scan::PendingScan;
-pub use surface::Column;
+pub use surface::{delta_mm, Column, UNSEEN_MM};
 
 use crate::classes::{classes_of, CellClass, ClassCounts, ClassRule, ClassifiedCell};
 use crate::design::{Design, Station};
@@ -701,6 +701,13 @@ impl RoadwayMap {
     /// bin), sorted by (slice, bin).
     pub fn columns(&self) -> Vec<Column> {
         self.columns_between(0, self.grid.slices())
+    }
+
+    /// The column (slice `i`, outline bin `u`) of this map's grid with its surface at
+    /// deviation `delta_m` over `points` points, as [`RoadwayMap::columns`] gives it (its
+    /// bands and area): a column read back from elsewhere (the office's store).
+    pub fn column(&self, i: u32, u: u32, delta_m: f64, points: u32) -> Column {
+        surface::column_at(self, i, u, delta_m, points)
     }
 
     /// [`RoadwayMap::columns`] of slices `[from, to)` only.

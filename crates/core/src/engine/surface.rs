@@ -30,6 +30,46 @@ pub struct Column {
     pub area_m2: f64,
 }
 
+/// The column (slice `i`, outline bin `u`) of `map` with the as-built surface at
+/// deviation `delta` (m) over `points` points: its tolerance bands and its area.
+pub(super) fn column_at(
+    map: &super::RoadwayMap,
+    i: u32,
+    u: u32,
+    delta: f64,
+    points: u32,
+) -> Column {
+    let (design, grid) = (&map.design, &map.grid);
+    let cell = grid.cell();
+    let sc = grid
+        .column_cells(u)
+        .first()
+        .map(|&t| grid.section_cell_at(t));
+    let s = (i as f64 + 0.5) * cell.along;
+    let stretch =
+        1.0 - design.alignment.curvature_at(s) * map.foot.get(u as usize).map_or(0.0, |f| f[0]);
+    Column {
+        i: i as i32,
+        u_bin: u,
+        delta,
+        points,
+        band_under_m: sc.map_or(0.0, |s| s.band_under_m as f64),
+        band_over_m: sc.map_or(0.0, |s| s.band_over_m as f64),
+        area_m2: grid.u_bin_m() * cell.along * stretch,
+    }
+}
+
+/// A column's δ in whole millimetres where it is sent as a number (the page's map, the
+/// published surface): [`UNSEEN_MM`] marks a column no scan has seen.
+pub const UNSEEN_MM: i16 = i16::MIN;
+
+/// δ (m) as whole millimetres, within ±32.767 m; `None` for a δ that is not finite.
+pub fn delta_mm(delta_m: f64) -> Option<i16> {
+    delta_m
+        .is_finite()
+        .then(|| (delta_m * 1000.0).round().clamp(-32767.0, 32767.0) as i16)
+}
+
 /// One occupied cell as the surface estimator sees it.
 #[derive(Clone, Copy)]
 struct Entry {
@@ -45,7 +85,7 @@ struct Entry {
 /// The columns of slices `[from, to)` of `map` that hold a counted, excavated cell,
 /// sorted by (slice, bin).
 pub(super) fn columns(map: &super::RoadwayMap, from: u32, to: u32) -> Vec<Column> {
-    let (design, grid, occ) = (&map.design, &map.grid, &map.occ);
+    let (grid, occ) = (&map.grid, &map.occ);
     let (min_score, face_limit) = (map.config.min_score(), map.face_limit());
     let nk = grid.k_range().1;
     let mut cells = Vec::new();
@@ -67,22 +107,7 @@ pub(super) fn columns(map: &super::RoadwayMap, from: u32, to: u32) -> Vec<Column
         let end = at + cells[at..].partition_point(|e| e.column == col);
         if let Some(c) = surface(&cells[at..end], gap) {
             let (i, u) = ((col >> 32) as u32, (col & 0xffff_ffff) as u32);
-            let sc = grid
-                .column_cells(u)
-                .first()
-                .map(|&t| grid.section_cell_at(t));
-            let s = (i as f64 + 0.5) * cell.along;
-            let stretch = 1.0
-                - design.alignment.curvature_at(s) * map.foot.get(u as usize).map_or(0.0, |f| f[0]);
-            out.push(Column {
-                i: i as i32,
-                u_bin: u,
-                delta: c.0,
-                points: c.1,
-                band_under_m: sc.map_or(0.0, |s| s.band_under_m as f64),
-                band_over_m: sc.map_or(0.0, |s| s.band_over_m as f64),
-                area_m2: grid.u_bin_m() * cell.along * stretch,
-            });
+            out.push(column_at(map, i, u, c.0, c.1));
         }
         at = end;
     }
