@@ -1,4 +1,5 @@
-//! What a message says: a scan's summary, the sections it changed, a plan and its release.
+//! What a message says: a scan's summary, the sections it changed, a plan and its release,
+//! the as-built surface of slices that changed.
 //! The field names and units are the ones `state.json` and the report use (docs/live.md,
 //! docs/report-schema.md); a section is the report's own `SectionReport`, so what the office
 //! stores is, field by field, what the machine reported.
@@ -11,6 +12,8 @@ use serde::{Deserialize, Serialize};
 use cutmap_core::classes::ClassCounts;
 use cutmap_core::engine::{SectionReport, Volumes};
 
+use crate::surface::SurfaceRows;
+
 /// The message's content; its `kind` is the last part of the key.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", content = "body", rename_all = "snake_case")]
@@ -21,6 +24,8 @@ pub enum Body {
     Sections(SectionsUpdate),
     /// A plan made, or a change of its release.
     Plan(PlanEvent),
+    /// The as-built surface of a run of slices that changed.
+    Surface(SurfaceRows),
 }
 
 impl Body {
@@ -30,6 +35,7 @@ impl Body {
             Body::Scan(_) => "scan",
             Body::Sections(_) => "sections",
             Body::Plan(_) => "plan",
+            Body::Surface(_) => "surface",
         }
     }
 }

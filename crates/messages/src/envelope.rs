@@ -146,6 +146,9 @@ impl Envelope {
                 e.time_unix_s
             )));
         }
+        if let Body::Surface(s) = &e.body {
+            s.rows().map_err(mismatch)?;
+        }
         if e.key() != key {
             return Err(mismatch(format!(
                 "the envelope is from {} of kind {}, which travels under {}",
@@ -184,9 +187,9 @@ impl Envelope {
             byte: line_start(bytes, e.line()) + e.column().saturating_sub(1),
             message: e.to_string(),
         })?;
-        if !["scan", "sections", "plan"].contains(&k.kind.as_str()) {
+        if !["scan", "sections", "plan", "surface"].contains(&k.kind.as_str()) {
             return Err(mismatch(format!(
-                "kind {:?}: expected scan, sections or plan",
+                "kind {:?}: expected scan, sections, plan or surface",
                 k.kind
             )));
         }

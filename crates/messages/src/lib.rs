@@ -5,7 +5,8 @@
 //!
 //! - [`Origin`]: which site, roadway and machine a message is from — the key's parts;
 //! - [`Body`]: a scan's summary, the section results of the chainage it changed, a plan
-//!   or a change of its release (approved, sent, done, withdrawn);
+//!   or a change of its release (approved, sent, done, withdrawn), the as-built surface
+//!   of slices that changed (the unrolled map, mm);
 //! - [`Envelope`]: a body with its origin, its number in the machine's outbox (`seq`, from
 //!   1, never reused on a state folder) and its time: `seq` is what makes an ingest
 //!   idempotent — a message delivered twice is the same (origin, seq).
@@ -24,7 +25,9 @@
 mod body;
 mod envelope;
 mod origin;
+mod surface;
 
 pub use body::{Body, PlanEvent, PlanSetpoint, ScanSummary, SectionsUpdate};
 pub use envelope::{DecodeError, Envelope, MAX_SEQ};
 pub use origin::{Origin, OriginError, KEY_PREFIX, VERSION};
+pub use surface::{SurfaceRows, MAX_SURFACE_COLUMNS, UNSEEN_MM};
