@@ -80,11 +80,13 @@ pub fn change_range(threshold_m: f64, columns: &[Column]) -> f64 {
 
 fn range_over(tmax: f64, columns: &[Column]) -> f64 {
     let mut mags: Vec<f64> = columns.iter().map(|c| c.delta.abs()).collect();
-    mags.sort_by(f64::total_cmp);
-    let p98 = mags
-        .get(((mags.len().max(1) - 1) as f64 * 0.98) as usize)
-        .copied()
-        .unwrap_or(0.0);
+    // The 98th percentile by selection, not a sort: a 1 km map at 5 cm has 6 M columns.
+    let k = ((mags.len().max(1) - 1) as f64 * 0.98) as usize;
+    let p98 = if mags.is_empty() {
+        0.0
+    } else {
+        *mags.select_nth_unstable_by(k, f64::total_cmp).1
+    };
     let r = (2.0 * tmax).max(p98).max(0.05);
     (r / 0.05).ceil() * 0.05
 }
@@ -232,34 +234,71 @@ pub fn render_unrolled(input: &UnrolledInput<'_>, size: (u32, u32)) -> Result<Un
             .map_err(draw_err)?;
         // Display only: a lone unobserved bin between two observed ones of the same slice
         // (the outline's bins are not all hit by cell centres) takes their mean.
-        let mut seen = std::collections::HashMap::new();
+        let nx = (i1 - i0 + 1) as usize;
+        let mut seen = vec![f64::NAN; nx * nu];
         for c in cols {
-            seen.insert((c.i, c.u_bin), c.delta);
+            seen[c.u_bin as usize * nx + (c.i - i0) as usize] = c.delta;
         }
         let mut filled: Vec<Column> = Vec::new();
         for c in cols {
-            let up = c.u_bin + 2;
-            if (up as usize) < nu && !seen.contains_key(&(c.i, c.u_bin + 1)) {
-                if let Some(d) = seen.get(&(c.i, up)) {
-                    filled.push(Column {
-                        u_bin: c.u_bin + 1,
-                        delta: (c.delta + d) / 2.0,
-                        ..*c
-                    });
+            let up = c.u_bin as usize + 2;
+            let at = |u: usize| seen[u * nx + (c.i - i0) as usize];
+            if up < nu && at(up - 1).is_nan() && !at(up).is_nan() {
+                filled.push(Column {
+                    u_bin: c.u_bin + 1,
+                    delta: (c.delta + at(up)) / 2.0,
+                    ..*c
+                });
+            }
+        }
+        let (px, py) = chart.plotting_area().get_pixel_range();
+        let (pw, ph) = ((px.end - px.start) as usize, (py.end - py.start) as usize);
+        if nx <= pw && nu <= ph {
+            chart
+                .draw_series(cols.iter().chain(filled.iter()).map(|c| {
+                    let (x, y) = (c.i as f64 * e1, c.u_bin as f64 * ub);
+                    Rectangle::new(
+                        [(x, y), (x + e1, y + ub)],
+                        rgb(delta_colour(c.delta, range)).filled(),
+                    )
+                }))
+                .map_err(draw_err)?;
+        } else {
+            // More columns than pixels (a long roadway): each pixel shows the column of
+            // largest |δ| among those it covers, so no defect narrower than a pixel is
+            // averaged away — and 6 M rectangles are not drawn one by one.
+            let mut worst = vec![f64::NAN; pw * ph];
+            let (sx, sy) = (pw as f64 / (s1 - s0), ph as f64 / total_u);
+            let span = |a: f64, b: f64, n: usize| {
+                let (a, b) = (a.max(0.0), b.min(n as f64));
+                if b - a < 1.0 {
+                    let m = (((a + b) / 2.0) as usize).min(n - 1);
+                    m..m + 1
+                } else {
+                    a.round() as usize..(b.round() as usize).min(n)
+                }
+            };
+            for c in cols.iter().chain(filled.iter()) {
+                let x = (c.i as f64 * e1 - s0) * sx;
+                let y = c.u_bin as f64 * ub * sy;
+                for qy in span(y, y + ub * sy, ph) {
+                    let row = &mut worst[(ph - 1 - qy) * pw..(ph - qy) * pw];
+                    for w in &mut row[span(x, x + e1 * sx, pw)] {
+                        if w.is_nan() || w.abs() < c.delta.abs() {
+                            *w = c.delta;
+                        }
+                    }
+                }
+            }
+            for (k, d) in worst.iter().enumerate() {
+                if !d.is_nan() {
+                    let (qx, qy) = ((k % pw) as i32 + px.start, (k / pw) as i32 + py.start);
+                    root.draw_pixel((qx, qy), &rgb(delta_colour(*d, range)))
+                        .map_err(draw_err)?;
                 }
             }
         }
-        chart
-            .draw_series(cols.iter().chain(filled.iter()).map(|c| {
-                let (x, y) = (c.i as f64 * e1, c.u_bin as f64 * ub);
-                Rectangle::new(
-                    [(x, y), (x + e1, y + ub)],
-                    rgb(delta_colour(c.delta, range)).filled(),
-                )
-            }))
-            .map_err(draw_err)?;
         // Tolerance contours on the grid of column centres.
-        let nx = (i1 - i0 + 1) as usize;
         let mut under = vec![f64::NAN; nx * nu];
         let mut over = vec![f64::NAN; nx * nu];
         for c in cols {

@@ -667,3 +667,83 @@ fn report_of_a_folder_without_report_json_is_an_error() {
     let html = render_html(&page);
     assert!(html.contains("&lt;x &amp; y&gt;"));
 }
+
+/// A roadway longer than the picture is wide (400 m at 5 cm: 8,000 slices on some 1,100
+/// pixels): each pixel shows the worst column it covers, so an under-excavated strip one
+/// slice (5 cm) long still shows at its chainage and outline position, over-break beside
+/// it too, and the plain wall between stays plain; unseen columns stay the no-data grey.
+#[test]
+fn a_map_longer_than_the_picture_keeps_a_strip_one_slice_long() {
+    use cutmap_core::engine::Column;
+    use cutmap_render::unrolled::{NO_DATA_COLOUR, OVER_CONTOUR_COLOUR, UNDER_CONTOUR_COLOUR};
+    let rect = Shape::Rectangle {
+        width: 5.0,
+        height: 3.6,
+    };
+    let design = Design::new(
+        Alignment::straight(400.0).unwrap(),
+        Section::new("5.0 × 3.6", rect).unwrap(),
+        Tolerance::default(),
+    )
+    .unwrap();
+    let map =
+        RoadwayMap::new(&design, CellSize::cube(0.05).unwrap(), MapConfig::default()).unwrap();
+    let (slices, nu) = (map.grid().slices(), map.grid().u_bins());
+    assert!(slices >= 8000, "{slices}");
+    let ub = map.grid().u_bin_m();
+    // The strip: slice 3001 (150.05–150.10 m), u 4–5 m; over-break: slice 5001, u 8–9 m;
+    // nothing seen at 300–310 m.
+    let mut columns = Vec::new();
+    for i in (0..7800u32).filter(|i| !(6000..6200).contains(i)) {
+        for u in 0..nu {
+            let uc = (u as f64 + 0.5) * ub;
+            let delta = match i {
+                3001 if (4.0..5.0).contains(&uc) => -0.25,
+                5001 if (8.0..9.0).contains(&uc) => 0.25,
+                _ => 0.003 * (((i * 7 + u * 3) % 5) as f64 - 2.0) / 2.0,
+            };
+            columns.push(map.column(i, u, delta, 10));
+        }
+    }
+    let columns: Vec<Column> = columns;
+    let plot = render_unrolled(
+        &UnrolledInput {
+            design: &design,
+            grid: map.grid(),
+            columns: &columns,
+            face_chainage_m: None,
+            caption: "",
+            range_m: None,
+            quantity: Quantity::Deviation,
+        },
+        (1400, 700),
+    )
+    .unwrap();
+    keep("unrolled-long.png", &plot.image);
+    let at = |s: f64, u: f64| {
+        let p = plot.map.to_pixel(s, u);
+        plot.image.pixel(p.0, p.1).unwrap()
+    };
+    // The strip shows, its colour or its tolerance contour drawn over it (a strip thinner
+    // than a pixel is as wide as its contour).
+    let (under, over) = (at(150.075, 4.5), at(250.075, 8.5));
+    assert!(
+        is_under_colour(under) || under == UNDER_CONTOUR_COLOUR,
+        "{under:?}"
+    );
+    assert!(
+        is_over_colour(over) || over == OVER_CONTOUR_COLOUR,
+        "{over:?}"
+    );
+    let plain = at(200.0, 4.5);
+    assert!(
+        !is_under_colour(plain) && !is_over_colour(plain),
+        "{plain:?}"
+    );
+    // Left of the strip by a few pixels: plain again (the strip is not smeared).
+    let p = plot.map.to_pixel(150.075, 4.5);
+    let (x, y) = plot.map.from_pixel(p.0 - 4, p.1).unwrap();
+    let beside = at(x, y);
+    assert!(!is_under_colour(beside), "{beside:?}");
+    assert_eq!(at(305.0, 4.5), NO_DATA_COLOUR);
+}
