@@ -40,5 +40,6 @@ pub mod retention;
 pub mod run;
 pub mod service;
 pub mod state;
+pub mod surface_out;
 pub mod twin;
 pub mod zenoh_source;

@@ -383,6 +383,7 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
     // The plan the last scan started is waited for while the message set is still
     // attached, so its message goes out on Zenoh and MQTT, not to the outbox alone.
     live.finish_plans();
+    live.publish_surface();
     live.flush_state();
     drop(_publishing);
     drop(_mqtt);

@@ -32,6 +32,7 @@ use crate::planner::{PlanContext, PlanJob, PlanKey, Planner};
 use crate::poses::PoseMatch;
 use crate::release::Release;
 use crate::state::{self, Counters, LiveState, Outcome, Phase, PlanState, ScanEvent, Window};
+use crate::surface_out::SurfaceOut;
 use cutmap_messages::Body as MsgBody;
 use cutmap_page::Board;
 
@@ -115,6 +116,8 @@ pub struct LiveMap {
     last_window: Option<(f64, Transform<Body, Roadway>, [f64; 6])>,
     /// What the machine tells the mine (`[publish]`).
     outbox: Option<Outbox>,
+    /// What the mine was last sent of the unrolled map (with `[publish]`).
+    surface_out: Option<SurfaceOut>,
     /// The plan as last published: (id, phase, acknowledged).
     plan_published: Option<(u64, Phase, usize)>,
 }
@@ -255,6 +258,7 @@ impl LiveMap {
             last_window: None,
             outbox,
             plan_published: None,
+            surface_out: None,
         })
     }
 
@@ -640,22 +644,43 @@ impl LiveMap {
             &self.design.name,
         )));
         self.board = Some(board.clone());
-        self.publish_whole_map();
+        self.publish_whole_map(false);
         self.flush_state();
         board
     }
 
     /// Sends the page every column of the map (at start and at each snapshot: a scan can
-    /// change columns outside the window it re-reports; only changed slices go out).
-    fn publish_whole_map(&self) {
+    /// change columns outside the window it re-reports; only changed slices go out), and
+    /// at a snapshot the mine the chunks of it that changed (`surface_out.rs`).
+    fn publish_whole_map(&mut self, to_mine: bool) {
+        let to_mine = to_mine && self.outbox.is_some();
+        if self.board.is_none() && !to_mine {
+            return;
+        }
+        let cols = self.map.columns();
         if let Some(b) = &self.board {
-            let cols = self.map.columns();
             b.publish_columns(
                 0,
                 self.map.grid().slices(),
                 cols.iter().map(|c| (c.i as u32, c.u_bin, c.delta)),
             );
         }
+        if let (true, Some(o)) = (to_mine, self.outbox.as_mut()) {
+            let t0 = Instant::now();
+            let out = self
+                .surface_out
+                .get_or_insert_with(|| SurfaceOut::new(self.map.grid()));
+            for rows in out.changed(self.meta.scans.len() as u64, &cols) {
+                o.push(MsgBody::Surface(rows));
+            }
+            self.state.outbox_ms += t0.elapsed().as_secs_f64() * 1e3;
+        }
+    }
+
+    /// Sends the mine the chunks of the map that changed since they were last sent: at
+    /// exit, while the transports are still attached (the last snapshot comes after them).
+    pub fn publish_surface(&mut self) {
+        self.publish_whole_map(true);
     }
 
     /// The outbox (with `[publish]`), to attach the transport to.
@@ -811,7 +836,7 @@ impl LiveMap {
         self.last_snapshot = Instant::now();
         self.state.snapshot_scans = self.meta.scans.len();
         tracing::info!(target: "cutmap::live", "snapshot: {} scans in {}", self.meta.scans.len(), self.paths.map().display());
-        self.publish_whole_map();
+        self.publish_whole_map(true);
         // Only now may recording files recovery no longer needs go (`retention.rs`).
         let last = self.last_mapped_position().and_then(|p| p.file_number());
         if let (Some(n), Some(stamp)) = (last, self.record_stamp) {

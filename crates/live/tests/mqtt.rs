@@ -42,10 +42,11 @@ fn start_broker(dir: &Path, port: u16) -> Broker {
 fn run_machine(dir: &Path, broker: u16, pass: &str) -> (PathBuf, LiveProc) {
     std::fs::create_dir_all(dir).unwrap();
     std::fs::write(dir.join("mqtt.pw"), format!("{pass}\n")).unwrap();
+    // A snapshot after every scan: the surface goes out with it, none is left for the exit.
     let config = live_toml(
         dir,
         free_port(),
-        20,
+        1,
         &format!(
             "\n[publish]\nsite = \"north\"\nroadway = \"r1\"\nmachine = \"m1\"\n\n[publish.mqtt]\nbroker = \"127.0.0.1:{broker}\"\nusername = \"m1\"\npassword_file = \"mqtt.pw\"\nqos = 1\n"
         ),

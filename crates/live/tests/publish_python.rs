@@ -21,10 +21,11 @@ fn a_python_subscriber_reads_what_the_machine_publishes_and_its_history() {
     let (py, site) = python_with_zenoh();
     let dir = scratch("publish-python");
     let port = free_port();
+    // A snapshot after every scan: the surface goes out with it, none is left for the exit.
     let config = live_toml(
         &dir,
         port,
-        20,
+        1,
         "\n[publish]\nsite = \"north\"\nroadway = \"r1\"\nmachine = \"m1\"\n",
     );
     let state = dir.join("state");
@@ -107,7 +108,7 @@ fn a_python_subscriber_reads_what_the_machine_publishes_and_its_history() {
             (Some("north"), Some("r1"), Some("m1"))
         );
         assert!(
-            ["scan", "sections", "plan"].contains(&m["kind"].as_str().unwrap()),
+            ["scan", "sections", "plan", "surface"].contains(&m["kind"].as_str().unwrap()),
             "{m}"
         );
         assert!(m["time_unix_s"].as_f64().unwrap() > 1.7e9);
@@ -118,6 +119,25 @@ fn a_python_subscriber_reads_what_the_machine_publishes_and_its_history() {
         outbox.iter().any(|m| m["kind"] == "plan"),
         "the twin's humps are planned"
     );
+    // The unrolled map, in runs of slices whose millimetres changed: each decodes to its
+    // size (base64 of slices × columns i16), and the first snapshot's runs do not overlap.
+    let surface: Vec<&Value> = outbox.iter().filter(|m| m["kind"] == "surface").collect();
+    assert!(!surface.is_empty(), "no surface sent");
+    for m in &surface {
+        let b = &m["body"];
+        let n = b["slices"].as_u64().unwrap() * b["u_bins"].as_u64().unwrap();
+        assert_eq!(
+            b["delta_mm"].as_str().unwrap().len() as u64,
+            (2 * n).div_ceil(3) * 4,
+            "{b}"
+        );
+    }
+    let first: Vec<u64> = surface
+        .iter()
+        .filter(|m| m["body"]["map_scan"] == surface[0]["body"]["map_scan"])
+        .map(|m| m["body"]["first_slice"].as_u64().unwrap())
+        .collect();
+    assert!(first.windows(2).all(|w| w[0] < w[1]), "{first:?}");
     // Live: each message is the outbox's line of its seq, under `…/<kind>`.
     let live_msgs = texts("live");
     assert!(live_msgs.len() >= 3, "{} live messages", live_msgs.len());
