@@ -7,8 +7,9 @@
 //! from the machine's own outbox, over MQTT from the office's session on the broker.
 //! Followed as data: a machine's outbox → its Zenoh put (or MQTT publish) →
 //! [`ingest::run`]'s subscription (or its catch-up query) → the writer's batch →
-//! [`store::Store::ingest`] → `messages`, `scans`, `sections`, `plans` →
-//! [`store::Store::section_at`] (`cutmap-office section`).
+//! [`store::Store::ingest`] → `messages`, `scans`, `sections`, `plans`, `surface` →
+//! [`store::Store::section_at`] (`cutmap-office section`) and [`map::map_at`], drawn on
+//! the design's grid (`cutmap-office map`: a date, or the change between two).
 //!
 //! The embedded SQLite store is the default for one machine or a laptop; docs/scale.md says
 //! what a site of many machines needs beyond it.
@@ -16,6 +17,7 @@
 #![deny(missing_docs)]
 
 pub mod ingest;
+pub mod map;
 pub mod mqtt;
 pub mod store;
 mod zenoh_intake;

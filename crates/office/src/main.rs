@@ -9,6 +9,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 use cutmap_office::ingest::{run, OfficeCounters, OfficeOptions};
+use cutmap_office::map;
 use cutmap_office::mqtt::MqttSource;
 use cutmap_office::store::{unix_now, Store};
 
@@ -84,6 +85,34 @@ enum Cmd {
         /// Time, s since 1970 (default: now).
         #[arg(long)]
         at: Option<f64>,
+    },
+    /// A roadway's unrolled map as it was at a date (or the change since an earlier one),
+    /// drawn as a PNG from the surface its machines sent, on the design file's grid.
+    Map {
+        /// The database.
+        #[arg(long)]
+        db: String,
+        /// The site.
+        #[arg(long)]
+        site: String,
+        /// The roadway.
+        #[arg(long)]
+        roadway: String,
+        /// The roadway's design file (the one its machine maps with).
+        #[arg(long, value_name = "DESIGN.toml")]
+        design: std::path::PathBuf,
+        /// The date, s since 1970 (default: now).
+        #[arg(long)]
+        at: Option<f64>,
+        /// Draw the change from this earlier date to --at instead (s since 1970).
+        #[arg(long)]
+        since: Option<f64>,
+        /// With --since: |Δ| from which a column counts as changed, m.
+        #[arg(long, default_value_t = 0.01, requires = "since")]
+        threshold: f64,
+        /// The picture to write.
+        #[arg(long, value_name = "FILE.png")]
+        out: std::path::PathBuf,
     },
     /// Messages stored per machine, and the ranges lost for good.
     Status {
@@ -183,6 +212,72 @@ fn main_() -> Result<()> {
             let mut store = Store::open(&db)?;
             let s = store.section_at(&site, &roadway, chainage, at.unwrap_or_else(unix_now))?;
             print_quietly(&format!("{}\n", serde_json::to_string_pretty(&s)?));
+            Ok(())
+        }
+        Cmd::Map {
+            db,
+            site,
+            roadway,
+            design,
+            at,
+            since,
+            threshold,
+            out,
+        } => {
+            let at = at.unwrap_or_else(unix_now);
+            if let Some(t0) = since {
+                if t0.partial_cmp(&at) != Some(std::cmp::Ordering::Less) {
+                    anyhow::bail!("--since {t0}: expected a date before --at {at}");
+                }
+            }
+            if !(threshold > 0.0 && threshold < 10.0) {
+                anyhow::bail!("--threshold {threshold}: expected a length above 0 and below 10 m");
+            }
+            let grid = map::Grid::of_design_file(&design)?;
+            let mut store = Store::open(&db)?;
+            let now = map::map_at(&mut store, &grid, (&site, &roadway), at)?;
+            let text = match since {
+                None => {
+                    if now.columns.is_empty() {
+                        anyhow::bail!("{site}/{roadway}: no surface stored at or before {at}: nothing to draw");
+                    }
+                    map::draw(
+                        &grid,
+                        &now.columns,
+                        &format!("{roadway} at {at:.0}"),
+                        None,
+                        &out,
+                    )?;
+                    format!(
+                        "{site}/{roadway} at {at:.0}: {} columns from {} runs of slices (newest sent at {:.0}); wrote {}\n",
+                        now.columns.len(),
+                        now.rows,
+                        now.newest_unix_s.unwrap_or(f64::NAN),
+                        out.display()
+                    )
+                }
+                Some(t0) => {
+                    let before = map::map_at(&mut store, &grid, (&site, &roadway), t0)?;
+                    let d = map::change(&before, &now, threshold);
+                    if d.is_empty() {
+                        anyhow::bail!("{site}/{roadway}: no column seen both at {t0} ({} columns) and at {at} ({}): nothing to compare", before.columns.len(), now.columns.len());
+                    }
+                    let changed = d.iter().filter(|c| c.delta.abs() >= threshold).count();
+                    map::draw(
+                        &grid,
+                        &d,
+                        &format!("{roadway} {t0:.0} → {at:.0}"),
+                        Some(threshold),
+                        &out,
+                    )?;
+                    format!(
+                        "{site}/{roadway} from {t0:.0} to {at:.0}: {} columns seen at both, {changed} changed by {threshold} m or more; wrote {}\n",
+                        d.len(),
+                        out.display()
+                    )
+                }
+            };
+            print_quietly(&text);
             Ok(())
         }
         Cmd::Migrate { db } => {

@@ -23,8 +23,10 @@ pub fn fresh() -> Roles {
         reader: var("CUTMAP_TEST_PG_READER"),
     };
     let mut c = postgres::Client::connect(&roles.owner, postgres::NoTls).unwrap();
-    c.batch_execute("DROP TABLE IF EXISTS messages, scans, sections, plans, lost, cutmap_schema")
-        .unwrap();
+    c.batch_execute(
+        "DROP TABLE IF EXISTS messages, scans, sections, plans, lost, surface, cutmap_schema",
+    )
+    .unwrap();
     roles
 }
 
@@ -41,9 +43,9 @@ pub fn grant(roles: &Roles) {
     };
     let mut c = postgres::Client::connect(&roles.owner, postgres::NoTls).unwrap();
     c.batch_execute(&format!(
-        "GRANT SELECT, INSERT ON messages, scans, sections, plans, lost TO {w};
+        "GRANT SELECT, INSERT ON messages, scans, sections, plans, lost, surface TO {w};
          GRANT SELECT ON cutmap_schema TO {w};
-         GRANT SELECT ON messages, scans, sections, plans, lost, cutmap_schema TO {r};",
+         GRANT SELECT ON messages, scans, sections, plans, lost, surface, cutmap_schema TO {r};",
         w = user(&roles.writer),
         r = user(&roles.reader)
     ))

@@ -133,6 +133,7 @@ fn site(dir: &Path, db: &str) {
         office_proc.log()
     );
     assert_every_outbox_stored_once(&mut store, &machines);
+    assert_the_office_map_is_each_machines(db, &machines, &dir);
     // The forged ones: refused, logged, not stored.
     assert!(store.machines().unwrap().keys().all(|o| o.roadway != "r9"));
     assert!(

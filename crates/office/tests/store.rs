@@ -1,5 +1,6 @@
 //! One contract, two databases: a message delivered twice is stored once, a number given
 //! again to other content is a conflict, the latest section at or before a time answers,
+//! so does the unrolled map at a date,
 //! the schema is migrated once. On an SQLite file always; on a PostgreSQL server when
 //! `.ci/run` starts one (`.ci/postgres.sh`), with the roles of docs/scale.md: the owner
 //! migrates, the office's role writes, a reader can read and cannot write.
@@ -7,7 +8,9 @@
 mod pg;
 
 use cutmap_core::engine::SectionReport;
-use cutmap_messages::{Body, Envelope, Origin, ScanSummary, SectionsUpdate};
+use cutmap_messages::{
+    Body, Envelope, Origin, ScanSummary, SectionsUpdate, SurfaceRows, UNSEEN_MM,
+};
 use cutmap_office::store::{Ingested, Store};
 
 fn sections(o: &Origin, seq: u64, t: f64, from: f64, area: f64) -> Envelope {
@@ -43,7 +46,7 @@ fn ingested(new: u64, duplicate: u64, conflicts: u64) -> Ingested {
 /// The contract, on a store opened (and migrated) from `spec`.
 fn contract(spec: &str) {
     let mut st = Store::open(spec).unwrap();
-    assert_eq!(st.version().unwrap(), 2);
+    assert_eq!(st.version().unwrap(), 3);
     let o = Origin::new("s", "r1", "m1").unwrap();
     let scan = Envelope::new(o.clone(), 1, 10.0, Body::Scan(ScanSummary::default()));
     let a = sections(&o, 2, 11.0, 5.0, 12.5);
@@ -77,15 +80,64 @@ fn contract(spec: &str) {
     st.note_lost(&o, 7, 9).unwrap();
     let lost = vec![(o.clone(), 4, 5), (o.clone(), 7, 9), (o2.clone(), 1, 4)];
     assert_eq!(st.lost().unwrap(), lost);
+    // The unrolled map: of every run of slices, the newest row at or before the date (by
+    // time, then seq), its millimetres as sent; another roadway's rows are not in it.
+    let run = |seq: u64, t: f64, first: u32, v: i16| {
+        let rows: Vec<i16> = (0..6)
+            .map(|k| if k == 4 { UNSEEN_MM } else { v + k })
+            .collect();
+        let body = SurfaceRows::new(seq, (0.05, 3, 0.05), first, &rows);
+        Envelope::new(o.clone(), seq, t, Body::Surface(body))
+    };
+    let other = Envelope::new(
+        o2.clone(),
+        1,
+        20.0,
+        Body::Surface(SurfaceRows::new(1, (0.05, 3, 0.05), 0, &[9; 6])),
+    );
+    let batch = [
+        run(4, 20.0, 0, -150),
+        run(5, 21.0, 2, 7),
+        run(6, 22.0, 0, -90),
+        run(7, 22.0, 2, 8),
+        other,
+    ];
+    assert_eq!(st.ingest(&batch).unwrap(), ingested(5, 0, 0));
+    assert_eq!(st.rows("surface", &o).unwrap(), 4);
+    let mut map = |t: f64| -> Vec<(u32, u64, Vec<i16>)> {
+        st.surface_at("s", "r1", t)
+            .unwrap()
+            .into_iter()
+            .map(|r| {
+                assert_eq!(
+                    (r.slices, r.u_bins, r.slice_m, r.u_bin_m),
+                    (2, 3, 0.05, 0.05)
+                );
+                (r.first_slice, r.seq, r.delta_mm)
+            })
+            .collect()
+    };
+    assert_eq!(map(19.9), vec![]);
+    assert_eq!(
+        map(21.5),
+        vec![
+            (0, 4, vec![-150, -149, -148, -147, UNSEEN_MM, -145]),
+            (2, 5, vec![7, 8, 9, 10, UNSEEN_MM, 12])
+        ]
+    );
+    let late = map(99.0);
+    assert_eq!((late[0].0, late[0].1, late[1].1), (0, 6, 7));
+    assert_eq!(late[0].2[0], -90);
     // Reopened: the schema is not migrated again, and the rows are there.
     drop(st);
-    assert_eq!(Store::migrate(spec).unwrap(), 2);
+    assert_eq!(Store::migrate(spec).unwrap(), 3);
     let mut st = Store::open(spec).unwrap();
-    assert_eq!(st.machines().unwrap()[&o], (3, 3));
+    assert_eq!(st.machines().unwrap()[&o], (7, 7));
     assert_eq!(st.lost().unwrap(), lost);
 }
 
-/// A file of version 1 (before `lost`) is taken to version 2 at open, its rows kept.
+/// A file of version 1 (before `lost` and `surface`) is taken to version 3 at open, its
+/// rows kept.
 #[test]
 fn an_sqlite_file_of_version_1_is_migrated_keeping_its_rows() {
     let dir = tempfile::tempdir().unwrap();
@@ -101,7 +153,7 @@ fn an_sqlite_file_of_version_1_is_migrated_keeping_its_rows() {
     db.pragma_update(None, "user_version", 1).unwrap();
     drop(db);
     let mut st = Store::open(p.to_str().unwrap()).unwrap();
-    assert_eq!(st.version().unwrap(), 2);
+    assert_eq!(st.version().unwrap(), 3);
     let o = Origin::new("s", "r1", "m1").unwrap();
     assert_eq!(st.machines().unwrap()[&o], (1, 1));
     assert_eq!(st.lost().unwrap(), vec![]);
@@ -145,7 +197,7 @@ fn processes_opening_a_new_file_at_once_migrate_it_once() {
             })
             .collect();
         for o in opens {
-            assert_eq!(o.join().unwrap().unwrap(), 2, "round {round}");
+            assert_eq!(o.join().unwrap().unwrap(), 3, "round {round}");
         }
     }
 }

@@ -6,6 +6,9 @@
 //!   to other content is seen (a conflict).
 //! - `scans`, `sections`, `plans` hold what the messages say: a row per scan, per section
 //!   window, per plan event; a section row is the machine's `SectionReport` as it sent it.
+//! - `surface` holds the unrolled map as the machines sent it: a row per run of slices
+//!   (about 1 m) whose millimetres changed, δ per column as `i16` mm; the map at a date
+//!   is the newest row of every run at or before it ([`Store::surface_at`]).
 //! - `lost` holds the ranges of seqs a machine could no longer send when asked.
 //! - A batch is one transaction: a kill in the middle stores all of it or none.
 //!
@@ -65,6 +68,44 @@ pub struct StoredSection {
     pub time_unix_s: f64,
     /// The section, as the machine reported it.
     pub section: SectionReport,
+}
+
+/// A run of slices of the unrolled map as stored, with where it came from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoredSurface {
+    /// The machine that sent it.
+    pub origin: Origin,
+    /// Its message.
+    pub seq: u64,
+    /// When the machine sent it, s since 1970.
+    pub time_unix_s: f64,
+    /// The scan after which the slices were so.
+    pub map_scan: u64,
+    /// The first slice.
+    pub first_slice: u32,
+    /// Slices in the run.
+    pub slices: u32,
+    /// Columns around the outline.
+    pub u_bins: u32,
+    /// Slice length, m.
+    pub slice_m: f64,
+    /// Column length, m.
+    pub u_bin_m: f64,
+    /// δ per column, mm ([`cutmap_messages::UNSEEN_MM`]: unseen), slice by slice.
+    pub delta_mm: Vec<i16>,
+}
+
+/// `i16` little-endian, as stored.
+fn mm_bytes(rows: &[i16]) -> Vec<u8> {
+    rows.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+/// The stored bytes as `i16`.
+fn mm_of(bytes: &[u8]) -> Vec<i16> {
+    bytes
+        .chunks_exact(2)
+        .map(|b| i16::from_le_bytes([b[0], b[1]]))
+        .collect()
 }
 
 /// The database: `--db FILE` (SQLite) or `--db postgres://…` (PostgreSQL).
@@ -138,10 +179,10 @@ impl Store {
         each!(self, s => s.seqs(o))
     }
 
-    /// Rows of a kind's table (`scans`, `sections`, `plans`) of one machine.
+    /// Rows of a kind's table (`scans`, `sections`, `plans`, `surface`) of one machine.
     pub fn rows(&mut self, table: &str, o: &Origin) -> Result<u64> {
-        if !["scans", "sections", "plans"].contains(&table) {
-            anyhow::bail!("no table {table:?}: expected scans, sections or plans");
+        if !["scans", "sections", "plans", "surface"].contains(&table) {
+            anyhow::bail!("no table {table:?}: expected scans, sections, plans or surface");
         }
         each!(self, s => s.rows(table, o))
     }
@@ -156,6 +197,17 @@ impl Store {
         at_unix_s: f64,
     ) -> Result<Option<StoredSection>> {
         each!(self, s => s.section_at(site, roadway, chainage_m, at_unix_s))
+    }
+
+    /// The unrolled map of `roadway` as it was at `at_unix_s`: of every run of slices, the
+    /// newest row sent at or before then (by any machine of the roadway), by first slice.
+    pub fn surface_at(
+        &mut self,
+        site: &str,
+        roadway: &str,
+        at_unix_s: f64,
+    ) -> Result<Vec<StoredSurface>> {
+        each!(self, s => s.surface_at(site, roadway, at_unix_s))
     }
 
     /// Messages made in `made` and stored after `stored_after` (what a catch-up brought).

@@ -17,7 +17,9 @@ use postgres::{Client, NoTls};
 
 use cutmap_messages::{Body, Envelope, Origin};
 
-use super::{fnv1a, unix_now, Ingested, StoredSection, MAX_SECTION_M};
+use super::{
+    fnv1a, mm_bytes, mm_of, unix_now, Ingested, StoredSection, StoredSurface, MAX_SECTION_M,
+};
 
 /// The schema, version by version (the SQLite store's, in PostgreSQL's types).
 pub const MIGRATIONS: &[&str] = &[
@@ -49,6 +51,15 @@ pub const MIGRATIONS: &[&str] = &[
         site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL,
         lo BIGINT NOT NULL, hi BIGINT NOT NULL, noted_unix_s DOUBLE PRECISION NOT NULL,
         PRIMARY KEY (site, roadway, machine, lo, hi));",
+    // 3: the unrolled map, a row per run of slices sent (δ as little-endian i16 mm).
+    "CREATE TABLE surface (
+        site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL, seq BIGINT NOT NULL,
+        time_unix_s DOUBLE PRECISION NOT NULL, map_scan BIGINT NOT NULL,
+        first_slice INTEGER NOT NULL, slices INTEGER NOT NULL, u_bins INTEGER NOT NULL,
+        slice_m DOUBLE PRECISION NOT NULL, u_bin_m DOUBLE PRECISION NOT NULL,
+        delta_mm BYTEA NOT NULL,
+        PRIMARY KEY (site, roadway, machine, seq));
+     CREATE INDEX surface_at ON surface (site, roadway, first_slice, time_unix_s, seq);",
 ];
 
 /// The machine of a row whose first three columns are site, roadway, machine.
@@ -161,6 +172,9 @@ impl Postgres {
         let section =
             tx.prepare("INSERT INTO sections VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9)")?;
         let plan = tx.prepare("INSERT INTO plans VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9)")?;
+        let surface = tx.prepare(
+            "INSERT INTO surface VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12)",
+        )?;
         let mut n = Ingested::default();
         for e in batch {
             let o = &e.origin;
@@ -238,6 +252,27 @@ impl Postgres {
                             &p.phase,
                             &(p.commands as i64),
                             &serde_json::to_string(p)?,
+                        ],
+                    )?;
+                }
+                Body::Surface(u) => {
+                    // Envelope::decode checked that the rows hold together.
+                    let rows = u.rows().map_err(anyhow::Error::msg)?;
+                    tx.execute(
+                        &surface,
+                        &[
+                            &o.site,
+                            &o.roadway,
+                            &o.machine,
+                            &seq,
+                            &e.time_unix_s,
+                            &(u.map_scan as i64),
+                            &(u.first_slice as i32),
+                            &(u.slices as i32),
+                            &(u.u_bins as i32),
+                            &u.slice_m,
+                            &u.u_bin_m,
+                            &mm_bytes(&rows),
                         ],
                     )?;
                 }
@@ -348,6 +383,41 @@ impl Postgres {
             time_unix_s: r.get(2),
             section: serde_json::from_str(&report).context("a stored section")?,
         }))
+    }
+
+    /// The unrolled map of `roadway` at `at_unix_s`: the newest row of every run.
+    pub fn surface_at(
+        &mut self,
+        site: &str,
+        roadway: &str,
+        at_unix_s: f64,
+    ) -> Result<Vec<StoredSurface>> {
+        let rows = self.db.query(
+            "SELECT DISTINCT ON (first_slice) machine, seq, time_unix_s, map_scan, first_slice,
+                    slices, u_bins, slice_m, u_bin_m, delta_mm
+             FROM surface WHERE site = $1 AND roadway = $2 AND time_unix_s <= $3::float8
+             ORDER BY first_slice, time_unix_s DESC, seq DESC",
+            &[&site, &roadway, &at_unix_s],
+        )?;
+        Ok(rows
+            .iter()
+            .map(|r| StoredSurface {
+                origin: Origin {
+                    site: site.into(),
+                    roadway: roadway.into(),
+                    machine: r.get(0),
+                },
+                seq: r.get::<_, i64>(1) as u64,
+                time_unix_s: r.get(2),
+                map_scan: r.get::<_, i64>(3) as u64,
+                first_slice: r.get::<_, i32>(4) as u32,
+                slices: r.get::<_, i32>(5) as u32,
+                u_bins: r.get::<_, i32>(6) as u32,
+                slice_m: r.get(7),
+                u_bin_m: r.get(8),
+                delta_mm: mm_of(r.get::<_, &[u8]>(9)),
+            })
+            .collect())
     }
 
     /// Messages made in `made` and stored after `stored_after`.

@@ -10,7 +10,9 @@ use rusqlite::{params, Connection, OptionalExtension};
 
 use cutmap_messages::{Body, Envelope, Origin};
 
-use super::{fnv1a, unix_now, Ingested, StoredSection, MAX_SECTION_M};
+use super::{
+    fnv1a, mm_bytes, mm_of, unix_now, Ingested, StoredSection, StoredSurface, MAX_SECTION_M,
+};
 
 /// The schema, version by version: `MIGRATIONS[i]` takes version `i` to `i + 1`.
 pub const MIGRATIONS: &[&str] = &[
@@ -41,6 +43,14 @@ pub const MIGRATIONS: &[&str] = &[
         site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL,
         lo INTEGER NOT NULL, hi INTEGER NOT NULL, noted_unix_s REAL NOT NULL,
         PRIMARY KEY (site, roadway, machine, lo, hi)) WITHOUT ROWID;",
+    // 3: the unrolled map, a row per run of slices sent (δ as little-endian i16 mm).
+    "CREATE TABLE surface (
+        site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL, seq INTEGER NOT NULL,
+        time_unix_s REAL NOT NULL, map_scan INTEGER NOT NULL, first_slice INTEGER NOT NULL,
+        slices INTEGER NOT NULL, u_bins INTEGER NOT NULL, slice_m REAL NOT NULL,
+        u_bin_m REAL NOT NULL, delta_mm BLOB NOT NULL,
+        PRIMARY KEY (site, roadway, machine, seq)) WITHOUT ROWID;
+     CREATE INDEX surface_at ON surface (site, roadway, first_slice, time_unix_s, seq);",
 ];
 
 /// The machine of a row whose first three columns are site, roadway, machine.
@@ -144,6 +154,9 @@ impl Sqlite {
             )?;
             let mut plan =
                 tx.prepare_cached("INSERT INTO plans VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)")?;
+            let mut surface = tx.prepare_cached(
+                "INSERT INTO surface VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)",
+            )?;
             for e in batch {
                 let o = &e.origin;
                 // Envelope::decode keeps seq within i64.
@@ -208,6 +221,24 @@ impl Sqlite {
                             p.phase,
                             p.commands as i64,
                             serde_json::to_string(p)?
+                        ])?;
+                    }
+                    Body::Surface(u) => {
+                        // Envelope::decode checked that the rows hold together.
+                        let rows = u.rows().map_err(anyhow::Error::msg)?;
+                        surface.execute(params![
+                            o.site,
+                            o.roadway,
+                            o.machine,
+                            seq,
+                            e.time_unix_s,
+                            u.map_scan as i64,
+                            u.first_slice,
+                            u.slices,
+                            u.u_bins,
+                            u.slice_m,
+                            u.u_bin_m,
+                            mm_bytes(&rows)
                         ])?;
                     }
                 }
@@ -326,6 +357,47 @@ impl Sqlite {
             time_unix_s: t,
             section: serde_json::from_str(&report).context("a stored section")?,
         }))
+    }
+
+    /// The unrolled map of `roadway` at `at_unix_s`: the newest row of every run.
+    pub fn surface_at(
+        &self,
+        site: &str,
+        roadway: &str,
+        at_unix_s: f64,
+    ) -> Result<Vec<StoredSurface>> {
+        // A row no newer row of its run (by time, then seq) outdoes: the test reads only
+        // the index, so only the rows returned are read whole (their blobs).
+        let mut q = self.db.prepare_cached(
+            "SELECT machine, seq, time_unix_s, map_scan, first_slice, slices, u_bins, slice_m,
+                    u_bin_m, delta_mm
+             FROM surface s WHERE site = ?1 AND roadway = ?2 AND time_unix_s <= ?3
+               AND NOT EXISTS (SELECT 1 FROM surface t
+                   WHERE t.site = ?1 AND t.roadway = ?2 AND t.first_slice = s.first_slice
+                     AND t.time_unix_s <= ?3
+                     AND (t.time_unix_s > s.time_unix_s
+                          OR (t.time_unix_s = s.time_unix_s AND t.seq > s.seq)))
+             ORDER BY first_slice",
+        )?;
+        let rows = q.query_map(params![site, roadway, at_unix_s], |r| {
+            Ok(StoredSurface {
+                origin: Origin {
+                    site: site.into(),
+                    roadway: roadway.into(),
+                    machine: r.get(0)?,
+                },
+                seq: r.get::<_, i64>(1)? as u64,
+                time_unix_s: r.get(2)?,
+                map_scan: r.get::<_, i64>(3)? as u64,
+                first_slice: r.get(4)?,
+                slices: r.get(5)?,
+                u_bins: r.get(6)?,
+                slice_m: r.get(7)?,
+                u_bin_m: r.get(8)?,
+                delta_mm: mm_of(&r.get::<_, Vec<u8>>(9)?),
+            })
+        })?;
+        Ok(rows.collect::<rusqlite::Result<_>>()?)
     }
 
     /// Messages made in `made` and stored after `stored_after` (what a catch-up brought).

@@ -135,7 +135,7 @@ pub fn start_machines(
             std::fs::write(
                 &cfg,
                 format!(
-                    "[zenoh]\nlisten = [\"tcp/127.0.0.1:{}\"]\n\n[ros]\ndomain = {i}\n\n[publish]\nsite = \"{SITE}\"\nroadway = \"{}\"\nmachine = \"{}\"\n{}",
+                    "[state]\nsnapshot_every_scans = 1\n\n[zenoh]\nlisten = [\"tcp/127.0.0.1:{}\"]\n\n[ros]\ndomain = {i}\n\n[publish]\nsite = \"{SITE}\"\nroadway = \"{}\"\nmachine = \"{}\"\n{}",
                     m.port,
                     m.origin.roadway,
                     m.origin.machine,
@@ -247,6 +247,12 @@ pub fn assert_every_outbox_stored_once(store: &mut Store, machines: &[Machine]) 
             .filter(|e| matches!(e.body, Body::Plan(_)))
             .count();
         assert_eq!(store.rows("plans", &m.origin).unwrap(), plans as u64);
+        let surface = outbox
+            .iter()
+            .filter(|e| matches!(e.body, Body::Surface(_)))
+            .count();
+        assert!(surface > 0, "{}: no surface sent", m.origin);
+        assert_eq!(store.rows("surface", &m.origin).unwrap(), surface as u64);
         // The machine's own last report, section by section, is what the office answers.
         let state: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(m.state.join("state.json")).unwrap())
@@ -283,5 +289,110 @@ pub fn assert_every_outbox_stored_once(store: &mut Store, machines: &[Machine]) 
             .section_at(SITE, &m.origin.roadway, mid, first - 1.0)
             .unwrap()
             .is_none());
+    }
+}
+
+/// The unrolled map the office puts together from a machine's surface rows is, column by
+/// column to the millimetre, the machine's own map (its last snapshot, opened as the
+/// machine opens it); at the machine's first snapshot it is a part of it, and before its
+/// first message there is none. `cutmap-office map` draws it and the change since.
+pub fn assert_the_office_map_is_each_machines(db: &str, machines: &[Machine], dir: &Path) {
+    use cutmap_office::map::{map_at, Grid};
+    let mut store = Store::open(db).unwrap();
+    for m in machines {
+        let design = m.state.join("twin-design.toml");
+        let own = cutmap_live::service::LiveMap::open(
+            &design,
+            &m.state.join("twin-machine.toml"),
+            &m.state,
+            cutmap_live::config::LiveConfig::default(),
+            "the test".into(),
+        )
+        .unwrap();
+        let want: std::collections::BTreeSet<(i32, u32, i16)> = own
+            .map()
+            .columns()
+            .iter()
+            .filter_map(|c| Some((c.i, c.u_bin, cutmap_core::engine::delta_mm(c.delta)?)))
+            .collect();
+        assert!(want.len() > 1000, "{}: {} columns", m.origin, want.len());
+        let grid = Grid::of_design_file(&design).unwrap();
+        let key = (SITE, m.origin.roadway.as_str());
+        let now = map_at(&mut store, &grid, key, unix_now()).unwrap();
+        let got: std::collections::BTreeSet<(i32, u32, i16)> = now
+            .columns
+            .iter()
+            .map(|c| (c.i, c.u_bin, (c.delta * 1e3).round() as i16))
+            .collect();
+        assert_eq!(got.len(), now.columns.len(), "a column twice");
+        assert_eq!(got, want, "{}", m.origin);
+        // The first snapshot's map (after the first scan) is older and smaller.
+        let outbox = outbox_lines(m);
+        // The first snapshot's last row (its rows are made one after another).
+        let surface = |e: &&Envelope| match &e.body {
+            Body::Surface(s) => Some(s.map_scan),
+            _ => None,
+        };
+        let first_scan = outbox.iter().find_map(|e| surface(&e)).unwrap();
+        let first = outbox
+            .iter()
+            .filter(|e| surface(e) == Some(first_scan))
+            .map(|e| e.time_unix_s)
+            .fold(f64::MIN, f64::max);
+        let early = map_at(&mut store, &grid, key, first).unwrap();
+        assert!(
+            !early.columns.is_empty() && early.columns.len() < now.columns.len(),
+            "{}: {} columns at the first snapshot, {} at the end",
+            m.origin,
+            early.columns.len(),
+            now.columns.len()
+        );
+        let before = outbox[0].time_unix_s - 1.0;
+        assert!(map_at(&mut store, &grid, key, before)
+            .unwrap()
+            .columns
+            .is_empty());
+        // The command draws both.
+        let office = PathBuf::from(env!("CARGO_BIN_EXE_cutmap-office"));
+        for (name, extra) in [
+            ("map", vec![]),
+            ("change", vec!["--since".to_string(), format!("{first}")]),
+        ] {
+            let png = dir.join(format!("{}-{name}.png", m.origin.roadway));
+            let out = Command::new(&office)
+                .args(["map", "--db", db, "--site", SITE, "--roadway"])
+                .arg(&m.origin.roadway)
+                .arg("--design")
+                .arg(&design)
+                .args(extra)
+                .arg("--out")
+                .arg(&png)
+                .output()
+                .unwrap();
+            let text = String::from_utf8_lossy(&out.stdout).to_string()
+                + &String::from_utf8_lossy(&out.stderr);
+            assert!(out.status.success(), "{text}");
+            assert!(text.contains("wrote"), "{text}");
+            let bytes = std::fs::read(&png).unwrap();
+            assert_eq!(&bytes[1..4], b"PNG");
+            // The IHDR's width and height: the report's unrolled map's size.
+            let wh = |at: usize| u32::from_be_bytes(bytes[at..at + 4].try_into().unwrap());
+            assert_eq!((wh(16), wh(20)), (1400, 700), "{name}");
+        }
+        // A design at other cells is refused, with the machine named.
+        let wrong = dir.join("wrong-design.toml");
+        std::fs::write(
+            &wrong,
+            std::fs::read_to_string(&design)
+                .unwrap()
+                .replacen("cell_m = 0.10", "cell_m = 0.20", 1),
+        )
+        .unwrap();
+        let g = Grid::of_design_file(&wrong).unwrap();
+        let err = map_at(&mut store, &g, key, unix_now()).err().unwrap();
+        assert!(
+            format!("{err:#}").contains(&format!("{} seq", m.origin)),
+            "{err:#}"
+        );
     }
 }

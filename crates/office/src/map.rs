@@ -1,0 +1,172 @@
+//! A roadway's unrolled map from the store: as it was at a date, or the change between two
+//! dates — the columns the machines sent (`surface` rows, mm), put back on the design's
+//! grid and drawn by the render crate's unrolled map, the picture of the machine's own
+//! report (`unrolled.png`) and of `cutmap compare` (`change.png`).
+//!
+//! The office holds no map of its own: the design file (the survey office's, the one the
+//! machine was given) makes the grid, and a row whose grid differs from it is refused
+//! with the machine and message named — a map drawn on the wrong grid would put every
+//! column at the wrong chainage.
+
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+
+use cutmap_core::engine::{Column, MapConfig, RoadwayMap};
+use cutmap_core::raster::CellSize;
+use cutmap_messages::UNSEEN_MM;
+use cutmap_render::unrolled::{render_unrolled, Quantity, UnrolledInput, UNROLLED_SIZE};
+
+use crate::store::{Store, StoredSurface};
+
+/// The grid a design file makes (no points in it: only its columns' places are used).
+pub struct Grid {
+    map: RoadwayMap,
+    name: String,
+}
+
+impl Grid {
+    /// The design file's grid.
+    pub fn of_design_file(path: &Path) -> Result<Grid> {
+        let d = cutmap_io::config::load_design(path)?;
+        Grid::new(&d.design, d.cell, d.detect, d.name)
+    }
+
+    /// The grid of `design` at cells `cell`.
+    pub fn new(
+        design: &cutmap_core::design::Design,
+        cell: CellSize,
+        config: MapConfig,
+        name: String,
+    ) -> Result<Grid> {
+        Ok(Grid {
+            map: RoadwayMap::new(design, cell, config)?,
+            name,
+        })
+    }
+}
+
+impl Grid {
+    /// (slices, columns around the outline, column length in m).
+    pub fn size(&self) -> (u32, u32, f64) {
+        let g = self.map.grid();
+        (g.slices(), g.u_bins(), g.u_bin_m())
+    }
+}
+
+/// A roadway's map at one date, read back.
+pub struct MapAt {
+    /// Every column seen, in the store's order (by slice, then column).
+    pub columns: Vec<Column>,
+    /// Rows (runs of slices) it was put together from.
+    pub rows: usize,
+    /// The newest of them, s since 1970.
+    pub newest_unix_s: Option<f64>,
+}
+
+/// The columns of `roadway` as they were at `at_unix_s`, on `grid`.
+pub fn map_at(
+    store: &mut Store,
+    grid: &Grid,
+    (site, roadway): (&str, &str),
+    at_unix_s: f64,
+) -> Result<MapAt> {
+    let rows = store
+        .surface_at(site, roadway, at_unix_s)
+        .with_context(|| format!("cannot read the surface of {site}/{roadway}"))?;
+    let mut columns = Vec::new();
+    for r in &rows {
+        check(grid, r)?;
+        let nu = r.u_bins as usize;
+        for (k, &mm) in r.delta_mm.iter().enumerate() {
+            if mm != UNSEEN_MM {
+                let (i, u) = (r.first_slice + (k / nu) as u32, (k % nu) as u32);
+                columns.push(grid.map.column(i, u, f64::from(mm) * 1e-3, 0));
+            }
+        }
+    }
+    Ok(MapAt {
+        columns,
+        rows: rows.len(),
+        newest_unix_s: rows.iter().map(|r| r.time_unix_s).reduce(f64::max),
+    })
+}
+
+/// A row's grid is the design's, and its slices lie on it.
+fn check(grid: &Grid, r: &StoredSurface) -> Result<()> {
+    let g = grid.map.grid();
+    let (slice_m, nu, bin_m) = (g.cell().along, g.u_bins(), g.u_bin_m());
+    let same = (r.slice_m - slice_m).abs() < 1e-9
+        && r.u_bins == nu
+        && (r.u_bin_m - bin_m).abs() < 1e-9
+        && r.delta_mm.len() == r.slices as usize * nu as usize;
+    if !same {
+        bail!(
+            "{} seq {}: its surface is on slices of {} m × {} columns of {} m, the design {:?} makes slices of {slice_m} m × {nu} columns of {bin_m} m: is it this roadway's design, at the cell size the machine maps with?",
+            r.origin, r.seq, r.slice_m, r.u_bins, r.u_bin_m, grid.name
+        );
+    }
+    if r.first_slice + r.slices > g.slices() {
+        bail!(
+            "{} seq {}: slices {}..{} lie beyond the design {:?}'s {} slices ({:.1} m): is it this roadway's design?",
+            r.origin,
+            r.seq,
+            r.first_slice,
+            r.first_slice + r.slices,
+            grid.name,
+            g.slices(),
+            g.slices() as f64 * slice_m
+        );
+    }
+    Ok(())
+}
+
+/// The change `after − before` of every column seen at both dates, banded at
+/// ±`threshold_m` (as `cutmap compare` draws it).
+pub fn change(before: &MapAt, after: &MapAt, threshold_m: f64) -> Vec<Column> {
+    let key = |c: &Column| (c.i, c.u_bin);
+    let was: std::collections::HashMap<(i32, u32), f64> =
+        before.columns.iter().map(|c| (key(c), c.delta)).collect();
+    after
+        .columns
+        .iter()
+        .filter_map(|c| {
+            was.get(&key(c)).map(|b| Column {
+                delta: c.delta - b,
+                band_under_m: threshold_m,
+                band_over_m: threshold_m,
+                ..*c
+            })
+        })
+        .collect()
+}
+
+/// Draws `columns` (a map at a date, or with `change_threshold_m` a change) as a PNG,
+/// written to `out` by rename.
+pub fn draw(
+    grid: &Grid,
+    columns: &[Column],
+    caption: &str,
+    change_threshold_m: Option<f64>,
+    out: &Path,
+) -> Result<()> {
+    let plot = render_unrolled(
+        &UnrolledInput {
+            design: grid.map.design(),
+            grid: grid.map.grid(),
+            columns,
+            face_chainage_m: None,
+            caption,
+            range_m: None,
+            quantity: match change_threshold_m {
+                None => Quantity::Deviation,
+                Some(threshold_m) => Quantity::Change { threshold_m },
+            },
+        },
+        UNROLLED_SIZE,
+    )?;
+    let tmp = out.with_extension("png.part");
+    plot.image.save_png(&tmp)?;
+    std::fs::rename(&tmp, out).with_context(|| format!("cannot write {}", out.display()))?;
+    Ok(())
+}
