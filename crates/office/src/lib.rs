@@ -9,7 +9,8 @@
 //! [`ingest::run`]'s subscription (or its catch-up query) → the writer's batch →
 //! [`store::Store::ingest`] → `messages`, `scans`, `sections`, `plans`, `surface` →
 //! [`store::Store::section_at`] (`cutmap-office section`) and [`map::map_at`], drawn on
-//! the design's grid (`cutmap-office map`: a date, or the change between two).
+//! the design's grid (`cutmap-office map`: a date, or the change between two; the same on
+//! the office's [`page`]).
 //!
 //! The embedded SQLite store is the default for one machine or a laptop; docs/scale.md says
 //! what a site of many machines needs beyond it.
@@ -19,5 +20,6 @@
 pub mod ingest;
 pub mod map;
 pub mod mqtt;
+pub mod page;
 pub mod store;
 mod zenoh_intake;

@@ -82,9 +82,9 @@ enum Cmd {
         /// Chainage, m.
         #[arg(long)]
         chainage: f64,
-        /// Time, s since 1970 (default: now).
+        /// Time: s since 1970 or UTC, 2026-12-25T07:30:00Z (default: now).
         #[arg(long)]
-        at: Option<f64>,
+        at: Option<String>,
     },
     /// A roadway's unrolled map as it was at a date (or the change since an earlier one),
     /// drawn as a PNG from the surface its machines sent, on the design file's grid.
@@ -101,18 +101,34 @@ enum Cmd {
         /// The roadway's design file (the one its machine maps with).
         #[arg(long, value_name = "DESIGN.toml")]
         design: std::path::PathBuf,
-        /// The date, s since 1970 (default: now).
+        /// The date: s since 1970 or UTC, 2026-12-25T07:30:00Z (default: now).
         #[arg(long)]
-        at: Option<f64>,
-        /// Draw the change from this earlier date to --at instead (s since 1970).
+        at: Option<String>,
+        /// Draw the change from this earlier date to --at instead.
         #[arg(long)]
-        since: Option<f64>,
+        since: Option<String>,
         /// With --since: |Δ| from which a column counts as changed, m.
         #[arg(long, default_value_t = 0.01, requires = "since")]
         threshold: f64,
         /// The picture to write.
         #[arg(long, value_name = "FILE.png")]
         out: std::path::PathBuf,
+    },
+    /// Serve the office's page: the site's roadways, and any roadway's unrolled map at a
+    /// date or the change between two (read-only).
+    Page {
+        /// The database (on PostgreSQL, the reader role's connection string).
+        #[arg(long)]
+        db: String,
+        /// The site.
+        #[arg(long)]
+        site: String,
+        /// A roadway's design file, ROADWAY=DESIGN.toml (repeat for each roadway).
+        #[arg(long, value_name = "ROADWAY=DESIGN.toml")]
+        design: Vec<String>,
+        /// Where to listen (keep it on a trusted network: the page has no login).
+        #[arg(long, default_value = "127.0.0.1:8090")]
+        listen: std::net::SocketAddr,
     },
     /// Messages stored per machine, and the ranges lost for good.
     Status {
@@ -209,8 +225,9 @@ fn main_() -> Result<()> {
             chainage,
             at,
         } => {
+            let at = date("--at", at)?;
             let mut store = Store::open(&db)?;
-            let s = store.section_at(&site, &roadway, chainage, at.unwrap_or_else(unix_now))?;
+            let s = store.section_at(&site, &roadway, chainage, at)?;
             print_quietly(&format!("{}\n", serde_json::to_string_pretty(&s)?));
             Ok(())
         }
@@ -224,7 +241,10 @@ fn main_() -> Result<()> {
             threshold,
             out,
         } => {
-            let at = at.unwrap_or_else(unix_now);
+            let at = date("--at", at)?;
+            let since = since
+                .map(|t| map::parse_date("--since", &t).map_err(anyhow::Error::msg))
+                .transpose()?;
             if let Some(t0) = since {
                 if t0.partial_cmp(&at) != Some(std::cmp::Ordering::Less) {
                     anyhow::bail!("--since {t0}: expected a date before --at {at}");
@@ -244,15 +264,16 @@ fn main_() -> Result<()> {
                     map::draw(
                         &grid,
                         &now.columns,
-                        &format!("{roadway} at {at:.0}"),
+                        &map::caption(&roadway, at, None),
                         None,
                         &out,
                     )?;
                     format!(
-                        "{site}/{roadway} at {at:.0}: {} columns from {} runs of slices (newest sent at {:.0}); wrote {}\n",
+                        "{site}/{roadway} at {}: {} columns from {} runs of slices (newest sent {}); wrote {}\n",
+                        map::show_date(at),
                         now.columns.len(),
                         now.rows,
-                        now.newest_unix_s.unwrap_or(f64::NAN),
+                        now.newest_unix_s.map_or("-".into(), map::show_date),
                         out.display()
                     )
                 }
@@ -266,12 +287,14 @@ fn main_() -> Result<()> {
                     map::draw(
                         &grid,
                         &d,
-                        &format!("{roadway} {t0:.0} → {at:.0}"),
+                        &map::caption(&roadway, at, Some(t0)),
                         Some(threshold),
                         &out,
                     )?;
                     format!(
-                        "{site}/{roadway} from {t0:.0} to {at:.0}: {} columns seen at both, {changed} changed by {threshold} m or more; wrote {}\n",
+                        "{site}/{roadway} from {} to {}: {} columns seen at both, {changed} changed by {threshold} m or more; wrote {}\n",
+                        map::show_date(t0),
+                        map::show_date(at),
                         d.len(),
                         out.display()
                     )
@@ -279,6 +302,32 @@ fn main_() -> Result<()> {
             };
             print_quietly(&text);
             Ok(())
+        }
+        Cmd::Page {
+            db,
+            site,
+            design,
+            listen,
+        } => {
+            let mut designs = std::collections::BTreeMap::new();
+            for d in design {
+                let Some((roadway, file)) = d.split_once('=') else {
+                    anyhow::bail!("--design {d:?}: expected ROADWAY=DESIGN.toml");
+                };
+                cutmap_messages::Origin::new(&site, roadway, "x")
+                    .with_context(|| format!("--design {d:?}"))?;
+                let grid = map::Grid::of_design_file(std::path::Path::new(file))
+                    .with_context(|| format!("--design {d:?}"))?;
+                if designs.insert(roadway.to_string(), grid).is_some() {
+                    anyhow::bail!("--design {d:?}: roadway {roadway} is given twice");
+                }
+            }
+            // The store must open (and be current) before the page says it is up.
+            Store::open(&db)?;
+            cutmap_office::page::run(
+                listen,
+                cutmap_office::page::OfficePage { db, site, designs },
+            )
         }
         Cmd::Migrate { db } => {
             let v = Store::migrate(&db)?;
@@ -304,6 +353,14 @@ fn main_() -> Result<()> {
             print_quietly(&text);
             Ok(())
         }
+    }
+}
+
+/// A date option, now if not given.
+fn date(field: &str, text: Option<String>) -> Result<f64> {
+    match text {
+        None => Ok(unix_now()),
+        Some(t) => map::parse_date(field, &t).map_err(anyhow::Error::msg),
     }
 }
 

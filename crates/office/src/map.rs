@@ -141,15 +141,13 @@ pub fn change(before: &MapAt, after: &MapAt, threshold_m: f64) -> Vec<Column> {
         .collect()
 }
 
-/// Draws `columns` (a map at a date, or with `change_threshold_m` a change) as a PNG,
-/// written to `out` by rename.
-pub fn draw(
+/// Draws `columns` (a map at a date, or with `change_threshold_m` a change): a PNG.
+pub fn picture(
     grid: &Grid,
     columns: &[Column],
     caption: &str,
     change_threshold_m: Option<f64>,
-    out: &Path,
-) -> Result<()> {
+) -> Result<Vec<u8>> {
     let plot = render_unrolled(
         &UnrolledInput {
             design: grid.map.design(),
@@ -165,8 +163,84 @@ pub fn draw(
         },
         UNROLLED_SIZE,
     )?;
+    Ok(plot.image.png()?)
+}
+
+/// [`picture`], written to `out` by rename.
+pub fn draw(
+    grid: &Grid,
+    columns: &[Column],
+    caption: &str,
+    change_threshold_m: Option<f64>,
+    out: &Path,
+) -> Result<()> {
+    let png = picture(grid, columns, caption, change_threshold_m)?;
     let tmp = out.with_extension("png.part");
-    plot.image.save_png(&tmp)?;
+    std::fs::write(&tmp, png).with_context(|| format!("cannot write {}", tmp.display()))?;
     std::fs::rename(&tmp, out).with_context(|| format!("cannot write {}", out.display()))?;
     Ok(())
+}
+
+/// A date as given (`--at`, the page's `at`): seconds since 1970, or RFC 3339 in UTC
+/// (`2026-12-25T07:30:00Z`; the `Z` and the seconds may be left out).
+pub fn parse_date(field: &str, text: &str) -> Result<f64, String> {
+    let t = text.trim();
+    if let Ok(s) = t.parse::<f64>() {
+        if s.is_finite() && (0.0..=1e11).contains(&s) {
+            return Ok(s);
+        }
+        return Err(format!(
+            "{field} {t:?}: expected seconds since 1970 from 0 to 1e11"
+        ));
+    }
+    let with_seconds = if t.len() == 16 {
+        format!("{t}:00")
+    } else {
+        t.to_string()
+    };
+    let bare = with_seconds.trim_end_matches('Z');
+    humantime::parse_rfc3339_weak(bare)
+        .ok()
+        .and_then(|d| d.duration_since(std::time::UNIX_EPOCH).ok())
+        .map(|d| d.as_secs_f64())
+        .ok_or_else(|| {
+            format!(
+                "{field} {t:?}: expected seconds since 1970 or a UTC date such as 2026-12-25T07:30:00Z"
+            )
+        })
+}
+
+/// The picture's caption: the roadway and its date, or the two dates of a change.
+pub fn caption(roadway: &str, at_unix_s: f64, since_unix_s: Option<f64>) -> String {
+    match since_unix_s {
+        None => format!("{roadway} at {}", show_date(at_unix_s)),
+        Some(t0) => format!("{roadway} {} → {}", show_date(t0), show_date(at_unix_s)),
+    }
+}
+
+/// A date as RFC 3339 UTC, to the second.
+pub fn show_date(unix_s: f64) -> String {
+    if !(0.0..1e11).contains(&unix_s) {
+        return format!("{unix_s}");
+    }
+    let t = std::time::UNIX_EPOCH + std::time::Duration::from_secs_f64(unix_s);
+    humantime::format_rfc3339_seconds(t).to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dates_read_as_seconds_or_utc_and_back() {
+        assert_eq!(parse_date("--at", "1798183502.5"), Ok(1798183502.5));
+        let t = parse_date("--at", "2026-12-25T07:30:00Z").unwrap();
+        assert_eq!(t, 1798183800.0);
+        assert_eq!(parse_date("--at", "2026-12-25T07:30"), Ok(t));
+        assert_eq!(show_date(t), "2026-12-25T07:30:00Z");
+        for bad in ["yesterday", "-5", "2026-13-01T00:00:00Z", "NaN"] {
+            let e = parse_date("--at", bad).unwrap_err();
+            assert!(e.starts_with("--at"), "{e}");
+        }
+    }
 }

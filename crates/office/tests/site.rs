@@ -2,7 +2,9 @@
 //! over a real Zenoh session to one `cutmap-office`, which is killed (SIGKILL) in the middle
 //! and started again. Afterwards the database holds every message each machine's outbox
 //! holds, once, and a section asked for by roadway and chainage is, field by field, the one
-//! in that machine's own `state.json`. A forged message (an unknown roadway, garbage) is
+//! in that machine's own `state.json`; the unrolled map put together from the surface rows
+//! is, to the millimetre, the machine's own map, drawn alike by `cutmap-office map` and the
+//! office's page. A forged message (an unknown roadway, garbage) is
 //! refused and logged.
 
 mod common;
@@ -134,6 +136,7 @@ fn site(dir: &Path, db: &str) {
     );
     assert_every_outbox_stored_once(&mut store, &machines);
     assert_the_office_map_is_each_machines(db, &machines, &dir);
+    assert_the_page_draws_each_roadway(db, &machines, &dir);
     // The forged ones: refused, logged, not stored.
     assert!(store.machines().unwrap().keys().all(|o| o.roadway != "r9"));
     assert!(

@@ -72,8 +72,9 @@ pub const MAX_CONNECTIONS: usize = 64;
 /// A request's header must arrive within this (slow or idle connections are closed).
 pub const HEADER_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
 
-/// The accept loop: axum's router over hyper's HTTP/1 connections, capped and timed.
-async fn serve(
+/// The accept loop: axum's router over hyper's HTTP/1 connections, capped and timed (the
+/// office's page serves with it too).
+pub async fn serve(
     listener: tokio::net::TcpListener,
     router: axum::Router,
     tls: Option<tokio_rustls::TlsAcceptor>,

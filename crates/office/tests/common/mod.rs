@@ -396,3 +396,103 @@ pub fn assert_the_office_map_is_each_machines(db: &str, machines: &[Machine], di
         );
     }
 }
+
+/// The office's page, read by Python's `urllib` (a client no one here wrote): it lists
+/// every roadway, draws a roadway's map at a date byte for byte as `cutmap-office map`
+/// does, and answers a bad date or an unknown roadway with what was expected.
+pub fn assert_the_page_draws_each_roadway(db: &str, machines: &[Machine], dir: &Path) {
+    let port = free_port();
+    let mut args: Vec<String> = vec!["page", "--db", db, "--site", SITE, "--listen"]
+        .into_iter()
+        .map(String::from)
+        .collect();
+    args.push(format!("127.0.0.1:{port}"));
+    for m in machines {
+        args.push("--design".into());
+        args.push(format!(
+            "{}={}",
+            m.origin.roadway,
+            m.state.join("twin-design.toml").display()
+        ));
+    }
+    let office = PathBuf::from(env!("CARGO_BIN_EXE_cutmap-office"));
+    let mut page = Proc::start(&office, &args, dir.join("page.log"));
+    let at = format!("{:.3}", unix_now());
+    let m = &machines[1];
+    let want = dir.join("page-want.png");
+    let out = Command::new(&office)
+        .args(["map", "--db", db, "--site", SITE, "--roadway"])
+        .arg(&m.origin.roadway)
+        .arg("--design")
+        .arg(m.state.join("twin-design.toml"))
+        .args(["--at", &at, "--out"])
+        .arg(&want)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let script = r#"
+import sys, time, urllib.request, urllib.error
+base, out = sys.argv[1], sys.argv[2]
+def get(path):
+    try:
+        with urllib.request.urlopen(base + path, timeout=60) as r:
+            return r.status, r.headers.get("Content-Type"), r.read()
+    except urllib.error.HTTPError as e:
+        return e.code, e.headers.get("Content-Type"), e.read()
+for _ in range(200):
+    try:
+        get("/")
+        break
+    except OSError:
+        time.sleep(0.1)
+status, kind, body = get("/")
+assert status == 200 and kind.startswith("text/html"), (status, kind)
+open(out + ".html", "wb").write(body)
+for path, name in ((sys.argv[3], "png"), ("/map.png?roadway=r1&at=yesterday", "bad"), ("/map.png?roadway=r9", "unknown"), ("/map.png?roadway=r1&at=10", "early")):
+    status, kind, body = get(path)
+    open(out + "." + name, "wb").write(("%d %s\n" % (status, kind)).encode() + body)
+"#;
+    let base = format!("http://127.0.0.1:{port}");
+    let stem = dir.join("page");
+    let py = Command::new("python3")
+        .args(["-c", script, &base])
+        .arg(&stem)
+        .arg(format!("/map.png?roadway={}&at={at}", m.origin.roadway))
+        .output()
+        .unwrap();
+    let log = page.log();
+    page.term();
+    assert!(py.status.success(), "{py:?}\n{log}");
+    let read = |ext: &str| std::fs::read(stem.with_extension(ext)).unwrap();
+    let html = String::from_utf8(read("html")).unwrap();
+    for m in machines {
+        assert!(
+            html.contains(&format!("<h2>{}</h2>", m.origin.roadway)),
+            "{html}"
+        );
+        assert!(html.contains(&format!("{} (", m.origin.machine)), "{html}");
+    }
+    let png = read("png");
+    let head = b"200 image/png\n";
+    assert_eq!(&png[..head.len()], head);
+    assert!(
+        png[head.len()..] == std::fs::read(&want).unwrap()[..],
+        "the page's picture is not cutmap-office map's"
+    );
+    let text = |ext: &str| String::from_utf8_lossy(&read(ext)).to_string();
+    let bad = text("bad");
+    assert!(
+        bad.starts_with("400 ") && bad.contains("at \"yesterday\": expected"),
+        "{bad}"
+    );
+    let unknown = text("unknown");
+    assert!(
+        unknown.starts_with("404 ") && unknown.contains("roadway \"r9\""),
+        "{unknown}"
+    );
+    let early = text("early");
+    assert!(
+        early.starts_with("404 ") && early.contains("no surface stored"),
+        "{early}"
+    );
+}
