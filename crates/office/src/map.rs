@@ -14,7 +14,6 @@ use anyhow::{bail, Context, Result};
 
 use cutmap_core::engine::{Column, MapConfig, RoadwayMap};
 use cutmap_core::raster::CellSize;
-use cutmap_messages::UNSEEN_MM;
 use cutmap_render::unrolled::{render_unrolled, Quantity, UnrolledInput, UNROLLED_SIZE};
 
 use crate::store::{Store, StoredSurface};
@@ -74,16 +73,22 @@ pub fn map_at(
     let rows = store
         .surface_at(site, roadway, at_unix_s)
         .with_context(|| format!("cannot read the surface of {site}/{roadway}"))?;
-    let mut columns = Vec::new();
+    // Room for every column the rows hold: a 1 km map is 6 M of them, 330 MB grown by
+    // doubling otherwise.
+    let seen = rows
+        .iter()
+        .map(|r| {
+            r.delta_mm
+                .iter()
+                .filter(|&&v| v != cutmap_messages::UNSEEN_MM)
+                .count()
+        })
+        .sum();
+    let mut columns = Vec::with_capacity(seen);
     for r in &rows {
         check(grid, r)?;
-        let nu = r.u_bins as usize;
-        for (k, &mm) in r.delta_mm.iter().enumerate() {
-            if mm != UNSEEN_MM {
-                let (i, u) = (r.first_slice + (k / nu) as u32, (k % nu) as u32);
-                columns.push(grid.map.column(i, u, f64::from(mm) * 1e-3, 0));
-            }
-        }
+        grid.map
+            .columns_of_mm(r.first_slice, &r.delta_mm, &mut columns);
     }
     Ok(MapAt {
         columns,
@@ -124,21 +129,23 @@ fn check(grid: &Grid, r: &StoredSurface) -> Result<()> {
 /// The change `after − before` of every column seen at both dates, banded at
 /// ±`threshold_m` (as `cutmap compare` draws it).
 pub fn change(before: &MapAt, after: &MapAt, threshold_m: f64) -> Vec<Column> {
+    // Both are in (slice, column) order, as the store gives the runs: a merge, not a map
+    // of 6 M keys.
     let key = |c: &Column| (c.i, c.u_bin);
-    let was: std::collections::HashMap<(i32, u32), f64> =
-        before.columns.iter().map(|c| (key(c), c.delta)).collect();
-    after
-        .columns
-        .iter()
-        .filter_map(|c| {
-            was.get(&key(c)).map(|b| Column {
-                delta: c.delta - b,
+    let mut out = Vec::new();
+    let mut was = before.columns.iter().peekable();
+    for c in &after.columns {
+        while was.next_if(|b| key(b) < key(c)).is_some() {}
+        if let Some(b) = was.next_if(|b| key(b) == key(c)) {
+            out.push(Column {
+                delta: c.delta - b.delta,
                 band_under_m: threshold_m,
                 band_over_m: threshold_m,
                 ..*c
-            })
-        })
-        .collect()
+            });
+        }
+    }
+    out
 }
 
 /// Draws `columns` (a map at a date, or with `change_threshold_m` a change): a PNG.

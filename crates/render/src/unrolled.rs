@@ -139,6 +139,16 @@ pub fn is_over_colour(c: Rgb) -> bool {
     c[2] as i32 - c[0] as i32 > 20
 }
 
+/// The tolerance contours' fields (`δ + band_under`, `δ − band_over`) on a grid of
+/// `w × h` points, row by row from u = 0, and where a grid point lies in the plot.
+type ContourFields = (
+    usize,
+    usize,
+    Vec<f64>,
+    Vec<f64>,
+    Box<dyn Fn((f64, f64)) -> (f64, f64)>,
+);
+
 /// Default picture size of the unrolled map, pixels.
 pub const UNROLLED_SIZE: (u32, u32) = (1400, 700);
 
@@ -232,28 +242,32 @@ pub fn render_unrolled(input: &UnrolledInput<'_>, size: (u32, u32)) -> Result<Un
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(draw_err)?;
-        // Display only: a lone unobserved bin between two observed ones of the same slice
-        // (the outline's bins are not all hit by cell centres) takes their mean.
         let nx = (i1 - i0 + 1) as usize;
-        let mut seen = vec![f64::NAN; nx * nu];
-        for c in cols {
-            seen[c.u_bin as usize * nx + (c.i - i0) as usize] = c.delta;
-        }
-        let mut filled: Vec<Column> = Vec::new();
-        for c in cols {
-            let up = c.u_bin as usize + 2;
-            let at = |u: usize| seen[u * nx + (c.i - i0) as usize];
-            if up < nu && at(up - 1).is_nan() && !at(up).is_nan() {
-                filled.push(Column {
-                    u_bin: c.u_bin + 1,
-                    delta: (c.delta + at(up)) / 2.0,
-                    ..*c
-                });
-            }
-        }
         let (px, py) = chart.plotting_area().get_pixel_range();
         let (pw, ph) = ((px.end - px.start) as usize, (py.end - py.start) as usize);
-        if nx <= pw && nu <= ph {
+        // The tolerance contours' fields: δ + band_under (under where < 0) and
+        // δ − band_over (over where > 0), on a grid of `gw × gh` points, and where a grid
+        // point (gx, gy) lies in the plot's coordinates.
+        let (gw, gh, under, over, to_data): ContourFields = if nx <= pw && nu <= ph {
+            // Display only: a lone unobserved bin between two observed ones of the
+            // same slice (the outline's bins are not all hit by cell centres) takes
+            // their mean.
+            let mut seen = vec![f64::NAN; nx * nu];
+            for c in cols {
+                seen[c.u_bin as usize * nx + (c.i - i0) as usize] = c.delta;
+            }
+            let mut filled: Vec<Column> = Vec::new();
+            for c in cols {
+                let up = c.u_bin as usize + 2;
+                let at = |u: usize| seen[u * nx + (c.i - i0) as usize];
+                if up < nu && at(up - 1).is_nan() && !at(up).is_nan() {
+                    filled.push(Column {
+                        u_bin: c.u_bin + 1,
+                        delta: (c.delta + at(up)) / 2.0,
+                        ..*c
+                    });
+                }
+            }
             chart
                 .draw_series(cols.iter().chain(filled.iter()).map(|c| {
                     let (x, y) = (c.i as f64 * e1, c.u_bin as f64 * ub);
@@ -263,11 +277,30 @@ pub fn render_unrolled(input: &UnrolledInput<'_>, size: (u32, u32)) -> Result<Un
                     )
                 }))
                 .map_err(draw_err)?;
+            // The contours on the grid of column centres.
+            let mut under = vec![f64::NAN; nx * nu];
+            let mut over = vec![f64::NAN; nx * nu];
+            for c in cols {
+                let o = c.u_bin as usize * nx + (c.i - i0) as usize;
+                under[o] = c.delta + c.band_under_m;
+                over[o] = c.delta - c.band_over_m;
+            }
+            (
+                nx,
+                nu,
+                under,
+                over,
+                Box::new(move |(gx, gy): (f64, f64)| (s0 + (gx + 0.5) * e1, (gy + 0.5) * ub)),
+            )
         } else {
             // More columns than pixels (a long roadway): each pixel shows the column of
             // largest |δ| among those it covers, so no defect narrower than a pixel is
-            // averaged away — and 6 M rectangles are not drawn one by one.
+            // averaged away, and its contours are those of the pixel's most
+            // under-excavated and most over-excavated column — 6 M rectangles are not
+            // drawn one by one, nor a contour traced through 6 M points.
             let mut worst = vec![f64::NAN; pw * ph];
+            let mut under = vec![f64::NAN; pw * ph];
+            let mut over = vec![f64::NAN; pw * ph];
             let (sx, sy) = (pw as f64 / (s1 - s0), ph as f64 / total_u);
             let span = |a: f64, b: f64, n: usize| {
                 let (a, b) = (a.max(0.0), b.min(n as f64));
@@ -278,39 +311,46 @@ pub fn render_unrolled(input: &UnrolledInput<'_>, size: (u32, u32)) -> Result<Un
                     a.round() as usize..(b.round() as usize).min(n)
                 }
             };
-            for c in cols.iter().chain(filled.iter()) {
+            for c in cols {
                 let x = (c.i as f64 * e1 - s0) * sx;
                 let y = c.u_bin as f64 * ub * sy;
+                let (du, dover) = (c.delta + c.band_under_m, c.delta - c.band_over_m);
                 for qy in span(y, y + ub * sy, ph) {
-                    let row = &mut worst[(ph - 1 - qy) * pw..(ph - qy) * pw];
-                    for w in &mut row[span(x, x + e1 * sx, pw)] {
-                        if w.is_nan() || w.abs() < c.delta.abs() {
-                            *w = c.delta;
+                    // Rows from the bottom (u = 0), as the contour grid runs.
+                    let r = qy * pw;
+                    for qx in span(x, x + e1 * sx, pw) {
+                        let k = r + qx;
+                        if worst[k].is_nan() || worst[k].abs() < c.delta.abs() {
+                            worst[k] = c.delta;
+                        }
+                        if under[k].is_nan() || du < under[k] {
+                            under[k] = du;
+                        }
+                        if over[k].is_nan() || dover > over[k] {
+                            over[k] = dover;
                         }
                     }
                 }
             }
             for (k, d) in worst.iter().enumerate() {
                 if !d.is_nan() {
-                    let (qx, qy) = ((k % pw) as i32 + px.start, (k / pw) as i32 + py.start);
+                    let (qx, qy) = ((k % pw) as i32 + px.start, py.end - 1 - (k / pw) as i32);
                     root.draw_pixel((qx, qy), &rgb(delta_colour(*d, range)))
                         .map_err(draw_err)?;
                 }
             }
-        }
-        // Tolerance contours on the grid of column centres.
-        let mut under = vec![f64::NAN; nx * nu];
-        let mut over = vec![f64::NAN; nx * nu];
-        for c in cols {
-            let o = c.u_bin as usize * nx + (c.i - i0) as usize;
-            under[o] = c.delta + c.band_under_m;
-            over[o] = c.delta - c.band_over_m;
-        }
-        let to_data = |(gx, gy): (f64, f64)| (s0 + (gx + 0.5) * e1, (gy + 0.5) * ub);
+            (
+                pw,
+                ph,
+                under,
+                over,
+                Box::new(move |(gx, gy): (f64, f64)| (s0 + (gx + 0.5) / sx, (gy + 0.5) / sy)),
+            )
+        };
         for (field, colour) in [(&under, UNDER_CONTOUR_COLOUR), (&over, OVER_CONTOUR_COLOUR)] {
             let c = rgb(colour);
             chart
-                .draw_series(contour::segments(nx, nu, field, 0.0).into_iter().map(|s| {
+                .draw_series(contour::segments(gw, gh, field, 0.0).into_iter().map(|s| {
                     PathElement::new(vec![to_data(s[0]), to_data(s[1])], c.stroke_width(2))
                 }))
                 .map_err(draw_err)?;

@@ -710,6 +710,13 @@ impl RoadwayMap {
         surface::column_at(self, i, u, delta_m, points)
     }
 
+    /// The columns of a run of slices from `first` given as whole millimetres of δ,
+    /// `u_bins` a slice ([`UNSEEN_MM`]: none), appended to `out`: [`RoadwayMap::column`]
+    /// of each (the office's map, read back from the surface the machine sent).
+    pub fn columns_of_mm(&self, first: u32, mm: &[i16], out: &mut Vec<Column>) {
+        surface::columns_of_mm(self, first, mm, out)
+    }
+
     /// [`RoadwayMap::columns`] of slices `[from, to)` only.
     pub fn columns_between(&self, from: u32, to: u32) -> Vec<Column> {
         surface::columns(self, from, to)

@@ -39,23 +39,68 @@ pub(super) fn column_at(
     delta: f64,
     points: u32,
 ) -> Column {
-    let (design, grid) = (&map.design, &map.grid);
-    let cell = grid.cell();
-    let sc = grid
-        .column_cells(u)
+    let s = (i as f64 + 0.5) * map.grid.cell().along;
+    let kappa = map.design.alignment.curvature_at(s);
+    let band = bands(map, u);
+    make(map, (i, u), (delta, points), band, kappa)
+}
+
+/// The columns of a run of slices from `first` given as whole millimetres, `u_bins` a
+/// slice ([`UNSEEN_MM`]: none), appended to `out` — [`column_at`] of each, with the bands
+/// looked up once per bin and the curvature once per slice (a 1 km map is 6 M columns).
+pub(super) fn columns_of_mm(
+    map: &super::RoadwayMap,
+    first: u32,
+    mm: &[i16],
+    out: &mut Vec<Column>,
+) {
+    let nu = map.grid.u_bins() as usize;
+    let along = map.grid.cell().along;
+    let band: Vec<(f64, f64)> = (0..nu as u32).map(|u| bands(map, u)).collect();
+    for (k, row) in mm.chunks(nu).enumerate() {
+        let i = first + k as u32;
+        let kappa = map.design.alignment.curvature_at((i as f64 + 0.5) * along);
+        for (u, &v) in row.iter().enumerate() {
+            if v != UNSEEN_MM {
+                out.push(make(
+                    map,
+                    (i, u as u32),
+                    (f64::from(v) * 1e-3, 0),
+                    band[u],
+                    kappa,
+                ));
+            }
+        }
+    }
+}
+
+/// The tolerance bands (under, over) of outline bin `u`.
+fn bands(map: &super::RoadwayMap, u: u32) -> (f64, f64) {
+    let g = &map.grid;
+    g.column_cells(u)
         .first()
-        .map(|&t| grid.section_cell_at(t));
-    let s = (i as f64 + 0.5) * cell.along;
-    let stretch =
-        1.0 - design.alignment.curvature_at(s) * map.foot.get(u as usize).map_or(0.0, |f| f[0]);
+        .map(|&t| g.section_cell_at(t))
+        .map_or((0.0, 0.0), |s| {
+            (s.band_under_m as f64, s.band_over_m as f64)
+        })
+}
+
+fn make(
+    map: &super::RoadwayMap,
+    (i, u): (u32, u32),
+    (delta, points): (f64, u32),
+    (band_under_m, band_over_m): (f64, f64),
+    kappa: f64,
+) -> Column {
+    let stretch = 1.0 - kappa * map.foot.get(u as usize).map_or(0.0, |f| f[0]);
     Column {
         i: i as i32,
         u_bin: u,
         delta,
         points,
-        band_under_m: sc.map_or(0.0, |s| s.band_under_m as f64),
-        band_over_m: sc.map_or(0.0, |s| s.band_over_m as f64),
-        area_m2: grid.u_bin_m() * cell.along * stretch,
+        band_under_m,
+        band_over_m,
+        area_m2: map.grid.u_bin_m() * map.grid.cell().along * stretch,
     }
 }
 
