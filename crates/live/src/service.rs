@@ -667,9 +667,9 @@ impl LiveMap {
         }
         if let (true, Some(o)) = (to_mine, self.outbox.as_mut()) {
             let t0 = Instant::now();
-            let out = self
-                .surface_out
-                .get_or_insert_with(|| SurfaceOut::new(self.map.grid()));
+            let out = self.surface_out.get_or_insert_with(|| {
+                SurfaceOut::new(self.map.grid(), self.meta.identity.design_hash)
+            });
             for rows in out.changed(self.meta.scans.len() as u64, &cols) {
                 o.push(MsgBody::Surface(rows));
             }

@@ -18,17 +18,20 @@ pub struct SurfaceOut {
     chunk: u32,
     /// The millimetres last sent (or [`UNSEEN_MM`]), slice by slice.
     sent: Vec<i16>,
+    /// The design file's hash, as the messages carry it.
+    design_xxh3: String,
 }
 
 impl SurfaceOut {
     /// Nothing sent yet of a map of `grid`: the first call sends every chunk a scan saw.
-    pub fn new(grid: &RasterGrid) -> SurfaceOut {
+    pub fn new(grid: &RasterGrid, design_hash: u64) -> SurfaceOut {
         let slice_m = grid.cell().along;
         SurfaceOut {
             geometry: (slice_m, grid.u_bins(), grid.u_bin_m()),
             slices: grid.slices(),
             chunk: ((1.0 / slice_m).round() as u32).max(1),
             sent: vec![UNSEEN_MM; grid.slices() as usize * grid.u_bins() as usize],
+            design_xxh3: format!("{design_hash:016x}"),
         }
     }
 
@@ -50,12 +53,9 @@ impl SurfaceOut {
             let last = (first + self.chunk).min(self.slices);
             let r = first as usize * nu..last as usize * nu;
             if now[r.clone()] != self.sent[r.clone()] {
-                out.push(SurfaceRows::new(
-                    map_scan,
-                    self.geometry,
-                    first,
-                    &now[r.clone()],
-                ));
+                let mut rows = SurfaceRows::new(map_scan, self.geometry, first, &now[r.clone()]);
+                rows.design_xxh3 = Some(self.design_xxh3.clone());
+                out.push(rows);
                 self.sent[r.clone()].copy_from_slice(&now[r]);
             }
         }
@@ -94,7 +94,7 @@ mod tests {
         )
         .unwrap();
         let grid = RasterGrid::new(&design, CellSize::cube(0.1).unwrap(), 0.3).unwrap();
-        let mut s = SurfaceOut::new(&grid);
+        let mut s = SurfaceOut::new(&grid, 0xabc);
         let nu = grid.u_bins() as usize;
         // Slices 3 and 25: chunks 0 (slices 0..10) and 2 (20..30).
         let first = s.changed(1, &[column(3, 2, 0.0123), column(25, 0, -0.2)]);
@@ -104,6 +104,7 @@ mod tests {
         );
         let rows = first[0].rows().unwrap();
         assert_eq!(rows.len(), 10 * nu);
+        assert_eq!(first[0].design_xxh3.as_deref(), Some("0000000000000abc"));
         assert_eq!(rows[3 * nu + 2], 12);
         assert_eq!(rows.iter().filter(|&&v| v != UNSEEN_MM).count(), 1);
         // 0.4 mm more is the same millimetre: nothing; slice 25 unseen again: chunk 2.

@@ -34,6 +34,10 @@ pub struct SurfaceRows {
     /// Base64 (standard alphabet, padded) of `slices × u_bins` little-endian `i16`, slice by
     /// slice: δ in mm, [`UNSEEN_MM`] where no scan has seen the column.
     pub delta_mm: String,
+    /// The design file the machine maps with, as 16 hex digits of its XXH3-64 (the map
+    /// file's design hash): a reader drawing on another design sees that it is another.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub design_xxh3: Option<String>,
 }
 
 impl SurfaceRows {
@@ -53,6 +57,7 @@ impl SurfaceRows {
             first_slice,
             slices: (rows.len() / u_bins.max(1) as usize) as u32,
             delta_mm: base64::engine::general_purpose::STANDARD.encode(bytes),
+            design_xxh3: None,
         }
     }
 

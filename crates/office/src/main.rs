@@ -225,8 +225,11 @@ fn main_() -> Result<()> {
             chainage,
             at,
         } => {
+            if !chainage.is_finite() {
+                anyhow::bail!("--chainage {chainage}: expected a chainage in m");
+            }
             let at = date("--at", at)?;
-            let mut store = Store::open(&db)?;
+            let mut store = Store::open_to_read(&db)?;
             let s = store.section_at(&site, &roadway, chainage, at)?;
             print_quietly(&format!("{}\n", serde_json::to_string_pretty(&s)?));
             Ok(())
@@ -247,19 +250,29 @@ fn main_() -> Result<()> {
                 .transpose()?;
             if let Some(t0) = since {
                 if t0.partial_cmp(&at) != Some(std::cmp::Ordering::Less) {
-                    anyhow::bail!("--since {t0}: expected a date before --at {at}");
+                    anyhow::bail!(
+                        "--since {}: expected a date before --at {}",
+                        map::show_date(t0),
+                        map::show_date(at)
+                    );
                 }
             }
-            if !(threshold > 0.0 && threshold < 10.0) {
-                anyhow::bail!("--threshold {threshold}: expected a length above 0 and below 10 m");
+            if !(0.001..10.0).contains(&threshold) {
+                anyhow::bail!(
+                    "--threshold {threshold:e} m: expected 0.001 m (the data's millimetre) to below 10 m"
+                );
             }
+            map::check_out(&out)?;
             let grid = map::Grid::of_design_file(&design)?;
-            let mut store = Store::open(&db)?;
+            let mut store = Store::open_to_read(&db)?;
             let now = map::map_at(&mut store, &grid, (&site, &roadway), at)?;
             let text = match since {
                 None => {
                     if now.columns.is_empty() {
-                        anyhow::bail!("{site}/{roadway}: no surface stored at or before {at}: nothing to draw");
+                        anyhow::bail!(
+                            "{site}/{roadway}: no surface stored at or before {}: nothing to draw",
+                            map::show_date(at)
+                        );
                     }
                     map::draw(
                         &grid,
@@ -281,7 +294,7 @@ fn main_() -> Result<()> {
                     let before = map::map_at(&mut store, &grid, (&site, &roadway), t0)?;
                     let d = map::change(&before, &now, threshold);
                     if d.is_empty() {
-                        anyhow::bail!("{site}/{roadway}: no column seen both at {t0} ({} columns) and at {at} ({}): nothing to compare", before.columns.len(), now.columns.len());
+                        anyhow::bail!("{site}/{roadway}: no column seen both at {} ({} columns) and at {} ({}): nothing to compare", map::show_date(t0), before.columns.len(), map::show_date(at), now.columns.len());
                     }
                     let changed = d.iter().filter(|c| c.delta.abs() >= threshold).count();
                     map::draw(
@@ -322,8 +335,14 @@ fn main_() -> Result<()> {
                     anyhow::bail!("--design {d:?}: roadway {roadway} is given twice");
                 }
             }
-            // The store must open (and be current) before the page says it is up.
-            Store::open(&db)?;
+            // The store must open (and be current) before the page says it is up, and each
+            // roadway's rows must be on its design.
+            let mut store = Store::open_to_read(&db)?;
+            for (roadway, grid) in &designs {
+                map::map_at(&mut store, grid, (&site, roadway), unix_now())
+                    .with_context(|| format!("--design {roadway}=…"))?;
+            }
+            drop(store);
             cutmap_office::page::run(
                 listen,
                 cutmap_office::page::OfficePage { db, site, designs },
@@ -335,7 +354,7 @@ fn main_() -> Result<()> {
             Ok(())
         }
         Cmd::Status { db } => {
-            let mut store = Store::open(&db)?;
+            let mut store = Store::open_to_read(&db)?;
             let lost = store.lost()?;
             let mut text = String::new();
             for (o, (count, max)) in store.machines()? {

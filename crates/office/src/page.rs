@@ -77,7 +77,7 @@ fn bad(status: StatusCode, why: String) -> Response {
 async fn index(State(app): State<Arc<OfficePage>>) -> Response {
     let a = app.clone();
     let listed = tokio::task::spawn_blocking(move || -> Result<String> {
-        let mut store = Store::open(&a.db)?;
+        let mut store = Store::open_to_read(&a.db)?;
         let mut rows: BTreeMap<String, Vec<String>> = BTreeMap::new();
         for (o, (count, last)) in store.machines()? {
             if o.site == a.site {
@@ -122,10 +122,33 @@ async fn index(State(app): State<Arc<OfficePage>>) -> Response {
     }
 }
 
+/// The fields `/map.png` takes.
+const FIELDS: [&str; 4] = ["roadway", "at", "since", "threshold"];
+
 async fn map_png(
     State(app): State<Arc<OfficePage>>,
-    Query(q): Query<BTreeMap<String, String>>,
+    Query(pairs): Query<Vec<(String, String)>>,
 ) -> Response {
+    // Every field once, and none other: a misspelt `since` must not draw a plain map.
+    let mut q = BTreeMap::new();
+    for (k, v) in pairs {
+        let shown: String = k.chars().take(40).collect();
+        if !FIELDS.contains(&k.as_str()) {
+            return bad(
+                StatusCode::BAD_REQUEST,
+                format!("{shown:?}: not a field of /map.png (expected {FIELDS:?})"),
+            );
+        }
+        if q.insert(k, v).is_some() {
+            return bad(StatusCode::BAD_REQUEST, format!("{shown}: given twice"));
+        }
+    }
+    if q.contains_key("threshold") && !q.contains_key("since") {
+        return bad(
+            StatusCode::BAD_REQUEST,
+            "threshold: only with since (a change between two dates)".into(),
+        );
+    }
     let Some(roadway) = q.get("roadway").cloned() else {
         return bad(
             StatusCode::BAD_REQUEST,
@@ -152,7 +175,7 @@ async fn map_png(
     };
     let threshold = match given("threshold").map(str::parse::<f64>) {
         None => 0.01,
-        Some(Ok(m)) if m > 0.0 && m < 10.0 => m,
+        Some(Ok(m)) if (0.001..10.0).contains(&m) => m,
         Some(_) => {
             return bad(
                 StatusCode::BAD_REQUEST,
@@ -176,7 +199,7 @@ async fn map_png(
     let a = app.clone();
     let drawn = tokio::task::spawn_blocking(move || -> Result<Result<Vec<u8>, String>> {
         let grid = &a.designs[&roadway];
-        let mut store = Store::open(&a.db)?;
+        let mut store = Store::open_to_read(&a.db)?;
         let key = (a.site.as_str(), roadway.as_str());
         let now = map_at(&mut store, grid, key, at)?;
         match since {

@@ -137,6 +137,9 @@ fn site(dir: &Path, db: &str) {
     assert_every_outbox_stored_once(&mut store, &machines);
     assert_the_office_map_is_each_machines(db, &machines, &dir);
     assert_the_page_draws_each_roadway(db, &machines, &dir);
+    if !db.starts_with("postgres") {
+        assert_damaged_rows_are_named(db, &machines, &dir);
+    }
     // The forged ones: refused, logged, not stored.
     assert!(store.machines().unwrap().keys().all(|o| o.roadway != "r9"));
     assert!(

@@ -91,8 +91,11 @@ pub struct StoredSurface {
     pub slice_m: f64,
     /// Column length, m.
     pub u_bin_m: f64,
-    /// δ per column, mm ([`cutmap_messages::UNSEEN_MM`]: unseen), slice by slice.
+    /// δ per column, mm ([`cutmap_messages::UNSEEN_MM`]: unseen), slice by slice; empty
+    /// where the stored blob is not whole `i16` (an odd length: a damaged row).
     pub delta_mm: Vec<i16>,
+    /// The machine's design file hash (16 hex digits), where it sent one.
+    pub design_xxh3: Option<String>,
 }
 
 /// `i16` little-endian, as stored.
@@ -100,8 +103,11 @@ fn mm_bytes(rows: &[i16]) -> Vec<u8> {
     rows.iter().flat_map(|v| v.to_le_bytes()).collect()
 }
 
-/// The stored bytes as `i16`.
+/// The stored bytes as `i16` (none of an odd length: the row's check names it).
 fn mm_of(bytes: &[u8]) -> Vec<i16> {
+    if !bytes.len().is_multiple_of(2) {
+        return Vec::new();
+    }
     bytes
         .chunks_exact(2)
         .map(|b| i16::from_le_bytes([b[0], b[1]]))
@@ -134,6 +140,16 @@ impl Store {
             Ok(Store::Postgres(Box::new(Postgres::open(spec)?)))
         } else {
             Ok(Store::Sqlite(Sqlite::open(Path::new(spec))?))
+        }
+    }
+
+    /// Opens `spec` to read it: an SQLite file must exist and be current (nothing is
+    /// created, migrated or locked for writing); a server as [`Store::open`].
+    pub fn open_to_read(spec: &str) -> Result<Store> {
+        if is_server(spec) {
+            Ok(Store::Postgres(Box::new(Postgres::open(spec)?)))
+        } else {
+            Ok(Store::Sqlite(Sqlite::open_to_read(Path::new(spec))?))
         }
     }
 

@@ -57,7 +57,7 @@ pub const MIGRATIONS: &[&str] = &[
         time_unix_s DOUBLE PRECISION NOT NULL, map_scan BIGINT NOT NULL,
         first_slice INTEGER NOT NULL, slices INTEGER NOT NULL, u_bins INTEGER NOT NULL,
         slice_m DOUBLE PRECISION NOT NULL, u_bin_m DOUBLE PRECISION NOT NULL,
-        delta_mm BYTEA NOT NULL,
+        delta_mm BYTEA NOT NULL, design_xxh3 TEXT,
         PRIMARY KEY (site, roadway, machine, seq));
      CREATE INDEX surface_at ON surface (site, roadway, first_slice, time_unix_s, seq);",
 ];
@@ -173,7 +173,7 @@ impl Postgres {
             tx.prepare("INSERT INTO sections VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9)")?;
         let plan = tx.prepare("INSERT INTO plans VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9)")?;
         let surface = tx.prepare(
-            "INSERT INTO surface VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12)",
+            "INSERT INTO surface VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13)",
         )?;
         let mut n = Ingested::default();
         for e in batch {
@@ -273,6 +273,7 @@ impl Postgres {
                             &u.slice_m,
                             &u.u_bin_m,
                             &mm_bytes(&rows),
+                            &u.design_xxh3,
                         ],
                     )?;
                 }
@@ -394,7 +395,7 @@ impl Postgres {
     ) -> Result<Vec<StoredSurface>> {
         let rows = self.db.query(
             "SELECT DISTINCT ON (first_slice) machine, seq, time_unix_s, map_scan, first_slice,
-                    slices, u_bins, slice_m, u_bin_m, delta_mm
+                    slices, u_bins, slice_m, u_bin_m, delta_mm, design_xxh3
              FROM surface WHERE site = $1 AND roadway = $2 AND time_unix_s <= $3::float8
              ORDER BY first_slice, time_unix_s DESC, seq DESC",
             &[&site, &roadway, &at_unix_s],
@@ -416,6 +417,7 @@ impl Postgres {
                 slice_m: r.get(7),
                 u_bin_m: r.get(8),
                 delta_mm: mm_of(r.get::<_, &[u8]>(9)),
+                design_xxh3: r.get(10),
             })
             .collect())
     }

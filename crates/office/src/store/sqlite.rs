@@ -48,7 +48,7 @@ pub const MIGRATIONS: &[&str] = &[
         site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL, seq INTEGER NOT NULL,
         time_unix_s REAL NOT NULL, map_scan INTEGER NOT NULL, first_slice INTEGER NOT NULL,
         slices INTEGER NOT NULL, u_bins INTEGER NOT NULL, slice_m REAL NOT NULL,
-        u_bin_m REAL NOT NULL, delta_mm BLOB NOT NULL,
+        u_bin_m REAL NOT NULL, delta_mm BLOB NOT NULL, design_xxh3 TEXT,
         PRIMARY KEY (site, roadway, machine, seq)) WITHOUT ROWID;
      CREATE INDEX surface_at ON surface (site, roadway, first_slice, time_unix_s, seq);",
 ];
@@ -99,6 +99,45 @@ impl Sqlite {
         store
             .migrate()
             .with_context(|| format!("{}: cannot bring the schema up to date", path.display()))?;
+        Ok(store)
+    }
+
+    /// Opens the database at `path` to read it: it must exist and be current (nothing is
+    /// created or migrated, and no write lock is taken — a reader does not wait for the
+    /// ingest).
+    pub fn open_to_read(path: &Path) -> Result<Sqlite> {
+        use rusqlite::OpenFlags;
+        if !path.is_file() {
+            bail!(
+                "--db {}: no such database file (cutmap-office serve creates one)",
+                path.display()
+            );
+        }
+        let db = Connection::open_with_flags(
+            path,
+            OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )
+        .with_context(|| format!("cannot open the database {}", path.display()))?;
+        db.busy_timeout(std::time::Duration::from_secs(10))?;
+        let store = Sqlite { db };
+        let v = store.version().with_context(|| {
+            format!(
+                "--db {}: not a database cutmap-office reads",
+                path.display()
+            )
+        })?;
+        if v as usize != MIGRATIONS.len() {
+            bail!(
+                "--db {}: schema version {v}, and this program reads version {}: {}",
+                path.display(),
+                MIGRATIONS.len(),
+                if (v as usize) < MIGRATIONS.len() {
+                    "run cutmap-office migrate (or serve) on it first"
+                } else {
+                    "use a newer cutmap-office"
+                }
+            );
+        }
         Ok(store)
     }
 
@@ -155,7 +194,7 @@ impl Sqlite {
             let mut plan =
                 tx.prepare_cached("INSERT INTO plans VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)")?;
             let mut surface = tx.prepare_cached(
-                "INSERT INTO surface VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)",
+                "INSERT INTO surface VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)",
             )?;
             for e in batch {
                 let o = &e.origin;
@@ -238,7 +277,8 @@ impl Sqlite {
                             u.u_bins,
                             u.slice_m,
                             u.u_bin_m,
-                            mm_bytes(&rows)
+                            mm_bytes(&rows),
+                            u.design_xxh3
                         ])?;
                     }
                 }
@@ -370,7 +410,7 @@ impl Sqlite {
         // the index, so only the rows returned are read whole (their blobs).
         let mut q = self.db.prepare_cached(
             "SELECT machine, seq, time_unix_s, map_scan, first_slice, slices, u_bins, slice_m,
-                    u_bin_m, delta_mm
+                    u_bin_m, delta_mm, design_xxh3
              FROM surface s WHERE site = ?1 AND roadway = ?2 AND time_unix_s <= ?3
                AND NOT EXISTS (SELECT 1 FROM surface t
                    WHERE t.site = ?1 AND t.roadway = ?2 AND t.first_slice = s.first_slice
@@ -395,6 +435,7 @@ impl Sqlite {
                 slice_m: r.get(7)?,
                 u_bin_m: r.get(8)?,
                 delta_mm: mm_of(&r.get::<_, Vec<u8>>(9)?),
+                design_xxh3: r.get(10)?,
             })
         })?;
         Ok(rows.collect::<rusqlite::Result<_>>()?)

@@ -394,6 +394,20 @@ pub fn assert_the_office_map_is_each_machines(db: &str, machines: &[Machine], di
             format!("{err:#}").contains(&format!("{} seq", m.origin)),
             "{err:#}"
         );
+        // So is the same grid from another design file (its fingerprint differs), where
+        // the grid alone would let a wrong map through.
+        let other = dir.join("other-design.toml");
+        let text = std::fs::read_to_string(&design).unwrap();
+        std::fs::write(&other, format!("# another version\n{text}")).unwrap();
+        let g = Grid::of_design_file(&other).unwrap();
+        let err = format!(
+            "{:#}",
+            map_at(&mut store, &g, key, unix_now()).err().unwrap()
+        );
+        assert!(
+            err.contains("XXH3") && err.contains(&format!("{} seq", m.origin)),
+            "{err}"
+        );
     }
 }
 
@@ -495,4 +509,97 @@ for path, name in ((sys.argv[3], "png"), ("/map.png?roadway=r1&at=yesterday", "b
         early.starts_with("404 ") && early.contains("no surface stored"),
         "{early}"
     );
+}
+
+/// A damaged store: rows whose run overflows, overlaps another, or holds a blob of the
+/// wrong size are named by machine and seq, never drawn; a command that reads does not
+/// create a database, and a picture that cannot be written leaves no part behind.
+pub fn assert_damaged_rows_are_named(db: &str, machines: &[Machine], dir: &Path) {
+    use cutmap_office::map::{map_at, Grid};
+    let m = &machines[0];
+    let design = m.state.join("twin-design.toml");
+    let grid = Grid::of_design_file(&design).unwrap();
+    let key = (SITE, m.origin.roadway.as_str());
+    let seq: i64 = rusqlite::Connection::open(db)
+        .unwrap()
+        .query_row(
+            // The newest row of the last run: one of the map at "now".
+            "SELECT seq FROM surface WHERE roadway = ?1
+             ORDER BY first_slice DESC, time_unix_s DESC, seq DESC LIMIT 1",
+            [&m.origin.roadway],
+            |r| r.get(0),
+        )
+        .unwrap();
+    for (n, (damage, said)) in [
+        ("UPDATE surface SET first_slice = 4294967290", "lie beyond"),
+        (
+            "UPDATE surface SET delta_mm = substr(delta_mm, 1, 101)",
+            "delta_mm holds 0",
+        ),
+        (
+            "UPDATE surface SET delta_mm = substr(delta_mm, 1, 100)",
+            "delta_mm holds 50",
+        ),
+        (
+            "UPDATE surface SET slices = 0, delta_mm = x''",
+            "at least one slice",
+        ),
+        (
+            "UPDATE surface SET first_slice = first_slice + 1",
+            "overlap",
+        ),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let copy = dir.join(format!("damaged{n}.sqlite"));
+        std::fs::copy(db, &copy).unwrap();
+        let c = rusqlite::Connection::open(&copy).unwrap();
+        c.execute(
+            &format!("{damage} WHERE roadway = ?1 AND seq = ?2"),
+            rusqlite::params![m.origin.roadway, seq],
+        )
+        .unwrap();
+        drop(c);
+        let mut store = Store::open_to_read(copy.to_str().unwrap()).unwrap();
+        let err = format!(
+            "{:#}",
+            map_at(&mut store, &grid, key, unix_now()).err().unwrap()
+        );
+        assert!(
+            err.contains(&format!("{} seq", m.origin)) && err.contains(said),
+            "{damage}: {err}"
+        );
+    }
+    let office = PathBuf::from(env!("CARGO_BIN_EXE_cutmap-office"));
+    let run = |db: &Path, out: &Path| {
+        Command::new(&office)
+            .args(["map", "--site", SITE, "--roadway", "r0", "--db"])
+            .arg(db)
+            .arg("--design")
+            .arg(&design)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let missing = dir.join("no-such.sqlite");
+    let out = run(&missing, &dir.join("x.png"));
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && text.contains("no such database file"),
+        "{text}"
+    );
+    assert!(!missing.exists(), "a reader created the database");
+    let folder = dir.join("a-folder");
+    std::fs::create_dir_all(&folder).unwrap();
+    let out = run(Path::new(db), &folder);
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && text.contains("a folder"), "{text}");
+    let parts: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".part"))
+        .collect();
+    assert!(parts.is_empty(), "{parts:?}");
 }
