@@ -322,6 +322,7 @@ fn main_() -> Result<()> {
             design,
             listen,
         } => {
+            cutmap_messages::Origin::new(&site, "x", "x").context("--site")?;
             let mut designs = std::collections::BTreeMap::new();
             for d in design {
                 let Some((roadway, file)) = d.split_once('=') else {

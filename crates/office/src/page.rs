@@ -52,6 +52,12 @@ pub fn run(addr: SocketAddr, page: OfficePage) -> Result<()> {
         let router = axum::Router::new()
             .route("/", get(index))
             .route("/map.png", get(map_png))
+            .fallback(|| async {
+                bad(
+                    StatusCode::NOT_FOUND,
+                    "no such page: / and /map.png are".into(),
+                )
+            })
             .with_state(app);
         cutmap_page::serve(listener, router, None).await;
         Ok(())
