@@ -11,6 +11,8 @@ use std::time::{Duration, Instant};
 use cutmap_messages::{Body, Envelope, Origin};
 use cutmap_office::store::{unix_now, Store};
 
+pub mod relay;
+
 pub const SITE: &str = "north";
 pub const SCANS: usize = 6;
 
@@ -118,11 +120,23 @@ pub fn machines(dir: &Path) -> Vec<Machine> {
         .collect()
 }
 
-/// Starts the machines' twin runs of `SCANS` scans; `more(i)` is appended to machine
-/// i's live.toml (after its `[publish]` table).
+/// Starts the machines' twin runs of `SCANS` scans 1.5 s apart; `more(i)` is appended to
+/// machine i's live.toml (after its `[publish]` table).
 pub fn start_machines(
     dir: &Path,
     machines: &[Machine],
+    more: impl Fn(usize) -> String,
+) -> Vec<Proc> {
+    start_machines_paced(dir, machines, (SCANS, 1.5), |_| String::new(), more)
+}
+
+/// As `start_machines`, `pace.0` scans `pace.1` seconds apart; `zenoh(i)` is appended
+/// to machine i's `[zenoh]` table.
+pub fn start_machines_paced(
+    dir: &Path,
+    machines: &[Machine],
+    pace: (usize, f64),
+    zenoh: impl Fn(usize) -> String,
     more: impl Fn(usize) -> String,
 ) -> Vec<Proc> {
     let live_exe = program("cutmap-live", "cutmap-live");
@@ -135,8 +149,9 @@ pub fn start_machines(
             std::fs::write(
                 &cfg,
                 format!(
-                    "[state]\nsnapshot_every_scans = 1\n\n[zenoh]\nlisten = [\"tcp/127.0.0.1:{}\"]\n\n[ros]\ndomain = {i}\n\n[publish]\nsite = \"{SITE}\"\nroadway = \"{}\"\nmachine = \"{}\"\n{}",
+                    "[state]\nsnapshot_every_scans = 1\n\n[zenoh]\nlisten = [\"tcp/127.0.0.1:{}\"]\n{}\n\n[ros]\ndomain = {i}\n\n[publish]\nsite = \"{SITE}\"\nroadway = \"{}\"\nmachine = \"{}\"\n{}",
                     m.port,
+                    zenoh(i),
                     m.origin.roadway,
                     m.origin.machine,
                     more(i)
@@ -148,11 +163,11 @@ pub fn start_machines(
                 &[
                     "--twin".into(),
                     "--twin-scans".into(),
-                    SCANS.to_string(),
+                    pace.0.to_string(),
                     "--twin-from".into(),
                     format!("{:.1}", 5.0 + 0.4 * i as f64),
                     "--twin-period".into(),
-                    "1.5".into(),
+                    pace.1.to_string(),
                     "--state".into(),
                     m.state.display().to_string(),
                     "--config".into(),
@@ -177,9 +192,15 @@ pub fn stored(db: &str) -> u64 {
 /// Waits until every machine has mapped all its scans and the database holds as many of
 /// its messages as its outbox, for 3 s on end (a machine's last plan is announced after
 /// its last scan's line); `each` runs once per look (to forge messages meanwhile).
-pub fn wait_all_in(
+pub fn wait_all_in(db: &str, machines: &[Machine], logs: impl Fn() -> String, each: impl FnMut()) {
+    wait_all_in_of(db, machines, SCANS, logs, each)
+}
+
+/// As `wait_all_in`, for machines of `scans` scans each.
+pub fn wait_all_in_of(
     db: &str,
     machines: &[Machine],
+    scans: usize,
     logs: impl Fn() -> String,
     mut each: impl FnMut(),
 ) {
@@ -189,7 +210,7 @@ pub fn wait_all_in(
         each();
         let done = machines.iter().all(|m| {
             let events = std::fs::read_to_string(m.state.join("events.jsonl")).unwrap_or_default();
-            events.lines().count() >= SCANS
+            events.lines().count() >= scans
         });
         let all_in = done
             && machines.iter().all(|m| {
