@@ -30,17 +30,19 @@ pub fn fresh() -> Roles {
     roles
 }
 
+/// The role of a connection string.
+pub fn user(url: &str) -> String {
+    url.split("://")
+        .nth(1)
+        .unwrap()
+        .split(':')
+        .next()
+        .unwrap()
+        .to_string()
+}
+
 /// docs/scale.md's grants: the office's role writes, the reader reads.
 pub fn grant(roles: &Roles) {
-    let user = |url: &str| {
-        url.split("://")
-            .nth(1)
-            .unwrap()
-            .split(':')
-            .next()
-            .unwrap()
-            .to_string()
-    };
     let mut c = postgres::Client::connect(&roles.owner, postgres::NoTls).unwrap();
     c.batch_execute(&format!(
         "GRANT SELECT, INSERT ON messages, scans, sections, plans, lost, surface TO {w};

@@ -226,3 +226,49 @@ fn the_contract_on_a_postgresql_server_with_least_privilege_roles() {
         .unwrap();
     assert!(format!("{e:#}").contains("permission denied"), "{e:#}");
 }
+
+/// A PostgreSQL database of version 1 (before `lost` and `surface`) is taken to version 3
+/// by its owner's `migrate`, its rows kept; until the tables it added are granted
+/// (docs/scale.md) the office's role is refused on them by name, and then works.
+#[test]
+#[ignore = "needs a PostgreSQL server: .ci/run starts one (.ci/postgres.sh) and runs this with --ignored"]
+fn a_postgresql_database_of_version_1_is_migrated_by_its_owner_keeping_its_rows() {
+    use cutmap_office::store::POSTGRES_MIGRATIONS;
+    let roles = pg::fresh();
+    let mut c = postgres::Client::connect(&roles.owner, postgres::NoTls).unwrap();
+    c.batch_execute(&format!(
+        "CREATE TABLE cutmap_schema (version INTEGER NOT NULL);
+         INSERT INTO cutmap_schema VALUES (1);
+         {};
+         INSERT INTO messages VALUES ('s', 'r1', 'm1', 1, 'scan', 10.0, 11.0, 5);
+         GRANT SELECT, INSERT ON messages, scans, sections, plans TO {w};
+         GRANT SELECT ON cutmap_schema TO {w};",
+        POSTGRES_MIGRATIONS[0],
+        w = pg::user(&roles.writer)
+    ))
+    .unwrap();
+    // The office's role cannot open an old schema, and is told what to run.
+    let e = Store::open(&roles.writer).err().unwrap();
+    assert!(format!("{e:#}").contains("version 1"), "{e:#}");
+    assert!(format!("{e:#}").contains("cutmap-office migrate"), "{e:#}");
+    assert_eq!(Store::migrate(&roles.owner).unwrap(), 3);
+    // Opened now, it still may not touch the new tables: named.
+    let o = Origin::new("s", "r1", "m1").unwrap();
+    let mut w = Store::open(&roles.writer).unwrap();
+    assert_eq!(w.machines().unwrap()[&o], (1, 1));
+    let e = w.note_lost(&o, 2, 3).err().unwrap();
+    assert!(
+        format!("{e:#}").contains("permission denied for table lost"),
+        "{e:#}"
+    );
+    drop(w);
+    pg::grant(&roles);
+    let mut w = Store::open(&roles.writer).unwrap();
+    assert_eq!(w.version().unwrap(), 3);
+    w.note_lost(&o, 2, 3).unwrap();
+    assert_eq!(w.lost().unwrap(), vec![(o.clone(), 2, 3)]);
+    assert_eq!(w.surface_at("s", "r1", 99.0).unwrap().len(), 0);
+    // Migrating again changes nothing.
+    assert_eq!(Store::migrate(&roles.owner).unwrap(), 3);
+    assert_eq!(w.machines().unwrap()[&o], (1, 1));
+}

@@ -27,7 +27,7 @@ use anyhow::Result;
 use cutmap_core::engine::SectionReport;
 use cutmap_messages::{Envelope, Origin};
 
-pub use postgres::Postgres;
+pub use postgres::{Postgres, MIGRATIONS as POSTGRES_MIGRATIONS};
 pub use sqlite::{Sqlite, MIGRATIONS as SQLITE_MIGRATIONS};
 
 /// A section window is at most this long: the chainage query looks this far back.
