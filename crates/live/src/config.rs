@@ -8,6 +8,10 @@
 //! mode = "peer"                      # or "client" (to a zenohd router)
 //! listen = ["tcp/127.0.0.1:7447"]    # where publishers (rmw_zenoh nodes) connect
 //! connect = []                       # routers or peers to connect to
+//! # user = "m1"                      # what this machine presents to a peer that checks
+//! # password_file = "zenoh.pw"       #   (an office's --zenoh-users); the password on line 1
+//! # users_file = "zenoh-users.txt"   # only these `user:password` may open links to it
+//! #                                  #   (needed with user: Zenoh checks both ways)
 //!
 //! [ros]
 //! domain = 0
@@ -113,6 +117,9 @@ struct RawZenoh {
     listen: Vec<String>,
     connect: Vec<String>,
     multicast_scouting: bool,
+    user: String,
+    password_file: String,
+    users_file: String,
 }
 
 impl Default for RawZenoh {
@@ -122,6 +129,9 @@ impl Default for RawZenoh {
             listen: vec![DEFAULT_ENDPOINT.into()],
             connect: Vec::new(),
             multicast_scouting: false,
+            user: String::new(),
+            password_file: String::new(),
+            users_file: String::new(),
         }
     }
 }
@@ -215,6 +225,28 @@ pub struct ZenohSettings {
     pub connect: Vec<String>,
     /// Multicast scouting (off by default: a mine network is configured, not discovered).
     pub multicast_scouting: bool,
+    /// Who may open links to this machine, and what it presents when it opens one.
+    pub auth: ZenohAuth,
+}
+
+/// Zenoh's user–password authentication (its `usrpwd` handshake: an HMAC of the
+/// password over the other side's nonce, so the password never crosses the link).
+#[derive(Clone, Default, PartialEq)]
+pub struct ZenohAuth {
+    /// User and password presented when this machine opens a link to a peer that checks.
+    pub credentials: Option<(String, String)>,
+    /// A `user:password` dictionary file: only these may open links to this machine.
+    pub users_file: Option<std::path::PathBuf>,
+}
+
+impl std::fmt::Debug for ZenohAuth {
+    // The password stays out of logs.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ZenohAuth")
+            .field("user", &self.credentials.as_ref().map(|c| &c.0))
+            .field("users_file", &self.users_file)
+            .finish()
+    }
 }
 
 /// Where a scan's pose comes from.
@@ -410,35 +442,13 @@ fn mqtt(
     } else {
         m.client_id
     };
-    let credentials = match (m.username.is_empty(), m.password_file.is_empty()) {
-        (true, true) => None,
-        (false, false) => {
-            let file = dir.unwrap_or(Path::new(".")).join(&m.password_file);
-            let pw = std::fs::read_to_string(&file).map_err(|e| {
-                bad(
-                    "publish.mqtt.password_file",
-                    format!("password_file: cannot read {}: {e}", file.display()),
-                )
-            })?;
-            let pw = pw.trim_end_matches(['\n', '\r']).to_string();
-            if pw.is_empty() {
-                return Err(bad(
-                    "publish.mqtt.password_file",
-                    format!(
-                        "password_file: {} is empty: expected the password on its first line",
-                        file.display()
-                    ),
-                ));
-            }
-            Some((m.username, pw))
-        }
-        _ => {
-            return Err(bad(
-                "publish.mqtt.username",
-                "username without password_file: give both, or neither".into(),
-            ))
-        }
-    };
+    let credentials = credentials(
+        ("publish.mqtt", "username"),
+        m.username,
+        &m.password_file,
+        dir,
+        bad,
+    )?;
     Ok(MqttSettings {
         host,
         port,
@@ -447,6 +457,49 @@ fn mqtt(
         qos: m.qos,
         queue: m.queue,
     })
+}
+
+/// A user and the password on the first line of `password_file` (beside the config
+/// file), both or neither; `table.user_key` names the user field in errors.
+fn credentials(
+    (table, user_key): (&str, &str),
+    user: String,
+    password_file: &str,
+    dir: Option<&Path>,
+    bad: &dyn Fn(&str, String) -> ConfigError,
+) -> Result<Option<(String, String)>, ConfigError> {
+    let field = format!("{table}.password_file");
+    match (user.is_empty(), password_file.is_empty()) {
+        (true, true) => Ok(None),
+        (false, false) => {
+            let file = dir.unwrap_or(Path::new(".")).join(password_file);
+            let pw = std::fs::read_to_string(&file).map_err(|e| {
+                bad(
+                    &field,
+                    format!("password_file: cannot read {}: {e}", file.display()),
+                )
+            })?;
+            let pw = pw.lines().next().unwrap_or("").trim_end().to_string();
+            if pw.is_empty() {
+                return Err(bad(
+                    &field,
+                    format!(
+                        "password_file: {} is empty: expected the password on its first line",
+                        file.display()
+                    ),
+                ));
+            }
+            Ok(Some((user, pw)))
+        }
+        (false, true) => Err(bad(
+            &format!("{table}.{user_key}"),
+            format!("{user_key} without password_file: give both, or neither"),
+        )),
+        (true, false) => Err(bad(
+            &field,
+            format!("password_file without {user_key}: give both, or neither"),
+        )),
+    }
 }
 
 fn topic_ok(t: &str) -> bool {
@@ -458,6 +511,37 @@ fn topic_ok(t: &str) -> bool {
                 && tok.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
                 && !tok.starts_with(|c: char| c.is_ascii_digit())
         })
+}
+
+/// Zenoh's dictionary as Zenoh reads it (`user:password` a line, blank lines skipped):
+/// checked here so that a bad line is named now, not as a failed session later.
+fn users_file_ok(file: &Path) -> Result<(), String> {
+    let text = std::fs::read_to_string(file)
+        .map_err(|e| format!("users_file: cannot read {}: {e}", file.display()))?;
+    let mut users = 0;
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() {
+            continue;
+        }
+        match line.split_once(':') {
+            Some((u, p)) if !u.trim().is_empty() && !p.trim().is_empty() => users += 1,
+            _ => {
+                return Err(format!(
+                    "users_file: {} line {}: expected user:password, both not empty",
+                    file.display(),
+                    n + 1
+                ))
+            }
+        }
+    }
+    if users == 0 {
+        return Err(format!(
+            "users_file: {}: no users: expected user:password lines",
+            file.display()
+        ));
+    }
+    Ok(())
 }
 
 fn endpoint_ok(e: &str) -> Result<(), String> {
@@ -498,6 +582,32 @@ fn check(
             "no endpoint: give listen or connect endpoints".into(),
         ));
     }
+    if !z.user.is_empty() && z.users_file.is_empty() {
+        return Err(bad(
+            "zenoh.user",
+            "user without users_file: Zenoh's user-password check works both ways, so a \
+             machine that presents a user also refuses every link opened to it by one not in \
+             its users_file; list its lidar driver there (and, with --twin, this user)"
+                .into(),
+        ));
+    }
+    let auth = ZenohAuth {
+        credentials: credentials(
+            ("zenoh", "user"),
+            z.user.clone(),
+            &z.password_file,
+            dir,
+            bad,
+        )?,
+        users_file: match z.users_file.as_str() {
+            "" => None,
+            f => {
+                let file = dir.unwrap_or(Path::new(".")).join(f);
+                users_file_ok(&file).map_err(|m| bad("zenoh.users_file", m))?;
+                Some(std::path::absolute(&file).unwrap_or(file))
+            }
+        },
+    };
     let r = raw.ros;
     if !topic_ok(&r.cloud_topic) {
         return Err(bad(
@@ -646,6 +756,7 @@ fn check(
             listen: z.listen,
             connect: z.connect,
             multicast_scouting: z.multicast_scouting,
+            auth,
         },
         ros: RosSettings {
             domain: r.domain,
@@ -746,6 +857,56 @@ mod tests {
             let e = try_load(mqtt).err().unwrap_or_default();
             assert!(e.contains(&format!("live.toml:{line}: ")), "{mqtt}: {e}");
             assert!(e.contains(says), "{mqtt}: {e}");
+        }
+    }
+
+    #[test]
+    fn zenoh_credentials_and_users_are_read_beside_the_file_and_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("live.toml");
+        let try_load = |zenoh: &str| {
+            std::fs::write(&p, format!("[zenoh]\n{zenoh}")).unwrap();
+            LiveConfig::load(&p).map_err(|e| e.to_string())
+        };
+        std::fs::write(dir.path().join("pw"), "s3cret\nnot this\n").unwrap();
+        std::fs::write(dir.path().join("users"), "lidar:a\n\noffice: b\n").unwrap();
+        std::fs::write(dir.path().join("bad-users"), "lidar:a\noffice\n").unwrap();
+        let c =
+            try_load("user = \"m1\"\npassword_file = \"pw\"\nusers_file = \"users\"\n").unwrap();
+        let a = &c.zenoh.auth;
+        assert_eq!(a.credentials, Some(("m1".into(), "s3cret".into())));
+        assert_eq!(
+            a.users_file,
+            Some(std::path::absolute(dir.path().join("users")).unwrap())
+        );
+        assert!(
+            !format!("{c:?}").contains("s3cret"),
+            "the password is logged"
+        );
+        let z = crate::zenoh_source::zenoh_config(&c.zenoh).unwrap();
+        assert_eq!(z.get_json("transport/auth/usrpwd/user").unwrap(), "\"m1\"");
+        for (zenoh, line, says) in [
+            (
+                "user = \"m1\"\nusers_file = \"users\"\n",
+                2,
+                "user without password_file",
+            ),
+            (
+                "user = \"m1\"\npassword_file = \"pw\"\n",
+                2,
+                "user without users_file",
+            ),
+            ("password_file = \"pw\"\n", 2, "password_file without user"),
+            ("users_file = \"nope\"\n", 2, "users_file: cannot read"),
+            (
+                "users_file = \"bad-users\"\n",
+                2,
+                "bad-users line 2: expected user:password",
+            ),
+        ] {
+            let e = try_load(zenoh).err().unwrap_or_default();
+            assert!(e.contains(&format!("live.toml:{line}: ")), "{zenoh}: {e}");
+            assert!(e.contains(says), "{zenoh}: {e}");
         }
     }
 

@@ -305,14 +305,15 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
                     }
                 };
                 let msgs = crate::twin::twin_messages(&run, *period, &cloud, &pose);
-                let (domain, eps, period, stop) = (
+                let (domain, eps, credentials, period, stop) = (
                     cfg.ros.domain,
                     cfg.zenoh.listen.clone(),
+                    cfg.zenoh.auth.credentials.clone(),
                     *period,
                     stop.clone(),
                 );
                 feeder = Some(std::thread::spawn(move || {
-                    crate::twin::publish(&msgs, domain, &eps, period, &|| {
+                    crate::twin::publish(&msgs, domain, &eps, credentials, period, &|| {
                         stop.load(Ordering::Relaxed)
                     })
                     .map(|_| ())

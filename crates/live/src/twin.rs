@@ -52,11 +52,13 @@ pub fn write_files(s: &Scenario, dir: &Path) -> Result<(std::path::PathBuf, std:
 }
 
 /// Publishes the messages over a Zenoh session connected to `live_endpoints`, one scan
-/// every `period` of wall time. Returns the scans published.
+/// every `period` of wall time, presenting `credentials` (the machine's own: the twin
+/// stands in for its lidar) to a machine that checks. Returns the scans published.
 pub fn publish(
     messages: &[(String, MsgType, i64, Vec<u8>)],
     domain: u32,
     live_endpoints: &[String],
+    credentials: Option<(String, String)>,
     period: Duration,
     stop: &dyn Fn() -> bool,
 ) -> Result<usize> {
@@ -65,6 +67,10 @@ pub fn publish(
         listen: Vec::new(),
         connect: live_endpoints.to_vec(),
         multicast_scouting: false,
+        auth: crate::config::ZenohAuth {
+            credentials,
+            users_file: None,
+        },
     };
     let session = crate::zenoh_source::open_session(&z).context("the twin's Zenoh session")?;
     // Let the session reach the live process's subscriber before the first message.

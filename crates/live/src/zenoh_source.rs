@@ -41,6 +41,33 @@ pub fn zenoh_config(z: &ZenohSettings) -> Result<zenoh::Config> {
         "scouting/multicast/enabled",
         json(&serde_json::json!(z.multicast_scouting)),
     )?;
+    if let Some((user, password)) = &z.auth.credentials {
+        // A machine that proves who it is links where it is told (and to routers), not
+        // to every peer it hears of: another machine would refuse it (not in its
+        // users_file), every few seconds.
+        set(
+            &mut c,
+            "scouting/gossip/autoconnect",
+            json(&serde_json::json!(["router"])),
+        )?;
+        set(
+            &mut c,
+            "transport/auth/usrpwd/user",
+            json(&serde_json::json!(user)),
+        )?;
+        set(
+            &mut c,
+            "transport/auth/usrpwd/password",
+            json(&serde_json::json!(password)),
+        )?;
+    }
+    if let Some(f) = &z.auth.users_file {
+        set(
+            &mut c,
+            "transport/auth/usrpwd/dictionary_file",
+            json(&serde_json::json!(f.display().to_string())),
+        )?;
+    }
     Ok(c)
 }
 

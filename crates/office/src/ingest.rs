@@ -41,6 +41,11 @@ pub struct OfficeOptions {
     pub sweep: Duration,
     /// Take the messages from this MQTT broker instead of Zenoh.
     pub mqtt: Option<MqttSource>,
+    /// Zenoh: the users that may open links to the office, each a machine that may speak
+    /// only for itself (`zenoh_guard`); none: any peer that reaches the office.
+    pub zenoh_users: Option<crate::zenoh_guard::Users>,
+    /// Zenoh: what the office presents when it opens a link to a peer that checks.
+    pub zenoh_credentials: Option<crate::zenoh_guard::Credentials>,
 }
 
 /// Counters since start.

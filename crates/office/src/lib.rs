@@ -22,4 +22,5 @@ pub mod map;
 pub mod mqtt;
 pub mod page;
 pub mod store;
+pub mod zenoh_guard;
 mod zenoh_intake;

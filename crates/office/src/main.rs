@@ -41,8 +41,20 @@ enum Cmd {
         /// Zenoh endpoints to listen on.
         #[arg(long, value_delimiter = ',')]
         listen: Vec<String>,
+        /// Zenoh: only these users may open links to the office, each a machine that may
+        /// publish only its own messages (Zenoh's `user:password` dictionary file; the
+        /// machines connect to --listen with `[zenoh] user` and `password_file`).
+        #[arg(long, requires = "listen", conflicts_with = "connect")]
+        zenoh_users: Option<std::path::PathBuf>,
+        /// Zenoh: the user the office presents when it opens a link (its password in
+        /// --zenoh-password-file), to machines or a router that check.
+        #[arg(long, requires = "zenoh_password_file")]
+        zenoh_user: Option<String>,
+        /// A file holding the office's Zenoh password (its first line).
+        #[arg(long, requires = "zenoh_user")]
+        zenoh_password_file: Option<std::path::PathBuf>,
         /// Take the messages from this MQTT broker (HOST:PORT) instead of Zenoh.
-        #[arg(long, conflicts_with_all = ["connect", "listen"])]
+        #[arg(long, conflicts_with_all = ["connect", "listen", "zenoh_users", "zenoh_user"])]
         mqtt: Option<String>,
         /// The broker's user name (its password in --mqtt-password-file).
         #[arg(long, requires = "mqtt")]
@@ -139,16 +151,37 @@ enum Cmd {
 }
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        // Colours on a terminal only: a log sent to a file stays plain text.
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "info,zenoh=warn".into()),
+    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::util::SubscriberInitExt;
+    use tracing_subscriber::Layer;
+    let cli = Cli::parse();
+    // Zenoh's refusals of links and messages, picked out of its own events, when the
+    // office checks who its peers are.
+    let checks = matches!(
+        &cli.command,
+        Cmd::Serve {
+            zenoh_users: Some(_),
+            ..
+        }
+    );
+    let refusals = checks.then(|| {
+        cutmap_office::zenoh_guard::Refusals::start()
+            .with_filter(cutmap_office::zenoh_guard::refusal_targets())
+    });
+    tracing_subscriber::registry()
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(std::io::stderr)
+                // Colours on a terminal only: a log sent to a file stays plain text.
+                .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+                .with_filter(
+                    tracing_subscriber::EnvFilter::try_from_default_env()
+                        .unwrap_or_else(|_| "info,zenoh=warn".into()),
+                ),
         )
+        .with(refusals)
         .init();
-    match main_() {
+    match main_(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("cutmap-office: {e:#}");
@@ -157,14 +190,17 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-fn main_() -> Result<()> {
-    match Cli::parse().command {
+fn main_(cli: Cli) -> Result<()> {
+    match cli.command {
         Cmd::Serve {
             db,
             site,
             roadways,
             connect,
             listen,
+            zenoh_users,
+            zenoh_user,
+            zenoh_password_file,
             mqtt,
             mqtt_user,
             mqtt_password_file,
@@ -203,6 +239,15 @@ fn main_() -> Result<()> {
                     listen,
                     sweep: Duration::from_secs_f64(sweep_s),
                     mqtt,
+                    zenoh_users: zenoh_users
+                        .map(|f| cutmap_office::zenoh_guard::Users::read(&f))
+                        .transpose()?,
+                    zenoh_credentials: match (zenoh_user, zenoh_password_file) {
+                        (Some(u), Some(f)) => {
+                            Some(cutmap_office::zenoh_guard::Credentials::read(&u, &f)?)
+                        }
+                        _ => None,
+                    },
                 },
                 stop,
                 counters.clone(),

@@ -244,5 +244,11 @@ fn zenoh_config(o: &OfficeOptions) -> Result<zenoh::Config> {
     set("connect/endpoints", serde_json::json!(o.connect))?;
     set("listen/endpoints", serde_json::json!(o.listen))?;
     set("scouting/multicast/enabled", serde_json::json!(false))?;
+    crate::zenoh_guard::configure(
+        &mut c,
+        &o.site,
+        o.zenoh_users.as_ref(),
+        o.zenoh_credentials.as_ref(),
+    )?;
     Ok(c)
 }

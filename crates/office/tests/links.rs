@@ -1,9 +1,16 @@
-//! A machine's link to the office cut for a minute: a `cutmap-live --twin` machine keeps
-//! mapping while the relay between it and `cutmap-office` swallows every byte (no close,
-//! no reset: each end finds out by its own lease); when the link is mended the office
-//! reconnects, asks the machine's history for what it missed, and the database holds
-//! every message of the machine's outbox once — those made during the cut among them,
-//! stored after it — and a section asked for by chainage is the machine's own.
+//! The office's Zenoh links.
+//!
+//! - A machine's link cut for a minute: a `cutmap-live --twin` machine keeps mapping while
+//!   the relay between it and `cutmap-office` swallows every byte (no close, no reset:
+//!   each end finds out by its own lease); when the link is mended the office reconnects,
+//!   asks the machine's history for what it missed, and the database holds every message
+//!   of the machine's outbox once — those made during the cut among them, stored after
+//!   it — and a section asked for by chainage is the machine's own.
+//! - Who may speak: the office listens with a user–password dictionary and access
+//!   control (Zenoh's own); two machines connect as themselves and every message of
+//!   theirs is stored once, while a peer with a wrong password, one with none, and a
+//!   machine with its own password putting another's keys are refused, stored nowhere,
+//!   and named in the office's log.
 
 mod common;
 
@@ -97,4 +104,146 @@ fn a_link_cut_for_a_minute_loses_nothing_and_doubles_nothing() {
     let log = office.log();
     assert!(!log.contains("no longer in the machine's outbox"), "{log}");
     assert!(log.contains(", lost 0"), "{log}");
+}
+
+/// A Zenoh peer of the test that connects to the office, presenting `credentials`.
+fn peer(port: u16, credentials: Option<(&str, &str)>) -> zenoh::Session {
+    use zenoh::Wait;
+    let mut c = zenoh::Config::default();
+    let mut set = |k: &str, v: String| c.insert_json5(k, &v).unwrap();
+    set("connect/endpoints", format!("[\"tcp/127.0.0.1:{port}\"]"));
+    set("scouting/multicast/enabled", "false".into());
+    if let Some((user, password)) = credentials {
+        set("transport/auth/usrpwd/user", format!("{user:?}"));
+        set("transport/auth/usrpwd/password", format!("{password:?}"));
+    }
+    zenoh::open(c).wait().unwrap()
+}
+
+#[test]
+fn machines_prove_who_they_are_and_speak_only_for_themselves() {
+    use cutmap_messages::{Body, Envelope, Origin, ScanSummary};
+    use zenoh::Wait;
+
+    let dir = scratch("auth");
+    let db = dir.join("office.sqlite").display().to_string();
+    let machines: Vec<Machine> = machines(&dir).into_iter().take(2).collect();
+    let users = dir.join("users.txt");
+    std::fs::write(&users, "m0:pw-of-m0\nm1:pw-of-m1\n").unwrap();
+    for i in 0..2 {
+        std::fs::write(dir.join(format!("zenoh{i}.pw")), format!("pw-of-m{i}\n")).unwrap();
+        // Who may connect to the machine: its twin lidar, which presents the machine's
+        // own user (Zenoh's check works both ways).
+        std::fs::write(
+            dir.join(format!("zenoh-users{i}.txt")),
+            format!("m{i}:pw-of-m{i}\n"),
+        )
+        .unwrap();
+    }
+    let port = free_port();
+    let mut office = Proc::start(
+        &PathBuf::from(env!("CARGO_BIN_EXE_cutmap-office")),
+        &[
+            "serve".into(),
+            "--db".into(),
+            db.clone(),
+            "--site".into(),
+            SITE.into(),
+            "--roadways".into(),
+            "r0,r1,r2".into(),
+            "--listen".into(),
+            format!("tcp/127.0.0.1:{port}"),
+            "--zenoh-users".into(),
+            users.display().to_string(),
+            "--sweep-s".into(),
+            "0.5".into(),
+        ],
+        dir.join("office.log"),
+    );
+    // The machines connect to the office as themselves (the password file beside their
+    // live.toml).
+    let mut lives = start_machines_paced(
+        &dir,
+        &machines,
+        (SCANS, 1.5),
+        |i| {
+            format!(
+                "connect = [\"tcp/127.0.0.1:{port}\"]\nuser = \"m{i}\"\npassword_file = \"zenoh{i}.pw\"\nusers_file = \"zenoh-users{i}.txt\""
+            )
+        },
+        |_| String::new(),
+    );
+
+    // Three who try to speak for a machine: one with a wrong password, one with none, and
+    // m0 with its own password putting m1's key (and a machine's the site has none of).
+    let forged = |roadway: &str, machine: &str| {
+        let e = Envelope::new(
+            Origin::new(SITE, roadway, machine).unwrap(),
+            10_000,
+            unix_now(),
+            Body::Scan(ScanSummary::default()),
+        );
+        (e.key(), e.encode())
+    };
+    let wrong = peer(port, Some(("m1", "guess")));
+    let none = peer(port, None);
+    let m0 = peer(port, Some(("m0", "pw-of-m0")));
+
+    wait_all_in(
+        &db,
+        &machines,
+        || {
+            format!(
+                "{}\n{}",
+                office.log(),
+                lives.iter().map(Proc::log).collect::<Vec<_>>().join("\n")
+            )
+        },
+        || {
+            for (s, (key, bytes)) in [
+                (&wrong, forged("r1", "m1")),
+                (&none, forged("r0", "m0")),
+                (&m0, forged("r1", "m1")),
+                (&m0, forged("r2", "m2")),
+            ] {
+                s.put(key, bytes).wait().unwrap();
+            }
+        },
+    );
+    std::thread::sleep(Duration::from_secs(2));
+    office.term();
+    for l in &mut lives {
+        l.term();
+    }
+
+    // The machines' own messages, every one once; none of the forged.
+    let mut store = Store::open(&db).unwrap();
+    assert_every_outbox_stored_once(&mut store, &machines);
+    let origins: Vec<Origin> = store.machines().unwrap().keys().cloned().collect();
+    assert_eq!(
+        origins,
+        machines
+            .iter()
+            .map(|m| m.origin.clone())
+            .collect::<Vec<_>>()
+    );
+    // Refused by Zenoh, and said so in the office's log.
+    let log = office.log();
+    for want in [
+        "refused a Zenoh link: UsrPwd extension - Recv OpenSyn. Invalid password.",
+        "refused a Zenoh link: UsrPwd extension - Recv InitSyn. Expected extension.",
+        "refused by Zenoh access control:",
+        "is unauthorized to Put (ingress) on cutmap/v1/north/r1/m1/scan",
+        "is unauthorized to Put (ingress) on cutmap/v1/north/r2/m2/scan",
+    ] {
+        assert!(log.contains(want), "no {want:?} in:\n{log}");
+    }
+    assert!(log.contains(", lost 0"), "{log}");
+    // What the machines themselves do is allowed: no refusal of theirs (their sessions'
+    // subscriptions to their own lidar topics reach the office too).
+    assert!(!log.contains("Subscriber (ingress)"), "{log}");
+    // And the machines tried no links among themselves (each would refuse the other).
+    for l in &lives {
+        assert!(!l.log().contains("ERROR zenoh"), "{}", l.log());
+    }
 }
