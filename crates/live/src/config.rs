@@ -473,7 +473,7 @@ fn credentials(
         (true, true) => Ok(None),
         (false, false) => {
             let file = dir.unwrap_or(Path::new(".")).join(password_file);
-            let pw = std::fs::read_to_string(&file).map_err(|e| {
+            let pw = read_small(&file).map_err(|e| {
                 bad(
                     &field,
                     format!("password_file: cannot read {}: {e}", file.display()),
@@ -513,11 +513,33 @@ fn topic_ok(t: &str) -> bool {
         })
 }
 
+/// A small text file read whole: a regular file of at most 1 MiB (a FIFO or a device
+/// named by mistake would hang the machine's start or fill its memory).
+fn read_small(file: &Path) -> std::io::Result<String> {
+    use std::io::{Error, ErrorKind, Read};
+    const MAX: u64 = 1 << 20;
+    let meta = std::fs::metadata(file)?;
+    if !meta.is_file() {
+        return Err(Error::new(ErrorKind::InvalidInput, "not a regular file"));
+    }
+    if meta.len() > MAX {
+        return Err(Error::new(
+            ErrorKind::InvalidInput,
+            format!("{} bytes: expected at most {MAX}", meta.len()),
+        ));
+    }
+    let mut text = String::new();
+    std::fs::File::open(file)?
+        .take(MAX)
+        .read_to_string(&mut text)?;
+    Ok(text)
+}
+
 /// Zenoh's dictionary as Zenoh reads it (`user:password` a line, blank lines skipped):
 /// checked here so that a bad line is named now, not as a failed session later.
 fn users_file_ok(file: &Path) -> Result<(), String> {
-    let text = std::fs::read_to_string(file)
-        .map_err(|e| format!("users_file: cannot read {}: {e}", file.display()))?;
+    let text =
+        read_small(file).map_err(|e| format!("users_file: cannot read {}: {e}", file.display()))?;
     let mut users = 0;
     for (n, line) in text.lines().enumerate() {
         let line = line.trim();
@@ -591,14 +613,36 @@ fn check(
                 .into(),
         ));
     }
+    // Zenoh trims the passwords of a dictionary at both ends: so is the one presented.
+    let zenoh_credentials = credentials(
+        ("zenoh", "user"),
+        z.user.clone(),
+        &z.password_file,
+        dir,
+        bad,
+    )?
+    .map(|(u, p)| (u, p.trim().to_string()));
+    if let Some((user, _)) = &zenoh_credentials {
+        // The office lets a user speak only as the machine of that id.
+        let machine = raw.publish.as_ref().map(|p| p.machine.as_str());
+        if let Err(e) = cutmap_messages::Origin::new("site", "roadway", user) {
+            return Err(bad(
+                "zenoh.user",
+                format!("user {user:?}: not a machine id: {e}"),
+            ));
+        }
+        if machine.is_some_and(|m| m != user) {
+            return Err(bad(
+                "zenoh.user",
+                format!(
+                    "user {user:?} but [publish] machine {:?}: an office lets a user publish only as the machine of its name",
+                    machine.unwrap_or_default()
+                ),
+            ));
+        }
+    }
     let auth = ZenohAuth {
-        credentials: credentials(
-            ("zenoh", "user"),
-            z.user.clone(),
-            &z.password_file,
-            dir,
-            bad,
-        )?,
+        credentials: zenoh_credentials,
         users_file: match z.users_file.as_str() {
             "" => None,
             f => {
@@ -897,6 +941,17 @@ mod tests {
                 "user without users_file",
             ),
             ("password_file = \"pw\"\n", 2, "password_file without user"),
+            (
+                "user = \"m2\"\npassword_file = \"pw\"\nusers_file = \"users\"\n[publish]\nsite = \"north\"\nroadway = \"r1\"\nmachine = \"m1\"\n",
+                2,
+                "user \"m2\" but [publish] machine \"m1\"",
+            ),
+            (
+                "user = \"m 2\"\npassword_file = \"pw\"\nusers_file = \"users\"\n",
+                2,
+                "not a machine id",
+            ),
+            ("users_file = \"/dev/zero\"\n", 2, "not a regular file"),
             ("users_file = \"nope\"\n", 2, "users_file: cannot read"),
             (
                 "users_file = \"bad-users\"\n",

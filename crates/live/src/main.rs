@@ -133,7 +133,14 @@ fn real_main() -> Result<()> {
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"))
+                // Zenoh 1.10's session logs its whole configuration at debug level, the
+                // [zenoh] password included: never shown.
+                .add_directive(
+                    "zenoh::api::session=info"
+                        .parse()
+                        .expect("a valid directive"),
+                ),
         )
         .init();
     let state = a

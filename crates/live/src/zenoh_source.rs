@@ -21,9 +21,10 @@ use crate::intake::{Intake, Received};
 pub fn zenoh_config(z: &ZenohSettings) -> Result<zenoh::Config> {
     let mut c = zenoh::Config::default();
     let json = |v: &serde_json::Value| v.to_string();
+    // The error names the setting only: a value may be a password.
     let set = |c: &mut zenoh::Config, k: &str, v: String| {
         c.insert_json5(k, &v)
-            .map_err(|e| anyhow!("zenoh setting {k} = {v}: {e}"))
+            .map_err(|e| anyhow!("zenoh setting {k}: {e}"))
     };
     set(&mut c, "mode", json(&serde_json::json!(z.mode)))?;
     set(

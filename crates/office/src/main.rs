@@ -174,10 +174,7 @@ fn main() -> std::process::ExitCode {
                 .with_writer(std::io::stderr)
                 // Colours on a terminal only: a log sent to a file stays plain text.
                 .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-                .with_filter(
-                    tracing_subscriber::EnvFilter::try_from_default_env()
-                        .unwrap_or_else(|_| "info,zenoh=warn".into()),
-                ),
+                .with_filter(cutmap_office::zenoh_guard::log_filter("info,zenoh=warn")),
         )
         .with(refusals)
         .init();

@@ -14,8 +14,13 @@
 //!
 //! Zenoh says it refused only in its own debug (handshake) and trace (ACL) events, so
 //! [`Refusals`] picks those events out of the log stream and hands them to a thread that
-//! logs each different one once as the office's warning, and counts the repeats (a forger
-//! cannot flood the log). The texts matched are Zenoh 1.10's; the site test
+//! logs each different one once an hour as the office's warning, at most 10 lines a
+//! second, and counts the rest every 10 s (a forger cannot flood the log). Zenoh names
+//! neither the address nor the user of a link it refuses in the handshake, so neither
+//! can the office; a refused message names the peer's user.
+//!
+//! Zenoh logs its whole configuration, passwords included, at debug level: the office's
+//! log never shows Zenoh's session debug events, whatever `RUST_LOG` says. The texts matched are Zenoh 1.10's; the site test
 //! (`crates/office/tests/links.rs`) fails if a Zenoh upgrade changes them.
 
 use std::path::{Path, PathBuf};
@@ -38,8 +43,7 @@ impl Users {
     /// Reads and checks the file: `user:password` a line (blank lines skipped), each user a
     /// Zenoh key chunk (it becomes part of a key expression) and given once.
     pub fn read(file: &Path) -> Result<Users> {
-        let text = std::fs::read_to_string(file)
-            .with_context(|| format!("--zenoh-users {}", file.display()))?;
+        let text = read_small(file).with_context(|| format!("--zenoh-users {}", file.display()))?;
         let mut names: Vec<String> = Vec::new();
         for (n, line) in text.lines().enumerate() {
             let line = line.trim();
@@ -54,11 +58,10 @@ impl Users {
             if password.trim().is_empty() {
                 bail!("{}: user {user:?} has an empty password", at());
             }
-            if user.is_empty() || user.contains(['/', '*', '$', '#', '?']) {
-                bail!(
-                    "{}: user {user:?}: expected a machine id (no '/', '*', '$', '#' or '?')",
-                    at()
-                );
+            // The user is the machine id its messages carry (and a chunk of the ACL's
+            // key expressions): the message set's rule for one.
+            if let Err(e) = cutmap_messages::Origin::new("site", "roadway", user) {
+                bail!("{}: user {user:?} is not a machine id: {e}", at());
             }
             if names.iter().any(|u| u == user) {
                 bail!("{}: user {user:?} given twice", at());
@@ -74,6 +77,26 @@ impl Users {
     }
 }
 
+/// A file of at most 16 MiB, read whole: a regular file only (a FIFO or a device would
+/// hang the office or fill its memory).
+fn read_small(file: &Path) -> Result<String> {
+    use std::io::Read;
+    const MAX: u64 = 16 << 20;
+    let meta = std::fs::metadata(file)?;
+    if !meta.is_file() {
+        bail!("not a regular file");
+    }
+    if meta.len() > MAX {
+        bail!("{} bytes: expected at most {MAX}", meta.len());
+    }
+    let mut text = String::new();
+    std::fs::File::open(file)?
+        .take(MAX)
+        .read_to_string(&mut text)
+        .context("expected UTF-8 text")?;
+    Ok(text)
+}
+
 /// What the office presents when it opens a link to a peer that checks (a machine or a
 /// router with a dictionary).
 #[derive(Clone)]
@@ -86,7 +109,7 @@ pub struct Credentials {
 impl Credentials {
     /// The user, and the password from the first line of `file`.
     pub fn read(user: &str, file: &Path) -> Result<Credentials> {
-        let text = std::fs::read_to_string(file)
+        let text = read_small(file)
             .with_context(|| format!("--zenoh-password-file {}", file.display()))?;
         let password = text.lines().next().unwrap_or("").trim().to_string();
         if password.is_empty() {
@@ -120,6 +143,7 @@ pub fn configure(
     users: Option<&Users>,
     credentials: Option<&Credentials>,
 ) -> Result<()> {
+    // The error names the setting only: a value may be a password.
     let mut set = |k: &str, v: serde_json::Value| {
         c.insert_json5(k, &v.to_string())
             .map_err(|e| anyhow!("zenoh setting {k}: {e}"))
@@ -188,6 +212,17 @@ fn acl(site: &str, users: &[String]) -> serde_json::Value {
 const HANDSHAKE: &str = "zenoh_transport::unicast::establishment::accept";
 const ACL: &str = "zenoh::net::routing::interceptor::access_control";
 
+/// The office's log filter: `RUST_LOG` or the default, never Zenoh's configuration dump
+/// (it holds the passwords).
+pub fn log_filter(default: &str) -> tracing_subscriber::EnvFilter {
+    tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| default.into())
+        .add_directive(HIDE_CONFIG.parse().expect("a valid directive"))
+}
+
+/// Zenoh 1.10's session logs `Config: {…}` at debug level.
+pub const HIDE_CONFIG: &str = "zenoh::api::session=info";
+
 /// The filter that lets only those events reach [`Refusals`] (the office's own log keeps
 /// its filter).
 pub fn refusal_targets() -> tracing_subscriber::filter::Targets {
@@ -218,7 +253,10 @@ impl Refusals {
 fn report(rx: mpsc::Receiver<(bool, String)>) {
     const PER_SECOND: u32 = 10;
     const SUMMARY: Duration = Duration::from_secs(10);
-    let mut seen: std::collections::HashSet<String> = Default::default();
+    // A refusal logged is logged again after an hour (a wrong password today is news
+    // even if one was logged last week).
+    const AGAIN: Duration = Duration::from_secs(3600);
+    let mut seen: std::collections::HashMap<String, Instant> = Default::default();
     let (mut second, mut said) = (Instant::now(), 0u32);
     let (mut summary, mut repeats, mut held) = (Instant::now(), 0u64, 0u64);
     loop {
@@ -232,15 +270,18 @@ fn report(rx: mpsc::Receiver<(bool, String)>) {
             if second.elapsed() >= Duration::from_secs(1) {
                 (second, said) = (Instant::now(), 0);
             }
-            if seen.contains(&line) {
+            if seen.get(&line).is_some_and(|t| t.elapsed() < AGAIN) {
                 repeats += 1;
             } else if said < PER_SECOND {
                 tracing::warn!(target: "cutmap::office", "{line}");
                 said += 1;
                 if seen.len() >= 10_000 {
-                    seen.clear();
+                    seen.retain(|_, t| t.elapsed() < AGAIN);
+                    if seen.len() >= 10_000 {
+                        seen.clear();
+                    }
                 }
-                seen.insert(line);
+                seen.insert(line, Instant::now());
             } else {
                 held += 1;
             }
@@ -263,9 +304,14 @@ fn report(rx: mpsc::Receiver<(bool, String)>) {
     }
 }
 
+/// How many decisions Zenoh 1.10 makes when it works out a key expression's permissions
+/// (one per kind of message; one line each, as each peer is one subject here).
+const DECISIONS_PER_CACHE: u32 = 9;
+
 std::thread_local! {
-    /// The key expression whose permissions Zenoh is working out on this thread, if any.
-    static CACHING: std::cell::RefCell<Option<String>> = const { std::cell::RefCell::new(None) };
+    /// The key expression whose permissions Zenoh is working out on this thread, and how
+    /// many of its decisions are still to come.
+    static CACHING: std::cell::RefCell<Option<(String, u32)>> = const { std::cell::RefCell::new(None) };
 }
 
 /// Whether a Zenoh access-control event is a refusal of a message. When a peer declares a
@@ -280,11 +326,18 @@ fn acl_refusal(text: &str) -> bool {
             .strip_prefix("ACL (ingress): caching permissions for `")
             .or_else(|| text.strip_prefix("ACL (egress): caching permissions for `"))
         {
-            *c = rest.split('`').next().map(str::to_string);
+            *c = rest
+                .split('`')
+                .next()
+                .map(|k| (k.to_string(), DECISIONS_PER_CACHE));
             return false;
         }
-        if let Some(k) = c.as_deref() {
-            if !text.starts_with("Using cached result") && text.ends_with(&format!(" on {k}")) {
+        if let Some((k, left)) = c.as_mut() {
+            if *left > 0
+                && !text.starts_with("Using cached result")
+                && text.ends_with(&format!(" on {k}"))
+            {
+                *left -= 1;
                 return false;
             }
         }
@@ -345,10 +398,9 @@ mod tests {
         for (text, want) in [
             ("m0:pw\nm1\n", "line 2: expected user:password"),
             ("m0:\n", "line 1: user \"m0\" has an empty password"),
-            (
-                "r0/m0:pw\n",
-                "line 1: user \"r0/m0\": expected a machine id",
-            ),
+            ("r0/m0:pw\n", "line 1: user \"r0/m0\" is not a machine id"),
+            ("a b:pw\n", "line 1: user \"a b\" is not a machine id"),
+            ("**:pw\n", "line 1: user \"**\" is not a machine id"),
             ("m0:a\nm0:b\n", "line 2: user \"m0\" given twice"),
             ("\n\n", "no users"),
         ] {

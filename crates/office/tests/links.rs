@@ -14,7 +14,7 @@
 
 mod common;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use common::relay::Relay;
@@ -26,28 +26,32 @@ use cutmap_office::store::{unix_now, Store};
 const PACE: (usize, f64) = (6, 12.0);
 const CUT: Duration = Duration::from_secs(60);
 
+/// `cutmap-office serve` of the site's `roadways`, asking every half second, its Zenoh
+/// links as `links` says; its log in `dir/office.log`.
+fn office(dir: &Path, db: &str, roadways: &str, links: &[String]) -> Proc {
+    let mut args: Vec<String> = ["serve", "--db", db, "--site", SITE, "--roadways", roadways]
+        .map(String::from)
+        .to_vec();
+    args.extend(["--sweep-s".into(), "0.5".into()]);
+    args.extend_from_slice(links);
+    Proc::start(
+        &PathBuf::from(env!("CARGO_BIN_EXE_cutmap-office")),
+        &args,
+        dir.join("office.log"),
+    )
+}
+
 #[test]
 fn a_link_cut_for_a_minute_loses_nothing_and_doubles_nothing() {
     let dir = scratch("link");
     let db = dir.join("office.sqlite").display().to_string();
     let machines: Vec<Machine> = machines(&dir).into_iter().take(1).collect();
     let relay = Relay::start(machines[0].port);
-    let mut office = Proc::start(
-        &PathBuf::from(env!("CARGO_BIN_EXE_cutmap-office")),
-        &[
-            "serve".into(),
-            "--db".into(),
-            db.clone(),
-            "--site".into(),
-            SITE.into(),
-            "--roadways".into(),
-            "r0".into(),
-            "--connect".into(),
-            format!("tcp/127.0.0.1:{}", relay.port),
-            "--sweep-s".into(),
-            "0.5".into(),
-        ],
-        dir.join("office.log"),
+    let mut office = office(
+        &dir,
+        &db,
+        "r0",
+        &["--connect".into(), format!("tcp/127.0.0.1:{}", relay.port)],
     );
     let mut lives =
         start_machines_paced(&dir, &machines, PACE, |_| String::new(), |_| String::new());
@@ -141,24 +145,16 @@ fn machines_prove_who_they_are_and_speak_only_for_themselves() {
         .unwrap();
     }
     let port = free_port();
-    let mut office = Proc::start(
-        &PathBuf::from(env!("CARGO_BIN_EXE_cutmap-office")),
+    let mut office = office(
+        &dir,
+        &db,
+        "r0,r1,r2",
         &[
-            "serve".into(),
-            "--db".into(),
-            db.clone(),
-            "--site".into(),
-            SITE.into(),
-            "--roadways".into(),
-            "r0,r1,r2".into(),
             "--listen".into(),
             format!("tcp/127.0.0.1:{port}"),
             "--zenoh-users".into(),
             users.display().to_string(),
-            "--sweep-s".into(),
-            "0.5".into(),
         ],
-        dir.join("office.log"),
     );
     // The machines connect to the office as themselves (the password file beside their
     // live.toml).
