@@ -20,8 +20,9 @@
 //! can the office; a refused message names the peer's user.
 //!
 //! Zenoh logs its whole configuration, passwords included, at debug level: the office's
-//! log never shows Zenoh's session debug events, whatever `RUST_LOG` says. The texts matched are Zenoh 1.10's; the site test
-//! (`crates/office/tests/links.rs`) fails if a Zenoh upgrade changes them.
+//! log never shows Zenoh's session debug events, whatever `RUST_LOG` says. The texts
+//! matched are Zenoh 1.10's; `crates/office/tests/links.rs` fails if a Zenoh upgrade
+//! changes them.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
@@ -41,7 +42,7 @@ pub struct Users {
 
 impl Users {
     /// Reads and checks the file: `user:password` a line (blank lines skipped), each user a
-    /// Zenoh key chunk (it becomes part of a key expression) and given once.
+    /// machine id (it becomes a chunk of the ACL's key expressions) and given once.
     pub fn read(file: &Path) -> Result<Users> {
         let text = read_small(file).with_context(|| format!("--zenoh-users {}", file.display()))?;
         let mut names: Vec<String> = Vec::new();
