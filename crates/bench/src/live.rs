@@ -99,7 +99,7 @@ pub fn main(args: Vec<String>) -> Result<()> {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)?;
     let sc = twin::scenario(lidar, 3, None)?;
-    let (design, machine) = twin::write_files(&sc, &dir)?;
+    let (design, machine) = twin::write_files(&sc, &dir, None)?;
     let sim = sc.run()?;
     let clouds: Vec<Vec<[f32; 3]>> = sim
         .scans

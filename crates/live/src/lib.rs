@@ -21,6 +21,7 @@
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
+pub mod cells_out;
 pub mod config;
 pub mod controller_link;
 pub mod guidance;

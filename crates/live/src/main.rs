@@ -54,6 +54,17 @@ struct Args {
     /// Seconds between the twin's scans.
     #[arg(long, default_value_t = 1.0, requires = "twin")]
     twin_period: f64,
+    /// Place the twin's roadway in the mine frame: its opening point X,Y,Z (m) and the
+    /// azimuth of its axis (°), the design's `[placement]`; sections are then published
+    /// with their centrelines in the mine.
+    #[arg(
+        long,
+        value_name = "X,Y,Z,AZIMUTH",
+        value_delimiter = ',',
+        allow_negative_numbers = true,
+        requires = "twin"
+    )]
+    twin_placement: Option<Vec<f64>>,
     /// Map what the recording in --state holds beyond the snapshot, snapshot, and stop
     /// (after a crash, to inspect the state without a source).
     #[arg(long, conflicts_with_all = ["replay", "twin"])]
@@ -175,11 +186,19 @@ fn real_main() -> Result<()> {
         if let Some(c) = a.twin_from.filter(|c| !(c.is_finite() && *c >= 0.0)) {
             bail!("--twin-from {c}: expected a chainage >= 0 m");
         }
+        let placement = match a.twin_placement.as_deref() {
+            None => None,
+            Some(&[x, y, z, az]) if [x, y, z, az].iter().all(|v| v.is_finite()) => {
+                Some(([x, y, z], az))
+            }
+            Some(v) => bail!("--twin-placement {v:?}: expected four finite numbers X,Y,Z,AZIMUTH"),
+        };
         Source::Twin {
             lidar,
             from_m: a.twin_from,
             scans: a.twin_scans,
             period: Duration::from_secs_f64(a.twin_period),
+            placement,
         }
     } else {
         Source::Zenoh

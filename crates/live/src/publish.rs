@@ -14,6 +14,8 @@ use std::sync::{mpsc, Mutex};
 use anyhow::{anyhow, Result};
 use zenoh::Wait;
 
+use cutmap_core::design::Alignment;
+use cutmap_core::frames::{Mine, Roadway, Transform};
 use cutmap_messages::{Origin, PlanEvent, PlanSetpoint, ScanSummary, SectionsUpdate};
 
 use crate::outbox::{history, Head, Outbox};
@@ -41,8 +43,34 @@ pub fn scan_summary(e: &ScanEvent, face_chainage_m: Option<f64>) -> ScanSummary 
     }
 }
 
-/// The window after scan `map_scan`.
-pub fn sections(map_scan: u64, w: &Window) -> SectionsUpdate {
+/// Where the design puts the roadway in the mine (its `[placement]`, or a LandXML
+/// alignment's own): the sections' centrelines go out in the mine frame.
+pub struct InTheMine<'a> {
+    /// The design's centreline.
+    pub alignment: &'a Alignment,
+    /// Roadway frame → mine frame.
+    pub to_mine: Transform<Roadway, Mine>,
+}
+
+/// Chord error of a section's centreline, m.
+const CENTRELINE_TOLERANCE_M: f64 = 0.001;
+
+/// The window after scan `map_scan`; with the sections' centrelines in the mine where
+/// the design places the roadway there.
+pub fn sections(map_scan: u64, w: &Window, mine: Option<&InTheMine>) -> SectionsUpdate {
+    let mm = |v: f64| (v * 1000.0).round() / 1000.0;
+    let centrelines_mine = mine.map_or_else(Vec::new, |m| {
+        w.sections
+            .iter()
+            .map(|r| {
+                m.alignment
+                    .centreline(r.chainage_from_m, r.chainage_to_m, CENTRELINE_TOLERANCE_M)
+                    .into_iter()
+                    .map(|p| m.to_mine.apply(p).to_array().map(mm))
+                    .collect()
+            })
+            .collect()
+    });
     SectionsUpdate {
         map_scan,
         from_m: w.from_m,
@@ -50,6 +78,7 @@ pub fn sections(map_scan: u64, w: &Window) -> SectionsUpdate {
         cells: w.cells,
         volume_m3: w.volume_m3,
         sections: w.sections.clone(),
+        centrelines_mine,
     }
 }
 

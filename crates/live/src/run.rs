@@ -38,6 +38,9 @@ pub enum Source {
         from_m: Option<f64>,
         /// Wall time between scans.
         period: Duration,
+        /// Where the twin's roadway lies in the mine: the opening point (m) and the
+        /// azimuth of its X axis (°), its design's `[placement]`; none: not placed.
+        placement: Option<([f64; 3], f64)>,
     },
 }
 
@@ -110,11 +113,13 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
                 lidar,
                 scans,
                 from_m,
+                placement,
                 ..
             },
         ) => crate::twin::write_files(
             &crate::twin::scenario(*lidar, *scans, *from_m)?,
             &opts.state,
+            *placement,
         )?,
         _ => {
             bail!("give --design DESIGN.toml and --machine MACHINE.toml (only --twin has its own)")
@@ -260,6 +265,16 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         (Some(s), Some(o)) => Some(crate::publish::attach(s, o, opts.state.clone())?),
         _ => None,
     };
+    // The cells of a chainage range on request (`…/cells?from=A;to=B`), answered by this
+    // thread between scans.
+    let _cells = match (&session, live.outbox_mut().map(|o| o.origin().clone())) {
+        (Some(s), Some(origin)) => {
+            let (q, desk) = crate::cells_out::declare(s, &origin)?;
+            live.attach_cells(desk);
+            Some(q)
+        }
+        _ => None,
+    };
     let _mqtt = match (
         cfg.publish.as_ref().and_then(|p| p.mqtt.as_ref()),
         live.outbox_mut(),
@@ -295,6 +310,7 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
                 scans,
                 period,
                 from_m,
+                ..
             } = &opts.source
             {
                 let run = crate::twin::scenario(*lidar, *scans, *from_m)?.run()?;
@@ -339,6 +355,7 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
         live.collect_plan();
         live.collect_release();
         live.collect_plan_request();
+        live.answer_cells();
         match taken {
             Taken::Item(msg) => {
                 last_activity = Instant::now();
@@ -386,6 +403,7 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
     live.finish_plans();
     live.publish_surface();
     live.flush_state();
+    drop(_cells);
     drop(_publishing);
     drop(_mqtt);
     drop(session);

@@ -120,6 +120,8 @@ pub struct LiveMap {
     surface_out: Option<SurfaceOut>,
     /// The plan as last published: (id, phase, acknowledged).
     plan_published: Option<(u64, Phase, usize)>,
+    /// The cells queries handed over by the `…/cells` queryable (with `[publish]`).
+    cells_desk: Option<crate::cells_out::CellsDesk>,
 }
 
 impl LiveMap {
@@ -258,6 +260,7 @@ impl LiveMap {
             last_window: None,
             outbox,
             plan_published: None,
+            cells_desk: None,
             surface_out: None,
         })
     }
@@ -683,6 +686,43 @@ impl LiveMap {
         self.publish_whole_map(true);
     }
 
+    /// Answers the cells queries from now on (between scans, [`LiveMap::answer_cells`]).
+    pub fn attach_cells(&mut self, desk: crate::cells_out::CellsDesk) {
+        self.cells_desk = Some(desk);
+    }
+
+    /// Answers every cells query waiting: the chunks of its range, from the map as it is.
+    pub fn answer_cells(&mut self) {
+        let (Some(desk), Some(o)) = (&self.cells_desk, &self.outbox) else {
+            return;
+        };
+        let to_mine = self.design.placement.as_ref().map(|t| t.inverse());
+        for r in desk.waiting() {
+            let t0 = Instant::now();
+            let chunks = crate::cells_out::chunks(
+                &self.map,
+                (
+                    o.origin(),
+                    self.meta.scans.len() as u64,
+                    self.meta.identity.design_hash,
+                ),
+                to_mine.as_ref(),
+                r.from_m,
+                r.to_m,
+            );
+            tracing::info!(
+                target: "cutmap::publish",
+                "cells of {:.1}..{:.1} m asked: {} chunks, {} cells in {:.1} ms",
+                r.from_m,
+                r.to_m,
+                chunks.len(),
+                chunks.iter().map(|c| c.cells()).sum::<usize>(),
+                t0.elapsed().as_secs_f64() * 1e3
+            );
+            let _ = r.reply.try_send(chunks);
+        }
+    }
+
     /// The outbox (with `[publish]`), to attach the transport to.
     pub fn outbox_mut(&mut self) -> Option<&mut Outbox> {
         self.outbox.as_mut()
@@ -784,7 +824,19 @@ impl LiveMap {
                 self.state.face_chainage_m,
             )));
             if let (Some(n), Some(w)) = (e.map_scan, &self.state.window) {
-                o.push(MsgBody::Sections(crate::publish::sections(n, w)));
+                let mine = self
+                    .design
+                    .placement
+                    .as_ref()
+                    .map(|t| crate::publish::InTheMine {
+                        alignment: &self.design.design.alignment,
+                        to_mine: t.inverse(),
+                    });
+                o.push(MsgBody::Sections(crate::publish::sections(
+                    n,
+                    w,
+                    mine.as_ref(),
+                )));
             }
         }
         self.state.outbox_ms = t0.elapsed().as_secs_f64() * 1e3;

@@ -39,12 +39,23 @@ pub fn scenario(lidar: TwinLidar, scans: usize, from_m: Option<f64>) -> Result<S
     Ok(s)
 }
 
-/// Writes the twin's design and machine files into `dir` (what `live` then loads).
-pub fn write_files(s: &Scenario, dir: &Path) -> Result<(std::path::PathBuf, std::path::PathBuf)> {
+/// Writes the twin's design and machine files into `dir` (what `live` then loads), the
+/// design placed in the mine at `placement` (opening point, azimuth in degrees) if given.
+pub fn write_files(
+    s: &Scenario,
+    dir: &Path,
+    placement: Option<([f64; 3], f64)>,
+) -> Result<(std::path::PathBuf, std::path::PathBuf)> {
     let machine = cutmap_core::plan::MachineModel::ebz_class_example();
     let d = dir.join("twin-design.toml");
     let m = dir.join("twin-machine.toml");
-    let design = cutmap_sim::files::design_toml(s).map_err(|e| anyhow!(e))?;
+    let mut design = cutmap_sim::files::design_toml(s).map_err(|e| anyhow!(e))?;
+    if let Some((o, az)) = placement {
+        design.push_str(&format!(
+            "\n[placement]\norigin_m = [{:?}, {:?}, {:?}]\nazimuth_deg = {az:?}\n",
+            o[0], o[1], o[2]
+        ));
+    }
     let mach = cutmap_sim::files::machine_toml(s, &machine).map_err(|e| anyhow!(e))?;
     cutmap_io::report::write_atomic(&d, design.as_bytes())?;
     cutmap_io::report::write_atomic(&m, mach.as_bytes())?;

@@ -29,7 +29,7 @@ fn run_and_peak(
 fn the_newest_scan_is_mapped_the_skipped_counted_memory_flat() {
     let dir = scratch("backpressure");
     let sc = twin::scenario(TwinLidar::Beams(32), 3, None).unwrap();
-    let (design, machine) = twin::write_files(&sc, &dir).unwrap();
+    let (design, machine) = twin::write_files(&sc, &dir, None).unwrap();
     let run = sc.run().unwrap();
     let config = live_toml(&dir, free_port(), 50, "");
     let mut peaks = Vec::new();

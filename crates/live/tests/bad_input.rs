@@ -31,7 +31,7 @@ fn msg(i: u64, payload: Vec<u8>) -> ScanMsg {
 fn bad_scans_are_kept_out_and_the_map_goes_on() {
     let dir = scratch("bad-input");
     let sc = twin::scenario(TwinLidar::Beams(16), 1, None).unwrap();
-    let (design, machine) = twin::write_files(&sc, &dir).unwrap();
+    let (design, machine) = twin::write_files(&sc, &dir, None).unwrap();
     let run = sc.run().unwrap();
     let mut live = LiveMap::open(
         &design,

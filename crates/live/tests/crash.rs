@@ -50,7 +50,7 @@ fn kill_9_at_random_moments_loses_no_received_scan() {
     let dir = scratch("crash");
     let mut sc = twin::scenario(TwinLidar::Beams(16), 8, None).unwrap();
     sc.advance.step_m = 0.25;
-    let (design, machine) = twin::write_files(&sc, &dir).unwrap();
+    let (design, machine) = twin::write_files(&sc, &dir, None).unwrap();
     let as_log = twin_log(&sc, 700);
     let rec = dir.join("rec.mcap");
     write_mcap(&rec, &as_log).unwrap();
@@ -140,7 +140,7 @@ fn assert_map_of_first_scans(
 fn a_deleted_recording_does_not_make_a_later_crash_lose_scans() {
     let dir = scratch("crash-deleted-log");
     let sc = twin::scenario(TwinLidar::Beams(16), 6, None).unwrap();
-    let (design, machine) = twin::write_files(&sc, &dir).unwrap();
+    let (design, machine) = twin::write_files(&sc, &dir, None).unwrap();
     let as_log = twin_log(&sc, 600);
     let rec = dir.join("rec.mcap");
     write_mcap(&rec, &as_log).unwrap();
@@ -189,7 +189,7 @@ fn a_capped_recording_deletes_old_files_but_not_what_recovery_needs() {
     let dir = scratch("crash-capped-log");
     let mut sc = twin::scenario(TwinLidar::Beams(16), 24, None).unwrap();
     sc.advance.step_m = 0.2;
-    let (design, machine) = twin::write_files(&sc, &dir).unwrap();
+    let (design, machine) = twin::write_files(&sc, &dir, None).unwrap();
     let as_log = twin_log(&sc, 300);
     let scan_payloads: Vec<&Vec<u8>> = as_log
         .iter()

@@ -51,6 +51,7 @@ fn a_python_subscriber_reads_what_the_machine_publishes_and_its_history() {
             "endpoint": format!("tcp/127.0.0.1:{port}"),
             "subscribe": "cutmap/v1/north/**",
             "history": "cutmap/v1/north/r1/m1/history",
+            "cells": "cutmap/v1/north/r1/m1/cells",
             "scans": SCANS,
             "timeout_s": 300,
             "out": out,
@@ -176,6 +177,71 @@ fn a_python_subscriber_reads_what_the_machine_publishes_and_its_history() {
             && bad[0]["error"]
                 .as_str()
                 .is_some_and(|e| e.contains("since=\"abc\"")),
+        "{bad:?}"
+    );
+    // The cells of 6–8 m (the twin's first stop is at 5 m, its map starts past 6): a reply
+    // per whole metre, the documented fields, in the roadway frame (the twin's design is
+    // not placed), each centre in its chunk's metre (the twin's roadway is straight: x is
+    // the chainage), class by class as many as the machine's own map (opened from its
+    // state folder) holds there.
+    let cells = texts("cells");
+    let starts: Vec<f64> = cells
+        .iter()
+        .map(|c| c.1["from_m"].as_f64().unwrap())
+        .collect();
+    assert_eq!(starts, [6.0, 7.0]);
+    let mut counts = std::collections::BTreeMap::<&str, usize>::new();
+    for (i, (key, c)) in cells.iter().enumerate() {
+        assert_eq!(key, "cutmap/v1/north/r1/m1/cells");
+        assert_eq!(
+            (c["v"].as_u64(), c["machine"].as_str()),
+            (Some(1), Some("m1"))
+        );
+        assert_eq!(c["frame"], "roadway");
+        assert_eq!(c["to_m"].as_f64(), Some(7.0 + i as f64));
+        assert_eq!(
+            (c["slices"].as_u64(), c["cell_m"][0].as_f64()),
+            (Some(10), Some(0.1))
+        );
+        for class in ["under", "over", "within", "not_excavated"] {
+            for p in c[class].as_array().unwrap() {
+                let x = p[0].as_f64().unwrap();
+                assert!(
+                    (6.0 + i as f64..7.0 + i as f64).contains(&x),
+                    "{class} {p} in chunk {i}"
+                );
+            }
+            *counts.entry(class).or_default() += c[class].as_array().unwrap().len();
+        }
+    }
+    let own = cutmap_live::service::LiveMap::open(
+        &state.join("twin-design.toml"),
+        &state.join("twin-machine.toml"),
+        &state,
+        cutmap_live::config::LiveConfig::default(),
+        "the test".into(),
+    )
+    .unwrap();
+    let truth = own.map().classified_cells_between(6.0, 8.0);
+    assert!(truth.len() > 500, "{} cells", truth.len());
+    for (class, k) in [
+        ("under", cutmap_core::classes::CellClass::Under),
+        ("over", cutmap_core::classes::CellClass::Over),
+        ("within", cutmap_core::classes::CellClass::Within),
+        (
+            "not_excavated",
+            cutmap_core::classes::CellClass::NotExcavated,
+        ),
+    ] {
+        let want = truth.iter().filter(|t| t.class == k).count();
+        assert_eq!(counts[class], want, "{class}");
+    }
+    let bad = got["cells_bad"].as_array().unwrap();
+    assert!(
+        bad.len() == 1
+            && bad[0]["error"]
+                .as_str()
+                .is_some_and(|e| e.contains("expected from < to")),
         "{bad:?}"
     );
     // The last sections message is the machine's own last window.

@@ -42,7 +42,7 @@ fn a_python_ros2_publisher_feeds_the_same_map_as_detect() {
     let (py, site) = python_with_zenoh();
     let dir = scratch("zenoh-python");
     let sc = twin::scenario(TwinLidar::PaperRig, 3, None).unwrap();
-    let (design, machine) = twin::write_files(&sc, &dir).unwrap();
+    let (design, machine) = twin::write_files(&sc, &dir, None).unwrap();
     let run = sc.run().unwrap();
     let port = free_port();
     let config = live_toml(&dir, port, 1, "");

@@ -82,6 +82,49 @@ pub struct SectionsUpdate {
     pub volume_m3: Volumes,
     /// The window's sections, in chainage order (the report's `sections`).
     pub sections: Vec<SectionReport>,
+    /// Where each section lies in the mine: its floor centreline from `chainage_from_m` to
+    /// `chainage_to_m` as mine-frame points `[x, y, z]` (m, to the mm), one line per
+    /// section in the order of `sections`, to a chord error of 1 mm (a straight section is
+    /// its two ends). Empty when the design does not place the roadway in the mine (no
+    /// `[placement]`, no LandXML alignment). Added within version 1: an older machine
+    /// sends none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub centrelines_mine: Vec<Vec<[f64; 3]>>,
+}
+
+/// Most points of one section's centreline (a 100 m section on the tightest curve needs
+/// some 1,000).
+pub const MAX_CENTRELINE_POINTS: usize = 10_001;
+
+impl SectionsUpdate {
+    /// Checks that the centrelines, where there are any, are one per section, each of two
+    /// or more finite points, at most [`MAX_CENTRELINE_POINTS`].
+    pub fn check_centrelines(&self) -> Result<(), String> {
+        if self.centrelines_mine.is_empty() {
+            return Ok(());
+        }
+        if self.centrelines_mine.len() != self.sections.len() {
+            return Err(format!(
+                "centrelines_mine: {} lines for {} sections: expected one per section",
+                self.centrelines_mine.len(),
+                self.sections.len()
+            ));
+        }
+        for (i, line) in self.centrelines_mine.iter().enumerate() {
+            if line.len() < 2 || line.len() > MAX_CENTRELINE_POINTS {
+                return Err(format!(
+                    "centrelines_mine[{i}]: {} points: expected 2 to {MAX_CENTRELINE_POINTS}",
+                    line.len()
+                ));
+            }
+            if let Some(p) = line.iter().find(|p| p.iter().any(|v| !v.is_finite())) {
+                return Err(format!(
+                    "centrelines_mine[{i}]: point {p:?}: expected finite coordinates"
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// A plan, as made or as its release changed.

@@ -146,8 +146,12 @@ impl Envelope {
                 e.time_unix_s
             )));
         }
-        if let Body::Surface(s) = &e.body {
-            s.rows().map_err(mismatch)?;
+        match &e.body {
+            Body::Surface(s) => {
+                s.rows().map_err(mismatch)?;
+            }
+            Body::Sections(u) => u.check_centrelines().map_err(mismatch)?,
+            _ => {}
         }
         if e.key() != key {
             return Err(mismatch(format!(
@@ -289,5 +293,49 @@ mod tests {
         assert!(Envelope::decode_history(&other.history_key(), good.as_bytes()).is_err());
         assert!(Envelope::decode_history(&o.key("scan"), good.as_bytes()).is_err());
         assert!(Envelope::decode(&e.key(), &[0xff, 0xfe]).is_err());
+    }
+
+    /// A section's centreline in the mine: read back to the bit; one line per section of
+    /// two or more points, else named.
+    #[test]
+    fn centrelines_are_one_per_section() {
+        let s = |a: f64| SectionReport {
+            chainage_from_m: a,
+            chainage_to_m: a + 1.0,
+            ..Default::default()
+        };
+        let line = |a: f64| {
+            vec![
+                [5000.0 + a, 2000.125, -310.5],
+                [5001.0 + a, 2000.125, -310.45],
+            ]
+        };
+        let mut u = SectionsUpdate {
+            map_scan: 4,
+            from_m: 3.0,
+            to_m: 5.0,
+            sections: vec![s(3.0), s(4.0)],
+            centrelines_mine: vec![line(3.0), line(4.0)],
+            ..Default::default()
+        };
+        let e = Envelope::new(origin(), 3, 1.0, Body::Sections(u.clone()));
+        assert_eq!(Envelope::decode(&e.key(), &e.encode()).unwrap(), e);
+        u.centrelines_mine.pop();
+        let e = Envelope::new(origin(), 3, 1.0, Body::Sections(u.clone()));
+        let err = Envelope::decode(&e.key(), &e.encode()).unwrap_err();
+        assert!(err.to_string().contains("1 lines for 2 sections"), "{err}");
+        u.centrelines_mine = vec![line(3.0), vec![[1.0, 2.0, 3.0]]];
+        let e = Envelope::new(origin(), 3, 1.0, Body::Sections(u.clone()));
+        let err = Envelope::decode(&e.key(), &e.encode()).unwrap_err();
+        assert!(
+            err.to_string().contains("centrelines_mine[1]: 1 points"),
+            "{err}"
+        );
+        // None (an older machine, a design not placed in the mine): no field at all.
+        u.centrelines_mine.clear();
+        let e = Envelope::new(origin(), 3, 1.0, Body::Sections(u));
+        assert!(!String::from_utf8(e.encode())
+            .unwrap()
+            .contains("centrelines"));
     }
 }

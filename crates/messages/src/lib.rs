@@ -7,6 +7,8 @@
 //! - [`Body`]: a scan's summary, the section results of the chainage it changed, a plan
 //!   or a change of its release (approved, sent, done, withdrawn), the as-built surface
 //!   of slices that changed (the unrolled map, mm);
+//! - [`CellsChunk`]: on request, the occupied cells of a chainage range by class (a
+//!   queryable's answer, not an outbox message);
 //! - [`Envelope`]: a body with its origin, its number in the machine's outbox (`seq`, from
 //!   1, never reused on a state folder) and its time: `seq` is what makes an ingest
 //!   idempotent — a message delivered twice is the same (origin, seq).
@@ -23,11 +25,15 @@
 #![deny(missing_docs)]
 
 mod body;
+mod cells;
 mod envelope;
 mod origin;
 mod surface;
 
-pub use body::{Body, PlanEvent, PlanSetpoint, ScanSummary, SectionsUpdate};
+pub use body::{Body, PlanEvent, PlanSetpoint, ScanSummary, SectionsUpdate, MAX_CENTRELINE_POINTS};
+pub use cells::{
+    parse_range as parse_cells_range, CellsChunk, CELL_FRAMES, MAX_CELLS_RANGE_M, MAX_CHUNK_CELLS,
+};
 pub use envelope::{DecodeError, Envelope, MAX_SEQ};
 pub use origin::{Origin, OriginError, KEY_PREFIX, VERSION};
 pub use surface::{SurfaceRows, MAX_SURFACE_COLUMNS, UNSEEN_MM};

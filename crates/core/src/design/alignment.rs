@@ -6,6 +6,8 @@
 //! (up, perpendicular to the floor). A roadway point maps to `(s, y, z)` by projecting it
 //! onto the centreline perpendicular to the tangent; the inverse places it back.
 
+mod centreline;
+pub use centreline::off_chord;
 mod clearance;
 mod geometry;
 mod profile;

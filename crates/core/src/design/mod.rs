@@ -6,8 +6,8 @@ mod section;
 mod tolerance;
 
 pub use alignment::{
-    fresnel, profile_height_at, Alignment, ElementSpec, PlanElement, Pvi, Station, StationEquation,
-    Stationing, VerticalCurve, PROFILE_SHORT_M,
+    fresnel, off_chord, profile_height_at, Alignment, ElementSpec, PlanElement, Pvi, Station,
+    StationEquation, Stationing, VerticalCurve, PROFILE_SHORT_M,
 };
 pub use outline::{Deviation, Outline, Piece, SectionXy, Surface};
 pub use section::{place_profile, Section, Shape};

@@ -2,8 +2,9 @@
 """An independent reader of cutmap's message set (docs/messages.md) for cutmap live's
 tests: none of cutmap's code, only the Python `eclipse-zenoh` package and `json`. It
 subscribes to a site's keys, waits for the machine's last scan, then asks the machine's
-history queryable (since=0, since=3, last, and a malformed since) and writes everything it
-received, as text, to the job's output file.
+history queryable (since=0, since=3, last, and a malformed since) and its cells queryable
+(a chainage range, and one the wrong way round), and writes everything it received, as
+text, to the job's output file.
 
 Usage: mine_subscriber.py JOB.json   (written by crates/live/tests/publish_python.rs)
 """
@@ -60,6 +61,9 @@ def main():
         "since3": ask(h + "?since=3"),
         "last": ask(h + "?last"),
         "bad": ask(h + "?since=abc"),
+        # The cells of 6-8 m on request, and a range the wrong way round.
+        "cells": ask(job["cells"] + "?from=6;to=8"),
+        "cells_bad": ask(job["cells"] + "?from=7;to=5"),
     }
     sub.undeclare()
     session.close()
