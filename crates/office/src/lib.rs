@@ -10,13 +10,15 @@
 //! [`store::Store::ingest`] → `messages`, `scans`, `sections`, `plans`, `surface` →
 //! [`store::Store::section_at`] (`cutmap-office section`) and [`map::map_at`], drawn on
 //! the design's grid (`cutmap-office map`: a date, or the change between two; the same on
-//! the office's [`page`]).
+//! the office's [`page`]). On request ([`cells::ask`], `cutmap-office cells`) the 3D cells
+//! of a chainage range, asked of the machines and kept as point sets per chunk.
 //!
 //! The embedded SQLite store is the default for one machine or a laptop; docs/scale.md says
 //! what a site of many machines needs beyond it.
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
+pub mod cells;
 pub mod ingest;
 pub mod map;
 pub mod mqtt;

@@ -98,6 +98,64 @@ enum Cmd {
         #[arg(long)]
         at: Option<String>,
     },
+    /// Ask the machines of a roadway for the 3D cells of a chainage range (over Zenoh) and
+    /// keep them in the database, a point set per chunk of about a metre and class; prints
+    /// what came (JSON).
+    Cells {
+        /// The database.
+        #[arg(long)]
+        db: String,
+        /// The site.
+        #[arg(long)]
+        site: String,
+        /// The roadway.
+        #[arg(long)]
+        roadway: String,
+        /// Chainage range, m (at most 100 m).
+        #[arg(long, value_name = "M", allow_negative_numbers = true)]
+        from: f64,
+        /// Chainage range, m.
+        #[arg(long, value_name = "M", allow_negative_numbers = true)]
+        to: f64,
+        /// Zenoh endpoints to connect to: the machine, or the site's router.
+        #[arg(long, value_delimiter = ',', required = true)]
+        connect: Vec<String>,
+        /// Zenoh user to present to peers that check (`serve --zenoh-user`).
+        #[arg(long, requires = "zenoh_password_file")]
+        zenoh_user: Option<String>,
+        /// A file holding that user's password.
+        #[arg(long, requires = "zenoh_user")]
+        zenoh_password_file: Option<std::path::PathBuf>,
+        /// How long to wait for the answers, s.
+        #[arg(long, default_value_t = 20.0)]
+        wait_s: f64,
+    },
+    /// The sections of a site whose centreline passes within a distance of a point of the
+    /// mine, each as last reported at or before a time, nearest first (JSON; the sections
+    /// of machines whose design places their roadway in the mine).
+    Near {
+        /// The database.
+        #[arg(long)]
+        db: String,
+        /// The site.
+        #[arg(long)]
+        site: String,
+        /// The point in the mine frame, X,Y,Z (m).
+        #[arg(
+            long,
+            value_name = "X,Y,Z",
+            value_delimiter = ',',
+            required = true,
+            allow_negative_numbers = true
+        )]
+        point: Vec<f64>,
+        /// Distance, m (3D, to the section's floor centreline).
+        #[arg(long, value_name = "M")]
+        within: f64,
+        /// Time: s since 1970 or UTC, 2026-12-25T07:30:00Z (default: now).
+        #[arg(long)]
+        at: Option<String>,
+    },
     /// A roadway's unrolled map as it was at a date (or the change since an earlier one),
     /// drawn as a PNG from the surface its machines sent, on the design file's grid.
     Map {
@@ -274,6 +332,67 @@ fn main_(cli: Cli) -> Result<()> {
             let mut store = Store::open_to_read(&db)?;
             let s = store.section_at(&site, &roadway, chainage, at)?;
             print_quietly(&format!("{}\n", serde_json::to_string_pretty(&s)?));
+            Ok(())
+        }
+        Cmd::Cells {
+            db,
+            site,
+            roadway,
+            from,
+            to,
+            connect,
+            zenoh_user,
+            zenoh_password_file,
+            wait_s,
+        } => {
+            if !(0.1..=600.0).contains(&wait_s) {
+                anyhow::bail!("--wait-s {wait_s}: expected 0.1 to 600");
+            }
+            let opts = OfficeOptions {
+                db,
+                site,
+                roadways: vec![roadway.clone()],
+                connect,
+                listen: Vec::new(),
+                sweep: Duration::from_secs(60),
+                mqtt: None,
+                zenoh_users: None,
+                zenoh_credentials: match (zenoh_user, zenoh_password_file) {
+                    (Some(u), Some(f)) => {
+                        Some(cutmap_office::zenoh_guard::Credentials::read(&u, &f)?)
+                    }
+                    _ => None,
+                },
+            };
+            let asked = cutmap_office::cells::ask(
+                &opts,
+                &roadway,
+                (from, to),
+                Duration::from_secs_f64(wait_s),
+            )?;
+            print_quietly(&format!("{}\n", serde_json::to_string_pretty(&asked)?));
+            Ok(())
+        }
+        Cmd::Near {
+            db,
+            site,
+            point,
+            within,
+            at,
+        } => {
+            let &[x, y, z] = point.as_slice() else {
+                anyhow::bail!("--point {point:?}: expected X,Y,Z");
+            };
+            if !(within.is_finite() && within >= 0.0) {
+                anyhow::bail!("--within {within}: expected a distance >= 0 m");
+            }
+            if ![x, y, z].iter().all(|v| v.is_finite()) {
+                anyhow::bail!("--point {point:?}: expected finite coordinates in m");
+            }
+            let at = date("--at", at)?;
+            let mut store = Store::open_to_read(&db)?;
+            let near = store.sections_near(&site, [x, y, z], within, at)?;
+            print_quietly(&format!("{}\n", serde_json::to_string_pretty(&near)?));
             Ok(())
         }
         Cmd::Map {

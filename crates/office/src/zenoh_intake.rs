@@ -234,7 +234,7 @@ fn catch_up(
 /// `outbox::HISTORY_LIMIT`).
 const HISTORY_LIMIT: usize = 2_000;
 
-fn zenoh_config(o: &OfficeOptions) -> Result<zenoh::Config> {
+pub(crate) fn zenoh_config(o: &OfficeOptions) -> Result<zenoh::Config> {
     let mut c = zenoh::Config::default();
     let mut set = |k: &str, v: serde_json::Value| {
         c.insert_json5(k, &v.to_string())

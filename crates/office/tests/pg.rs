@@ -24,7 +24,7 @@ pub fn fresh() -> Roles {
     };
     let mut c = postgres::Client::connect(&roles.owner, postgres::NoTls).unwrap();
     c.batch_execute(
-        "DROP TABLE IF EXISTS messages, scans, sections, plans, lost, surface, cutmap_schema",
+        "DROP TABLE IF EXISTS messages, scans, sections, plans, lost, surface, cells, cutmap_schema",
     )
     .unwrap();
     roles
@@ -45,9 +45,9 @@ pub fn user(url: &str) -> String {
 pub fn grant(roles: &Roles) {
     let mut c = postgres::Client::connect(&roles.owner, postgres::NoTls).unwrap();
     c.batch_execute(&format!(
-        "GRANT SELECT, INSERT ON messages, scans, sections, plans, lost, surface TO {w};
+        "GRANT SELECT, INSERT ON messages, scans, sections, plans, lost, surface, cells TO {w};
          GRANT SELECT ON cutmap_schema TO {w};
-         GRANT SELECT ON messages, scans, sections, plans, lost, surface, cutmap_schema TO {r};",
+         GRANT SELECT ON messages, scans, sections, plans, lost, surface, cells, cutmap_schema TO {r};",
         w = user(&roles.writer),
         r = user(&roles.reader)
     ))

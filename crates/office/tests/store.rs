@@ -9,9 +9,9 @@ mod pg;
 
 use cutmap_core::engine::SectionReport;
 use cutmap_messages::{
-    Body, Envelope, Origin, ScanSummary, SectionsUpdate, SurfaceRows, UNSEEN_MM,
+    Body, CellsChunk, Envelope, Origin, ScanSummary, SectionsUpdate, SurfaceRows, UNSEEN_MM,
 };
-use cutmap_office::store::{Ingested, Store};
+use cutmap_office::store::{CellsStored, Ingested, Store};
 
 fn sections(o: &Origin, seq: u64, t: f64, from: f64, area: f64) -> Envelope {
     let s = |a: f64, b: f64| SectionReport {
@@ -46,7 +46,7 @@ fn ingested(new: u64, duplicate: u64, conflicts: u64) -> Ingested {
 /// The contract, on a store opened (and migrated) from `spec`.
 fn contract(spec: &str) {
     let mut st = Store::open(spec).unwrap();
-    assert_eq!(st.version().unwrap(), 3);
+    assert_eq!(st.version().unwrap(), 5);
     let o = Origin::new("s", "r1", "m1").unwrap();
     let scan = Envelope::new(o.clone(), 1, 10.0, Body::Scan(ScanSummary::default()));
     let a = sections(&o, 2, 11.0, 5.0, 12.5);
@@ -128,15 +128,171 @@ fn contract(spec: &str) {
     let late = map(99.0);
     assert_eq!((late[0].0, late[0].1, late[1].1), (0, 6, 7));
     assert_eq!(late[0].2[0], -90);
+    // Where a machine's design places its roadway in the mine, each section's centreline
+    // is kept as geometry (PostGIS on a server): the section at a chainage gives it back as
+    // sent, and the sections near a point of the mine are found by it.
+    let line = |a: f64| {
+        vec![
+            [1000.0 + a, 500.0, -200.0],
+            [1000.5 + a, 500.25, -200.0],
+            [1001.0 + a, 500.0, -200.0],
+        ]
+    };
+    let placed = |o: &Origin, seq: u64, t: f64, from: f64, area: f64, y: f64| {
+        let mut e = sections(o, seq, t, from, area);
+        if let Body::Sections(u) = &mut e.body {
+            u.centrelines_mine = vec![line(from), line(from + 1.0)];
+            for l in &mut u.centrelines_mine {
+                l.iter_mut().for_each(|p| p[1] += y);
+            }
+        }
+        e
+    };
+    let o3 = Origin::new("s", "r3", "m3").unwrap();
+    let batch = [
+        placed(&o, 8, 30.0, 20.0, 12.1, 0.0),
+        placed(&o, 9, 40.0, 20.0, 11.9, 0.0),
+        placed(&o3, 1, 30.0, 20.0, 12.0, 100.0),
+    ];
+    assert_eq!(st.ingest(&batch).unwrap(), ingested(3, 0, 0));
+    let here = st.section_at("s", "r1", 20.5, 99.0).unwrap().unwrap();
+    assert_eq!(
+        here.centre_wkt.as_deref(),
+        Some("LINESTRING Z (1020 500 -200,1020.5 500.25 -200,1021 500 -200)")
+    );
+    let sent = cutmap_office::store::wkt::parse_linestring_z(here.centre_wkt.as_ref().unwrap());
+    assert_eq!(sent.unwrap(), line(20.0));
+    assert_eq!(
+        st.section_at("s", "r1", 5.5, 99.0)
+            .unwrap()
+            .unwrap()
+            .centre_wkt,
+        None
+    );
+    // 3 m left of and 4 m above the middle vertex of section 20–21: 5 m from it, √26 m
+    // from section 21–22's middle vertex (1 m on, 3 m left, 4 m up; its first segment
+    // comes no nearer); roadway r3 runs 100 m away.
+    let p = [1020.5, 503.25, -196.0];
+    let mut near = |within: f64, t: f64| -> Vec<(String, f64, u64, f64)> {
+        st.sections_near("s", p, within, t)
+            .unwrap()
+            .into_iter()
+            .map(|n| {
+                let s = n.stored;
+                (
+                    s.origin.roadway,
+                    s.section.chainage_from_m,
+                    s.seq,
+                    n.distance_m,
+                )
+            })
+            .collect()
+    };
+    let d2 = 26f64.sqrt();
+    let got = near(5.5, 99.0);
+    assert_eq!(got.len(), 2, "{got:?}");
+    assert_eq!((got[0].0.as_str(), got[0].1, got[0].2), ("r1", 20.0, 9));
+    assert!((got[0].3 - 5.0).abs() < 1e-9, "{got:?}");
+    assert_eq!((got[1].1, got[1].2), (21.0, 9));
+    assert!((got[1].3 - d2).abs() < 1e-9, "{got:?}");
+    // As it was at t = 35 s: the earlier report; within 5.01 m: one section.
+    let got = near(5.01, 35.0);
+    assert_eq!(
+        got.iter().map(|g| (g.1, g.2)).collect::<Vec<_>>(),
+        vec![(20.0, 8)]
+    );
+    assert!(near(4.99, 99.0).is_empty());
+    assert!(near(5.5, 29.0).is_empty(), "before any centreline was sent");
+    let r3 = near(120.0, 99.0);
+    assert!(r3.iter().any(|g| g.0 == "r3"), "{r3:?}");
+    assert!(st
+        .sections_near("s", [f64::NAN, 0.0, 0.0], 1.0, 99.0)
+        .is_err());
+    // The 3D cells asked for: a point set per chunk and class, a chunk of a map state
+    // stored once however often it is asked; of every chunk, the newest answer's classes
+    // (a class it no longer has is empty, not the older answer's).
+    let chunk = |scan: u64, t: f64, first: u32, under: Vec<[f64; 3]>| CellsChunk {
+        v: 1,
+        origin: o.clone(),
+        map_scan: scan,
+        time_unix_s: t,
+        frame: "mine".into(),
+        cell_m: [0.1, 0.1, 0.1],
+        first_slice: first,
+        slices: 10,
+        from_m: first as f64 * 0.1,
+        to_m: first as f64 * 0.1 + 1.0,
+        under,
+        over: vec![],
+        within: vec![[1000.05, 500.05, -199.95], [1000.15, 500.05, -199.95]],
+        not_excavated: vec![],
+        design_xxh3: None,
+    };
+    let rock = vec![[1000.05, 501.95, -198.05]];
+    let first = [chunk(8, 50.0, 50, rock.clone()), chunk(8, 50.0, 60, vec![])];
+    assert_eq!(
+        st.store_cells(&first).unwrap(),
+        CellsStored {
+            new: 2,
+            duplicate: 0
+        }
+    );
+    assert_eq!(
+        st.store_cells(&first).unwrap(),
+        CellsStored {
+            new: 0,
+            duplicate: 2
+        }
+    );
+    assert_eq!(st.rows("cells", &o).unwrap(), 8, "four classes a chunk");
+    // Re-cut: scan 9's answer for chunk 50 has no under cell left.
+    let later = [chunk(9, 60.0, 50, vec![])];
+    assert_eq!(
+        st.store_cells(&later).unwrap(),
+        CellsStored {
+            new: 1,
+            duplicate: 0
+        }
+    );
+    let mut cells = |range: (f64, f64), t: f64| -> Vec<(u32, u64, String, usize)> {
+        st.cells_at("s", "r1", range, t)
+            .unwrap()
+            .into_iter()
+            .map(|c| (c.first_slice, c.map_scan, c.class, c.points.len()))
+            .collect()
+    };
+    let at55 = cells((5.0, 7.0), 55.0);
+    assert_eq!(at55.len(), 8);
+    assert!(at55.contains(&(50, 8, "under".into(), 1)));
+    assert!(at55.contains(&(60, 8, "within".into(), 2)));
+    let now = cells((5.0, 6.0), 99.0);
+    assert_eq!(
+        now,
+        vec![
+            (50, 9, "not_excavated".into(), 0),
+            (50, 9, "over".into(), 0),
+            (50, 9, "under".into(), 0),
+            (50, 9, "within".into(), 2)
+        ]
+    );
+    assert!(cells((5.0, 7.0), 49.0).is_empty());
+    assert!(cells((7.0, 8.0), 99.0).is_empty(), "no chunk there");
+    let pts = st.cells_at("s", "r1", (5.0, 6.0), 55.0).unwrap();
+    let under = pts.iter().find(|c| c.class == "under").unwrap();
+    assert_eq!(under.points, rock, "the points as sent");
+    assert_eq!(
+        (under.from_m, under.to_m, under.frame.as_str()),
+        (5.0, 6.0, "mine")
+    );
     // Reopened: the schema is not migrated again, and the rows are there.
     drop(st);
-    assert_eq!(Store::migrate(spec).unwrap(), 3);
+    assert_eq!(Store::migrate(spec).unwrap(), 5);
     let mut st = Store::open(spec).unwrap();
-    assert_eq!(st.machines().unwrap()[&o], (7, 7));
+    assert_eq!(st.machines().unwrap()[&o], (9, 9));
     assert_eq!(st.lost().unwrap(), lost);
 }
 
-/// A file of version 1 (before `lost` and `surface`) is taken to version 3 at open, its
+/// A file of version 1 (before `lost` and `surface`) is taken to version 5 at open, its
 /// rows kept.
 #[test]
 fn an_sqlite_file_of_version_1_is_migrated_keeping_its_rows() {
@@ -153,7 +309,7 @@ fn an_sqlite_file_of_version_1_is_migrated_keeping_its_rows() {
     db.pragma_update(None, "user_version", 1).unwrap();
     drop(db);
     let mut st = Store::open(p.to_str().unwrap()).unwrap();
-    assert_eq!(st.version().unwrap(), 3);
+    assert_eq!(st.version().unwrap(), 5);
     let o = Origin::new("s", "r1", "m1").unwrap();
     assert_eq!(st.machines().unwrap()[&o], (1, 1));
     assert_eq!(st.lost().unwrap(), vec![]);
@@ -197,7 +353,7 @@ fn processes_opening_a_new_file_at_once_migrate_it_once() {
             })
             .collect();
         for o in opens {
-            assert_eq!(o.join().unwrap().unwrap(), 3, "round {round}");
+            assert_eq!(o.join().unwrap().unwrap(), 5, "round {round}");
         }
     }
 }
@@ -227,7 +383,7 @@ fn the_contract_on_a_postgresql_server_with_least_privilege_roles() {
     assert!(format!("{e:#}").contains("permission denied"), "{e:#}");
 }
 
-/// A PostgreSQL database of version 1 (before `lost` and `surface`) is taken to version 3
+/// A PostgreSQL database of version 1 (before `lost` and `surface`) is taken to version 5
 /// by its owner's `migrate`, its rows kept; until the tables it added are granted
 /// (docs/scale.md) the office's role is refused on them by name, and then works.
 #[test]
@@ -251,7 +407,7 @@ fn a_postgresql_database_of_version_1_is_migrated_by_its_owner_keeping_its_rows(
     let e = Store::open(&roles.writer).err().unwrap();
     assert!(format!("{e:#}").contains("version 1"), "{e:#}");
     assert!(format!("{e:#}").contains("cutmap-office migrate"), "{e:#}");
-    assert_eq!(Store::migrate(&roles.owner).unwrap(), 3);
+    assert_eq!(Store::migrate(&roles.owner).unwrap(), 5);
     // Opened now, it still may not touch the new tables: named.
     let o = Origin::new("s", "r1", "m1").unwrap();
     let mut w = Store::open(&roles.writer).unwrap();
@@ -264,11 +420,39 @@ fn a_postgresql_database_of_version_1_is_migrated_by_its_owner_keeping_its_rows(
     drop(w);
     pg::grant(&roles);
     let mut w = Store::open(&roles.writer).unwrap();
-    assert_eq!(w.version().unwrap(), 3);
+    assert_eq!(w.version().unwrap(), 5);
     w.note_lost(&o, 2, 3).unwrap();
     assert_eq!(w.lost().unwrap(), vec![(o.clone(), 2, 3)]);
     assert_eq!(w.surface_at("s", "r1", 99.0).unwrap().len(), 0);
     // Migrating again changes nothing.
-    assert_eq!(Store::migrate(&roles.owner).unwrap(), 3);
+    assert_eq!(Store::migrate(&roles.owner).unwrap(), 5);
     assert_eq!(w.machines().unwrap()[&o], (1, 1));
+}
+
+/// A database without PostGIS: the owner's `migrate` is refused with what to do (a
+/// superuser's `CREATE EXTENSION postgis`), and nothing of the schema is left half made.
+#[test]
+#[ignore = "needs a PostgreSQL server: .ci/run starts one (.ci/postgres.sh) and runs this with --ignored"]
+fn a_database_without_postgis_is_not_migrated_and_says_what_to_do() {
+    let url = std::env::var("CUTMAP_TEST_PG_NOGIS").expect(
+        "CUTMAP_TEST_PG_NOGIS is not set: this test needs the PostgreSQL server of .ci/postgres.sh",
+    );
+    let e = Store::migrate(&url).err().unwrap();
+    let msg = format!("{e:#}");
+    assert!(
+        msg.contains("database cutmap_test_nogis has no PostGIS"),
+        "{msg}"
+    );
+    assert!(msg.contains("CREATE EXTENSION postgis"), "{msg}");
+    let mut c = postgres::Client::connect(&url, postgres::NoTls).unwrap();
+    let tables: i64 = c
+        .query_one(
+            "SELECT COUNT(*) FROM pg_tables WHERE schemaname = 'public'",
+            &[],
+        )
+        .unwrap()
+        .get(0);
+    assert_eq!(tables, 0, "a refused migration leaves no table behind");
+    let e = Store::open(&url).err().unwrap();
+    assert!(format!("{e:#}").contains("version 0"), "{e:#}");
 }

@@ -1,5 +1,6 @@
 //! The messages the office benches send: machines' next scans, shaped as `cutmap live`
-//! sends them (a summary and a section update of a 14 m window at 1 m sections each).
+//! sends them (a summary and a section update of a 14 m window at 1 m sections each, the
+//! sections' centrelines in the mine).
 
 use cutmap_core::engine::{Extreme, SectionReport};
 use cutmap_messages::{Body, Envelope, Origin, ScanSummary, SectionsUpdate};
@@ -63,6 +64,13 @@ pub fn batch(machines: &[Origin], seq: &mut u64) -> Vec<Envelope> {
                         cells_over: 250,
                         coverage: 0.93,
                         ..Default::default()
+                    })
+                    .collect(),
+                // A straight roadway placed in the mine: each section's two ends.
+                centrelines_mine: (0..14)
+                    .map(|i| {
+                        let a = 5000.0 + from + i as f64;
+                        vec![[a, 2000.0, -300.0], [a + 1.0, 2000.0, -300.0]]
                     })
                     .collect(),
                 ..Default::default()

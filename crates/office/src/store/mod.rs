@@ -10,6 +10,10 @@
 //!   (about 1 m) whose millimetres changed, δ per column as `i16` mm; the map at a date
 //!   is the newest row of every run at or before it ([`Store::surface_at`]).
 //! - `lost` holds the ranges of seqs a machine could no longer send when asked.
+//! - `cells` holds the 3D cells of the chainage ranges the office asked machines for
+//!   (`cutmap-office cells`): a row per chunk of about a metre and class, its cells' centres
+//!   as a point set (PostGIS `MultiPointZ` on a server), by the map state (`map_scan`) they
+//!   are of.
 //! - A batch is one transaction: a kill in the middle stores all of it or none.
 //!
 //! Two databases, one schema: SQLite (a file: the default for one machine or a laptop)
@@ -18,6 +22,7 @@
 
 mod postgres;
 mod sqlite;
+pub mod wkt;
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -68,6 +73,51 @@ pub struct StoredSection {
     pub time_unix_s: f64,
     /// The section, as the machine reported it.
     pub section: SectionReport,
+    /// Its floor centreline in the mine frame as WKT (`LINESTRING Z (x y z,…)`, m), where
+    /// the machine sent one (its design places the roadway in the mine).
+    pub centre_wkt: Option<String>,
+}
+
+/// A section near a point of the mine ([`Store::sections_near`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct NearSection {
+    /// The section, as last reported at or before the time asked.
+    #[serde(flatten)]
+    pub stored: StoredSection,
+    /// Its centreline's distance from the point, m (3D).
+    pub distance_m: f64,
+}
+
+/// A chunk's cells of one class as stored ([`Store::cells_at`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoredCells {
+    /// The machine that answered.
+    pub origin: Origin,
+    /// The map's scans when it answered (the map's state the cells are of).
+    pub map_scan: u64,
+    /// When it answered, s since 1970.
+    pub time_unix_s: f64,
+    /// The chunk's first slice.
+    pub first_slice: u32,
+    /// Its chainage range, m.
+    pub from_m: f64,
+    /// Its chainage range, m.
+    pub to_m: f64,
+    /// `under`, `over`, `within` or `not_excavated`.
+    pub class: String,
+    /// `mine` or `roadway`: the frame of the points.
+    pub frame: String,
+    /// The cells' centres, m.
+    pub points: Vec<[f64; 3]>,
+}
+
+/// What storing a query's chunks did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CellsStored {
+    /// Chunks stored.
+    pub new: u64,
+    /// Chunks of a map state stored before (asked again).
+    pub duplicate: u64,
 }
 
 /// A run of slices of the unrolled map as stored, with where it came from.
@@ -195,10 +245,11 @@ impl Store {
         each!(self, s => s.seqs(o))
     }
 
-    /// Rows of a kind's table (`scans`, `sections`, `plans`, `surface`) of one machine.
+    /// Rows of a kind's table (`scans`, `sections`, `plans`, `surface`, `cells`) of one
+    /// machine.
     pub fn rows(&mut self, table: &str, o: &Origin) -> Result<u64> {
-        if !["scans", "sections", "plans", "surface"].contains(&table) {
-            anyhow::bail!("no table {table:?}: expected scans, sections, plans or surface");
+        if !["scans", "sections", "plans", "surface", "cells"].contains(&table) {
+            anyhow::bail!("no table {table:?}: expected scans, sections, plans, surface or cells");
         }
         each!(self, s => s.rows(table, o))
     }
@@ -213,6 +264,43 @@ impl Store {
         at_unix_s: f64,
     ) -> Result<Option<StoredSection>> {
         each!(self, s => s.section_at(site, roadway, chainage_m, at_unix_s))
+    }
+
+    /// The sections of `site` whose centreline passes within `within_m` of the mine-frame
+    /// point `p`, each as last reported at or before `at_unix_s`, nearest first: on
+    /// PostgreSQL a PostGIS query on the sections' GiST index, on an SQLite file a scan of
+    /// the site's sections (a laptop's store).
+    pub fn sections_near(
+        &mut self,
+        site: &str,
+        p: [f64; 3],
+        within_m: f64,
+        at_unix_s: f64,
+    ) -> Result<Vec<NearSection>> {
+        if !(within_m.is_finite() && within_m >= 0.0) || p.iter().any(|v| !v.is_finite()) {
+            anyhow::bail!("a point of finite coordinates and a finite distance ≥ 0 m: found {p:?} within {within_m} m");
+        }
+        each!(self, s => s.sections_near(site, p, within_m, at_unix_s))
+    }
+
+    /// Stores the cells a machine answered, chunk by chunk in one transaction: a row per
+    /// (chunk, class), as PostGIS points on PostgreSQL; a chunk of a map state stored
+    /// before (the same machine, `map_scan` and first slice) is not stored again.
+    pub fn store_cells(&mut self, chunks: &[cutmap_messages::CellsChunk]) -> Result<CellsStored> {
+        each!(self, s => s.store_cells(chunks))
+    }
+
+    /// The cells of `roadway` in the chunks that overlap `[from_m, to_m)`, as last asked
+    /// for at or before `at_unix_s`: of every chunk, every class of its newest answer, by
+    /// first slice and class.
+    pub fn cells_at(
+        &mut self,
+        site: &str,
+        roadway: &str,
+        (from_m, to_m): (f64, f64),
+        at_unix_s: f64,
+    ) -> Result<Vec<StoredCells>> {
+        each!(self, s => s.cells_at(site, roadway, (from_m, to_m), at_unix_s))
     }
 
     /// The unrolled map of `roadway` as it was at `at_unix_s`: of every run of slices, the

@@ -17,8 +17,11 @@ use postgres::{Client, NoTls};
 
 use cutmap_messages::{Body, Envelope, Origin};
 
+use cutmap_messages::CellsChunk;
+
 use super::{
-    fnv1a, mm_bytes, mm_of, unix_now, Ingested, StoredSection, StoredSurface, MAX_SECTION_M,
+    fnv1a, mm_bytes, mm_of, unix_now, wkt, CellsStored, Ingested, NearSection, StoredCells,
+    StoredSection, StoredSurface, MAX_SECTION_M,
 };
 
 /// The schema, version by version (the SQLite store's, in PostgreSQL's types).
@@ -60,7 +63,26 @@ pub const MIGRATIONS: &[&str] = &[
         delta_mm BYTEA NOT NULL, design_xxh3 TEXT,
         PRIMARY KEY (site, roadway, machine, seq));
      CREATE INDEX surface_at ON surface (site, roadway, first_slice, time_unix_s, seq);",
+    // 4: a section's floor centreline in the mine frame, a PostGIS line (needs PostGIS in
+    // the database: `migrate` checks first), on an n-D GiST index (3D distance queries).
+    "ALTER TABLE sections ADD COLUMN centre geometry(LineStringZ);
+     CREATE INDEX sections_centre ON sections USING GIST (centre gist_geometry_ops_nd);",
+    // 5: the 3D cells asked for, a row per chunk of slices and class, the centres as a
+    // PostGIS point set.
+    "CREATE TABLE cells (
+        site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL,
+        map_scan BIGINT NOT NULL, first_slice INTEGER NOT NULL, class TEXT NOT NULL,
+        time_unix_s DOUBLE PRECISION NOT NULL, slices INTEGER NOT NULL,
+        from_m DOUBLE PRECISION NOT NULL, to_m DOUBLE PRECISION NOT NULL, frame TEXT NOT NULL,
+        cell_m TEXT NOT NULL, n INTEGER NOT NULL, points geometry(MultiPointZ) NOT NULL,
+        design_xxh3 TEXT,
+        PRIMARY KEY (site, roadway, machine, map_scan, first_slice, class));
+     CREATE INDEX cells_at ON cells (site, roadway, first_slice, time_unix_s);
+     CREATE INDEX cells_points ON cells USING GIST (points gist_geometry_ops_nd);",
 ];
+
+/// The first migration that needs PostGIS.
+const POSTGIS_FROM: usize = 3;
 
 /// The machine of a row whose first three columns are site, roadway, machine.
 fn origin(r: &postgres::Row) -> Origin {
@@ -96,6 +118,36 @@ fn version(db: &mut Client) -> Result<u32> {
         .query_one("SELECT version FROM cutmap_schema", &[])?
         .get(0);
     Ok(v as u32)
+}
+
+/// Makes sure the database has PostGIS: there already (a superuser's `CREATE EXTENSION
+/// postgis`, the usual way: the extension is not a trusted one), or created now where the
+/// migrating role may; else an error that says who must do what.
+fn postgis(tx: &mut postgres::Transaction) -> Result<()> {
+    let there = tx
+        .query_opt("SELECT 1 FROM pg_extension WHERE extname = 'postgis'", &[])?
+        .is_some();
+    if there {
+        return Ok(());
+    }
+    let mut sp = tx.transaction()?;
+    match sp.batch_execute("CREATE EXTENSION postgis") {
+        Ok(()) => {
+            sp.commit()?;
+            tracing::info!(target: "cutmap::office", "PostGIS created in the database");
+            Ok(())
+        }
+        Err(e) => {
+            let why = e
+                .as_db_error()
+                .map_or_else(|| e.to_string(), |d| d.message().to_string());
+            drop(sp);
+            let db: String = tx.query_one("SELECT current_database()", &[])?.get(0);
+            bail!(
+                "the schema's version 4 keeps sections as PostGIS geometry, and database {db} has no PostGIS ({why}): as a superuser run `CREATE EXTENSION postgis;` in {db} (Debian: install postgresql-<version>-postgis-3 first), then `cutmap-office migrate` again"
+            )
+        }
+    }
 }
 
 impl Postgres {
@@ -139,6 +191,9 @@ impl Postgres {
                 MIGRATIONS.len()
             );
         }
+        if (v as usize) <= POSTGIS_FROM {
+            postgis(&mut tx)?;
+        }
         for (i, sql) in MIGRATIONS.iter().enumerate().skip(v as usize) {
             tx.batch_execute(sql)
                 .with_context(|| format!("migration to version {}", i + 1))?;
@@ -169,8 +224,9 @@ impl Postgres {
         )?;
         let scan =
             tx.prepare("INSERT INTO scans VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)")?;
-        let section =
-            tx.prepare("INSERT INTO sections VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9)")?;
+        let section = tx.prepare(
+            "INSERT INTO sections VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, ST_GeomFromText($10::text))",
+        )?;
         let plan = tx.prepare("INSERT INTO plans VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9)")?;
         let surface = tx.prepare(
             "INSERT INTO surface VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13)",
@@ -235,6 +291,7 @@ impl Postgres {
                                 &r.chainage_from_m,
                                 &r.chainage_to_m,
                                 &serde_json::to_string(r)?,
+                                &u.centrelines_mine.get(i).map(|l| wkt::linestring_z(l)),
                             ],
                         )?;
                     }
@@ -366,7 +423,7 @@ impl Postgres {
         at_unix_s: f64,
     ) -> Result<Option<StoredSection>> {
         let row = self.db.query_opt(
-            "SELECT machine, seq, time_unix_s, report FROM sections
+            "SELECT machine, seq, time_unix_s, report, ST_AsText(centre) FROM sections
              WHERE site = $1 AND roadway = $2 AND from_m > $3::float8 - $5::float8
                AND from_m <= $3::float8 AND to_m > $3::float8 AND time_unix_s <= $4::float8
              ORDER BY time_unix_s DESC, seq DESC LIMIT 1",
@@ -383,7 +440,145 @@ impl Postgres {
             seq: r.get::<_, i64>(1) as u64,
             time_unix_s: r.get(2),
             section: serde_json::from_str(&report).context("a stored section")?,
+            centre_wkt: r.get(4),
         }))
+    }
+
+    /// Stores a query's chunks (a row per chunk and class, the centres a PostGIS point
+    /// set), a chunk stored before once.
+    pub fn store_cells(&mut self, chunks: &[CellsChunk]) -> Result<CellsStored> {
+        let mut tx = self.db.transaction()?;
+        let ins = tx.prepare(
+            "INSERT INTO cells VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13,
+                 ST_GeomFromText($14::text), $15)
+             ON CONFLICT DO NOTHING",
+        )?;
+        let mut n = CellsStored::default();
+        for c in chunks {
+            let o = &c.origin;
+            let mut fresh = 0;
+            for (class, pts) in c.classes() {
+                fresh += tx.execute(
+                    &ins,
+                    &[
+                        &o.site,
+                        &o.roadway,
+                        &o.machine,
+                        &(c.map_scan as i64),
+                        &(c.first_slice as i32),
+                        &class,
+                        &c.time_unix_s,
+                        &(c.slices as i32),
+                        &c.from_m,
+                        &c.to_m,
+                        &c.frame,
+                        &serde_json::to_string(&c.cell_m)?,
+                        &(pts.len() as i32),
+                        &wkt::multipoint_z(pts),
+                        &c.design_xxh3,
+                    ],
+                )?;
+            }
+            if fresh > 0 {
+                n.new += 1;
+            } else {
+                n.duplicate += 1;
+            }
+        }
+        tx.commit()?;
+        Ok(n)
+    }
+
+    /// Of every chunk overlapping the range, every class of its newest answer at or
+    /// before `at_unix_s`.
+    pub fn cells_at(
+        &mut self,
+        site: &str,
+        roadway: &str,
+        (from_m, to_m): (f64, f64),
+        at_unix_s: f64,
+    ) -> Result<Vec<StoredCells>> {
+        let rows = self.db.query(
+            "SELECT machine, map_scan, time_unix_s, first_slice, from_m, to_m, class, frame,
+                    ST_AsText(points)
+             FROM cells c
+             WHERE site = $1 AND roadway = $2 AND from_m < $4::float8 AND to_m > $3::float8
+               AND time_unix_s <= $5::float8
+               AND NOT EXISTS (
+                 SELECT 1 FROM cells d
+                 WHERE d.site = c.site AND d.roadway = c.roadway AND d.first_slice = c.first_slice
+                   AND d.time_unix_s <= $5::float8
+                   AND (d.time_unix_s > c.time_unix_s
+                        OR (d.time_unix_s = c.time_unix_s AND d.map_scan > c.map_scan)))
+             ORDER BY first_slice, class",
+            &[&site, &roadway, &from_m, &to_m, &at_unix_s],
+        )?;
+        rows.iter()
+            .map(|r| {
+                let (machine, first, class): (String, i32, String) = (r.get(0), r.get(3), r.get(6));
+                let text: String = r.get(8);
+                let points = wkt::parse_multipoint_z(&text).with_context(|| {
+                    format!("{site}/{roadway}/{machine} cells of slice {first}, {class}: not a MULTIPOINT Z: {text:.80}")
+                })?;
+                Ok(StoredCells {
+                    origin: Origin {
+                        site: site.into(),
+                        roadway: roadway.into(),
+                        machine,
+                    },
+                    map_scan: r.get::<_, i64>(1) as u64,
+                    time_unix_s: r.get(2),
+                    first_slice: first as u32,
+                    from_m: r.get(4),
+                    to_m: r.get(5),
+                    class,
+                    frame: r.get(7),
+                    points,
+                })
+            })
+            .collect()
+    }
+
+    /// The sections whose centreline passes within `within_m` of `p`, each as last
+    /// reported at or before `at_unix_s`, nearest first: PostGIS's `ST_3DDWithin` on the
+    /// n-D GiST index `sections_centre`.
+    pub fn sections_near(
+        &mut self,
+        site: &str,
+        p: [f64; 3],
+        within_m: f64,
+        at_unix_s: f64,
+    ) -> Result<Vec<NearSection>> {
+        let rows = self.db.query(
+            "SELECT * FROM (
+               SELECT DISTINCT ON (roadway, from_m) roadway, machine, seq, time_unix_s, report,
+                      ST_AsText(centre), ST_3DDistance(centre, ST_MakePoint($2, $3, $4)) AS d
+               FROM sections
+               WHERE site = $1 AND time_unix_s <= $6::float8
+                 AND ST_3DDWithin(centre, ST_MakePoint($2, $3, $4), $5::float8)
+               ORDER BY roadway, from_m, time_unix_s DESC, seq DESC) near
+             ORDER BY d, roadway",
+            &[&site, &p[0], &p[1], &p[2], &within_m, &at_unix_s],
+        )?;
+        rows.iter()
+            .map(|r| {
+                let report: String = r.get(4);
+                Ok(NearSection {
+                    stored: StoredSection {
+                        origin: Origin {
+                            site: site.into(),
+                            roadway: r.get(0),
+                            machine: r.get(1),
+                        },
+                        seq: r.get::<_, i64>(2) as u64,
+                        time_unix_s: r.get(3),
+                        section: serde_json::from_str(&report).context("a stored section")?,
+                        centre_wkt: r.get(5),
+                    },
+                    distance_m: r.get(6),
+                })
+            })
+            .collect()
     }
 
     /// The unrolled map of `roadway` at `at_unix_s`: the newest row of every run.

@@ -10,8 +10,11 @@ use rusqlite::{params, Connection, OptionalExtension};
 
 use cutmap_messages::{Body, Envelope, Origin};
 
+use cutmap_messages::CellsChunk;
+
 use super::{
-    fnv1a, mm_bytes, mm_of, unix_now, Ingested, StoredSection, StoredSurface, MAX_SECTION_M,
+    fnv1a, mm_bytes, mm_of, unix_now, wkt, CellsStored, Ingested, NearSection, StoredCells,
+    StoredSection, StoredSurface, MAX_SECTION_M,
 };
 
 /// The schema, version by version: `MIGRATIONS[i]` takes version `i` to `i + 1`.
@@ -51,6 +54,17 @@ pub const MIGRATIONS: &[&str] = &[
         u_bin_m REAL NOT NULL, delta_mm BLOB NOT NULL, design_xxh3 TEXT,
         PRIMARY KEY (site, roadway, machine, seq)) WITHOUT ROWID;
      CREATE INDEX surface_at ON surface (site, roadway, first_slice, time_unix_s, seq);",
+    // 4: a section's floor centreline in the mine frame, as WKT (PostgreSQL: PostGIS).
+    "ALTER TABLE sections ADD COLUMN centre_wkt TEXT;",
+    // 5: the 3D cells asked for, a row per chunk of slices and class (centres as WKT).
+    "CREATE TABLE cells (
+        site TEXT NOT NULL, roadway TEXT NOT NULL, machine TEXT NOT NULL,
+        map_scan INTEGER NOT NULL, first_slice INTEGER NOT NULL, class TEXT NOT NULL,
+        time_unix_s REAL NOT NULL, slices INTEGER NOT NULL, from_m REAL NOT NULL,
+        to_m REAL NOT NULL, frame TEXT NOT NULL, cell_m TEXT NOT NULL, n INTEGER NOT NULL,
+        points_wkt TEXT NOT NULL, design_xxh3 TEXT,
+        PRIMARY KEY (site, roadway, machine, map_scan, first_slice, class)) WITHOUT ROWID;
+     CREATE INDEX cells_at ON cells (site, roadway, first_slice, time_unix_s);",
 ];
 
 /// The machine of a row whose first three columns are site, roadway, machine.
@@ -189,7 +203,7 @@ impl Sqlite {
                 "INSERT INTO scans VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)",
             )?;
             let mut section = tx.prepare_cached(
-                "INSERT INTO sections VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+                "INSERT INTO sections VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
             )?;
             let mut plan =
                 tx.prepare_cached("INSERT INTO plans VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)")?;
@@ -245,7 +259,8 @@ impl Sqlite {
                                 e.time_unix_s,
                                 r.chainage_from_m,
                                 r.chainage_to_m,
-                                serde_json::to_string(r)?
+                                serde_json::to_string(r)?,
+                                u.centrelines_mine.get(i).map(|l| wkt::linestring_z(l))
                             ])?;
                         }
                     }
@@ -369,7 +384,7 @@ impl Sqlite {
         let row = self
             .db
             .query_row(
-                "SELECT machine, seq, time_unix_s, report FROM sections
+                "SELECT machine, seq, time_unix_s, report, centre_wkt FROM sections
                  WHERE site = ?1 AND roadway = ?2 AND from_m > ?3 - ?5 AND from_m <= ?3 AND to_m > ?3
                    AND time_unix_s <= ?4
                  ORDER BY time_unix_s DESC, seq DESC LIMIT 1",
@@ -380,11 +395,12 @@ impl Sqlite {
                         r.get::<_, i64>(1)?,
                         r.get::<_, f64>(2)?,
                         r.get::<_, String>(3)?,
+                        r.get::<_, Option<String>>(4)?,
                     ))
                 },
             )
             .optional()?;
-        let Some((machine, seq, t, report)) = row else {
+        let Some((machine, seq, t, report, centre_wkt)) = row else {
             return Ok(None);
         };
         Ok(Some(StoredSection {
@@ -396,7 +412,167 @@ impl Sqlite {
             seq: seq as u64,
             time_unix_s: t,
             section: serde_json::from_str(&report).context("a stored section")?,
+            centre_wkt,
         }))
+    }
+
+    /// Stores a query's chunks (a row per chunk and class), a chunk stored before once.
+    pub fn store_cells(&mut self, chunks: &[CellsChunk]) -> Result<CellsStored> {
+        let tx = self.db.transaction()?;
+        let mut n = CellsStored::default();
+        {
+            let mut ins = tx.prepare_cached(
+                "INSERT OR IGNORE INTO cells VALUES
+                 (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
+            )?;
+            for c in chunks {
+                let o = &c.origin;
+                let mut fresh = 0;
+                for (class, pts) in c.classes() {
+                    fresh += ins.execute(params![
+                        o.site,
+                        o.roadway,
+                        o.machine,
+                        c.map_scan as i64,
+                        c.first_slice as i64,
+                        class,
+                        c.time_unix_s,
+                        c.slices as i64,
+                        c.from_m,
+                        c.to_m,
+                        c.frame,
+                        serde_json::to_string(&c.cell_m)?,
+                        pts.len() as i64,
+                        wkt::multipoint_z(pts),
+                        c.design_xxh3
+                    ])?;
+                }
+                if fresh > 0 {
+                    n.new += 1;
+                } else {
+                    n.duplicate += 1;
+                }
+            }
+        }
+        tx.commit()?;
+        Ok(n)
+    }
+
+    /// Of every chunk overlapping the range, every class of its newest answer at or
+    /// before `at_unix_s`.
+    pub fn cells_at(
+        &self,
+        site: &str,
+        roadway: &str,
+        (from_m, to_m): (f64, f64),
+        at_unix_s: f64,
+    ) -> Result<Vec<StoredCells>> {
+        let mut q = self.db.prepare(
+            "SELECT machine, map_scan, time_unix_s, first_slice, from_m, to_m, class, frame,
+                    points_wkt
+             FROM cells c
+             WHERE site = ?1 AND roadway = ?2 AND from_m < ?4 AND to_m > ?3 AND time_unix_s <= ?5
+               AND NOT EXISTS (
+                 SELECT 1 FROM cells d
+                 WHERE d.site = c.site AND d.roadway = c.roadway AND d.first_slice = c.first_slice
+                   AND d.time_unix_s <= ?5
+                   AND (d.time_unix_s > c.time_unix_s
+                        OR (d.time_unix_s = c.time_unix_s AND d.map_scan > c.map_scan)))
+             ORDER BY first_slice, class",
+        )?;
+        let rows = q.query_map(params![site, roadway, from_m, to_m, at_unix_s], |r| {
+            Ok((
+                r.get::<_, String>(0)?,
+                r.get::<_, i64>(1)?,
+                r.get::<_, f64>(2)?,
+                r.get::<_, i64>(3)?,
+                r.get::<_, f64>(4)?,
+                r.get::<_, f64>(5)?,
+                r.get::<_, String>(6)?,
+                r.get::<_, String>(7)?,
+                r.get::<_, String>(8)?,
+            ))
+        })?;
+        let mut out = Vec::new();
+        for r in rows {
+            let (machine, map_scan, t, first, from, to, class, frame, text) = r?;
+            let points = wkt::parse_multipoint_z(&text).with_context(|| {
+                format!("{site}/{roadway}/{machine} cells of slice {first}, {class}: not a MULTIPOINT Z: {text:.80}")
+            })?;
+            out.push(StoredCells {
+                origin: Origin {
+                    site: site.into(),
+                    roadway: roadway.into(),
+                    machine,
+                },
+                map_scan: map_scan as u64,
+                time_unix_s: t,
+                first_slice: first as u32,
+                from_m: from,
+                to_m: to,
+                class,
+                frame,
+                points,
+            });
+        }
+        Ok(out)
+    }
+
+    /// The sections whose centreline passes within `within_m` of `p`, each as last
+    /// reported at or before `at_unix_s`, nearest first. A scan of the site's sections
+    /// with a centreline (SQLite has no spatial index; PostgreSQL's PostGIS does this on
+    /// one).
+    pub fn sections_near(
+        &self,
+        site: &str,
+        p: [f64; 3],
+        within_m: f64,
+        at_unix_s: f64,
+    ) -> Result<Vec<NearSection>> {
+        let mut q = self.db.prepare(
+            "SELECT roadway, machine, seq, time_unix_s, report, centre_wkt, from_m FROM sections
+             WHERE site = ?1 AND time_unix_s <= ?2 AND centre_wkt IS NOT NULL
+             ORDER BY roadway, from_m, time_unix_s DESC, seq DESC",
+        )?;
+        let mut rows = q.query(params![site, at_unix_s])?;
+        let mut out = Vec::new();
+        let mut last: Option<(String, f64)> = None;
+        while let Some(r) = rows.next()? {
+            let roadway: String = r.get(0)?;
+            let from_m: f64 = r.get(6)?;
+            // The newest row of each section comes first (the order above).
+            if last.as_ref() == Some(&(roadway.clone(), from_m)) {
+                continue;
+            }
+            last = Some((roadway.clone(), from_m));
+            let wkt_text: String = r.get(5)?;
+            let seq: i64 = r.get(2)?;
+            let machine: String = r.get(1)?;
+            let line = wkt::parse_linestring_z(&wkt_text).with_context(|| {
+                format!("{site}/{roadway}/{machine} seq {seq}: a stored centreline that is not a LINESTRING Z: {wkt_text:.80}")
+            })?;
+            let distance_m = wkt::distance_3d(p, &line);
+            if distance_m > within_m {
+                continue;
+            }
+            let report: String = r.get(4)?;
+            out.push(NearSection {
+                stored: StoredSection {
+                    origin: Origin {
+                        site: site.into(),
+                        roadway,
+                        machine,
+                    },
+                    seq: seq as u64,
+                    time_unix_s: r.get(3)?,
+                    section: serde_json::from_str(&report).context("a stored section")?,
+                    centre_wkt: Some(wkt_text),
+                },
+                distance_m,
+            });
+        }
+        out.sort_by(|a, b| a.distance_m.total_cmp(&b.distance_m));
+        Ok(out)
     }
 
     /// The unrolled map of `roadway` at `at_unix_s`: the newest row of every run.

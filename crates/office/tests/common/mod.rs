@@ -120,6 +120,24 @@ pub fn machines(dir: &Path) -> Vec<Machine> {
         .collect()
 }
 
+/// Where machine i's roadway lies in the mine (its twin design's `[placement]`): the
+/// opening point and the azimuth of its axis, degrees. The roadways are some 100 m apart.
+pub fn placement(i: usize) -> ([f64; 3], f64) {
+    let i = i as f64;
+    (
+        [5000.0 + 100.0 * i, 2000.0 + 50.0 * i, -300.0 - i],
+        30.0 + 20.0 * i,
+    )
+}
+
+/// The mine-frame point of chainage `c` on machine i's floor centreline: the twin's
+/// roadway is straight and level, so its opening point plus `c` along the azimuth.
+pub fn mine_point(i: usize, c: f64) -> [f64; 3] {
+    let (o, az) = placement(i);
+    let a = az.to_radians();
+    [o[0] + c * a.cos(), o[1] + c * a.sin(), o[2]]
+}
+
 /// Starts the machines' twin runs of `SCANS` scans 1.5 s apart; `more(i)` is appended to
 /// machine i's live.toml (after its `[publish]` table).
 pub fn start_machines(
@@ -168,6 +186,11 @@ pub fn start_machines_paced(
                     format!("{:.1}", 5.0 + 0.4 * i as f64),
                     "--twin-period".into(),
                     pace.1.to_string(),
+                    "--twin-placement".into(),
+                    {
+                        let (o, az) = placement(i);
+                        format!("{},{},{},{az}", o[0], o[1], o[2])
+                    },
                     "--state".into(),
                     m.state.display().to_string(),
                     "--config".into(),
@@ -294,6 +317,24 @@ pub fn assert_every_outbox_stored_once(store: &mut Store, machines: &[Machine]) 
                 .unwrap()
                 .unwrap_or_else(|| panic!("{}: no section at {mid}", m.origin));
             assert_eq!(got.origin, m.origin);
+            // Its centreline in the mine: the straight roadway's two ends, where the
+            // placement puts them (to the mm the machine rounds to).
+            let i = machines.iter().position(|x| x.origin == m.origin).unwrap();
+            let line = got
+                .centre_wkt
+                .as_deref()
+                .and_then(cutmap_office::store::wkt::parse_linestring_z)
+                .unwrap_or_else(|| panic!("{} at {mid}: {:?}", m.origin, got.centre_wkt));
+            let ends = [got.section.chainage_from_m, got.section.chainage_to_m];
+            assert_eq!(line.len(), 2, "{} at {mid}: {line:?}", m.origin);
+            for (p, c) in line.iter().zip(ends) {
+                let want = mine_point(i, c);
+                assert!(
+                    (0..3).all(|k| (p[k] - want[k]).abs() <= 0.0005 + 1e-9),
+                    "{} at chainage {c}: {p:?}, expected {want:?}",
+                    m.origin
+                );
+            }
             assert_eq!(
                 &serde_json::to_value(&got.section).unwrap(),
                 want,
