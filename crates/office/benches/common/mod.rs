@@ -66,13 +66,19 @@ pub fn batch(machines: &[Origin], seq: &mut u64) -> Vec<Envelope> {
                         ..Default::default()
                     })
                     .collect(),
-                // A straight roadway placed in the mine: each section's two ends.
-                centrelines_mine: (0..14)
-                    .map(|i| {
-                        let a = 5000.0 + from + i as f64;
-                        vec![[a, 2000.0, -300.0], [a + 1.0, 2000.0, -300.0]]
-                    })
-                    .collect(),
+                // A straight roadway placed in the mine: each section's two ends (none with
+                // CUTMAP_BENCH_NO_CENTRELINES set: a design not placed, for an A/B of
+                // what the geometry costs).
+                centrelines_mine: if std::env::var_os("CUTMAP_BENCH_NO_CENTRELINES").is_some() {
+                    Vec::new()
+                } else {
+                    (0..14)
+                        .map(|i| {
+                            let a = 5000.0 + from + i as f64;
+                            vec![[a, 2000.0, -300.0], [a + 1.0, 2000.0, -300.0]]
+                        })
+                        .collect()
+                },
                 ..Default::default()
             }),
         ));
