@@ -188,10 +188,18 @@ fn real_main() -> Result<()> {
         }
         let placement = match a.twin_placement.as_deref() {
             None => None,
-            Some(&[x, y, z, az]) if [x, y, z, az].iter().all(|v| v.is_finite()) => {
+            Some(&[x, y, z, az])
+                if [x, y, z]
+                    .iter()
+                    .all(|v| v.abs() <= cutmap_messages::MAX_COORD_M)
+                    && az.abs() <= 360.0 =>
+            {
                 Some(([x, y, z], az))
             }
-            Some(v) => bail!("--twin-placement {v:?}: expected four finite numbers X,Y,Z,AZIMUTH"),
+            Some(v) => bail!(
+                "--twin-placement {v:?}: expected X,Y,Z within ±{:e} m and an AZIMUTH within ±360°",
+                cutmap_messages::MAX_COORD_M
+            ),
         };
         Source::Twin {
             lidar,

@@ -712,7 +712,7 @@ impl LiveMap {
             );
             tracing::info!(
                 target: "cutmap::publish",
-                "cells of {:.1}..{:.1} m asked: {} chunks, {} cells in {:.1} ms",
+                "cells of {:?}..{:?} m asked: {} chunks, {} cells in {:.1} ms",
                 r.from_m,
                 r.to_m,
                 chunks.len(),

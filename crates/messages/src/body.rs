@@ -92,13 +92,22 @@ pub struct SectionsUpdate {
     pub centrelines_mine: Vec<Vec<[f64; 3]>>,
 }
 
+/// Mine-frame coordinates a message may state, m (any mine grid, national ones
+/// included: written in full, they read back the same from either store).
+pub const MAX_COORD_M: f64 = 1.0e9;
+
+/// A coordinate a message may state (finite, within ±[`MAX_COORD_M`]).
+pub(crate) fn in_the_mine(v: f64) -> bool {
+    v.is_finite() && v.abs() <= MAX_COORD_M
+}
+
 /// Most points of one section's centreline (a 100 m section on the tightest curve needs
 /// some 1,000).
 pub const MAX_CENTRELINE_POINTS: usize = 10_001;
 
 impl SectionsUpdate {
     /// Checks that the centrelines, where there are any, are one per section, each of two
-    /// or more finite points, at most [`MAX_CENTRELINE_POINTS`].
+    /// to [`MAX_CENTRELINE_POINTS`] points within ±[`MAX_COORD_M`].
     pub fn check_centrelines(&self) -> Result<(), String> {
         if self.centrelines_mine.is_empty() {
             return Ok(());
@@ -117,9 +126,9 @@ impl SectionsUpdate {
                     line.len()
                 ));
             }
-            if let Some(p) = line.iter().find(|p| p.iter().any(|v| !v.is_finite())) {
+            if let Some(p) = line.iter().find(|p| p.iter().any(|v| !in_the_mine(*v))) {
                 return Err(format!(
-                    "centrelines_mine[{i}]: point {p:?}: expected finite coordinates"
+                    "centrelines_mine[{i}]: point {p:?}: expected coordinates within ±{MAX_COORD_M:e} m"
                 ));
             }
         }

@@ -11,6 +11,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::body::{in_the_mine, MAX_COORD_M};
+use crate::envelope::MAX_SEQ;
 use crate::origin::{Origin, VERSION};
 
 /// A query asks for at most this much chainage (a longer one is refused, naming it).
@@ -19,6 +21,16 @@ pub const MAX_CELLS_RANGE_M: f64 = 100.0;
 /// A chunk holds at most this many cells (a metre at 2 cm cells of a 30 m outline, three
 /// layers deep, is some 225,000).
 pub const MAX_CHUNK_CELLS: usize = 1 << 20;
+
+/// A chunk is at most this many slices (about a metre at the finest cells).
+pub const MAX_CHUNK_SLICES: u32 = 1_000;
+
+/// Cell edges a chunk may state, m.
+const MIN_CELL_M: f64 = 0.001;
+const MAX_CELL_M: f64 = 10.0;
+
+/// Times a chunk may state, s since 1970 (±3,000 years).
+const MAX_TIME_S: f64 = 1.0e11;
 
 /// The frames a chunk's points may be in.
 pub const CELL_FRAMES: [&str; 2] = ["mine", "roadway"];
@@ -115,24 +127,52 @@ impl CellsChunk {
         if !CELL_FRAMES.contains(&c.frame.as_str()) {
             return bad(format!("frame {:?}: expected mine or roadway", c.frame));
         }
-        if !(c.cell_m.iter().all(|e| e.is_finite() && *e > 0.0)
-            && c.from_m.is_finite()
-            && c.to_m.is_finite()
-            && c.from_m < c.to_m
-            && c.time_unix_s.is_finite()
-            && c.slices > 0)
+        if c.map_scan > MAX_SEQ {
+            return bad(format!(
+                "map_scan {}: expected at most {MAX_SEQ}",
+                c.map_scan
+            ));
+        }
+        if !(c.time_unix_s.is_finite() && c.time_unix_s.abs() <= MAX_TIME_S) {
+            return bad(format!(
+                "time_unix_s {:?}: expected a time in s since 1970",
+                c.time_unix_s
+            ));
+        }
+        if !c
+            .cell_m
+            .iter()
+            .all(|e| (MIN_CELL_M..=MAX_CELL_M).contains(e))
         {
             return bad(format!(
-                "cell_m {:?}, chainage {}..{}, {} slices: expected cell edges > 0, a chainage range, slices ≥ 1",
-                c.cell_m, c.from_m, c.to_m, c.slices
+                "cell_m {:?}: expected cell edges of {MIN_CELL_M} to {MAX_CELL_M} m",
+                c.cell_m
+            ));
+        }
+        // The chunk's chainage is its slices': first_slice × the slice length, on.
+        let (from, to) = (
+            c.first_slice as f64 * c.cell_m[0],
+            (c.first_slice as f64 + c.slices as f64) * c.cell_m[0],
+        );
+        let same = |a: f64, b: f64| (a - b).abs() <= 1e-6 * (1.0 + b.abs());
+        if c.slices == 0
+            || c.slices > MAX_CHUNK_SLICES
+            || !same(c.from_m, from)
+            || !same(c.to_m, to)
+        {
+            return bad(format!(
+                "slices {}..+{} of {} m, chainage {:?}..{:?}: expected 1 to {MAX_CHUNK_SLICES} slices whose chainage is {from:?}..{to:?}",
+                c.first_slice, c.slices, c.cell_m[0], c.from_m, c.to_m
             ));
         }
         if c.cells() > MAX_CHUNK_CELLS {
             return bad(format!("{} cells: more than {MAX_CHUNK_CELLS}", c.cells()));
         }
         for (class, pts) in c.classes() {
-            if let Some(p) = pts.iter().find(|p| p.iter().any(|v| !v.is_finite())) {
-                return bad(format!("{class}: point {p:?}: expected finite coordinates"));
+            if let Some(p) = pts.iter().find(|p| p.iter().any(|v| !in_the_mine(*v))) {
+                return bad(format!(
+                    "{class}: point {p:?}: expected coordinates within ±{MAX_COORD_M:e} m"
+                ));
             }
         }
         Ok(c)
@@ -152,7 +192,7 @@ pub fn parse_range(from: Option<&str>, to: Option<&str>) -> Result<(f64, f64), S
     let (a, b) = (num("from", from)?, num("to", to)?);
     if !(a < b && b - a <= MAX_CELLS_RANGE_M) {
         return Err(format!(
-            "from={a}, to={b}: expected from < to, at most {MAX_CELLS_RANGE_M} m apart"
+            "from={a:?}, to={b:?}: expected from < to, at most {MAX_CELLS_RANGE_M} m apart"
         ));
     }
     Ok((a, b))

@@ -30,7 +30,9 @@ mod envelope;
 mod origin;
 mod surface;
 
-pub use body::{Body, PlanEvent, PlanSetpoint, ScanSummary, SectionsUpdate, MAX_CENTRELINE_POINTS};
+pub use body::{
+    Body, PlanEvent, PlanSetpoint, ScanSummary, SectionsUpdate, MAX_CENTRELINE_POINTS, MAX_COORD_M,
+};
 pub use cells::{
     parse_range as parse_cells_range, CellsChunk, CELL_FRAMES, MAX_CELLS_RANGE_M, MAX_CHUNK_CELLS,
 };

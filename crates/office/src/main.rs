@@ -127,7 +127,7 @@ enum Cmd {
         #[arg(long, requires = "zenoh_user")]
         zenoh_password_file: Option<std::path::PathBuf>,
         /// How long to wait for the answers, s.
-        #[arg(long, default_value_t = 20.0)]
+        #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
         wait_s: f64,
     },
     /// The sections of a site whose centreline passes within a distance of a point of the
@@ -150,7 +150,7 @@ enum Cmd {
         )]
         point: Vec<f64>,
         /// Distance, m (3D, to the section's floor centreline).
-        #[arg(long, value_name = "M")]
+        #[arg(long, value_name = "M", allow_negative_numbers = true)]
         within: f64,
         /// Time: s since 1970 or UTC, 2026-12-25T07:30:00Z (default: now).
         #[arg(long)]
@@ -386,6 +386,7 @@ fn main_(cli: Cli) -> Result<()> {
             if !(within.is_finite() && within >= 0.0) {
                 anyhow::bail!("--within {within}: expected a distance >= 0 m");
             }
+            cutmap_messages::Origin::new(&site, "x", "x").context("--site")?;
             if ![x, y, z].iter().all(|v| v.is_finite()) {
                 anyhow::bail!("--point {point:?}: expected finite coordinates in m");
             }

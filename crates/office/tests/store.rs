@@ -149,12 +149,23 @@ fn contract(spec: &str) {
         e
     };
     let o3 = Origin::new("s", "r3", "m3").unwrap();
+    // r8 and r9 ran where r1 runs until t = 40 s; then r8's newest report has no
+    // centreline (its design no longer placed) and r9's puts it 1 km away: the newest
+    // report decides, so at t = 99 s neither is near.
+    let (o8, o9) = (
+        Origin::new("s", "r8", "m8").unwrap(),
+        Origin::new("s", "r9", "m9").unwrap(),
+    );
     let batch = [
         placed(&o, 8, 30.0, 20.0, 12.1, 0.0),
         placed(&o, 9, 40.0, 20.0, 11.9, 0.0),
         placed(&o3, 1, 30.0, 20.0, 12.0, 100.0),
+        placed(&o8, 1, 30.0, 20.0, 12.0, 0.0),
+        sections(&o8, 2, 40.0, 20.0, 12.0),
+        placed(&o9, 1, 30.0, 20.0, 12.0, 0.0),
+        placed(&o9, 2, 40.0, 20.0, 12.0, 1000.0),
     ];
-    assert_eq!(st.ingest(&batch).unwrap(), ingested(3, 0, 0));
+    assert_eq!(st.ingest(&batch).unwrap(), ingested(7, 0, 0));
     let here = st.section_at("s", "r1", 20.5, 99.0).unwrap().unwrap();
     assert_eq!(
         here.centre_wkt.as_deref(),
@@ -195,11 +206,14 @@ fn contract(spec: &str) {
     assert!((got[0].3 - 5.0).abs() < 1e-9, "{got:?}");
     assert_eq!((got[1].1, got[1].2), (21.0, 9));
     assert!((got[1].3 - d2).abs() < 1e-9, "{got:?}");
-    // As it was at t = 35 s: the earlier report; within 5.01 m: one section.
+    // As it was at t = 35 s: r1's earlier report, and r8 and r9 still there; within
+    // 5.01 m: one section of each.
     let got = near(5.01, 35.0);
     assert_eq!(
-        got.iter().map(|g| (g.1, g.2)).collect::<Vec<_>>(),
-        vec![(20.0, 8)]
+        got.iter()
+            .map(|g| (g.0.as_str(), g.1, g.2))
+            .collect::<Vec<_>>(),
+        vec![("r1", 20.0, 8), ("r8", 20.0, 1), ("r9", 20.0, 1)]
     );
     assert!(near(4.99, 99.0).is_empty());
     assert!(near(5.5, 29.0).is_empty(), "before any centreline was sent");
@@ -230,30 +244,21 @@ fn contract(spec: &str) {
     };
     let rock = vec![[1000.05, 501.95, -198.05]];
     let first = [chunk(8, 50.0, 50, rock.clone()), chunk(8, 50.0, 60, vec![])];
-    assert_eq!(
-        st.store_cells(&first).unwrap(),
-        CellsStored {
-            new: 2,
-            duplicate: 0
-        }
-    );
-    assert_eq!(
-        st.store_cells(&first).unwrap(),
-        CellsStored {
-            new: 0,
-            duplicate: 2
-        }
-    );
+    let stored = |new, duplicate, conflicts| CellsStored {
+        new,
+        duplicate,
+        conflicts,
+    };
+    assert_eq!(st.store_cells(&first).unwrap(), stored(2, 0, 0));
+    assert_eq!(st.store_cells(&first).unwrap(), stored(0, 2, 0));
+    // The same map state with other cells (a machine numbering its states anew): kept
+    // out, and counted.
+    let other = [chunk(8, 51.0, 50, vec![])];
+    assert_eq!(st.store_cells(&other).unwrap(), stored(0, 1, 1));
     assert_eq!(st.rows("cells", &o).unwrap(), 8, "four classes a chunk");
     // Re-cut: scan 9's answer for chunk 50 has no under cell left.
     let later = [chunk(9, 60.0, 50, vec![])];
-    assert_eq!(
-        st.store_cells(&later).unwrap(),
-        CellsStored {
-            new: 1,
-            duplicate: 0
-        }
-    );
+    assert_eq!(st.store_cells(&later).unwrap(), stored(1, 0, 0));
     let mut cells = |range: (f64, f64), t: f64| -> Vec<(u32, u64, String, usize)> {
         st.cells_at("s", "r1", range, t)
             .unwrap()

@@ -118,6 +118,27 @@ pub struct CellsStored {
     pub new: u64,
     /// Chunks of a map state stored before (asked again).
     pub duplicate: u64,
+    /// Of those, chunks stored before with other cells: the machine numbers its map
+    /// states anew (a new state folder under its names). Kept out, and logged.
+    pub conflicts: u64,
+}
+
+/// The content check of a chunk's class row: its frame, edges, range and points.
+fn cells_hash(c: &cutmap_messages::CellsChunk, points_wkt: &str) -> i64 {
+    let text = format!(
+        "{}|{:?}|{:?}|{:?}|{}",
+        c.frame, c.cell_m, c.from_m, c.to_m, points_wkt
+    );
+    fnv1a(text.as_bytes()) as i64
+}
+
+/// Counts a chunk whose rows were stored before, with the stored hashes `was`.
+fn repeated_chunk(n: &mut CellsStored, c: &cutmap_messages::CellsChunk, same: bool) {
+    n.duplicate += 1;
+    if !same {
+        n.conflicts += 1;
+        tracing::error!(target: "cutmap::office", "{}: the cells of slice {} at map state {} came again with other content: the machine numbers its map states anew (a new state folder under its names?); the first is kept", c.origin, c.first_slice, c.map_scan);
+    }
 }
 
 /// A run of slices of the unrolled map as stored, with where it came from.
@@ -266,10 +287,11 @@ impl Store {
         each!(self, s => s.section_at(site, roadway, chainage_m, at_unix_s))
     }
 
-    /// The sections of `site` whose centreline passes within `within_m` of the mine-frame
-    /// point `p`, each as last reported at or before `at_unix_s`, nearest first: on
-    /// PostgreSQL a PostGIS query on the sections' GiST index, on an SQLite file a scan of
-    /// the site's sections (a laptop's store).
+    /// The sections of `site` whose newest report at or before `at_unix_s` has a
+    /// centreline within `within_m` of the mine-frame point `p`, nearest first (a section
+    /// whose newest report has none, or has it elsewhere, is not near): on PostgreSQL a
+    /// PostGIS query on the sections' GiST index, on an SQLite file a scan of the site's
+    /// sections (a laptop's store).
     pub fn sections_near(
         &mut self,
         site: &str,

@@ -20,8 +20,8 @@ use cutmap_messages::{Body, Envelope, Origin};
 use cutmap_messages::CellsChunk;
 
 use super::{
-    fnv1a, mm_bytes, mm_of, unix_now, wkt, CellsStored, Ingested, NearSection, StoredCells,
-    StoredSection, StoredSurface, MAX_SECTION_M,
+    cells_hash, fnv1a, mm_bytes, mm_of, repeated_chunk, unix_now, wkt, CellsStored, Ingested,
+    NearSection, StoredCells, StoredSection, StoredSurface, MAX_SECTION_M,
 };
 
 /// The schema, version by version (the SQLite store's, in PostgreSQL's types).
@@ -75,7 +75,7 @@ pub const MIGRATIONS: &[&str] = &[
         time_unix_s DOUBLE PRECISION NOT NULL, slices INTEGER NOT NULL,
         from_m DOUBLE PRECISION NOT NULL, to_m DOUBLE PRECISION NOT NULL, frame TEXT NOT NULL,
         cell_m TEXT NOT NULL, n INTEGER NOT NULL, points geometry(MultiPointZ) NOT NULL,
-        design_xxh3 TEXT,
+        design_xxh3 TEXT, hash BIGINT NOT NULL,
         PRIMARY KEY (site, roadway, machine, map_scan, first_slice, class));
      CREATE INDEX cells_at ON cells (site, roadway, first_slice, time_unix_s);
      CREATE INDEX cells_points ON cells USING GIST (points gist_geometry_ops_nd);",
@@ -450,15 +450,21 @@ impl Postgres {
         let mut tx = self.db.transaction()?;
         let ins = tx.prepare(
             "INSERT INTO cells VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13,
-                 ST_GeomFromText($14::text), $15)
+                 ST_GeomFromText($14::text), $15, $16)
              ON CONFLICT DO NOTHING",
+        )?;
+        let was = tx.prepare(
+            "SELECT hash FROM cells WHERE site = $1 AND roadway = $2 AND machine = $3
+               AND map_scan = $4 AND first_slice = $5 AND class = $6",
         )?;
         let mut n = CellsStored::default();
         for c in chunks {
             let o = &c.origin;
-            let mut fresh = 0;
+            let (mut fresh, mut same) = (0, true);
             for (class, pts) in c.classes() {
-                fresh += tx.execute(
+                let text = wkt::multipoint_z(pts);
+                let hash = cells_hash(c, &text);
+                let rows = tx.execute(
                     &ins,
                     &[
                         &o.site,
@@ -474,15 +480,33 @@ impl Postgres {
                         &c.frame,
                         &serde_json::to_string(&c.cell_m)?,
                         &(pts.len() as i32),
-                        &wkt::multipoint_z(pts),
+                        &text,
                         &c.design_xxh3,
+                        &hash,
                     ],
                 )?;
+                if rows == 0 {
+                    let stored: i64 = tx
+                        .query_one(
+                            &was,
+                            &[
+                                &o.site,
+                                &o.roadway,
+                                &o.machine,
+                                &(c.map_scan as i64),
+                                &(c.first_slice as i32),
+                                &class,
+                            ],
+                        )?
+                        .get(0);
+                    same &= stored == hash;
+                }
+                fresh += rows;
             }
             if fresh > 0 {
                 n.new += 1;
             } else {
-                n.duplicate += 1;
+                repeated_chunk(&mut n, c, same);
             }
         }
         tx.commit()?;
@@ -539,9 +563,9 @@ impl Postgres {
             .collect()
     }
 
-    /// The sections whose centreline passes within `within_m` of `p`, each as last
-    /// reported at or before `at_unix_s`, nearest first: PostGIS's `ST_3DDWithin` on the
-    /// n-D GiST index `sections_centre`.
+    /// The sections whose newest report at or before `at_unix_s` has a centreline within
+    /// `within_m` of `p`, nearest first: the candidates by PostGIS's `ST_3DDWithin` on the
+    /// n-D GiST index `sections_centre`, each one's newest report by `sections_at`.
     pub fn sections_near(
         &mut self,
         site: &str,
@@ -549,15 +573,22 @@ impl Postgres {
         within_m: f64,
         at_unix_s: f64,
     ) -> Result<Vec<NearSection>> {
+        // The candidates from the spatial index (any report of theirs passed near), then
+        // each one's newest report at the date from `sections_at`: that one decides.
         let rows = self.db.query(
-            "SELECT * FROM (
-               SELECT DISTINCT ON (roadway, from_m) roadway, machine, seq, time_unix_s, report,
-                      ST_AsText(centre), ST_3DDistance(centre, ST_MakePoint($2, $3, $4)) AS d
-               FROM sections
+            "WITH near AS (
+               SELECT DISTINCT roadway, from_m FROM sections
                WHERE site = $1 AND time_unix_s <= $6::float8
-                 AND ST_3DDWithin(centre, ST_MakePoint($2, $3, $4), $5::float8)
-               ORDER BY roadway, from_m, time_unix_s DESC, seq DESC) near
-             ORDER BY d, roadway",
+                 AND ST_3DDWithin(centre, ST_MakePoint($2, $3, $4), $5::float8))
+             SELECT n.roadway, n.machine, n.seq, n.time_unix_s, n.report, ST_AsText(n.centre),
+                    ST_3DDistance(n.centre, ST_MakePoint($2, $3, $4)) AS d
+             FROM near, LATERAL (
+               SELECT * FROM sections s
+               WHERE s.site = $1 AND s.roadway = near.roadway AND s.from_m = near.from_m
+                 AND s.time_unix_s <= $6::float8
+               ORDER BY s.time_unix_s DESC, s.seq DESC LIMIT 1) n
+             WHERE ST_3DDWithin(n.centre, ST_MakePoint($2, $3, $4), $5::float8)
+             ORDER BY d, n.roadway",
             &[&site, &p[0], &p[1], &p[2], &within_m, &at_unix_s],
         )?;
         rows.iter()

@@ -13,8 +13,8 @@ use cutmap_messages::{Body, Envelope, Origin};
 use cutmap_messages::CellsChunk;
 
 use super::{
-    fnv1a, mm_bytes, mm_of, unix_now, wkt, CellsStored, Ingested, NearSection, StoredCells,
-    StoredSection, StoredSurface, MAX_SECTION_M,
+    cells_hash, fnv1a, mm_bytes, mm_of, repeated_chunk, unix_now, wkt, CellsStored, Ingested,
+    NearSection, StoredCells, StoredSection, StoredSurface, MAX_SECTION_M,
 };
 
 /// The schema, version by version: `MIGRATIONS[i]` takes version `i` to `i + 1`.
@@ -62,7 +62,7 @@ pub const MIGRATIONS: &[&str] = &[
         map_scan INTEGER NOT NULL, first_slice INTEGER NOT NULL, class TEXT NOT NULL,
         time_unix_s REAL NOT NULL, slices INTEGER NOT NULL, from_m REAL NOT NULL,
         to_m REAL NOT NULL, frame TEXT NOT NULL, cell_m TEXT NOT NULL, n INTEGER NOT NULL,
-        points_wkt TEXT NOT NULL, design_xxh3 TEXT,
+        points_wkt TEXT NOT NULL, design_xxh3 TEXT, hash INTEGER NOT NULL,
         PRIMARY KEY (site, roadway, machine, map_scan, first_slice, class)) WITHOUT ROWID;
      CREATE INDEX cells_at ON cells (site, roadway, first_slice, time_unix_s);",
 ];
@@ -423,13 +423,19 @@ impl Sqlite {
         {
             let mut ins = tx.prepare_cached(
                 "INSERT OR IGNORE INTO cells VALUES
-                 (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
+                 (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16)",
+            )?;
+            let mut was = tx.prepare_cached(
+                "SELECT hash FROM cells WHERE site = ?1 AND roadway = ?2 AND machine = ?3
+                   AND map_scan = ?4 AND first_slice = ?5 AND class = ?6",
             )?;
             for c in chunks {
                 let o = &c.origin;
-                let mut fresh = 0;
+                let (mut fresh, mut same) = (0, true);
                 for (class, pts) in c.classes() {
-                    fresh += ins.execute(params![
+                    let text = wkt::multipoint_z(pts);
+                    let hash = cells_hash(c, &text);
+                    let rows = ins.execute(params![
                         o.site,
                         o.roadway,
                         o.machine,
@@ -443,14 +449,30 @@ impl Sqlite {
                         c.frame,
                         serde_json::to_string(&c.cell_m)?,
                         pts.len() as i64,
-                        wkt::multipoint_z(pts),
-                        c.design_xxh3
+                        text,
+                        c.design_xxh3,
+                        hash
                     ])?;
+                    if rows == 0 {
+                        let stored: i64 = was.query_row(
+                            params![
+                                o.site,
+                                o.roadway,
+                                o.machine,
+                                c.map_scan as i64,
+                                c.first_slice as i64,
+                                class
+                            ],
+                            |r| r.get(0),
+                        )?;
+                        same &= stored == hash;
+                    }
+                    fresh += rows;
                 }
                 if fresh > 0 {
                     n.new += 1;
                 } else {
-                    n.duplicate += 1;
+                    repeated_chunk(&mut n, c, same);
                 }
             }
         }
@@ -518,10 +540,9 @@ impl Sqlite {
         Ok(out)
     }
 
-    /// The sections whose centreline passes within `within_m` of `p`, each as last
-    /// reported at or before `at_unix_s`, nearest first. A scan of the site's sections
-    /// with a centreline (SQLite has no spatial index; PostgreSQL's PostGIS does this on
-    /// one).
+    /// The sections whose newest report at or before `at_unix_s` has a centreline within
+    /// `within_m` of `p`, nearest first. A scan of the site's sections (SQLite has no
+    /// spatial index; PostgreSQL's PostGIS finds the candidates on one).
     pub fn sections_near(
         &self,
         site: &str,
@@ -531,7 +552,7 @@ impl Sqlite {
     ) -> Result<Vec<NearSection>> {
         let mut q = self.db.prepare(
             "SELECT roadway, machine, seq, time_unix_s, report, centre_wkt, from_m FROM sections
-             WHERE site = ?1 AND time_unix_s <= ?2 AND centre_wkt IS NOT NULL
+             WHERE site = ?1 AND time_unix_s <= ?2
              ORDER BY roadway, from_m, time_unix_s DESC, seq DESC",
         )?;
         let mut rows = q.query(params![site, at_unix_s])?;
@@ -545,7 +566,10 @@ impl Sqlite {
                 continue;
             }
             last = Some((roadway.clone(), from_m));
-            let wkt_text: String = r.get(5)?;
+            // The newest report decides: one without a centreline is not placed.
+            let Some(wkt_text) = r.get::<_, Option<String>>(5)? else {
+                continue;
+            };
             let seq: i64 = r.get(2)?;
             let machine: String = r.get(1)?;
             let line = wkt::parse_linestring_z(&wkt_text).with_context(|| {
