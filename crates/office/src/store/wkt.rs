@@ -8,36 +8,53 @@
 
 use cutmap_core::design::off_chord;
 
+/// `x y z`, each number in its shortest exact form.
+fn coords(p: &[f64; 3]) -> String {
+    format!("{} {} {}", p[0], p[1], p[2])
+}
+
+/// A point's `x y z` (in parentheses or not).
+fn point_of(text: &str) -> Option<[f64; 3]> {
+    let v: Vec<f64> = text
+        .trim()
+        .trim_start_matches('(')
+        .trim_end_matches(')')
+        .split_whitespace()
+        .map(str::parse)
+        .collect::<Result<_, _>>()
+        .ok()?;
+    (v.len() == 3 && v.iter().all(|x| x.is_finite())).then(|| [v[0], v[1], v[2]])
+}
+
+/// What follows `<TYPE> Z` in `text`, trimmed.
+fn after_type<'a>(text: &'a str, geometry: &str) -> Option<&'a str> {
+    Some(
+        text.trim()
+            .strip_prefix(geometry)?
+            .trim_start()
+            .strip_prefix('Z')?
+            .trim(),
+    )
+}
+
+/// The points of `(p,p,…)`.
+fn points_of(list: &str) -> Option<Vec<[f64; 3]>> {
+    list.strip_prefix('(')?
+        .strip_suffix(')')?
+        .split(',')
+        .map(point_of)
+        .collect()
+}
+
 /// `LINESTRING Z (…)` of the points.
 pub fn linestring_z(points: &[[f64; 3]]) -> String {
-    let body: Vec<String> = points
-        .iter()
-        .map(|p| format!("{} {} {}", p[0], p[1], p[2]))
-        .collect();
+    let body: Vec<String> = points.iter().map(coords).collect();
     format!("LINESTRING Z ({})", body.join(","))
 }
 
-/// The points of a `LINESTRING Z (…)` (as [`linestring_z`] writes it, spaces free);
-/// `None` for anything else.
+/// The points of a `LINESTRING Z (…)`; `None` for anything else.
 pub fn parse_linestring_z(text: &str) -> Option<Vec<[f64; 3]>> {
-    let body = text
-        .trim()
-        .strip_prefix("LINESTRING")?
-        .trim_start()
-        .strip_prefix('Z')?
-        .trim()
-        .strip_prefix('(')?
-        .strip_suffix(')')?;
-    body.split(',')
-        .map(|p| {
-            let v: Vec<f64> = p
-                .split_whitespace()
-                .map(str::parse)
-                .collect::<Result<_, _>>()
-                .ok()?;
-            (v.len() == 3 && v.iter().all(|x| x.is_finite())).then(|| [v[0], v[1], v[2]])
-        })
-        .collect()
+    points_of(after_type(text, "LINESTRING")?)
 }
 
 /// `MULTIPOINT Z ((…),(…))` of the points (`MULTIPOINT Z EMPTY` of none).
@@ -45,37 +62,17 @@ pub fn multipoint_z(points: &[[f64; 3]]) -> String {
     if points.is_empty() {
         return "MULTIPOINT Z EMPTY".into();
     }
-    let body: Vec<String> = points
-        .iter()
-        .map(|p| format!("({} {} {})", p[0], p[1], p[2]))
-        .collect();
+    let body: Vec<String> = points.iter().map(|p| format!("({})", coords(p))).collect();
     format!("MULTIPOINT Z ({})", body.join(","))
 }
 
 /// The points of a `MULTIPOINT Z` (each point in parentheses or not); `None` for
 /// anything else.
 pub fn parse_multipoint_z(text: &str) -> Option<Vec<[f64; 3]>> {
-    let rest = text
-        .trim()
-        .strip_prefix("MULTIPOINT")?
-        .trim_start()
-        .strip_prefix('Z')?
-        .trim();
-    if rest == "EMPTY" {
-        return Some(Vec::new());
+    match after_type(text, "MULTIPOINT")? {
+        "EMPTY" => Some(Vec::new()),
+        list => points_of(list),
     }
-    let body = rest.strip_prefix('(')?.strip_suffix(')')?;
-    body.split(',')
-        .map(|p| {
-            let p = p.trim().trim_start_matches('(').trim_end_matches(')');
-            let v: Vec<f64> = p
-                .split_whitespace()
-                .map(str::parse)
-                .collect::<Result<_, _>>()
-                .ok()?;
-            (v.len() == 3 && v.iter().all(|x| x.is_finite())).then(|| [v[0], v[1], v[2]])
-        })
-        .collect()
 }
 
 /// The 3D distance from `p` to the polyline `line` (PostGIS's `ST_3DDistance`).
