@@ -9,7 +9,8 @@ mod pg;
 
 use cutmap_core::engine::SectionReport;
 use cutmap_messages::{
-    Body, CellsChunk, Envelope, Origin, ScanSummary, SectionsUpdate, SurfaceRows, UNSEEN_MM,
+    Body, CellsChunk, Envelope, Origin, PlanEvent, ScanSummary, SectionsUpdate, SurfaceRows,
+    UNSEEN_MM,
 };
 use cutmap_office::store::{CellsStored, Ingested, Store};
 
@@ -62,6 +63,20 @@ fn contract(spec: &str) {
     assert_eq!(st.ingest(&[c]).unwrap(), ingested(0, 1, 1));
     assert_eq!(st.rows("sections", &o).unwrap(), 4);
     assert_eq!(st.rows("scans", &o).unwrap(), 1);
+    // Within one batch: a new message twice and once more with other content, a stored one
+    // twice, a plan event; counted as message by message, the first copy kept.
+    let o5 = Origin::new("s", "r5", "m5").unwrap();
+    let d = sections(&o5, 1, 14.0, 5.0, 10.0);
+    let d_other = sections(&o5, 1, 14.5, 5.0, 9.0);
+    let plan = Envelope::new(o5.clone(), 2, 15.0, Body::Plan(PlanEvent::default()));
+    let twice = [d.clone(), d, d_other, a.clone(), a.clone(), plan];
+    assert_eq!(st.ingest(&twice).unwrap(), ingested(2, 4, 1));
+    assert_eq!(st.seqs(&o5).unwrap(), vec![1, 2]);
+    assert_eq!(st.rows("sections", &o5).unwrap(), 2);
+    assert_eq!(st.rows("plans", &o5).unwrap(), 1);
+    let kept = st.section_at("s", "r5", 5.5, 99.0).unwrap().unwrap();
+    assert_eq!(kept.section.as_built_area_m2, Some(10.0), "the first copy");
+    assert_eq!(kept.time_unix_s, 14.0);
     assert!(st.rows("messages; DROP TABLE scans", &o).is_err());
     let mut at = |c: f64, t: f64| {
         st.section_at("s", "r1", c, t)

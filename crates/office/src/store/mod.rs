@@ -20,6 +20,7 @@
 //! and PostgreSQL (a site's server, with roles: the owner migrates, the office writes,
 //! readers read; docs/scale.md).
 
+mod pg_batch;
 mod postgres;
 mod sqlite;
 pub mod wkt;

@@ -15,13 +15,13 @@ use std::collections::BTreeMap;
 use anyhow::{bail, Context, Result};
 use postgres::{Client, NoTls};
 
-use cutmap_messages::{Body, Envelope, Origin};
+use cutmap_messages::{Envelope, Origin};
 
 use cutmap_messages::CellsChunk;
 
 use super::{
-    cells_hash, fnv1a, mm_bytes, mm_of, repeated_chunk, unix_now, wkt, CellsStored, Ingested,
-    NearSection, StoredCells, StoredSection, StoredSurface, MAX_SECTION_M,
+    cells_hash, mm_of, pg_batch, repeated_chunk, unix_now, wkt, CellsStored, Ingested, NearSection,
+    StoredCells, StoredSection, StoredSurface, MAX_SECTION_M,
 };
 
 /// The schema, version by version (the SQLite store's, in PostgreSQL's types).
@@ -85,7 +85,7 @@ pub const MIGRATIONS: &[&str] = &[
 const POSTGIS_FROM: usize = 3;
 
 /// The machine of a row whose first three columns are site, roadway, machine.
-fn origin(r: &postgres::Row) -> Origin {
+pub(super) fn origin(r: &postgres::Row) -> Origin {
     Origin {
         site: r.get(0),
         roadway: r.get(1),
@@ -96,6 +96,8 @@ fn origin(r: &postgres::Row) -> Origin {
 /// A connection to the server.
 pub struct Postgres {
     db: Client,
+    /// The ingest's statements, prepared at the first batch.
+    ingest: Option<pg_batch::Statements>,
 }
 
 fn connect(url: &str) -> Result<Client> {
@@ -161,7 +163,7 @@ impl Postgres {
                 MIGRATIONS.len()
             );
         }
-        Ok(Postgres { db })
+        Ok(Postgres { db, ingest: None })
     }
 
     /// Brings the schema up to date (as a role that may create tables). Returns the
@@ -212,130 +214,15 @@ impl Postgres {
         version(&mut self.db)
     }
 
-    /// Stores a batch in one transaction: each message once, however often it came.
+    /// Stores a batch in one transaction: each message once, however often it came
+    /// (`pg_batch`: a few statements a batch).
     pub fn ingest(&mut self, batch: &[Envelope]) -> Result<Ingested> {
-        let now = unix_now();
-        let mut tx = self.db.transaction()?;
-        let ledger = tx.prepare(
-            "INSERT INTO messages VALUES ($1, $2, $3, $4, $5, $6, $7, $8) ON CONFLICT DO NOTHING",
-        )?;
-        let stored_hash = tx.prepare(
-            "SELECT hash FROM messages WHERE site = $1 AND roadway = $2 AND machine = $3 AND seq = $4",
-        )?;
-        let scan =
-            tx.prepare("INSERT INTO scans VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)")?;
-        let section = tx.prepare(
-            "INSERT INTO sections VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, ST_GeomFromText($10::text))",
-        )?;
-        let plan = tx.prepare("INSERT INTO plans VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9)")?;
-        let surface = tx.prepare(
-            "INSERT INTO surface VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13)",
-        )?;
-        let mut n = Ingested::default();
-        for e in batch {
-            let o = &e.origin;
-            // Envelope::decode keeps seq within i64.
-            let seq = e.seq as i64;
-            let hash = fnv1a(&e.encode()) as i64;
-            let fresh = tx.execute(
-                &ledger,
-                &[
-                    &o.site,
-                    &o.roadway,
-                    &o.machine,
-                    &seq,
-                    &e.body.kind(),
-                    &e.time_unix_s,
-                    &now,
-                    &hash,
-                ],
-            )? == 1;
-            if !fresh {
-                let was: i64 = tx
-                    .query_one(&stored_hash, &[&o.site, &o.roadway, &o.machine, &seq])?
-                    .get(0);
-                n.repeated(o, seq, was, hash);
-                continue;
-            }
-            n.new += 1;
-            match &e.body {
-                Body::Scan(s) => {
-                    tx.execute(
-                        &scan,
-                        &[
-                            &o.site,
-                            &o.roadway,
-                            &o.machine,
-                            &seq,
-                            &e.time_unix_s,
-                            &s.map_scan.map(|v| v as i64),
-                            &s.stamp_ns,
-                            &s.outcome,
-                            &(s.points as i64),
-                            &s.chainage_m,
-                            &serde_json::to_string(s)?,
-                        ],
-                    )?;
-                }
-                Body::Sections(u) => {
-                    for (i, r) in u.sections.iter().enumerate() {
-                        tx.execute(
-                            &section,
-                            &[
-                                &o.site,
-                                &o.roadway,
-                                &o.machine,
-                                &seq,
-                                &(i as i32),
-                                &e.time_unix_s,
-                                &r.chainage_from_m,
-                                &r.chainage_to_m,
-                                &serde_json::to_string(r)?,
-                                &u.centrelines_mine.get(i).map(|l| wkt::linestring_z(l)),
-                            ],
-                        )?;
-                    }
-                }
-                Body::Plan(p) => {
-                    tx.execute(
-                        &plan,
-                        &[
-                            &o.site,
-                            &o.roadway,
-                            &o.machine,
-                            &seq,
-                            &e.time_unix_s,
-                            &(p.plan_id as i64),
-                            &p.phase,
-                            &(p.commands as i64),
-                            &serde_json::to_string(p)?,
-                        ],
-                    )?;
-                }
-                Body::Surface(u) => {
-                    // Envelope::decode checked that the rows hold together.
-                    let rows = u.rows().map_err(anyhow::Error::msg)?;
-                    tx.execute(
-                        &surface,
-                        &[
-                            &o.site,
-                            &o.roadway,
-                            &o.machine,
-                            &seq,
-                            &e.time_unix_s,
-                            &(u.map_scan as i64),
-                            &(u.first_slice as i32),
-                            &(u.slices as i32),
-                            &(u.u_bins as i32),
-                            &u.slice_m,
-                            &u.u_bin_m,
-                            &mm_bytes(&rows),
-                            &u.design_xxh3,
-                        ],
-                    )?;
-                }
-            }
+        if self.ingest.is_none() {
+            self.ingest = Some(pg_batch::Statements::prepare(&mut self.db)?);
         }
+        let st = self.ingest.as_ref().expect("prepared above");
+        let mut tx = self.db.transaction()?;
+        let n = pg_batch::ingest(&mut tx, st, batch, unix_now())?;
         tx.commit()?;
         Ok(n)
     }
