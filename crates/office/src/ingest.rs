@@ -46,6 +46,9 @@ pub struct OfficeOptions {
     pub zenoh_users: Option<crate::zenoh_guard::Users>,
     /// Zenoh: what the office presents when it opens a link to a peer that checks.
     pub zenoh_credentials: Option<crate::zenoh_guard::Credentials>,
+    /// Zenoh: share the site with the other offices that do, as this id, each keeping a
+    /// part of the roadways ([`crate::share`]).
+    pub share_as: Option<String>,
 }
 
 /// Counters since start.
@@ -65,6 +68,8 @@ pub struct OfficeCounters {
     pub conflicts: AtomicU64,
     /// Live messages dropped because the writer's queue was full (caught up later).
     pub dropped: AtomicU64,
+    /// Messages of roadways another office keeps (`--share-as`), passed over.
+    pub others: AtomicU64,
 }
 
 /// What acknowledges a delivered message to its source once it is stored or refused.
@@ -138,28 +143,34 @@ pub fn run(
     counters: Arc<OfficeCounters>,
 ) -> Result<()> {
     let mut store = Store::open(&opts.db)?;
-    let mut tracks: HashMap<Origin, Track> = HashMap::new();
-    for (o, (count, max)) in store.machines()? {
-        // Only what this office keeps is swept (a database can hold other sites).
-        if accepts(&o, &opts.site, &opts.roadways).is_err() {
-            continue;
+    let share = opts
+        .share_as
+        .as_deref()
+        .map(|me| Arc::new(crate::share::Share::new(me)));
+    let keeps = |o: &Origin| {
+        accepts(o, &opts.site, &opts.roadways).is_ok()
+            && share.as_ref().is_none_or(|s| s.keeps(&o.roadway))
+    };
+    let mut tracks = tracks_from(&mut store, &keeps)?;
+    // The roadways heard of (in the database or since start): whose each is, logged.
+    let mut known: BTreeSet<String> = (store.machines()?.into_keys())
+        .filter(|o| accepts(o, &opts.site, &opts.roadways).is_ok())
+        .map(|o| o.roadway)
+        .collect();
+    let heard = |known: &mut BTreeSet<String>, e: &Envelope| {
+        if let Some(s) = share
+            .as_ref()
+            .filter(|_| !known.contains(&e.origin.roadway))
+        {
+            known.insert(e.origin.roadway.clone());
+            let whose = if s.keeps(&e.origin.roadway) {
+                "this office"
+            } else {
+                "another office"
+            };
+            tracing::info!(target: "cutmap::office", "roadway {} heard of: kept by {whose}", e.origin.roadway);
         }
-        let mut t = Track::default();
-        if count == max {
-            t.complete = max;
-        } else {
-            for s in store.seqs(&o)? {
-                t.stored(s);
-            }
-        }
-        tracks.insert(o, t);
-    }
-    // What was found lost before is not asked for again.
-    for (o, lo, hi) in store.lost()? {
-        if let Some(t) = tracks.get_mut(&o) {
-            t.gone(lo, hi);
-        }
-    }
+    };
     let (tx, rx) = mpsc::sync_channel::<Item>(20_000);
     let queued = Arc::new(AtomicUsize::new(0));
     // Exactly one source: with MQTT there is nothing to ask (the broker redelivers).
@@ -169,7 +180,13 @@ pub fn run(
             Some(crate::mqtt::start(m, &opts.site, tx, queued.clone())?),
         ),
         None => {
-            let z = crate::zenoh_intake::start(&opts, tx, queued.clone(), counters.clone())?;
+            let z = crate::zenoh_intake::start(
+                &opts,
+                tx,
+                queued.clone(),
+                counters.clone(),
+                share.clone(),
+            )?;
             // At start: which machines the site has (each answers its newest message; one
             // the office does not hold all of is then asked for the rest).
             z.ask(None);
@@ -179,6 +196,8 @@ pub fn run(
     tracing::info!(target: "cutmap::office", "storing site {} in {}", opts.site, shown(&opts.db));
 
     let mut last_sweep = Instant::now();
+    let mut shared_as = share.as_ref().map(|s| s.changes());
+    let mut sweep_now = false;
     let mut batch = Vec::new();
     let mut acks: Vec<Ack> = Vec::new();
     while !stop.load(Ordering::Relaxed) {
@@ -197,7 +216,14 @@ pub fn run(
                         Item::Raw(key, bytes, ack) => {
                             queued.fetch_sub(bytes.len(), Ordering::Relaxed);
                             acks.extend(ack);
-                            match accept(&key, &bytes, &opts.site, &opts.roadways) {
+                            let e = accept(&key, &bytes, &opts.site, &opts.roadways);
+                            if let Ok(e) = &e {
+                                heard(&mut known, e);
+                            }
+                            match e {
+                                Ok(e) if !keeps(&e.origin) => {
+                                    counters.others.fetch_add(1, Ordering::Relaxed);
+                                }
                                 Ok(e) => batch.push(e),
                                 Err(why) => {
                                     counters.refused.fetch_add(1, Ordering::Relaxed);
@@ -205,7 +231,16 @@ pub fn run(
                                 }
                             }
                         }
-                        Item::Message(e) => batch.push(*e),
+                        Item::Message(e) => {
+                            heard(&mut known, &e);
+                            if keeps(&e.origin) {
+                                batch.push(*e);
+                            } else {
+                                counters.others.fetch_add(1, Ordering::Relaxed);
+                            }
+                        }
+                        // Another office's roadway now: that office asks on its own.
+                        Item::Gone(o, ..) if !keeps(&o) => {}
                         Item::Gone(o, lo, hi) => {
                             let lost = tracks.entry(o.clone()).or_default().gone(lo, hi);
                             if lost > 0 {
@@ -244,10 +279,24 @@ pub fn run(
             Err(mpsc::RecvTimeoutError::Timeout) => {}
             Err(mpsc::RecvTimeoutError::Disconnected) => break,
         }
+        // The site's offices changed: this office's roadways are read again from the
+        // database (another office stored them until now) and asked for at once.
+        if let Some(s) = share.as_ref().filter(|s| Some(s.changes()) != shared_as) {
+            shared_as = Some(s.changes());
+            tracks = tracks_from(&mut store, &keeps)?;
+            let mine: Vec<&str> = known
+                .iter()
+                .filter(|r| s.keeps(r))
+                .map(String::as_str)
+                .collect();
+            tracing::info!(target: "cutmap::office", "offices sharing site {}: {}; this one keeps, of the roadways heard of ({}): {}", opts.site, s.offices().join(", "), known.len(), mine.join(", "));
+            sweep_now = true;
+        }
         if let Some(z) = zenoh
             .as_ref()
-            .filter(|_| last_sweep.elapsed() >= opts.sweep)
+            .filter(|_| sweep_now || last_sweep.elapsed() >= opts.sweep)
         {
+            sweep_now = false;
             last_sweep = Instant::now();
             for (o, t) in tracks.iter_mut() {
                 t.asked = Some(Instant::now());
@@ -258,6 +307,36 @@ pub fn run(
         }
     }
     Ok(())
+}
+
+/// What the store holds of every machine the office keeps (`keeps`), as tracks, with the
+/// ranges found lost before (not asked for again).
+fn tracks_from(
+    store: &mut Store,
+    keeps: &impl Fn(&Origin) -> bool,
+) -> Result<HashMap<Origin, Track>> {
+    let mut tracks: HashMap<Origin, Track> = HashMap::new();
+    for (o, (count, max)) in store.machines()? {
+        // Only what this office keeps is swept (a database can hold other sites).
+        if !keeps(&o) {
+            continue;
+        }
+        let mut t = Track::default();
+        if count == max {
+            t.complete = max;
+        } else {
+            for s in store.seqs(&o)? {
+                t.stored(s);
+            }
+        }
+        tracks.insert(o, t);
+    }
+    for (o, lo, hi) in store.lost()? {
+        if let Some(t) = tracks.get_mut(&o) {
+            t.gone(lo, hi);
+        }
+    }
+    Ok(tracks)
 }
 
 /// A database spec without its password.

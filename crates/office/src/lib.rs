@@ -23,6 +23,7 @@ pub mod ingest;
 pub mod map;
 pub mod mqtt;
 pub mod page;
+pub mod share;
 pub mod store;
 pub mod zenoh_guard;
 mod zenoh_intake;

@@ -70,6 +70,12 @@ enum Cmd {
         /// subscription: the broker gives each message to one of them).
         #[arg(long, requires = "mqtt")]
         mqtt_group: Option<String>,
+        /// Zenoh: share the site with the other offices that do, as this id (unique among
+        /// them): each keeps a part of the roadways, and an office gone leaves its part to
+        /// the others (the offices must reach each other: one listens, the rest connect;
+        /// not with --zenoh-users yet).
+        #[arg(long, conflicts_with_all = ["mqtt", "zenoh_users"])]
+        share_as: Option<String>,
         /// Ask every known machine for what may have been missed this often, s.
         #[arg(long, default_value_t = 2.0)]
         sweep_s: f64,
@@ -261,6 +267,7 @@ fn main_(cli: Cli) -> Result<()> {
             mqtt_password_file,
             mqtt_client_id,
             mqtt_group,
+            share_as,
             sweep_s,
         } => {
             let mqtt = match mqtt {
@@ -276,6 +283,11 @@ fn main_(cli: Cli) -> Result<()> {
             cutmap_messages::Origin::new(&site, "x", "x").context("--site")?;
             for r in &roadways {
                 cutmap_messages::Origin::new(&site, r, "x").context("--roadways")?;
+            }
+            if let Some(id) = &share_as {
+                // The id is a chunk of the office's liveliness key, as a machine id is of
+                // its messages' keys.
+                cutmap_messages::Origin::new(&site, "x", id).context("--share-as")?;
             }
             if !(0.05..=3600.0).contains(&sweep_s) {
                 anyhow::bail!("--sweep-s {sweep_s}: expected 0.05 to 3600");
@@ -303,18 +315,20 @@ fn main_(cli: Cli) -> Result<()> {
                         }
                         _ => None,
                     },
+                    share_as,
                 },
                 stop,
                 counters.clone(),
             )?;
             eprintln!(
-                "cutmap-office: stored {}, duplicates {}, refused {}, lost {}, conflicts {}, dropped (caught up) {}",
+                "cutmap-office: stored {}, duplicates {}, refused {}, lost {}, conflicts {}, dropped (caught up) {}, other offices' {}",
                 counters.stored.load(Ordering::Relaxed),
                 counters.duplicates.load(Ordering::Relaxed),
                 counters.refused.load(Ordering::Relaxed),
                 counters.lost.load(Ordering::Relaxed),
                 counters.conflicts.load(Ordering::Relaxed),
-                counters.dropped.load(Ordering::Relaxed)
+                counters.dropped.load(Ordering::Relaxed),
+                counters.others.load(Ordering::Relaxed)
             );
             Ok(())
         }
@@ -363,6 +377,7 @@ fn main_(cli: Cli) -> Result<()> {
                     }
                     _ => None,
                 },
+                share_as: None,
             };
             let asked = cutmap_office::cells::ask(
                 &opts,

@@ -22,6 +22,7 @@ pub(crate) type Ask = Option<(Origin, u64)>;
 pub(crate) struct ZenohIntake {
     _session: zenoh::Session,
     _sub: zenoh::pubsub::Subscriber<()>,
+    _membership: Option<crate::share::Membership>,
     ask_tx: mpsc::Sender<Ask>,
     in_flight: Arc<Mutex<HashSet<Ask>>>,
 }
@@ -45,6 +46,7 @@ pub(crate) fn start(
     tx: mpsc::SyncSender<Item>,
     queued: Arc<AtomicUsize>,
     counters: Arc<OfficeCounters>,
+    share: Option<Arc<crate::share::Share>>,
 ) -> Result<ZenohIntake> {
     let session = zenoh::open(zenoh_config(opts)?).wait().map_err(|e| {
         anyhow!(
@@ -77,6 +79,10 @@ pub(crate) fn start(
         .wait()
         .map_err(|e| anyhow!("cannot subscribe to {key}: {e}"))?;
     tracing::info!(target: "cutmap::office", "subscribed to Zenoh {key}");
+    let membership = match share {
+        Some(s) => Some(crate::share::join(&session, &opts.site, s)?),
+        None => None,
+    };
 
     let (ask_tx, ask_rx) = mpsc::channel::<Ask>();
     let in_flight: Arc<Mutex<HashSet<Ask>>> = Arc::default();
@@ -109,6 +115,7 @@ pub(crate) fn start(
     Ok(ZenohIntake {
         _session: session,
         _sub: sub,
+        _membership: membership,
         ask_tx,
         in_flight,
     })
