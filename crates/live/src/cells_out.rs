@@ -88,6 +88,23 @@ pub fn declare(session: &zenoh::Session, origin: &Origin) -> Result<(CellsQuerya
 
 fn answer(q: &zenoh::query::Query, origin: &Origin, to_worker: &mpsc::SyncSender<CellsRequest>) {
     let p = q.parameters();
+    // Only from and to, each once: a repeated or unknown one is a mistake to name, not
+    // something to pass over (Zenoh's `get` would take the first).
+    let mut seen: Vec<&str> = Vec::new();
+    for (k, _) in p.iter() {
+        if !["from", "to"].contains(&k) || seen.contains(&k) {
+            let why = if seen.contains(&k) {
+                "given twice"
+            } else {
+                "unknown"
+            };
+            let _ = q
+                .reply_err(format!("parameter {k:?}: {why}; expected from=A;to=B"))
+                .wait();
+            return;
+        }
+        seen.push(k);
+    }
     let (from_m, to_m) = match parse_cells_range(p.get("from"), p.get("to")) {
         Ok(r) => r,
         Err(e) => {

@@ -244,6 +244,14 @@ fn a_python_subscriber_reads_what_the_machine_publishes_and_its_history() {
                 .is_some_and(|e| e.contains("expected from < to")),
         "{bad:?}"
     );
+    let twice = got["cells_twice"].as_array().unwrap();
+    assert!(
+        twice.len() == 1
+            && twice[0]["error"]
+                .as_str()
+                .is_some_and(|e| e.contains("parameter \"from\": given twice")),
+        "{twice:?}"
+    );
     // The last sections message is the machine's own last window.
     let st = common::state(&state);
     let last_sections = outbox

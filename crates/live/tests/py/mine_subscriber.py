@@ -64,6 +64,7 @@ def main():
         # The cells of 6-8 m on request, and a range the wrong way round.
         "cells": ask(job["cells"] + "?from=6;to=8"),
         "cells_bad": ask(job["cells"] + "?from=7;to=5"),
+        "cells_twice": ask(job["cells"] + "?from=6;to=8;from=1"),
     }
     sub.undeclare()
     session.close()
