@@ -196,7 +196,9 @@ pub fn run(
     tracing::info!(target: "cutmap::office", "storing site {} in {}", opts.site, shown(&opts.db));
 
     let mut last_sweep = Instant::now();
-    let mut shared_as = share.as_ref().map(|s| s.changes());
+    // None: the first look logs the set as it is then (the watch may have changed it
+    // before this line, and a change seen only by comparing would go unsaid).
+    let mut shared_as: Option<u64> = None;
     let mut sweep_now = false;
     let mut batch = Vec::new();
     let mut acks: Vec<Ack> = Vec::new();

@@ -107,9 +107,8 @@ impl Drop for Membership {
 /// Declares `share`'s token on `session` and keeps `share` up to date with the others.
 ///
 /// The others are asked for (a liveliness query every [`LOOK_EVERY`]) rather than
-/// subscribed to: a liveliness subscriber declared before a peer linked was, in this
-/// test's runs, not always told of that peer's token, while the query answers with every
-/// token alive at the time.
+/// subscribed to: each answer is the whole set alive, so nothing rests on having been
+/// told of every appearance and departure in turn.
 pub(crate) fn join(session: &zenoh::Session, site: &str, share: Arc<Share>) -> Result<Membership> {
     let base = offices_key(site);
     let mine = format!("{base}/{}", share.me);

@@ -146,14 +146,12 @@ fn two_offices_divide_three_roadways_and_one_killed_leaves_its_part_to_the_other
         machines.iter().any(|m| scans_done(m) < PACE.0 - 2),
         "the machines were done before the kill: make them slower"
     );
+    let said_before = a.log().len();
     b.kill();
     let killed_at = unix_now();
     wait_for(
         "A did not hear B go",
-        || {
-            a.log()
-                .contains(&format!("offices sharing site {SITE}: a;"))
-        },
+        || a.log()[said_before..].contains(&format!("offices sharing site {SITE}: a;")),
         || logs(&a, &b, &lives),
     );
     wait_all_in_of(&db, &machines, PACE.0, || logs(&a, &b, &lives), || {});
