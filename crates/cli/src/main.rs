@@ -49,25 +49,8 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("cutmap: error: {}", error_text(&e));
+            eprintln!("cutmap: error: {}", cutmap_io::error_text(e.as_ref()));
             ExitCode::from(1)
         }
     }
-}
-
-/// The error and its causes, `: `-joined, each said once: a cause whose text an outer
-/// message already holds (most library errors print their source) is left out.
-fn error_text(e: &anyhow::Error) -> String {
-    let mut out = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
-        if text.is_empty() || out.contains(&text) {
-            continue;
-        }
-        if !out.is_empty() {
-            out.push_str(": ");
-        }
-        out.push_str(&text);
-    }
-    out
 }

@@ -45,6 +45,7 @@ mod change_csv;
 pub mod config;
 mod dxf_profile;
 mod e57io;
+mod error_text;
 mod guard;
 pub mod landxml;
 mod lasio;
@@ -67,6 +68,7 @@ pub use dxf_profile::{
     MAX_DXF_BYTES,
 };
 pub use e57io::read_e57;
+pub use error_text::error_text;
 pub use guard::{check_regular, memory_limit, num, set_memory_limit, DEFAULT_MEMORY_LIMIT};
 pub use lasio::{read_las, write_classified_las, write_las, LAS_CLASS_BASE};
 pub use mcapio::{read_mcap, read_mcap_scans, McapScan};

@@ -115,7 +115,7 @@ struct Args {
 
 fn main() {
     if let Err(e) = real_main() {
-        eprintln!("cutmap live: error: {e:#}");
+        eprintln!("cutmap live: error: {}", cutmap_io::error_text(e.as_ref()));
         std::process::exit(1);
     }
 }

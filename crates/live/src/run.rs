@@ -393,7 +393,9 @@ pub fn run(opts: RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
     if let Some(f) = feeder {
         match f.join() {
             Ok(Ok(())) => {}
-            Ok(Err(e)) => tracing::error!(target: "cutmap::live", "the source stopped: {e:#}"),
+            Ok(Err(e)) => {
+                tracing::error!(target: "cutmap::live", "the source stopped: {}", cutmap_io::error_text(e.as_ref()))
+            }
             Err(_) => tracing::error!(target: "cutmap::live", "the source thread panicked"),
         }
     }

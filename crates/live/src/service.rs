@@ -879,7 +879,7 @@ impl LiveMap {
         if let Some(o) = &self.outbox {
             // The outbox is not the map: a failed sync is logged, the snapshot goes on.
             if let Err(e) = o.sync() {
-                tracing::error!(target: "cutmap::live", "{e:#}");
+                tracing::error!(target: "cutmap::live", "{}", cutmap_io::error_text(e.as_ref()));
             }
         }
         mapfile::save_map(&self.paths.map(), &self.map, &self.meta)

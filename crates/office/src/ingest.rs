@@ -203,6 +203,20 @@ pub fn run(
     let mut batch = Vec::new();
     let mut acks: Vec<Ack> = Vec::new();
     while !stop.load(Ordering::Relaxed) {
+        // The site's offices changed: this office's roadways are read again from the
+        // database (another office stored them until now) and asked for at once, before
+        // the next items are taken (so a roadway newly kept starts from what is stored).
+        if let Some(s) = share.as_ref().filter(|s| Some(s.changes()) != shared_as) {
+            shared_as = Some(s.changes());
+            tracks = tracks_from(&mut store, &keeps)?;
+            let mine: Vec<&str> = known
+                .iter()
+                .filter(|r| s.keeps(r))
+                .map(String::as_str)
+                .collect();
+            tracing::info!(target: "cutmap::office", "offices sharing site {}: {}; this one keeps, of the roadways heard of ({}): {}", opts.site, s.offices().join(", "), known.len(), mine.join(", "));
+            sweep_now = true;
+        }
         match rx.recv_timeout(Duration::from_millis(50)) {
             Ok(first) => {
                 let deadline = Instant::now() + Duration::from_millis(20);
@@ -280,19 +294,6 @@ pub fn run(
             }
             Err(mpsc::RecvTimeoutError::Timeout) => {}
             Err(mpsc::RecvTimeoutError::Disconnected) => break,
-        }
-        // The site's offices changed: this office's roadways are read again from the
-        // database (another office stored them until now) and asked for at once.
-        if let Some(s) = share.as_ref().filter(|s| Some(s.changes()) != shared_as) {
-            shared_as = Some(s.changes());
-            tracks = tracks_from(&mut store, &keeps)?;
-            let mine: Vec<&str> = known
-                .iter()
-                .filter(|r| s.keeps(r))
-                .map(String::as_str)
-                .collect();
-            tracing::info!(target: "cutmap::office", "offices sharing site {}: {}; this one keeps, of the roadways heard of ({}): {}", opts.site, s.offices().join(", "), known.len(), mine.join(", "));
-            sweep_now = true;
         }
         if let Some(z) = zenoh
             .as_ref()

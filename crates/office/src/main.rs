@@ -73,8 +73,10 @@ enum Cmd {
         /// Zenoh: share the site with the other offices that do, as this id (unique among
         /// them): each keeps a part of the roadways, and an office gone leaves its part to
         /// the others (the offices must reach each other: one listens, the rest connect;
-        /// not with --zenoh-users yet).
-        #[arg(long, conflicts_with_all = ["mqtt", "zenoh_users"])]
+        /// not with --zenoh-users yet). Every office of the site must write the same
+        /// database, and none may narrow its roadways (--roadways): a roadway hashed to an
+        /// office that would not take it would be stored by none.
+        #[arg(long, conflicts_with_all = ["mqtt", "zenoh_users", "roadways"])]
         share_as: Option<String>,
         /// Ask every known machine for what may have been missed this often, s.
         #[arg(long, default_value_t = 2.0)]
@@ -245,7 +247,7 @@ fn main() -> std::process::ExitCode {
     match main_(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("cutmap-office: {e:#}");
+            eprintln!("cutmap-office: {}", cutmap_io::error_text(e.as_ref()));
             std::process::ExitCode::FAILURE
         }
     }

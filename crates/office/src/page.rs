@@ -123,7 +123,7 @@ async fn index(State(app): State<Arc<OfficePage>>) -> Response {
             now = show_date(unix_now().floor()),
         ))
         .into_response(),
-        Ok(Err(e)) => bad(StatusCode::INTERNAL_SERVER_ERROR, format!("{e:#}")),
+        Ok(Err(e)) => bad(StatusCode::INTERNAL_SERVER_ERROR, cutmap_io::error_text(e.as_ref())),
         Err(e) => bad(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()),
     }
 }
@@ -238,7 +238,10 @@ async fn map_png(
     match drawn {
         Ok(Ok(Ok(png))) => ([(header::CONTENT_TYPE, "image/png")], png).into_response(),
         Ok(Ok(Err(nothing))) => bad(StatusCode::NOT_FOUND, nothing),
-        Ok(Err(e)) => bad(StatusCode::INTERNAL_SERVER_ERROR, format!("{e:#}")),
+        Ok(Err(e)) => bad(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            cutmap_io::error_text(e.as_ref()),
+        ),
         Err(e) => bad(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()),
     }
 }

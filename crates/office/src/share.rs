@@ -3,7 +3,8 @@
 //! `cutmap-office serve --share-as ID` declares a Zenoh liveliness token
 //! `cutmap/v1/<site>/@offices/<ID>` and asks twice a second which of the site's others
 //! are alive (Zenoh answers with the tokens declared and not gone: undeclared, or their
-//! session's links closed or silent past the lease). Every roadway belongs to one office of those alive,
+//! session's links closed or silent past the lease); one left out of two answers in a row
+//! is gone. Every roadway belongs to one office of those alive,
 //! chosen by rendezvous hashing: the office whose xxh3 of `ID/roadway` is highest. Every
 //! office computes the same owner from the same set, needs no election and no messages of
 //! its own, and when an office comes or goes only the roadways it held or now takes change
@@ -123,6 +124,9 @@ pub(crate) fn join(session: &zenoh::Session, site: &str, share: Arc<Share>) -> R
     std::thread::Builder::new()
         .name("offices".into())
         .spawn(move || {
+            // The previous answer: an office is taken as gone only when two answers in a
+            // row leave it out (one slow to answer must not move its roadways away and back).
+            let mut before = BTreeSet::new();
             while !halt.load(Ordering::Relaxed) {
                 let started = std::time::Instant::now();
                 match s
@@ -140,7 +144,9 @@ pub(crate) fn join(session: &zenoh::Session, site: &str, share: Arc<Share>) -> R
                                 }
                             }
                         }
-                        share.now(alive);
+                        let seen: BTreeSet<String> = alive.union(&before).cloned().collect();
+                        before = alive;
+                        share.now(seen);
                     }
                     Err(e) => {
                         tracing::warn!(target: "cutmap::office", "cannot ask which offices share the site: {e}");

@@ -26,8 +26,6 @@ fn office(dir: &Path, db: &str, id: &str, links: &[String]) -> Proc {
         db,
         "--site",
         SITE,
-        "--roadways",
-        "r0,r1,r2",
         "--sweep-s",
         "0.5",
         "--share-as",

@@ -100,21 +100,66 @@ fn key(o: &Origin, seq: u64) -> Key {
     (o.clone(), seq as i64)
 }
 
-/// Stores `batch` in `tx` (committed by the caller).
+/// A statement's arrays carry at most about this many bytes of messages: PostgreSQL
+/// takes no parameter, nor message, over 1 GB, and a catch-up batch of 2,000 messages with
+/// unrolled-map runs of up to 2 MiB each would come near it.
+const PART_BYTES: usize = 64 << 20;
+
+/// Stores `batch` in `tx` (committed by the caller), in parts of at most [`PART_BYTES`]
+/// (one after another in the transaction: a later part sees what an earlier one stored,
+/// so the counts are the same as of one part).
 pub(super) fn ingest(
     tx: &mut Transaction,
     st: &Statements,
     batch: &[Envelope],
     now: f64,
 ) -> Result<Ingested> {
+    let (mut sizes, mut hashes) = (Vec::new(), Vec::new());
+    for e in batch {
+        let text = e.encode();
+        sizes.push(text.len());
+        hashes.push(fnv1a(&text) as i64);
+    }
+    let mut n = Ingested::default();
+    for r in parts(&sizes, PART_BYTES) {
+        let m = part(tx, st, &batch[r.clone()], &hashes[r], now)?;
+        n.new += m.new;
+        n.duplicate += m.duplicate;
+        n.conflicts += m.conflicts;
+    }
+    Ok(n)
+}
+
+/// Consecutive ranges of `sizes` of at most `limit` bytes each (a larger item alone).
+fn parts(sizes: &[usize], limit: usize) -> Vec<std::ops::Range<usize>> {
+    let (mut out, mut from, mut bytes) = (Vec::new(), 0, 0);
+    for (i, &size) in sizes.iter().enumerate() {
+        if i > from && bytes + size > limit {
+            out.push(from..i);
+            (from, bytes) = (i, 0);
+        }
+        bytes += size;
+    }
+    if from < sizes.len() {
+        out.push(from..sizes.len());
+    }
+    out
+}
+
+/// One part of a batch.
+fn part(
+    tx: &mut Transaction,
+    st: &Statements,
+    batch: &[Envelope],
+    hashes: &[i64],
+    now: f64,
+) -> Result<Ingested> {
     let mut n = Ingested::default();
     // Each (origin, seq) once; a later copy in the batch is compared after the ledger.
     let mut first: HashMap<Key, usize> = HashMap::new();
     let mut unique = Vec::with_capacity(batch.len());
-    let mut hashes = Vec::with_capacity(batch.len());
     let mut again = Vec::new();
     for (i, e) in batch.iter().enumerate() {
-        hashes.push(fnv1a(&e.encode()) as i64);
         let k = key(&e.origin, e.seq);
         match first.entry(k) {
             Entry::Occupied(_) => again.push(i),
@@ -366,5 +411,20 @@ impl Rows {
             )?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parts;
+
+    #[test]
+    fn a_batch_is_cut_into_parts_of_at_most_the_limit() {
+        assert!(parts(&[], 10).is_empty());
+        assert_eq!(parts(&[3, 3, 3, 3], 10), vec![0..3, 3..4]);
+        assert_eq!(parts(&[3, 3, 4, 1], 10), vec![0..3, 3..4]);
+        // An item over the limit goes alone.
+        assert_eq!(parts(&[2, 25, 2], 10), vec![0..1, 1..2, 2..3]);
+        assert_eq!(parts(&[10, 10], 10), vec![0..1, 1..2]);
     }
 }
