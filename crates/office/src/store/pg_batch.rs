@@ -14,7 +14,7 @@
 //! batch counts as delivered again, compared with the copy that was stored.
 
 use std::collections::hash_map::Entry;
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 
 use anyhow::Result;
 use postgres::{Client, Statement, Transaction};
@@ -182,7 +182,9 @@ fn part(
         time.push(e.time_unix_s);
         hash.push(hashes[i]);
     }
-    let mut fresh: HashSet<Key> = HashSet::new();
+    // By the batch's index of each message's first copy: whether the ledger took it now,
+    // and else the hash it held before.
+    let mut fresh = vec![false; batch.len()];
     if !ledger.is_empty() {
         for r in tx.query(
             &st.ledger,
@@ -197,45 +199,41 @@ fn part(
                 &hash,
             ],
         )? {
-            fresh.insert((super::postgres::origin(&r), r.get(3)));
+            fresh[first[&(super::postgres::origin(&r), r.get(3))]] = true;
         }
     }
-    // What the ledger held before: its hashes, for the conflict check.
-    let is_fresh = |i: usize| fresh.contains(&key(&batch[i].origin, batch[i].seq));
     let mut had = Keys::default();
-    for &i in unique.iter().filter(|&&i| !is_fresh(i)) {
+    for &i in unique.iter().filter(|&&i| !fresh[i]) {
         had.push(&batch[i].origin, batch[i].seq as i64);
     }
-    let mut stored: HashMap<Key, i64> = HashMap::new();
+    let mut held: Vec<Option<i64>> = vec![None; batch.len()];
     if !had.is_empty() {
         for r in tx.query(
             &st.stored_hashes,
             &[&had.site, &had.roadway, &had.machine, &had.seq],
         )? {
-            stored.insert((super::postgres::origin(&r), r.get(3)), r.get(4));
+            held[first[&(super::postgres::origin(&r), r.get(3))]] = Some(r.get(4));
         }
     }
     for &i in &unique {
-        if is_fresh(i) {
+        if fresh[i] {
             n.new += 1;
         } else {
-            let k = key(&batch[i].origin, batch[i].seq);
-            let was = stored.get(&k).copied().unwrap_or(hashes[i]);
-            n.repeated(&k.0, k.1, was, hashes[i]);
+            let e = &batch[i];
+            let was = held[i].unwrap_or(hashes[i]);
+            n.repeated(&e.origin, e.seq as i64, was, hashes[i]);
         }
     }
     for &i in &again {
-        let k = key(&batch[i].origin, batch[i].seq);
+        let e = &batch[i];
         // The copy the database holds: the one stored before, or this batch's first.
-        let was = match stored.get(&k) {
-            Some(&h) => h,
-            None => hashes[first[&k]],
-        };
-        n.repeated(&k.0, k.1, was, hashes[i]);
+        let f = first[&key(&e.origin, e.seq)];
+        let was = held[f].unwrap_or(hashes[f]);
+        n.repeated(&e.origin, e.seq as i64, was, hashes[i]);
     }
     // The fresh messages, a statement per table.
     let mut rows = Rows::default();
-    for &i in unique.iter().filter(|&&i| is_fresh(i)) {
+    for &i in unique.iter().filter(|&&i| fresh[i]) {
         rows.add(&batch[i])?;
     }
     rows.store(tx, st)?;
